@@ -1,0 +1,52 @@
+cmake_minimum_required(VERSION 3.25)
+project(lps VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(LPS_BUILD_NODE "Build the DDS node and tools (needs Fast DDS)" ON)
+option(LPS_BUILD_TESTS "Build the test suites" ON)
+option(LPS_BUILD_BENCH "Build the benchmarks" ON)
+
+# Build-tree layout mirrors the install layout so that tools find their plugins
+# without flags: <prefix>/bin/<tool> and <prefix>/lib/lps/plugins/<plugin>.so
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(LPS_PLUGIN_OUTPUT_DIR ${CMAKE_BINARY_DIR}/lib/lps/plugins)
+set(LPS_PLUGIN_INSTALL_DIR lib/lps/plugins)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(yaml-cpp 0.7 REQUIRED)
+find_package(CLI11 2.1 REQUIRED)
+find_package(Ceres 2.1 REQUIRED)
+find_package(Threads REQUIRED)
+set(CMAKE_INSTALL_RPATH "$ORIGIN/../lib")
+
+add_library(lps_warnings INTERFACE)
+target_compile_options(lps_warnings INTERFACE -Wall -Wextra -Wpedantic)
+add_library(lps::warnings ALIAS lps_warnings)
+
+include(cmake/LpsHelpers.cmake)
+
+enable_testing()
+
+add_subdirectory(core)
+add_subdirectory(plugins)
+if(LPS_BUILD_NODE)
+  add_subdirectory(node)
+endif()
+if(LPS_BUILD_TESTS)
+  find_package(GTest 1.12 REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(LPS_BUILD_BENCH)
+  find_package(benchmark 1.7 REQUIRED)
+  add_subdirectory(bench)
+endif()
+
+install(DIRECTORY config/ DESTINATION share/lps/config)

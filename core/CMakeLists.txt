@@ -1,0 +1,22 @@
+add_library(lps_core SHARED
+  src/config.cc
+  src/csv.cc
+  src/model.cc
+  src/pipeline.cc
+  src/plugin_host.cc
+  src/simulator.cc
+  src/solver.cc
+  src/solver_options.cc
+  src/status.cc
+  src/timing.cc
+)
+add_library(lps::core ALIAS lps_core)
+target_include_directories(lps_core PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:include>)
+target_link_libraries(lps_core PUBLIC Eigen3::Eigen yaml-cpp PRIVATE lps::warnings ${CMAKE_DL_LIBS})
+target_compile_definitions(lps_core PRIVATE LPS_SOURCE_CONFIG="${PROJECT_SOURCE_DIR}/config/lps.yaml")
+install(TARGETS lps_core LIBRARY DESTINATION lib)
+install(DIRECTORY include/lps DESTINATION include)
+
+add_subdirectory(tools)

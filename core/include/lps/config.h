@@ -1,0 +1,68 @@
+// Configuration: transmitters (calibration + solver chain), landmark map,
+// solver options, tracking, and a free-form `node` section for the DDS node.
+//
+// Loaded from YAML. Every error names file, line and field; unknown keys are
+// errors. See config/lps.yaml for the reference configuration (the wMPS
+// paper's hardware, transmitter 1, landmarks 1-6).
+#pragma once
+
+#include <lps/calibration.h>
+#include <lps/solver_options.h>
+
+#include <yaml-cpp/yaml.h>
+
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace lps {
+
+class ConfigError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct TrackingOptions {
+  // A previous pose of the same transmitter younger than this seeds the
+  // iterative solvers (wMPS eq. 30). 0 disables tracking.
+  double max_age_s = 0.2;
+  // Revolutions over which the twist (velocity) is smoothed for motion models.
+  int twist_window = 5;
+};
+
+struct TransmitterConfig {
+  TransmitterCalibration calib;
+  std::vector<std::string> chain;                      // solver names, first stage first
+  std::map<std::string, SolverOptions> solver_options;  // per solver name (global defaults merged in)
+  int line = 0;                                        // where it was declared
+};
+
+struct Config {
+  std::string path;  // file it came from ("" when built in code)
+  std::vector<TransmitterConfig> transmitters;
+  LandmarkMap landmarks;
+  std::string plugin_dir;  // "" = PluginHost::DefaultPluginDir()
+  TrackingOptions tracking;
+  double residual_flag_factor = 5.0;  // residual RMS above factor*sigma => HIGH_RESIDUAL
+  YAML::Node node;  // the `node:` section, parsed by the DDS node (kept verbatim)
+
+  const TransmitterConfig* FindTransmitter(int id) const {
+    for (const auto& t : transmitters)
+      if (t.calib.id == id) return &t;
+    return nullptr;
+  }
+};
+
+// Parses and validates. Throws ConfigError("file:line: field: what").
+Config LoadConfig(const std::string& path);
+Config ParseConfig(const std::string& yaml_text, const std::string& name_for_messages);
+
+// Default configuration file: $LPS_CONFIG if set, else
+// <exe dir>/../share/lps/config/lps.yaml, else the source tree's config/lps.yaml.
+std::string DefaultConfigPath();
+
+// Directory of the running executable.
+std::string ExecutableDir();
+
+}  // namespace lps

@@ -1,0 +1,85 @@
+// The exact measurement model of DESIGN.md §1, shared by the simulator and
+// every solver.
+#pragma once
+
+#include <lps/calibration.h>
+#include <lps/types.h>
+
+#include <array>
+#include <cmath>
+#include <optional>
+
+namespace lps {
+
+// Closed-form hit angle of plane `pl` on the body point P = (x, y, z):
+// A = a x + b y, B = a y - b x, rho = hypot(A, B), psi = atan2(B, A),
+// theta = psi - acos(-(c z + d) / rho), wrapped to [0, 2pi).
+// Returns false when |c z + d| >= rho (out of the fan's reach).
+// Templated so Ceres can differentiate it; for Jets the result is not wrapped
+// (callers wrap the residual).
+template <typename T>
+bool HitAngleT(const Plane& pl, const T& x, const T& y, const T& z, T* theta) {
+  using std::acos;
+  using std::atan2;
+  using std::sqrt;
+  const T A = pl.n.x() * x + pl.n.y() * y;
+  const T B = pl.n.x() * y - pl.n.y() * x;
+  const T rho = sqrt(A * A + B * B);
+  const T w = -(pl.n.z() * z + pl.d) / rho;
+  if (!(w > T(-1.0) && w < T(1.0))) {
+    *theta = atan2(B, A);
+    return false;
+  }
+  *theta = atan2(B, A) - acos(w);
+  return true;
+}
+
+// Hit angle in [0, 2pi), or nullopt when out of reach. Fan side is built in.
+std::optional<double> HitAngle(const Plane& pl, const Vec3& p_body);
+
+// Elevation of a body point seen from the body origin, atan2(z, hypot(x, y)).
+inline double Elevation(const Vec3& p_body) { return std::atan2(p_body.z(), std::hypot(p_body.x(), p_body.y())); }
+
+// Both hit angles of a receiver at body point `p_body`, or nullopt when either
+// plane cannot reach it or it lies outside the fan elevation limits.
+std::optional<std::array<double, 2>> HitAngles(const TransmitterCalibration& cal, const Vec3& p_body);
+
+// Rotated plane normal Rz(theta) n.
+inline Vec3 RotatedNormal(const Plane& pl, double theta) {
+  const double c = std::cos(theta), s = std::sin(theta);
+  return Vec3(c * pl.n.x() - s * pl.n.y(), s * pl.n.x() + c * pl.n.y(), pl.n.z());
+}
+
+// Plane residual (Rz(theta) n) . P + d (metres): zero when the plane at
+// rotor angle theta passes through P (wMPS eq. 24, F_mi).
+inline double PlaneResidual(const Plane& pl, double theta, const Vec3& p_body) {
+  return RotatedNormal(pl, theta).dot(p_body) + pl.d;
+}
+
+// The body-frame line on which a receiver lies, from its two hit angles
+// (wMPS eq. 26, exact: the offsets d_m are kept). point is the line's point
+// closest to the body origin; dir is unit and oriented so that points
+// point + s dir with large s > 0 are on the lit side of both fans.
+struct BodyLine {
+  Vec3 point = Vec3::Zero();
+  Vec3 dir = Vec3::UnitX();
+};
+// Returns false if the two rotated planes are (nearly) parallel or the fan
+// sides disagree (no point far along the line is lit by both fans).
+bool BodyLineFromAngles(const TransmitterCalibration& cal, double theta1, double theta2, BodyLine* line);
+
+// Gradient of the (unwrapped) hit angle with respect to the body point.
+Eigen::RowVector3d HitAngleGradient(const Plane& pl, const Vec3& p_body);
+
+// Jacobian (2 x 6) of a receiver's two hit angles at nav point `landmark`
+// with respect to the pose perturbation (dx, dy, dz, rx, ry, rz) of DESIGN.md
+// §1: T' = T + dp, C' = Exp([r]x) C.
+Eigen::Matrix<double, 2, 6> HitAngleJacobian(const TransmitterCalibration& cal, const Pose& pose, const Vec3& landmark);
+
+// A priori covariance (J^T J)^-1 sigma^2 over the given landmarks at `pose`
+// (the Cramér–Rao bound when evaluated at the true pose). Returns false if
+// J^T J is singular (fewer than 3 receivers or degenerate geometry).
+bool PoseCovariance(const TransmitterCalibration& cal, const Pose& pose, const Vec3* landmarks, int n, double sigma,
+                    Mat6* cov);
+
+}  // namespace lps

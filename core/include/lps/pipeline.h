@@ -1,0 +1,63 @@
+// Per-transmitter solve pipeline: a chain of solver stages, tracking, and the
+// residual flag (DESIGN.md §2 "Beyond the papers").
+//
+// - Each stage is seeded by the previous successful stage's pose; the first
+//   stage is seeded by the tracked pose when one is younger than
+//   tracking.max_age_s (wMPS eq. 30).
+// - A failed stage does not end the chain: the next stage runs with the last
+//   good seed. The result is the last successful stage's.
+// - The twist over the revolution is estimated from the tracking history
+//   (smoothed over tracking.twist_window revolutions) and passed to the
+//   stages that model motion.
+// - A pose whose residual RMS exceeds residual_flag_factor * sigma gets status
+//   HIGH_RESIDUAL (pose kept, flagged).
+#pragma once
+
+#include <lps/config.h>
+#include <lps/plugin_host.h>
+#include <lps/solver.h>
+
+#include <deque>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace lps {
+
+class Pipeline {
+ public:
+  // Set-up (may throw nothing; returns nullptr with *error on failure, e.g. an
+  // unknown solver name, listing the available ones).
+  static std::unique_ptr<Pipeline> Create(const PluginHost& host, const TransmitterConfig& tx, const Config& cfg,
+                                          std::string* error);
+
+  // Hot path. `t_strobe_s` is the strobe time of the revolution in seconds
+  // (any monotonic origin) for tracking. `stages` receives which stages ran,
+  // e.g. "closed_form_3pt>ml_refine" or "closed_form_3pt!NOT_CONVERGED>ml_refine".
+  SolveStatus Solve(const Observation* obs, int n, double omega, double t_strobe_s, SolveResult* out,
+                    std::string* stages);
+
+  void ResetTracking() { history_.clear(); }
+  const std::vector<std::string>& chain() const { return names_; }
+  std::string ChainString() const;  // "a>b"
+  const TransmitterCalibration& calib() const { return calib_; }
+  const LandmarkMap& landmarks() const { return landmarks_; }
+
+ private:
+  struct Tracked {
+    double t;
+    Pose pose;
+  };
+  bool TrackedPrior(double t, Pose* prior, Twist* twist) const;
+
+  TransmitterCalibration calib_;
+  LandmarkMap landmarks_;
+  TrackingOptions tracking_;
+  double residual_flag_factor_ = 5.0;
+  std::vector<std::string> names_;
+  std::vector<std::unique_ptr<Solver>> stages_;
+  std::deque<Tracked> history_;
+  SolveResult stage_result_;
+};
+
+}  // namespace lps

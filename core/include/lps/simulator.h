@@ -1,0 +1,98 @@
+// Simulator: from truth poses (single poses or a trajectory) and a seed,
+// produces the timing samples a receiver hub would emit (DESIGN.md §1).
+//
+// On a trajectory every hit is found at the pose of its own instant (the
+// transmitter moves while the rotor turns); the truth of a revolution is the
+// pose at its strobe. `freeze_pose` keeps the pose of the strobe for the whole
+// revolution (static tests). Deterministic for a given seed.
+#pragma once
+
+#include <lps/calibration.h>
+#include <lps/timing.h>
+#include <lps/types.h>
+
+#include <functional>
+#include <random>
+#include <vector>
+
+namespace lps {
+
+// A pose as a function of time in seconds since the start of the run.
+using Trajectory = std::function<Pose(double t)>;
+
+struct SimOptions {
+  double sigma = 2 * kArcsec;   // Gaussian hit-angle noise, rad (0 = exact)
+  double dropout = 0.0;         // probability that a receiver is occluded in a revolution
+  bool freeze_pose = false;     // one pose per revolution (the strobe's)
+  uint64_t seed = 1;
+  int64_t start_ns = 1700000000000000000LL;  // hub clock at the first strobe
+  // Time between the strobes of consecutive simulated revolutions; 0 = one
+  // rotor period (consecutive revolutions). Independent static poses use e.g. 10 s.
+  double revolution_spacing_s = 0.0;
+};
+
+struct SimRevolution {
+  int transmitter_id = 0;
+  int64_t sweep = 0;
+  int64_t t0 = 0;
+  std::vector<TimingHit> hits;  // one per visible, non-occluded receiver, ordered by receiver id
+  Pose truth;                   // pose at the strobe instant
+};
+
+class Simulator {
+ public:
+  Simulator(const TransmitterCalibration& cal, const LandmarkMap& map, const SimOptions& opt);
+
+  // Revolution `sweep` with its strobe at hub time t0 (ns), the pose at t
+  // seconds after the strobe given by `pose_at`.
+  SimRevolution Revolution(int64_t sweep, int64_t t0, const std::function<Pose(double)>& pose_at);
+
+  // `n` revolutions of a trajectory (t = 0 at the first strobe).
+  std::vector<SimRevolution> Run(const Trajectory& traj, int n);
+  // One revolution per pose (frozen), spaced by opt.revolution_spacing_s.
+  std::vector<SimRevolution> RunPoses(const std::vector<Pose>& poses);
+
+  std::mt19937_64& rng() { return rng_; }
+
+ private:
+  TransmitterCalibration cal_;
+  const LandmarkMap& map_;
+  SimOptions opt_;
+  std::mt19937_64 rng_;
+};
+
+// Noise-free hit angles of every landmark at a frozen pose (nullopt entries
+// for receivers out of reach), for tests and evaluations.
+struct ExactHit {
+  int receiver_id;
+  Vec3 landmark;
+  double theta[2];
+};
+std::vector<ExactHit> ExactHits(const TransmitterCalibration& cal, const LandmarkMap& map, const Pose& pose);
+
+// The sampling volume used by tests and evaluations: the region of the
+// 8 m x 6 m x 2.5 m room about 5 m from the reference landmarks, as the golden
+// vectors use it (x 0.5-3.75, y 0.75-5.5, z 0.4-1.9 m).
+struct Volume {
+  Vec3 lo{0.5, 0.75, 0.4};
+  Vec3 hi{3.75, 5.5, 1.9};
+};
+// Random pose: uniform position in the volume, yaw anywhere, pitch and roll
+// uniform within +-max_tilt.
+Pose RandomPose(std::mt19937_64& rng, const Volume& vol = {}, double max_tilt = 10 * kDeg);
+
+// A smooth moving-robot path: a circle of `radius` about `center` driven at
+// `speed`, heading along the tangent with a sinusoidal weave of amplitude
+// `weave` and period `weave_period`, constant pitch and roll.
+struct CircleWeave {
+  Vec3 center{2.2, 3.2, 1.2};
+  double radius = 1.5;
+  double speed = 0.2;  // m/s
+  double weave = 20 * kDeg;
+  double weave_period = 6.0;  // s
+  double pitch = 1 * kDeg, roll = 0.5 * kDeg;
+  double phase = 0;  // start angle on the circle
+  Pose operator()(double t) const;
+};
+
+}  // namespace lps

@@ -1,0 +1,81 @@
+// The typed solver interface every plugin implements.
+//
+// A solver turns one revolution's observations of one transmitter into a
+// pose, a status, a residual and a covariance (DESIGN.md §2). It never emits a
+// wrong pose silently: when it cannot do its job it returns a non-OK status
+// with a message.
+//
+// Hot-path rules: Solve() does not throw and, after warm-up, should not
+// allocate (messages are only written on failure).
+#pragma once
+
+#include <lps/calibration.h>
+#include <lps/solver_options.h>
+#include <lps/status.h>
+#include <lps/types.h>
+
+#include <memory>
+#include <string>
+
+namespace lps {
+
+// One receiver's hit angles in one revolution.
+struct Observation {
+  int receiver_id = 0;
+  Vec3 landmark = Vec3::Zero();  // surveyed position in N
+  double theta[2] = {0, 0};      // hit angles of planes 1 and 2, rad, in [0, 2pi)
+  // Time of each hit after the strobe is theta[m] / omega.
+};
+
+struct SolveInput {
+  const TransmitterCalibration* calib = nullptr;
+  const LandmarkMap* landmarks = nullptr;
+  const Observation* obs = nullptr;
+  int num_obs = 0;
+  double omega = 0;              // speed used to turn timings into angles (nominal or measured)
+  const Pose* prior = nullptr;   // optional: previous stage's pose, or the tracked pose (wMPS eq. 30)
+  const Twist* twist = nullptr;  // optional: motion over the revolution from tracking history
+};
+
+struct SolveResult {
+  SolveStatus status = SolveStatus::INTERNAL_ERROR;
+  std::string message;               // why, when status != OK
+  Pose pose;                         // at the strobe instant; meaningful only when HasPose(status)
+  Mat6 covariance = Mat6::Zero();    // DESIGN.md §1 convention, a priori from sigma
+  bool has_covariance = false;
+  double rms_residual_rad = 0;       // RMS of the wrapped hit-angle residuals over the receivers used
+  int receivers_used = 0;
+  int iterations = 0;
+  int64_t solve_ns = 0;              // filled by the host (pipeline), not the solver
+  bool has_twist = false;            // set by motion-aware solvers that estimated the twist
+  Twist twist;
+  int candidates = 0;                // closed-form solvers: number of real solutions considered
+
+  void Fail(SolveStatus s, const char* msg) {
+    status = s;
+    message = msg;
+  }
+};
+
+class Solver {
+ public:
+  virtual ~Solver() = default;
+  virtual const char* name() const = 0;
+  // Fills *out (status, pose, ...). Returns out->status.
+  virtual SolveStatus Solve(const SolveInput& in, SolveResult* out) = 0;
+};
+
+// Checks the inputs every solver needs (calibration present, finite angles in
+// [0, 2pi), unique receiver ids). Returns false and fills out with INVALID_INPUT.
+bool ValidateInput(const SolveInput& in, SolveResult* out);
+
+// Common finish for solvers: residual RMS of the wrapped hit-angle residuals
+// over all observations at out->pose (static model, or with in.twist when
+// given), receivers_used, and the a priori covariance from calib->sigma.
+void FinalizeResult(const SolveInput& in, SolveResult* out);
+
+// Predicted wrapped residuals (measured - predicted) of one observation at a
+// pose. Returns false if the landmark is out of reach at that pose.
+bool HitResiduals(const TransmitterCalibration& cal, const Pose& pose, const Observation& o, double r[2]);
+
+}  // namespace lps

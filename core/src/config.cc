@@ -1,0 +1,258 @@
+#include <lps/config.h>
+#include <lps/types.h>
+
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+namespace lps {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+class Parser {
+ public:
+  explicit Parser(std::string file) : file_(std::move(file)) {}
+
+  [[noreturn]] void Fail(const YAML::Node& n, const std::string& field, const std::string& what) const {
+    std::ostringstream os;
+    os << file_;
+    if (n.IsDefined() && n.Mark().line >= 0) os << ":" << n.Mark().line + 1;
+    os << ": " << field << ": " << what;
+    throw ConfigError(os.str());
+  }
+
+  void CheckKeys(const YAML::Node& map, const std::string& field, const std::set<std::string>& allowed) const {
+    if (!map.IsMap()) Fail(map, field, "expected a mapping");
+    for (const auto& kv : map) {
+      const std::string k = kv.first.as<std::string>();
+      if (!allowed.count(k)) {
+        std::string list;
+        for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+        Fail(kv.first, field.empty() ? k : field + "." + k, "unknown key (allowed: " + list + ")");
+      }
+    }
+  }
+
+  YAML::Node Required(const YAML::Node& map, const std::string& key, const std::string& field) const {
+    YAML::Node n = map[key];
+    if (!n.IsDefined() || n.IsNull()) Fail(map, field + "." + key, "missing field");
+    return n;
+  }
+
+  double Double(const YAML::Node& n, const std::string& field) const {
+    if (!n.IsScalar()) Fail(n, field, "expected a number");
+    try {
+      const double d = n.as<double>();
+      if (!std::isfinite(d)) Fail(n, field, "not a finite number");
+      return d;
+    } catch (const YAML::BadConversion&) {
+      Fail(n, field, "expected a number, got '" + n.Scalar() + "'");
+    }
+  }
+
+  int Int(const YAML::Node& n, const std::string& field) const {
+    if (!n.IsScalar()) Fail(n, field, "expected an integer");
+    try {
+      return n.as<int>();
+    } catch (const YAML::BadConversion&) {
+      Fail(n, field, "expected an integer, got '" + n.Scalar() + "'");
+    }
+  }
+
+  std::string String(const YAML::Node& n, const std::string& field) const {
+    if (!n.IsScalar()) Fail(n, field, "expected a string");
+    return n.Scalar();
+  }
+
+  Plane ParsePlane(const YAML::Node& n, const std::string& field) const {
+    CheckKeys(n, field, {"a", "b", "c", "d"});
+    Plane p;
+    p.n = Vec3(Double(Required(n, "a", field), field + ".a"), Double(Required(n, "b", field), field + ".b"),
+               Double(Required(n, "c", field), field + ".c"));
+    p.d = Double(Required(n, "d", field), field + ".d");
+    const double len = p.n.norm();
+    // The paper's normals are unit to 3e-9; anything further than 1e-6 from
+    // unit is a typo or a different convention, not rounding.
+    if (!(std::fabs(len - 1.0) <= 1e-6)) {
+      std::ostringstream os;
+      os.precision(10);
+      os << "plane normal (a, b, c) has length " << len << ", expected 1 within 1e-6";
+      Fail(n, field, os.str());
+    }
+    p.n /= len;
+    p.d /= len;
+    return p;
+  }
+
+  void ParseOptions(const YAML::Node& n, const std::string& field, std::map<std::string, SolverOptions>* out) const {
+    if (!n.IsMap()) Fail(n, field, "expected a mapping of solver name to options");
+    for (const auto& kv : n) {
+      const std::string solver = kv.first.as<std::string>();
+      const std::string f = field + "." + solver;
+      if (!kv.second.IsMap() && !kv.second.IsNull()) Fail(kv.second, f, "expected a mapping of option to value");
+      SolverOptions& so = (*out)[solver];
+      if (so.solver().empty()) so = SolverOptions(solver);
+      so.set_where(file_ + ":" + std::to_string(kv.first.Mark().line + 1));
+      if (kv.second.IsNull()) continue;
+      for (const auto& o : kv.second) {
+        if (!o.second.IsScalar()) Fail(o.second, f + "." + o.first.as<std::string>(), "expected a scalar value");
+        so.Set(o.first.as<std::string>(), o.second.Scalar());
+      }
+    }
+  }
+
+  TransmitterConfig ParseTransmitter(const YAML::Node& n, const std::string& field,
+                                     const std::map<std::string, SolverOptions>& defaults) const {
+    CheckKeys(n, field,
+              {"id", "omega_rad_s", "rev_per_s", "omega_tolerance", "planes", "elevation_limits_deg", "sigma_arcsec",
+               "height_m", "chain", "solver_options"});
+    TransmitterConfig t;
+    t.line = n.Mark().line + 1;
+    TransmitterCalibration& c = t.calib;
+    c.id = Int(Required(n, "id", field), field + ".id");
+    if (c.id < 0) Fail(n["id"], field + ".id", "must be >= 0");
+    const bool has_w = n["omega_rad_s"].IsDefined(), has_r = n["rev_per_s"].IsDefined();
+    if (has_w == has_r) Fail(n, field, "give exactly one of omega_rad_s or rev_per_s");
+    c.omega = has_w ? Double(n["omega_rad_s"], field + ".omega_rad_s")
+                    : kTwoPi * Double(n["rev_per_s"], field + ".rev_per_s");
+    if (!(c.omega > 0))
+      Fail(has_w ? n["omega_rad_s"] : n["rev_per_s"], field + (has_w ? ".omega_rad_s" : ".rev_per_s"),
+           "rotor speed must be > 0");
+    if (n["omega_tolerance"]) {
+      c.omega_tolerance = Double(n["omega_tolerance"], field + ".omega_tolerance");
+      if (!(c.omega_tolerance >= 0 && c.omega_tolerance < 0.5))
+        Fail(n["omega_tolerance"], field + ".omega_tolerance", "must be in [0, 0.5)");
+    }
+    const YAML::Node planes = Required(n, "planes", field);
+    if (!planes.IsSequence() || planes.size() != 2) Fail(planes, field + ".planes", "expected a list of two planes");
+    for (int m = 0; m < 2; ++m) c.planes[m] = ParsePlane(planes[m], field + ".planes[" + std::to_string(m) + "]");
+    if (n["elevation_limits_deg"]) {
+      const YAML::Node e = n["elevation_limits_deg"];
+      const std::string f = field + ".elevation_limits_deg";
+      if (!e.IsSequence() || e.size() != 2) Fail(e, f, "expected [min, max] in degrees");
+      c.elevation_min = Double(e[0], f + "[0]") * kDeg;
+      c.elevation_max = Double(e[1], f + "[1]") * kDeg;
+      if (!(c.elevation_min < c.elevation_max && c.elevation_min >= -90 * kDeg && c.elevation_max <= 90 * kDeg))
+        Fail(e, f, "need -90 <= min < max <= 90");
+    }
+    if (n["sigma_arcsec"]) {
+      c.sigma = Double(n["sigma_arcsec"], field + ".sigma_arcsec") * kArcsec;
+      if (!(c.sigma > 0)) Fail(n["sigma_arcsec"], field + ".sigma_arcsec", "must be > 0");
+    }
+    if (n["height_m"]) c.height = Double(n["height_m"], field + ".height_m");
+    t.solver_options = defaults;
+    if (n["solver_options"]) ParseOptions(n["solver_options"], field + ".solver_options", &t.solver_options);
+    const YAML::Node chain = Required(n, "chain", field);
+    if (chain.IsScalar()) {
+      t.chain.push_back(chain.Scalar());
+    } else if (chain.IsSequence() && chain.size() > 0) {
+      for (size_t i = 0; i < chain.size(); ++i)
+        t.chain.push_back(String(chain[i], field + ".chain[" + std::to_string(i) + "]"));
+    } else {
+      Fail(chain, field + ".chain", "expected a solver name or a non-empty list of solver names");
+    }
+    return t;
+  }
+
+  Config Parse(const YAML::Node& root) const {
+    Config cfg;
+    cfg.path = file_;
+    if (!root.IsDefined() || root.IsNull()) Fail(root, "(top level)", "empty configuration");
+    CheckKeys(root, "", {"plugin_dir", "tracking", "residual_flag_factor", "solver_options", "transmitters", "landmarks",
+                         "node"});
+    if (root["plugin_dir"]) {
+      cfg.plugin_dir = String(root["plugin_dir"], "plugin_dir");
+      if (!cfg.plugin_dir.empty() && fs::path(cfg.plugin_dir).is_relative() && !file_.empty() && file_[0] != '<')
+        cfg.plugin_dir = (fs::path(file_).parent_path() / cfg.plugin_dir).lexically_normal().string();
+    }
+    if (root["tracking"]) {
+      const YAML::Node t = root["tracking"];
+      CheckKeys(t, "tracking", {"max_age_s", "twist_window"});
+      if (t["max_age_s"]) cfg.tracking.max_age_s = Double(t["max_age_s"], "tracking.max_age_s");
+      if (t["twist_window"]) cfg.tracking.twist_window = Int(t["twist_window"], "tracking.twist_window");
+      if (cfg.tracking.max_age_s < 0) Fail(t["max_age_s"], "tracking.max_age_s", "must be >= 0");
+      if (cfg.tracking.twist_window < 2) Fail(t["twist_window"], "tracking.twist_window", "must be >= 2");
+    }
+    if (root["residual_flag_factor"]) {
+      cfg.residual_flag_factor = Double(root["residual_flag_factor"], "residual_flag_factor");
+      if (!(cfg.residual_flag_factor > 1)) Fail(root["residual_flag_factor"], "residual_flag_factor", "must be > 1");
+    }
+    std::map<std::string, SolverOptions> defaults;
+    if (root["solver_options"]) ParseOptions(root["solver_options"], "solver_options", &defaults);
+
+    const YAML::Node lms = Required(root, "landmarks", "(top level)");
+    if (!lms.IsSequence() || lms.size() == 0) Fail(lms, "landmarks", "expected a non-empty list");
+    for (size_t i = 0; i < lms.size(); ++i) {
+      const std::string f = "landmarks[" + std::to_string(i) + "]";
+      const YAML::Node l = lms[i];
+      CheckKeys(l, f, {"id", "x", "y", "z"});
+      Landmark lm;
+      lm.id = Int(Required(l, "id", f), f + ".id");
+      lm.p = Vec3(Double(Required(l, "x", f), f + ".x"), Double(Required(l, "y", f), f + ".y"),
+                  Double(Required(l, "z", f), f + ".z"));
+      if (!cfg.landmarks.Add(lm)) Fail(l["id"], f + ".id", "duplicate landmark id " + std::to_string(lm.id));
+    }
+
+    const YAML::Node txs = Required(root, "transmitters", "(top level)");
+    if (!txs.IsSequence() || txs.size() == 0) Fail(txs, "transmitters", "expected a non-empty list");
+    for (size_t i = 0; i < txs.size(); ++i) {
+      const std::string f = "transmitters[" + std::to_string(i) + "]";
+      TransmitterConfig t = ParseTransmitter(txs[i], f, defaults);
+      if (cfg.FindTransmitter(t.calib.id))
+        Fail(txs[i]["id"], f + ".id", "duplicate transmitter id " + std::to_string(t.calib.id));
+      cfg.transmitters.push_back(std::move(t));
+    }
+    if (root["node"]) cfg.node = root["node"];
+    return cfg;
+  }
+
+ private:
+  std::string file_;
+};
+
+}  // namespace
+
+Config ParseConfig(const std::string& text, const std::string& name) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(name + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
+  }
+  return Parser(name).Parse(root);
+}
+
+Config LoadConfig(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw ConfigError(path + ": cannot open configuration file");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ParseConfig(ss.str(), path);
+}
+
+std::string ExecutableDir() {
+  std::error_code ec;
+  fs::path p = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) return ".";
+  return p.parent_path().string();
+}
+
+std::string DefaultConfigPath() {
+  if (const char* env = std::getenv("LPS_CONFIG"); env && *env) return env;
+  std::error_code ec;
+  const fs::path installed = fs::path(ExecutableDir()) / ".." / "share" / "lps" / "config" / "lps.yaml";
+  if (fs::exists(installed, ec)) return installed.lexically_normal().string();
+#ifdef LPS_SOURCE_CONFIG
+  return LPS_SOURCE_CONFIG;
+#else
+  return "config/lps.yaml";
+#endif
+}
+
+}  // namespace lps

@@ -1,0 +1,136 @@
+#include <lps/pipeline.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+namespace lps {
+
+std::unique_ptr<Pipeline> Pipeline::Create(const PluginHost& host, const TransmitterConfig& tx, const Config& cfg,
+                                           std::string* error) {
+  auto p = std::unique_ptr<Pipeline>(new Pipeline());
+  p->calib_ = tx.calib;
+  p->landmarks_ = cfg.landmarks;
+  p->tracking_ = cfg.tracking;
+  p->residual_flag_factor_ = cfg.residual_flag_factor;
+  for (const auto& name : tx.chain) {
+    auto it = tx.solver_options.find(name);
+    SolverOptions opts = it != tx.solver_options.end() ? it->second : SolverOptions(name);
+    std::string e;
+    auto s = host.Create(name, opts, &e);
+    if (!s) {
+      *error = "transmitter " + std::to_string(tx.calib.id) + ": " + e;
+      return nullptr;
+    }
+    p->names_.push_back(name);
+    p->stages_.push_back(std::move(s));
+  }
+  for (const auto& [name, opts] : tx.solver_options) {
+    bool in_chain = false;
+    for (const auto& n : tx.chain) in_chain |= (n == name);
+    if (!in_chain && !host.Find(name)) {
+      *error = (opts.where().empty() ? std::string() : opts.where() + ": ") + "options given for unknown solver '" +
+               name + "'; available: " + host.AvailableList();
+      return nullptr;
+    }
+  }
+  p->stage_result_.message.reserve(256);
+  return p;
+}
+
+std::string Pipeline::ChainString() const {
+  std::string s;
+  for (const auto& n : names_) s += (s.empty() ? "" : ">") + n;
+  return s;
+}
+
+bool Pipeline::TrackedPrior(double t, Pose* prior, Twist* twist) const {
+  if (history_.empty() || tracking_.max_age_s <= 0) return false;
+  const Tracked& last = history_.back();
+  const double age = t - last.t;
+  if (!(age >= 0 && age <= tracking_.max_age_s)) return false;
+  *prior = last.pose;
+  *twist = Twist();
+  // Twist from the oldest pose within the window that is still recent.
+  const Tracked* first = nullptr;
+  const int n = static_cast<int>(history_.size());
+  for (int i = std::max(0, n - tracking_.twist_window); i < n - 1; ++i) {
+    if (last.t - history_[i].t <= tracking_.max_age_s * tracking_.twist_window) {
+      first = &history_[i];
+      break;
+    }
+  }
+  if (first) {
+    const double dt = last.t - first->t;
+    if (dt > 0) {
+      twist->v = (last.pose.T - first->pose.T) / dt;
+      const Eigen::AngleAxisd aa(last.pose.C * first->pose.C.transpose());
+      twist->w = aa.axis() * aa.angle() / dt;
+    }
+  }
+  // Propagate the prior to this revolution's strobe.
+  *prior = Propagate(last.pose, *twist, age);
+  return true;
+}
+
+SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double t, SolveResult* out,
+                            std::string* stages) {
+  const auto start = std::chrono::steady_clock::now();
+  SolveInput in;
+  in.calib = &calib_;
+  in.landmarks = &landmarks_;
+  in.obs = obs;
+  in.num_obs = n;
+  in.omega = omega;
+  Pose prior;
+  Twist twist;
+  const bool tracked = TrackedPrior(t, &prior, &twist);
+  const bool has_twist = tracked && history_.size() >= 2;
+  if (tracked) in.prior = &prior;
+  if (has_twist) in.twist = &twist;
+
+  if (stages) stages->clear();
+  bool have = false;
+  Pose seed;
+  out->status = SolveStatus::INTERNAL_ERROR;
+  out->message.clear();
+  for (size_t i = 0; i < stages_.size(); ++i) {
+    if (have) in.prior = &seed;
+    stage_result_.status = SolveStatus::INTERNAL_ERROR;
+    stage_result_.message.clear();
+    stage_result_.has_twist = false;
+    stage_result_.candidates = 0;
+    stage_result_.iterations = 0;
+    const SolveStatus s = stages_[i]->Solve(in, &stage_result_);
+    if (stages) {
+      if (!stages->empty()) *stages += '>';
+      *stages += names_[i];
+      if (s != SolveStatus::OK) {
+        *stages += '!';
+        *stages += ToString(s);
+      }
+    }
+    if (s == SolveStatus::OK) {
+      *out = stage_result_;
+      seed = out->pose;
+      have = true;
+    } else if (!have) {
+      *out = stage_result_;  // keep the first failure's status and message unless a later stage succeeds
+    }
+  }
+  if (have && out->status == SolveStatus::OK && out->rms_residual_rad > residual_flag_factor_ * calib_.sigma) {
+    out->status = SolveStatus::HIGH_RESIDUAL;
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "residual RMS %.3g rad is %.1f x sigma (flag above %.1f x)", out->rms_residual_rad,
+                  out->rms_residual_rad / calib_.sigma, residual_flag_factor_);
+    out->message = buf;
+  }
+  if (have && out->status == SolveStatus::OK) {
+    history_.push_back({t, out->pose});
+    while (static_cast<int>(history_.size()) > tracking_.twist_window) history_.pop_front();
+  }
+  out->solve_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - start).count();
+  return out->status;
+}
+
+}  // namespace lps

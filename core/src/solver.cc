@@ -1,0 +1,85 @@
+#include <lps/model.h>
+#include <lps/solver.h>
+
+#include <cmath>
+#include <cstdio>
+
+namespace lps {
+
+bool ValidateInput(const SolveInput& in, SolveResult* out) {
+  if (!in.calib || (in.num_obs > 0 && !in.obs) || in.num_obs < 0) {
+    out->Fail(SolveStatus::INVALID_INPUT, "solver input without calibration or observations");
+    return false;
+  }
+  for (int i = 0; i < in.num_obs; ++i) {
+    const Observation& o = in.obs[i];
+    for (int m = 0; m < 2; ++m) {
+      if (!std::isfinite(o.theta[m]) || o.theta[m] < 0 || o.theta[m] >= kTwoPi) {
+        char buf[160];
+        std::snprintf(buf, sizeof buf, "receiver %d: hit angle %d is %g, not in [0, 2pi)", o.receiver_id, m + 1,
+                      o.theta[m]);
+        out->Fail(SolveStatus::INVALID_INPUT, buf);
+        return false;
+      }
+    }
+    if (!o.landmark.allFinite()) {
+      char buf[120];
+      std::snprintf(buf, sizeof buf, "receiver %d: landmark position is not finite", o.receiver_id);
+      out->Fail(SolveStatus::INVALID_INPUT, buf);
+      return false;
+    }
+    for (int j = 0; j < i; ++j) {
+      if (in.obs[j].receiver_id == o.receiver_id) {
+        char buf[120];
+        std::snprintf(buf, sizeof buf, "receiver %d appears twice in one revolution", o.receiver_id);
+        out->Fail(SolveStatus::INVALID_INPUT, buf);
+        return false;
+      }
+    }
+  }
+  return true;
+}
+
+bool HitResiduals(const TransmitterCalibration& cal, const Pose& pose, const Observation& o, double r[2]) {
+  const Vec3 pb = pose.ToBody(o.landmark);
+  bool ok = true;
+  for (int m = 0; m < 2; ++m) {
+    double th;
+    ok &= HitAngleT(cal.planes[m], pb.x(), pb.y(), pb.z(), &th);
+    r[m] = WrapPi(o.theta[m] - th);
+  }
+  return ok;
+}
+
+void FinalizeResult(const SolveInput& in, SolveResult* out) {
+  const TransmitterCalibration& cal = *in.calib;
+  double ss = 0;
+  int n = 0;
+  Vec3 pts[64];
+  int np = 0;
+  for (int i = 0; i < in.num_obs; ++i) {
+    const Observation& o = in.obs[i];
+    double r[2];
+    if (in.twist) {
+      // Each hit at the pose of its own instant.
+      for (int m = 0; m < 2; ++m) {
+        const Pose pm = Propagate(out->pose, *in.twist, o.theta[m] / in.omega);
+        const Vec3 pb = pm.ToBody(o.landmark);
+        double th;
+        HitAngleT(cal.planes[m], pb.x(), pb.y(), pb.z(), &th);
+        r[m] = WrapPi(o.theta[m] - th);
+      }
+    } else {
+      HitResiduals(cal, out->pose, o, r);
+    }
+    ss += r[0] * r[0] + r[1] * r[1];
+    n += 2;
+    if (np < 64) pts[np++] = o.landmark;
+  }
+  out->rms_residual_rad = n ? std::sqrt(ss / n) : 0.0;
+  out->receivers_used = in.num_obs;
+  out->has_covariance = PoseCovariance(cal, out->pose, pts, np, cal.sigma, &out->covariance);
+  if (!out->has_covariance) out->covariance.setZero();
+}
+
+}  // namespace lps

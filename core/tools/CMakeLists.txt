@@ -1,0 +1,2 @@
+lps_add_tool(lps_sim SOURCES lps_sim.cc LIBS CLI11::CLI11)
+lps_add_tool(lps_solve SOURCES lps_solve.cc LIBS CLI11::CLI11)

@@ -1,0 +1,226 @@
+#include "closed_form_3pt.h"
+
+#include "p3p.h"
+
+#include <lps/model.h>
+#include <lps/solver_plugin.h>
+
+#include <Eigen/LU>
+#include <Eigen/SVD>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace lps {
+
+bool ClosedForm3pt::Options::IsValid(std::string* error) const {
+  if (!(collinear_sine > 0 && collinear_sine < 1)) return *error = "collinear_sine must be in (0, 1)", false;
+  if (max_triples < 1) return *error = "max_triples must be >= 1", false;
+  if (!(max_residual_rad > 0)) return *error = "max_residual_rad must be > 0", false;
+  if (!(tie_factor >= 1)) return *error = "tie_factor must be >= 1", false;
+  return true;
+}
+
+std::unique_ptr<ClosedForm3pt> ClosedForm3pt::Create(const SolverOptions& so, std::string* error) {
+  Options o;
+  if (!so.Get("collinear_sine", &o.collinear_sine, error) || !so.Get("max_triples", &o.max_triples, error) ||
+      !so.Get("max_residual_rad", &o.max_residual_rad, error) || !so.Get("tie_factor", &o.tie_factor, error) ||
+      !so.CheckAllUsed(error))
+    return nullptr;
+  std::string e;
+  if (!o.IsValid(&e)) {
+    *error = so.Describe("") + ": " + e;
+    return nullptr;
+  }
+  return std::make_unique<ClosedForm3pt>(o);
+}
+
+namespace {
+
+constexpr int kMaxObs = 64;
+
+// Smallest sine of the triangle's angles, and twice its area.
+double MinSine(const Vec3& a, const Vec3& b, const Vec3& c, double* area2) {
+  const Vec3 ab = b - a, ac = c - a, bc = c - b;
+  const double cr = ab.cross(ac).norm();
+  *area2 = cr;
+  const double lab = ab.norm(), lac = ac.norm(), lbc = bc.norm();
+  if (lab == 0 || lac == 0 || lbc == 0) return 0;
+  // sin A = cr / (|ab||ac|), etc. (same cross-product magnitude for each vertex)
+  return std::min({cr / (lab * lac), cr / (lab * lbc), cr / (lac * lbc)});
+}
+
+// wMPS eq. 7-13: C from the triads (P1P2, P2P3, Q = P1P2 x P2P3) in both
+// frames, projected onto SO(3); T as the mean of the three point pairs.
+bool AlignThreePoints(const Vec3 b[3], const Vec3 n[3], Pose* pose) {
+  const Vec3 b12 = b[1] - b[0], b23 = b[2] - b[1], n12 = n[1] - n[0], n23 = n[2] - n[1];
+  Mat3 B, N;
+  B << b12, b23, b12.cross(b23);
+  N << n12, n23, n12.cross(n23);
+  Eigen::PartialPivLU<Mat3> lu(B);
+  if (!(std::fabs(lu.determinant()) > 1e-12)) return false;
+  const Mat3 C0 = N * lu.inverse();
+  Eigen::JacobiSVD<Mat3> svd(C0, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Mat3 D = Mat3::Identity();
+  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
+  pose->C = svd.matrixU() * D * svd.matrixV().transpose();
+  pose->T = (n[0] + n[1] + n[2] - pose->C * (b[0] + b[1] + b[2])) / 3.0;
+  return true;
+}
+
+double RmsResidual(const TransmitterCalibration& cal, const Pose& p, const Observation* obs, int n) {
+  double ss = 0;
+  for (int i = 0; i < n; ++i) {
+    double r[2];
+    if (!HitResiduals(cal, p, obs[i], r)) return 1e9;  // out of reach: cannot be the pose
+    ss += r[0] * r[0] + r[1] * r[1];
+  }
+  return std::sqrt(ss / (2 * n));
+}
+
+}  // namespace
+
+SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
+  out->iterations = 0;
+  out->candidates = 0;
+  if (!ValidateInput(in, out)) return out->status;
+  const int n = std::min(in.num_obs, kMaxObs);
+  if (n < 3) {
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "closed_form_3pt needs 3 receivers, got %d", in.num_obs);
+    out->Fail(SolveStatus::INSUFFICIENT_RECEIVERS, buf);
+    return out->status;
+  }
+  const TransmitterCalibration& cal = *in.calib;
+  p3p::Line lines[kMaxObs];
+  for (int i = 0; i < n; ++i) {
+    BodyLine bl;
+    if (!BodyLineFromAngles(cal, in.obs[i].theta[0], in.obs[i].theta[1], &bl)) {
+      char buf[128];
+      std::snprintf(buf, sizeof buf, "receiver %d: the two laser planes at its hit angles do not meet in a lit line",
+                    in.obs[i].receiver_id);
+      out->Fail(SolveStatus::DEGENERATE_GEOMETRY, buf);
+      return out->status;
+    }
+    lines[i] = {bl.point, bl.dir};
+  }
+
+  // Rank triples by conditioning (limit the search to the first 12 receivers).
+  struct Triple {
+    int i, j, k;
+    double score, sine;
+  };
+  Triple best[8];
+  int nb = 0;
+  double best_sine = 0;
+  int bi = 0, bj = 1, bk = 2;
+  const int m = std::min(n, 12);
+  for (int i = 0; i < m; ++i)
+    for (int j = i + 1; j < m; ++j)
+      for (int k = j + 1; k < m; ++k) {
+        double area2;
+        const double s = MinSine(in.obs[i].landmark, in.obs[j].landmark, in.obs[k].landmark, &area2);
+        if (s > best_sine) best_sine = s, bi = i, bj = j, bk = k;
+        if (s < opt_.collinear_sine) continue;
+        const Triple t{i, j, k, s * area2, s};
+        // Keep the top max_triples (<= 8) by score, insertion sort.
+        int pos = nb;
+        while (pos > 0 && best[pos - 1].score < t.score) --pos;
+        if (pos < std::min(opt_.max_triples, 8)) {
+          for (int q = std::min(nb, std::min(opt_.max_triples, 8) - 1); q > pos; --q) best[q] = best[q - 1];
+          best[pos] = t;
+          nb = std::min(nb + 1, std::min(opt_.max_triples, 8));
+        }
+      }
+  if (nb == 0) {
+    char buf[200];
+    std::snprintf(buf, sizeof buf,
+                  "every receiver triple is collinear: best is receivers %d,%d,%d with smallest triangle angle "
+                  "sine %.2g < %.2g",
+                  in.obs[bi].receiver_id, in.obs[bj].receiver_id, in.obs[bk].receiver_id, best_sine,
+                  opt_.collinear_sine);
+    out->Fail(SolveStatus::DEGENERATE_GEOMETRY, buf);
+    return out->status;
+  }
+
+  Pose cands[4 * 8];
+  double res[4 * 8];
+  int nc = 0, unconverged = 0;
+  for (int t = 0; t < nb; ++t) {
+    const int idx[3] = {best[t].i, best[t].j, best[t].k};
+    const p3p::Line L[3] = {lines[idx[0]], lines[idx[1]], lines[idx[2]]};
+    const Vec3 X[3] = {in.obs[idx[0]].landmark, in.obs[idx[1]].landmark, in.obs[idx[2]].landmark};
+    p3p::Ranges r[4];
+    int unc = 0;
+    const int k = p3p::SolveRanges(L, X, r, &unc);
+    unconverged += unc;
+    ++out->iterations;
+    bool good = false;
+    for (int c = 0; c < k; ++c) {
+      Vec3 B[3];
+      for (int q = 0; q < 3; ++q) B[q] = L[q].p + r[c].l[q] * L[q].f;
+      Pose p;
+      if (!AlignThreePoints(B, X, &p)) continue;
+      cands[nc] = p;
+      res[nc] = RmsResidual(cal, p, in.obs, n);
+      good |= res[nc] <= opt_.max_residual_rad;
+      ++nc;
+    }
+    // With 3 receivers every candidate fits; with more, stop at the first
+    // triple that produced a candidate explaining all receivers.
+    if (n == 3 || good) break;
+  }
+  out->candidates = nc;
+  if (nc == 0) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "P3P gave no real solution with positive ranges (%d seeds did not converge)",
+                  unconverged);
+    out->Fail(SolveStatus::NOT_CONVERGED, buf);
+    return out->status;
+  }
+
+  int pick = 0;
+  for (int c = 1; c < nc; ++c)
+    if (res[c] < res[pick]) pick = c;
+  if (in.prior) {
+    // Among candidates tied with the best residual, the one nearest the prior.
+    const double tie = std::max(res[pick] * opt_.tie_factor, 3 * cal.sigma);
+    double best_d = 1e300;
+    for (int c = 0; c < nc; ++c) {
+      if (res[c] > tie) continue;
+      const double d = (cands[c].T - in.prior->T).norm() + RotationDistance(cands[c].C, in.prior->C);
+      if (d < best_d) best_d = d, pick = c;
+    }
+  } else if (n == 3) {
+    // Distinct candidates, all exact: nothing disambiguates them.
+    int distinct = 0;
+    for (int c = 0; c < nc; ++c) distinct += (cands[c].T - cands[pick].T).norm() > 1e-6 || c == pick;
+    if (distinct > 1) {
+      char buf[160];
+      std::snprintf(buf, sizeof buf,
+                    "%d poses fit the 3 receivers exactly; a fourth receiver or a prior pose is needed", distinct);
+      out->Fail(SolveStatus::AMBIGUOUS, buf);
+      return out->status;
+    }
+  }
+  if (n > 3 && res[pick] > opt_.max_residual_rad) {
+    char buf[200];
+    std::snprintf(buf, sizeof buf,
+                  "no candidate explains all %d receivers (best residual RMS %.3g rad > %.3g); a receiver may be "
+                  "wrong",
+                  n, res[pick], opt_.max_residual_rad);
+    out->Fail(SolveStatus::NOT_CONVERGED, buf);
+    return out->status;
+  }
+  out->pose = cands[pick];
+  out->status = SolveStatus::OK;
+  out->message.clear();
+  FinalizeResult(in, out);
+  return out->status;
+}
+
+}  // namespace lps
+
+LPS_REGISTER_SOLVER(closed_form_3pt, "three-point closed form with exact body lines (wMPS §III-A, eq. 7-13, 26-29)",
+                    lps::ClosedForm3pt)

@@ -1,0 +1,60 @@
+// closed_form_3pt: pose from three receivers in closed form.
+//
+// Huang et al., "Accurate 3-D Position and Orientation Method for Indoor Mobile
+// Robot Navigation Based on Photoelectric Scanning", IEEE TIM 2015:
+//  1. body-frame line of each receiver from its two hit angles (eq. 26, exact
+//     with the plane offsets d_m);
+//  2. ranges from the angles between the lines and the surveyed
+//     inter-landmark distances (eq. 29): a non-central P3P, every real root
+//     considered (p3p.h);
+//  3. body points on the lines (eq. 28);
+//  4. frame alignment from three points (eq. 7-13), projected onto SO(3).
+//
+// With more than three receivers, the best-conditioned non-collinear triple
+// (largest smallest triangle angle sine x area) solves, and all receivers
+// score the candidates by hit-angle residual. With exactly three, the prior
+// pose (previous stage or tracking) disambiguates; otherwise several
+// candidates give AMBIGUOUS.
+//
+// Preconditions: >= 3 receivers, a non-collinear triple among them.
+// Statuses: INSUFFICIENT_RECEIVERS (< 3), DEGENERATE_GEOMETRY (only collinear
+// triples, or degenerate body lines), NOT_CONVERGED (no real solution with
+// positive ranges), AMBIGUOUS (3 receivers, several solutions, no prior).
+#pragma once
+
+#include <lps/solver.h>
+
+#include <memory>
+#include <string>
+
+namespace lps {
+
+class ClosedForm3pt final : public Solver {
+ public:
+  struct Options {
+    // A triple whose landmark triangle has a smallest angle with sine below
+    // this is treated as collinear. The reference landmarks 2-5 are collinear
+    // to about 2e-3 (a few mm over metres).
+    double collinear_sine = 0.02;
+    // Triples tried, best-conditioned first, before giving up.
+    int max_triples = 3;
+    // With >= 4 receivers: a candidate whose residual RMS exceeds this (rad)
+    // does not explain the data. Used to decide that a triple failed.
+    double max_residual_rad = 1e-3;
+    // With a prior: candidates within this factor of the best residual count
+    // as tied and the one nearest the prior wins.
+    double tie_factor = 10.0;
+
+    bool IsValid(std::string* error) const;
+  };
+
+  explicit ClosedForm3pt(const Options& o) : opt_(o) {}
+  static std::unique_ptr<ClosedForm3pt> Create(const SolverOptions& so, std::string* error);
+  const char* name() const override { return "closed_form_3pt"; }
+  SolveStatus Solve(const SolveInput& in, SolveResult* out) override;
+
+ private:
+  Options opt_;
+};
+
+}  // namespace lps

@@ -1,0 +1,38 @@
+// Non-central three-point ranging for the rotary-laser transmitter.
+//
+// Each receiver lies on an exactly known body-frame line P_i = p_i + l_i f_i
+// (wMPS eq. 26 with the offsets d_m kept). The inter-landmark distances
+// |P_i - P_j| = D_ij (wMPS eq. 29) then fix the three l_i up to a finite set.
+//
+// Method: the central P3P (lines through the origin, f_i as bearings) is
+// reduced to a quartic by the ratios u = s2/s1, v = s3/s1 (Grunert 1841, as
+// reviewed by Haralick et al., IJCV 1994); every real root gives a seed that
+// Newton's method carries to the exact non-central solution of the three
+// quadrics |p_i + l_i f_i - p_j - l_j f_j|^2 = D_ij^2. Because the lines pass
+// within |d_2| (2.7 mm) of the origin, the seeds lie within a few millimetres
+// of the exact roots and Newton converges in 2-4 steps.
+//
+// Preconditions: the three landmarks are not collinear; f_i are unit.
+#pragma once
+
+#include <lps/types.h>
+
+namespace lps::p3p {
+
+struct Line {
+  Vec3 p;  // point on the line (closest to the origin)
+  Vec3 f;  // unit direction, towards the receiver
+};
+
+struct Ranges {
+  double l[3];
+};
+
+// Fills up to 4 solutions with positive ranges; returns their number.
+// `unconverged` counts real seeds Newton could not carry to the exact system.
+int SolveRanges(const Line lines[3], const Vec3 landmarks[3], Ranges out[4], int* unconverged);
+
+// Real roots of c[0] + c[1] x + ... + c[deg] x^deg (deg <= 4); returns their number.
+int RealRoots(const double* c, int deg, double* roots);
+
+}  // namespace lps::p3p

@@ -1,0 +1,1 @@
+lps_add_test(model_test SOURCES model_test.cpp)

@@ -1,0 +1,104 @@
+// Shared helpers for the test suites: the reference configuration, golden
+// vectors, and plugin loading.
+#pragma once
+
+#include <lps/config.h>
+#include <lps/plugin_host.h>
+#include <lps/simulator.h>
+#include <lps/solver.h>
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace lps::test {
+
+inline const Config& ReferenceConfig() {
+  static const Config cfg = LoadConfig(std::string(LPS_SOURCE_DIR) + "/config/lps.yaml");
+  return cfg;
+}
+inline const TransmitterCalibration& RefCal() { return ReferenceConfig().transmitters.at(0).calib; }
+inline const LandmarkMap& RefMap() { return ReferenceConfig().landmarks; }
+
+inline std::string VectorsDir() { return LPS_VECTORS_DIR; }
+
+inline PluginHost& Plugins() {
+  static PluginHost host = [] {
+    PluginHost h;
+    std::string e;
+    if (!h.LoadDirectory(LPS_PLUGIN_DIR, &e)) ADD_FAILURE() << e;
+    return h;
+  }();
+  return host;
+}
+
+inline std::unique_ptr<Solver> MakeSolver(const std::string& name, const SolverOptions& o = {}) {
+  std::string e;
+  SolverOptions opts = o.solver().empty() ? SolverOptions(name) : o;
+  auto s = Plugins().Create(name, opts, &e);
+  EXPECT_TRUE(s) << e;
+  return s;
+}
+
+// Observations from exact (or given) hits of a frozen pose.
+inline std::vector<Observation> ObservationsAt(const Pose& pose, const TransmitterCalibration& cal = RefCal(),
+                                               const LandmarkMap& map = RefMap()) {
+  std::vector<Observation> obs;
+  for (const auto& h : ExactHits(cal, map, pose)) {
+    Observation o;
+    o.receiver_id = h.receiver_id;
+    o.landmark = h.landmark;
+    o.theta[0] = h.theta[0];
+    o.theta[1] = h.theta[1];
+    obs.push_back(o);
+  }
+  return obs;
+}
+
+inline SolveInput InputFor(const std::vector<Observation>& obs, const TransmitterCalibration& cal = RefCal(),
+                           const LandmarkMap& map = RefMap()) {
+  SolveInput in;
+  in.calib = &cal;
+  in.landmarks = &map;
+  in.obs = obs.data();
+  in.num_obs = static_cast<int>(obs.size());
+  in.omega = cal.omega;
+  return in;
+}
+
+// Minimal CSV reader for the golden vectors: header -> column index.
+struct Csv {
+  std::vector<std::string> header;
+  std::vector<std::vector<std::string>> rows;
+  int col(const std::string& name) const {
+    for (size_t i = 0; i < header.size(); ++i)
+      if (header[i] == name) return static_cast<int>(i);
+    ADD_FAILURE() << "no column " << name;
+    return 0;
+  }
+  double d(size_t r, const std::string& name) const { return std::stod(rows[r][col(name)]); }
+  long long i(size_t r, const std::string& name) const { return std::stoll(rows[r][col(name)]); }
+};
+inline Csv ReadCsv(const std::string& path) {
+  Csv c;
+  std::ifstream f(path);
+  EXPECT_TRUE(f.good()) << "cannot open " << path;
+  std::string line;
+  auto split = [](const std::string& s) {
+    std::vector<std::string> v;
+    std::stringstream ss(s);
+    std::string x;
+    while (std::getline(ss, x, ',')) v.push_back(x);
+    return v;
+  };
+  if (std::getline(f, line)) c.header = split(line);
+  while (std::getline(f, line))
+    if (!line.empty()) c.rows.push_back(split(line));
+  return c;
+}
+
+}  // namespace lps::test
