@@ -1,7 +1,9 @@
 add_library(lps_core SHARED
   src/config.cc
   src/csv.cc
+  src/alignment.cc
   src/model.cc
+  src/p3p.cc
   src/pipeline.cc
   src/plugin_host.cc
   src/simulator.cc

@@ -1,12 +1,10 @@
 #include "closed_form_3pt.h"
 
-#include "p3p.h"
+#include <lps/p3p.h>
 
+#include <lps/alignment.h>
 #include <lps/model.h>
 #include <lps/solver_plugin.h>
-
-#include <Eigen/LU>
-#include <Eigen/SVD>
 
 #include <algorithm>
 #include <cmath>
@@ -49,24 +47,6 @@ double MinSine(const Vec3& a, const Vec3& b, const Vec3& c, double* area2) {
   if (lab == 0 || lac == 0 || lbc == 0) return 0;
   // sin A = cr / (|ab||ac|), etc. (same cross-product magnitude for each vertex)
   return std::min({cr / (lab * lac), cr / (lab * lbc), cr / (lac * lbc)});
-}
-
-// wMPS eq. 7-13: C from the triads (P1P2, P2P3, Q = P1P2 x P2P3) in both
-// frames, projected onto SO(3); T as the mean of the three point pairs.
-bool AlignThreePoints(const Vec3 b[3], const Vec3 n[3], Pose* pose) {
-  const Vec3 b12 = b[1] - b[0], b23 = b[2] - b[1], n12 = n[1] - n[0], n23 = n[2] - n[1];
-  Mat3 B, N;
-  B << b12, b23, b12.cross(b23);
-  N << n12, n23, n12.cross(n23);
-  Eigen::PartialPivLU<Mat3> lu(B);
-  if (!(std::fabs(lu.determinant()) > 1e-12)) return false;
-  const Mat3 C0 = N * lu.inverse();
-  Eigen::JacobiSVD<Mat3> svd(C0, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Mat3 D = Mat3::Identity();
-  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
-  pose->C = svd.matrixU() * D * svd.matrixV().transpose();
-  pose->T = (n[0] + n[1] + n[2] - pose->C * (b[0] + b[1] + b[2])) / 3.0;
-  return true;
 }
 
 double RmsResidual(const TransmitterCalibration& cal, const Pose& p, const Observation* obs, int n) {

@@ -1,4 +1,4 @@
-#include "p3p.h"
+#include <lps/p3p.h>
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
@@ -47,7 +47,18 @@ int CompanionRoots(const double* c, double* roots) {
   int n = 0;
   for (int i = 0; i < N; ++i) {
     const auto z = es.eigenvalues()[i];
-    if (std::fabs(z.imag()) <= 1e-6 * (1.0 + std::fabs(z.real()))) roots[n++] = z.real();
+    // Complex pairs are kept too (their real part, once per pair): the central
+    // quartic only seeds the exact non-central system, whose real roots can
+    // sit where the central one has a complex pair (near the double-root
+    // configurations). Newton on the exact system decides.
+    // Near a double root the exact pair straddles the central pair's real
+    // part, so a pair seeds both re - |im| and re + |im|.
+    if (std::fabs(z.imag()) <= 1e-9 * (1.0 + std::fabs(z.real()))) {
+      roots[n++] = z.real();
+    } else if (z.imag() > 0) {
+      roots[n++] = z.real() - z.imag();
+      roots[n++] = z.real() + z.imag();
+    }
   }
   return n;
 }
@@ -69,8 +80,9 @@ int RealRoots(const double* c, int deg, double* roots) {
     case 4: n = CompanionRoots<4>(c, roots); break;
     default: return 0;
   }
-  // Polish with Newton on the polynomial itself.
+  // Polish the real roots with Newton on the polynomial itself.
   for (int k = 0; k < n; ++k) {
+    if (std::fabs(Eval(c, deg, roots[k])) > 1e-6 * scale) continue;  // a complex pair's seed
     for (int it = 0; it < 3; ++it) {
       const double d = EvalD(c, deg, roots[k]);
       if (d == 0) break;
@@ -106,7 +118,7 @@ int SolveRanges(const Line L[3], const Vec3 X[3], Ranges out[4], int* unconverge
   Poly m2c = M;
   for (auto& x : m2c.c) x *= -2.0 * c13;
   const Poly Q = Add(Add(Mul(N, N), Mul(N, m2c)), Mul(R, Mul(M, M)));
-  double roots[4];
+  double roots[8];
   const int nr = RealRoots(Q.c, Q.deg, roots);
 
   int n = 0;

@@ -32,7 +32,8 @@ struct Ranges {
 // `unconverged` counts real seeds Newton could not carry to the exact system.
 int SolveRanges(const Line lines[3], const Vec3 landmarks[3], Ranges out[4], int* unconverged);
 
-// Real roots of c[0] + c[1] x + ... + c[deg] x^deg (deg <= 4); returns their number.
+// Real roots of c[0] + c[1] x + ... + c[deg] x^deg (deg <= 4), plus for each
+// complex pair the two seeds re -+ |im|; `roots` holds up to 8. Returns the count.
 int RealRoots(const double* c, int deg, double* roots);
 
 }  // namespace lps::p3p
