@@ -51,7 +51,7 @@ bool HitResiduals(const TransmitterCalibration& cal, const Pose& pose, const Obs
   return ok;
 }
 
-void FinalizeResult(const SolveInput& in, SolveResult* out) {
+void FinalizeResult(const SolveInput& in, SolveResult* out, const Twist* motion) {
   const TransmitterCalibration& cal = *in.calib;
   double ss = 0;
   int n = 0;
@@ -60,10 +60,10 @@ void FinalizeResult(const SolveInput& in, SolveResult* out) {
   for (int i = 0; i < in.num_obs; ++i) {
     const Observation& o = in.obs[i];
     double r[2];
-    if (in.twist) {
+    if (motion) {
       // Each hit at the pose of its own instant.
       for (int m = 0; m < 2; ++m) {
-        const Pose pm = Propagate(out->pose, *in.twist, o.theta[m] / in.omega);
+        const Pose pm = Propagate(out->pose, *motion, o.theta[m] / in.omega);
         const Vec3 pb = pm.ToBody(o.landmark);
         double th;
         HitAngleT(cal.planes[m], pb.x(), pb.y(), pb.z(), &th);

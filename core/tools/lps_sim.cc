@@ -1,0 +1,100 @@
+// lps_sim: writes a timing CSV (and a truth CSV) from a configuration, a pose
+// list or a trajectory, noise sigma and seed.
+#include "tool_util.h"
+
+#include <lps/csv.h>
+#include <lps/simulator.h>
+
+#include <CLI/CLI.hpp>
+
+#include <fstream>
+#include <iostream>
+
+int main(int argc, char** argv) {
+  CLI::App app{"lps_sim: simulate receiver-hub timings (DESIGN.md §1)"};
+  std::string config, poses_path, timing_path, truth_path, trajectory = "circle";
+  int tx_id = -1, revolutions = 300;
+  double sigma_arcsec = -1, dropout = 0, speed = 0.2, spacing = 0;
+  uint64_t seed = 1;
+  bool freeze = false;
+  app.add_option("--config", config, "configuration YAML (default: the reference configuration)");
+  app.add_option("--transmitter", tx_id, "transmitter id (default: the first in the configuration)");
+  app.add_option("--poses", poses_path, "truth-format CSV of poses, one revolution each (overrides --trajectory)");
+  app.add_option("--trajectory", trajectory, "circle (moving, CircleWeave) or random (independent static poses)")
+      ->check(CLI::IsMember({"circle", "random"}));
+  app.add_option("--revolutions,-n", revolutions, "number of revolutions")->check(CLI::PositiveNumber);
+  app.add_option("--sigma-arcsec", sigma_arcsec, "hit-angle noise, arc-seconds (default: the calibration's sigma)");
+  app.add_option("--dropout", dropout, "probability a receiver is occluded per revolution")->check(CLI::Range(0.0, 1.0));
+  app.add_option("--speed", speed, "circle trajectory speed, m/s");
+  app.add_option("--spacing-s", spacing, "time between revolutions (default: one period; random poses: 10 s)");
+  app.add_option("--seed", seed, "random seed");
+  app.add_flag("--freeze", freeze, "freeze the pose over each revolution (no motion within a revolution)");
+  app.add_option("--timing", timing_path, "output timing CSV")->required();
+  app.add_option("--truth", truth_path, "output truth CSV");
+  CLI11_PARSE(app, argc, argv);
+
+  lps::Config cfg;
+  if (!lps::tools::LoadConfigOrReport(config, &cfg)) return 2;
+  const lps::TransmitterConfig* tx = tx_id < 0 ? &cfg.transmitters.front() : cfg.FindTransmitter(tx_id);
+  if (!tx) {
+    std::cerr << "error: transmitter " << tx_id << " is not in " << cfg.path << "\n";
+    return 2;
+  }
+  lps::SimOptions so;
+  so.sigma = sigma_arcsec >= 0 ? sigma_arcsec * lps::kArcsec : tx->calib.sigma;
+  so.dropout = dropout;
+  so.freeze_pose = freeze;
+  so.seed = seed;
+  so.revolution_spacing_s = spacing;
+  std::vector<lps::SimRevolution> revs;
+  if (!poses_path.empty() || trajectory == "random") {
+    std::vector<lps::Pose> poses;
+    if (!poses_path.empty()) {
+      std::map<std::pair<int, int64_t>, lps::Pose> truth;
+      lps::CsvReadStats st;
+      std::string err;
+      if (!lps::ReadTruthCsv(poses_path, &truth, &st, [](const std::string& m) { std::cerr << "warning: " << m << "\n"; },
+                             &err)) {
+        std::cerr << "error: " << err << "\n";
+        return 2;
+      }
+      for (const auto& [k, p] : truth) poses.push_back(p);
+      if (st.skipped) std::cerr << "skipped " << st.skipped << " malformed pose rows\n";
+    } else {
+      std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ULL);
+      for (int i = 0; i < revolutions; ++i) poses.push_back(lps::RandomPose(rng));
+    }
+    if (spacing == 0) so.revolution_spacing_s = 10.0;
+    lps::Simulator sim(tx->calib, cfg.landmarks, so);
+    revs = sim.RunPoses(poses);
+  } else {
+    lps::CircleWeave traj;
+    traj.speed = speed;
+    lps::Simulator sim(tx->calib, cfg.landmarks, so);
+    revs = sim.Run(traj, revolutions);
+  }
+  std::ofstream tf(timing_path);
+  if (!tf) {
+    std::cerr << "error: cannot write " << timing_path << "\n";
+    return 2;
+  }
+  lps::WriteTimingHeader(tf);
+  size_t hits = 0;
+  for (const auto& r : revs) {
+    lps::WriteTimingRows(tf, r);
+    hits += r.hits.size();
+  }
+  if (!truth_path.empty()) {
+    std::ofstream gf(truth_path);
+    if (!gf) {
+      std::cerr << "error: cannot write " << truth_path << "\n";
+      return 2;
+    }
+    lps::WriteTruthHeader(gf);
+    for (const auto& r : revs) lps::WriteTruthRow(gf, r.transmitter_id, r.sweep, r.truth);
+  }
+  std::cerr << "lps_sim: " << revs.size() << " revolutions, " << hits << " receiver hits, sigma "
+            << so.sigma / lps::kArcsec << " arcsec, seed " << seed << (freeze ? ", frozen pose" : "") << " -> "
+            << timing_path << "\n";
+  return 0;
+}

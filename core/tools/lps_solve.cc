@@ -1,0 +1,192 @@
+// lps_solve: reads a configuration and a timing CSV, solves every revolution
+// with the transmitter's chain (or --solver), writes a pose CSV. Malformed
+// rows are reported with their line number and skipped; the run goes on and
+// ends with a count. With --truth it prints errors against truth.
+#include "tool_util.h"
+
+#include <lps/csv.h>
+#include <lps/pipeline.h>
+#include <lps/plugin_host.h>
+#include <lps/timing.h>
+
+#include <CLI/CLI.hpp>
+
+#include <algorithm>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+
+namespace {
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const size_t i = std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1) + 0.5));
+  return v[i];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"lps_solve: solve timing CSV revolutions offline"};
+  std::string config, input, output, solver, plugin_dir, truth_path;
+  bool list = false, quiet = false;
+  app.add_option("--config", config, "configuration YAML (default: the reference configuration)");
+  app.add_option("--input,-i", input, "timing CSV");
+  app.add_option("--output,-o", output, "pose CSV to write");
+  app.add_option("--solver", solver, "solver or chain (a>b) for every transmitter, overriding the configuration");
+  app.add_option("--plugin-dir", plugin_dir, "solver plugin directory (default: configuration, then next to the binary)");
+  app.add_option("--truth", truth_path, "truth CSV: print errors against it");
+  app.add_flag("--list-solvers", list, "list the available solvers and exit");
+  app.add_flag("--quiet,-q", quiet, "print only the summary");
+  CLI11_PARSE(app, argc, argv);
+
+  lps::Config cfg;
+  if (!lps::tools::LoadConfigOrReport(config, &cfg)) return 2;
+  lps::PluginHost host;
+  std::string err;
+  const std::string dir =
+      !plugin_dir.empty() ? plugin_dir : (!cfg.plugin_dir.empty() ? cfg.plugin_dir : lps::PluginHost::DefaultPluginDir());
+  if (!host.LoadDirectory(dir, &err)) {
+    std::cerr << (host.Available().empty() ? "error: " : "warning: ") << err << "\n";
+    if (host.Available().empty()) return 2;
+  }
+  if (list) {
+    for (const auto& n : host.Available()) std::cout << n << "  " << host.Find(n)->description << "\n";
+    return 0;
+  }
+  if (input.empty() || output.empty()) {
+    std::cerr << "error: --input and --output are required (see --help)\n";
+    return 2;
+  }
+  if (!quiet) std::cerr << "plugins in " << dir << ": " << host.AvailableList() << "\n";
+
+  struct Tx {
+    std::unique_ptr<lps::Pipeline> pipeline;
+    std::unique_ptr<lps::OmegaEstimator> omega;
+  };
+  std::map<int, Tx> txs;
+  for (auto t : cfg.transmitters) {
+    if (!solver.empty()) t.chain = lps::tools::SplitChain(solver);
+    auto p = lps::Pipeline::Create(host, t, cfg, &err);
+    if (!p) {
+      std::cerr << "error: " << err << "\n";
+      return 2;
+    }
+    if (!quiet) std::cerr << "transmitter " << t.calib.id << ": chain " << p->ChainString() << "\n";
+    txs[t.calib.id] = {std::move(p), std::make_unique<lps::OmegaEstimator>(t.calib.omega, t.calib.omega_tolerance)};
+  }
+
+  std::vector<lps::TimedRevolution> revs;
+  lps::CsvReadStats st;
+  int reported = 0;
+  auto warn = [&](const std::string& m) {
+    if (++reported <= 50 || !quiet) std::cerr << "warning: " << m << "\n";
+  };
+  if (!lps::ReadTimingCsv(input, &revs, &st, warn, &err)) {
+    std::cerr << "error: " << err << "\n";
+    return 2;
+  }
+  std::map<std::pair<int, int64_t>, lps::Pose> truth;
+  if (!truth_path.empty()) {
+    lps::CsvReadStats ts;
+    if (!lps::ReadTruthCsv(truth_path, &truth, &ts, warn, &err)) {
+      std::cerr << "error: " << err << "\n";
+      return 2;
+    }
+  }
+
+  std::ofstream out(output);
+  if (!out) {
+    std::cerr << "error: cannot write " << output << "\n";
+    return 2;
+  }
+  lps::WritePoseHeader(out);
+  std::map<std::string, int> by_status;
+  int skipped_hits = 0, skipped_revs = 0;
+  std::vector<double> pos_err, rot_err, solve_us;
+  std::vector<lps::Observation> obs;
+  lps::SolveResult res;
+  std::string stages;
+  int64_t t_origin = revs.empty() ? 0 : (revs.front().hits.empty() ? 0 : revs.front().hits.front().t0);
+  for (const auto& rev : revs) {
+    auto it = txs.find(rev.transmitter_id);
+    if (it == txs.end()) {
+      warn(input + ":" + std::to_string(rev.first_line) + ": transmitter " + std::to_string(rev.transmitter_id) +
+           " is not in the configuration; revolution " + std::to_string(rev.sweep) + " skipped");
+      skipped_hits += static_cast<int>(rev.hits.size());
+      ++skipped_revs;
+      continue;
+    }
+    Tx& tx = it->second;
+    const auto& cal = tx.pipeline->calib();
+    // The strobe of a revolution: the hub reports it per hit; they must agree.
+    const int64_t t0 = rev.hits.front().t0;
+    const double omega = tx.omega->Update(t0);
+    obs.clear();
+    for (const auto& h : rev.hits) {
+      const std::string where = input + ": transmitter " + std::to_string(rev.transmitter_id) + " sweep " +
+                                std::to_string(rev.sweep) + " receiver " + std::to_string(h.receiver_id);
+      const lps::Landmark* lm = tx.pipeline->landmarks().Find(h.receiver_id);
+      if (!lm) {
+        warn(where + ": unknown receiver id; hit skipped");
+        ++skipped_hits;
+        continue;
+      }
+      if (h.t0 != t0) {
+        warn(where + ": strobe time differs from the revolution's first hit; hit skipped");
+        ++skipped_hits;
+        continue;
+      }
+      lps::Observation o;
+      o.receiver_id = h.receiver_id;
+      o.landmark = lm->p;
+      std::string e;
+      if (!lps::TimingToAngles(h, omega, &o.theta[0], &o.theta[1], &e)) {
+        warn(input + ": transmitter " + std::to_string(rev.transmitter_id) + " sweep " + std::to_string(rev.sweep) +
+             ": " + e + "; hit skipped");
+        ++skipped_hits;
+        continue;
+      }
+      bool dup = false;
+      for (const auto& x : obs) dup |= x.receiver_id == o.receiver_id;
+      if (dup) {
+        warn(where + ": receiver appears twice in the revolution; second hit skipped");
+        ++skipped_hits;
+        continue;
+      }
+      obs.push_back(o);
+    }
+    (void)cal;
+    tx.pipeline->Solve(obs.data(), static_cast<int>(obs.size()), omega, (t0 - t_origin) * 1e-9, &res, &stages);
+    lps::WritePoseRow(out, rev.transmitter_id, rev.sweep, res, stages);
+    by_status[lps::ToString(res.status)]++;
+    solve_us.push_back(res.solve_ns * 1e-3);
+    if (!quiet && !lps::HasPose(res.status))
+      std::cerr << "transmitter " << rev.transmitter_id << " sweep " << rev.sweep << ": " << lps::ToString(res.status)
+                << ": " << res.message << "\n";
+    auto tr = truth.find({rev.transmitter_id, rev.sweep});
+    if (tr != truth.end() && lps::HasPose(res.status)) {
+      pos_err.push_back((res.pose.T - tr->second.T).norm());
+      rot_err.push_back(lps::RotationDistance(res.pose.C, tr->second.C));
+    }
+  }
+
+  std::printf("lps_solve: %zu revolutions from %s -> %s\n", revs.size(), input.c_str(), output.c_str());
+  std::printf("  statuses:");
+  for (const auto& [s, n] : by_status) std::printf(" %s=%d", s.c_str(), n);
+  std::printf("\n  skipped: %d malformed rows, %d hits, %d revolutions\n", st.skipped, skipped_hits, skipped_revs);
+  if (!solve_us.empty())
+    std::printf("  solve time: median %.1f us, p99 %.1f us\n", Percentile(solve_us, 0.5), Percentile(solve_us, 0.99));
+  if (!pos_err.empty()) {
+    double ss = 0, rs = 0;
+    for (double e : pos_err) ss += e * e;
+    for (double e : rot_err) rs += e * e;
+    std::printf("  vs truth (%zu poses): position RMS %.3f mm, median %.3f mm, max %.3f mm; rotation RMS %.5f deg, max %.5f deg\n",
+                pos_err.size(), 1e3 * std::sqrt(ss / pos_err.size()), 1e3 * Percentile(pos_err, 0.5),
+                1e3 * *std::max_element(pos_err.begin(), pos_err.end()), std::sqrt(rs / rot_err.size()) / lps::kDeg,
+                *std::max_element(rot_err.begin(), rot_err.end()) / lps::kDeg);
+  }
+  return 0;
+}

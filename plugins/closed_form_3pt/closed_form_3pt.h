@@ -39,8 +39,11 @@ class ClosedForm3pt final : public Solver {
     // Triples tried, best-conditioned first, before giving up.
     int max_triples = 3;
     // With >= 4 receivers: a candidate whose residual RMS exceeds this (rad)
-    // does not explain the data. Used to decide that a triple failed.
-    double max_residual_rad = 1e-3;
+    // does not explain the data. Used to decide that a triple failed. Loose
+    // on purpose: a transmitter moving at 0.2 m/s and 20 deg/s yaw rate makes
+    // a frozen-pose fit miss by up to ~1e-2 rad, while wrong P3P roots miss by
+    // tenths of a radian.
+    double max_residual_rad = 0.03;
     // With a prior: candidates within this factor of the best residual count
     // as tied and the one nearest the prior wins.
     double tie_factor = 10.0;

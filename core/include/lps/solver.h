@@ -70,9 +70,11 @@ class Solver {
 bool ValidateInput(const SolveInput& in, SolveResult* out);
 
 // Common finish for solvers: residual RMS of the wrapped hit-angle residuals
-// over all observations at out->pose (static model, or with in.twist when
-// given), receivers_used, and the a priori covariance from calib->sigma.
-void FinalizeResult(const SolveInput& in, SolveResult* out);
+// over all observations at out->pose, receivers_used, and the a priori
+// covariance from calib->sigma. `motion`: the twist the solver modelled
+// (each hit at the pose of its own instant); nullptr for frozen-pose solvers,
+// whose residual is then computed with the frozen model they fitted.
+void FinalizeResult(const SolveInput& in, SolveResult* out, const Twist* motion = nullptr);
 
 // Predicted wrapped residuals (measured - predicted) of one observation at a
 // pose. Returns false if the landmark is out of reach at that pose.

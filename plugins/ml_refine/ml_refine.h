@@ -1,0 +1,82 @@
+// ml_refine: maximum-likelihood refinement of a pose directly on the hit angles.
+//
+// Beyond the papers (DESIGN.md §2): minimises sum_m (WrapPi(theta_m - theta_hat_m) / sigma)^2
+// over SO(3) x R^3 (Ceres, rotation as an Eigen quaternion on
+// ceres::EigenQuaternionManifold, translation in R^3), so with Gaussian hit-angle
+// noise it is the maximum-likelihood estimate and reaches the Cramér–Rao bound
+// (DESIGN.md §1 "Covariance").
+//
+// Motion within a revolution (DESIGN.md §1 "Motion", issue 3): hit m happens at
+// t_m = theta_m / omega after the strobe; under a constant twist (lps::Twist)
+// the receiver's body point is C(t_m)^T (L - T(t_m)), T(t) = T0 + v t,
+// C(t) = Exp([w t]x) C0. The reported pose is (C0, T0), the pose at the strobe.
+//   motion: none     frozen pose (the static model; in.twist ignored)
+//   motion: history  the twist of the tracking history (in.twist; zero when absent)
+//   motion: joint    the yaw rate w_z (about the vertical N axis) is estimated
+//                    jointly with the pose from the one revolution, starting from
+//                    the history twist (whose v, w_x, w_y are kept); needs
+//                    joint_min_receivers receivers, otherwise as `history`.
+//                    The estimated twist is returned (has_twist) and the
+//                    covariance is the pose block of the joint model's
+//                    (marginalised over the rate).
+//
+// Starting pose: in.prior (the previous chain stage's pose, or the tracked pose).
+// ml_refine depends on no other plugin: without a prior it returns INVALID_INPUT
+// ("ml_refine must follow another stage ...").
+//
+// Preconditions: >= 3 receivers (>= 2 angles each), a start within the basin
+// of the true pose (a few cm / degrees is ample). Statuses: INVALID_INPUT (no
+// prior, NaN or out-of-range angles, non-finite prior), INSUFFICIENT_RECEIVERS
+// (< 3), NOT_CONVERGED (Ceres failure, iteration limit, non-finite cost, or a
+// receiver out of the fans' reach at the start), DEGENERATE_GEOMETRY (the
+// information matrix at the solution is singular).
+//
+// Options (all optional):
+//   motion: none|history|joint            (default history)
+//   joint_min_receivers: int >= 4          (default 5)
+//   derivatives: auto|analytic             (default auto; analytic uses lps::HitAngleGradient)
+//   loss: none|huber|cauchy                (default none)
+//   loss_scale: > 0, in units of sigma     (default 3)
+//   max_iterations: >= 1                   (default 50)
+//   function_tolerance, gradient_tolerance, parameter_tolerance: > 0 (Ceres)
+#pragma once
+
+#include <lps/solver.h>
+
+#include <memory>
+#include <string>
+
+namespace lps {
+
+class MlRefine final : public Solver {
+ public:
+  enum class Motion { kNone, kHistory, kJoint };
+  enum class Loss { kNone, kHuber, kCauchy };
+  struct Options {
+    Motion motion = Motion::kHistory;
+    int joint_min_receivers = 5;
+    bool analytic = false;
+    Loss loss = Loss::kNone;
+    double loss_scale = 3.0;  // sigma units
+    int max_iterations = 50;
+    double function_tolerance = 1e-14;
+    double gradient_tolerance = 1e-14;
+    double parameter_tolerance = 1e-12;
+
+    bool IsValid(std::string* error) const;
+  };
+
+  explicit MlRefine(const Options& o);
+  ~MlRefine() override;
+  static std::unique_ptr<MlRefine> Create(const SolverOptions& so, std::string* error);
+  const char* name() const override { return "ml_refine"; }
+  SolveStatus Solve(const SolveInput& in, SolveResult* out) override;
+
+  struct Impl;
+
+ private:
+  Options opt_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace lps
