@@ -1,0 +1,1 @@
+lps_add_plugin(linear_lsq SOURCES linear_lsq.cc)

@@ -1,0 +1,255 @@
+// Shared by the wMPS §III-B solver plugins (linear_lsq, penalty_lm,
+// ipopt_so3): the body-frame line of every receiver and the initial value of
+// the receivers' body coordinates (wMPS §III-C, eq. 26-30).
+//
+// Header-only; each plugin compiles its own copy (plugins are built with
+// hidden visibility, so the copies never meet).
+//
+//  - Lines (eq. 26, exact with the offsets d_m): P_i = p_i + lambda_i f_i.
+//  - Initial ranges lambda_i:
+//      with a prior pose (eq. 30, tracking or a previous chain stage):
+//        lambda_i = f_i . (prior.ToBody(landmark_i) - p_i);
+//      otherwise (eq. 27-29): the non-central P3P of core (lps::p3p) on the
+//        best-conditioned receiver triple; each real root gives a pose by the
+//        three-point alignment (eq. 7-13) and the root whose pose puts every
+//        receiver closest to its line (angular misfit) wins; the ranges of all
+//        receivers are then read off that pose.
+//  - With exactly three receivers and no prior, several distinct roots fit
+//    exactly: AMBIGUOUS (as closed_form_3pt); with a prior that is too far
+//    off to start from, it still picks the nearest root.
+//  - A prior is used as the initial value only when it puts every receiver in
+//    front of the transmitter and within prior_max_misfit_rad of its line.
+//
+// No heap allocation: everything lives in fixed-capacity arrays (kMaxObs).
+#pragma once
+
+#include <lps/alignment.h>
+#include <lps/model.h>
+#include <lps/p3p.h>
+#include <lps/solver.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace lps::wmps {
+
+// Receivers beyond this count in one revolution are ignored (the first kMaxObs are used).
+inline constexpr int kMaxObs = 64;
+
+struct SeedOptions {
+  double collinear_sine = 0.02;    // a landmark triangle with a smaller smallest-angle sine is collinear
+  int max_triples = 3;             // receiver triples tried, best-conditioned first
+  double max_misfit_rad = 1e-3;    // a seed pose whose RMS line misfit exceeds this does not explain the data
+  double prior_max_misfit_rad = 0.1;  // a prior pose further off than this (RMS line misfit) is not used
+};
+
+struct Seed {
+  p3p::Line lines[kMaxObs];  // body line of each receiver (p, unit f)
+  double range[kMaxObs];     // lambda_i, metres along f_i
+  Pose pose;                 // the seed pose (prior or P3P)
+  double misfit = 0;         // RMS angular misfit of the seed pose over all receivers, rad
+  int n = 0;
+  int candidates = 0;        // P3P candidates considered (0 with a prior)
+  int triples = 0;           // P3P triples solved
+  bool from_prior = false;
+};
+
+// Angle between receiver i's line and its landmark mapped into the body frame by
+// `pose` (perpendicular distance / range). Large when the point is behind.
+inline double LineMisfit(const p3p::Line& l, const Pose& pose, const Vec3& landmark) {
+  const Vec3 q = pose.ToBody(landmark) - l.p;
+  const double along = q.dot(l.f);
+  const double perp = (q - along * l.f).norm();
+  if (!(along > 0)) return kPi;
+  return std::atan2(perp, along);
+}
+
+inline double RmsMisfit(const Seed& s, const Pose& pose, const Observation* obs) {
+  double ss = 0;
+  for (int i = 0; i < s.n; ++i) {
+    const double m = LineMisfit(s.lines[i], pose, obs[i].landmark);
+    ss += m * m;
+  }
+  return std::sqrt(ss / s.n);
+}
+
+// Body lines of the first n observations. Fails with DEGENERATE_GEOMETRY when
+// a receiver's two rotated planes do not meet in a lit line.
+inline bool ComputeLines(const SolveInput& in, int n, Seed* s, SolveResult* out) {
+  s->n = n;
+  for (int i = 0; i < n; ++i) {
+    BodyLine bl;
+    if (!BodyLineFromAngles(*in.calib, in.obs[i].theta[0], in.obs[i].theta[1], &bl)) {
+      char buf[128];
+      std::snprintf(buf, sizeof buf, "receiver %d: the two laser planes at its hit angles do not meet in a lit line",
+                    in.obs[i].receiver_id);
+      out->Fail(SolveStatus::DEGENERATE_GEOMETRY, buf);
+      return false;
+    }
+    s->lines[i] = {bl.point, bl.dir};
+  }
+  return true;
+}
+
+inline void RangesFromPose(const Pose& pose, const Observation* obs, Seed* s) {
+  for (int i = 0; i < s->n; ++i) s->range[i] = s->lines[i].f.dot(pose.ToBody(obs[i].landmark) - s->lines[i].p);
+}
+
+// Smallest sine of a triangle's angles and twice its area.
+inline double TriangleMinSine(const Vec3& a, const Vec3& b, const Vec3& c, double* area2) {
+  const Vec3 ab = b - a, ac = c - a, bc = c - b;
+  const double cr = ab.cross(ac).norm();
+  *area2 = cr;
+  const double lab = ab.norm(), lac = ac.norm(), lbc = bc.norm();
+  if (lab == 0 || lac == 0 || lbc == 0) return 0;
+  return std::min({cr / (lab * lac), cr / (lab * lbc), cr / (lac * lbc)});
+}
+
+// Lines plus initial ranges (see the file comment). `solver` names the caller
+// in messages. Returns false with out->status set on failure.
+inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const char* solver, Seed* s,
+                     SolveResult* out) {
+  if (!ComputeLines(in, n, s, out)) return false;
+  s->candidates = 0;
+  s->triples = 0;
+  s->from_prior = false;
+  if (in.prior && in.prior->C.allFinite() && in.prior->T.allFinite()) {
+    // wMPS eq. 30: the previous moment's body coordinates.
+    RangesFromPose(*in.prior, in.obs, s);
+    bool ok = true;
+    for (int i = 0; i < n; ++i) ok &= s->range[i] > 0;
+    const double mis = ok ? RmsMisfit(*s, *in.prior, in.obs) : kPi;
+    if (ok && mis <= opt.prior_max_misfit_rad) {
+      s->pose = *in.prior;
+      s->misfit = mis;
+      s->from_prior = true;
+      return true;
+    }
+    // A prior that puts a receiver behind the transmitter, or is far off, is
+    // not a useful initial value: fall back to P3P (the prior still picks
+    // among exact roots with three receivers).
+  }
+
+  // Rank triples by conditioning (among the first 12 receivers).
+  struct Triple {
+    int i, j, k;
+    double score;
+  };
+  const int max_t = std::clamp(opt.max_triples, 1, 8);
+  Triple best[8];
+  int nb = 0;
+  double best_sine = 0;
+  int bi = 0, bj = 1, bk = 2;
+  const int m = std::min(n, 12);
+  for (int i = 0; i < m; ++i)
+    for (int j = i + 1; j < m; ++j)
+      for (int k = j + 1; k < m; ++k) {
+        double area2;
+        const double sn = TriangleMinSine(in.obs[i].landmark, in.obs[j].landmark, in.obs[k].landmark, &area2);
+        if (sn > best_sine) best_sine = sn, bi = i, bj = j, bk = k;
+        if (sn < opt.collinear_sine) continue;
+        const Triple t{i, j, k, sn * area2};
+        int pos = nb;
+        while (pos > 0 && best[pos - 1].score < t.score) --pos;
+        if (pos < max_t) {
+          for (int q = std::min(nb, max_t - 1); q > pos; --q) best[q] = best[q - 1];
+          best[pos] = t;
+          nb = std::min(nb + 1, max_t);
+        }
+      }
+  if (nb == 0) {
+    char buf[220];
+    std::snprintf(buf, sizeof buf,
+                  "%s: every receiver triple is collinear: best is receivers %d,%d,%d with smallest triangle angle "
+                  "sine %.2g < %.2g",
+                  solver, in.obs[bi].receiver_id, in.obs[bj].receiver_id, in.obs[bk].receiver_id, best_sine,
+                  opt.collinear_sine);
+    out->Fail(SolveStatus::DEGENERATE_GEOMETRY, buf);
+    return false;
+  }
+
+  Pose cands[4 * 8];
+  double mis[4 * 8];
+  int nc = 0, unconverged = 0;
+  for (int t = 0; t < nb; ++t) {
+    const int idx[3] = {best[t].i, best[t].j, best[t].k};
+    const p3p::Line L[3] = {s->lines[idx[0]], s->lines[idx[1]], s->lines[idx[2]]};
+    const Vec3 X[3] = {in.obs[idx[0]].landmark, in.obs[idx[1]].landmark, in.obs[idx[2]].landmark};
+    p3p::Ranges r[4];
+    int unc = 0;
+    const int k = p3p::SolveRanges(L, X, r, &unc);
+    unconverged += unc;
+    ++s->triples;
+    bool good = false;
+    for (int c = 0; c < k; ++c) {
+      Vec3 B[3];
+      for (int q = 0; q < 3; ++q) B[q] = L[q].p + r[c].l[q] * L[q].f;
+      Pose p;
+      if (!AlignThreePoints(B, X, &p)) continue;
+      cands[nc] = p;
+      mis[nc] = RmsMisfit(*s, p, in.obs);
+      good |= mis[nc] <= opt.max_misfit_rad;
+      ++nc;
+    }
+    if (n == 3 || good) break;
+  }
+  s->candidates = nc;
+  if (nc == 0) {
+    char buf[200];
+    std::snprintf(buf, sizeof buf,
+                  "%s: P3P initial value: no real solution with positive ranges (%d seeds did not converge)", solver,
+                  unconverged);
+    out->Fail(SolveStatus::NOT_CONVERGED, buf);
+    return false;
+  }
+  int pick = 0;
+  for (int c = 1; c < nc; ++c)
+    if (mis[c] < mis[pick]) pick = c;
+  if (n == 3 && in.prior) {
+    // Every root fits three receivers exactly: the one nearest the prior.
+    double best_d = 1e300;
+    for (int c = 0; c < nc; ++c) {
+      const double d = (cands[c].T - in.prior->T).norm() + RotationDistance(cands[c].C, in.prior->C);
+      if (d < best_d) best_d = d, pick = c;
+    }
+  } else if (n == 3) {
+    int distinct = 0;
+    for (int c = 0; c < nc; ++c) distinct += (cands[c].T - cands[pick].T).norm() > 1e-6 || c == pick;
+    if (distinct > 1) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "%s: %d poses fit the 3 receivers exactly; a fourth receiver or a prior pose is needed", solver,
+                    distinct);
+      out->Fail(SolveStatus::AMBIGUOUS, buf);
+      return false;
+    }
+  }
+  if (mis[pick] > opt.max_misfit_rad) {
+    char buf[220];
+    std::snprintf(buf, sizeof buf,
+                  "%s: no P3P initial value explains all %d receivers (best RMS line misfit %.3g rad > %.3g); a "
+                  "receiver may be wrong",
+                  solver, n, mis[pick], opt.max_misfit_rad);
+    out->Fail(SolveStatus::NOT_CONVERGED, buf);
+    return false;
+  }
+  s->pose = cands[pick];
+  s->misfit = mis[pick];
+  RangesFromPose(s->pose, in.obs, s);
+  return true;
+}
+
+// Hit-angle RMS residual check after a solve: a pose whose residual exceeds
+// `max_rad` is not returned (NOT_CONVERGED). Call after FinalizeResult.
+inline bool CheckResidual(const char* solver, double max_rad, SolveResult* out) {
+  if (out->rms_residual_rad <= max_rad) return true;
+  char buf[200];
+  std::snprintf(buf, sizeof buf,
+                "%s: the solution's hit-angle residual RMS %.3g rad exceeds %.3g; a receiver may be wrong", solver,
+                out->rms_residual_rad, max_rad);
+  out->Fail(SolveStatus::NOT_CONVERGED, buf);
+  return false;
+}
+
+}  // namespace lps::wmps
