@@ -1,2 +1,4 @@
 
 add_subdirectory(micro)
+add_subdirectory(e2e)
+add_subdirectory(bearings_table)

@@ -1,0 +1,18 @@
+# End-to-end latency benchmark (bench/README.md): driver lps_bench_e2e and the
+# pass-through baseline lps_bench_echo. Needs the DDS wire types (idl/).
+if(NOT TARGET lps::dds_types)
+  message(STATUS "bench/e2e: lps::dds_types not available (LPS_BUILD_NODE=OFF?), skipping")
+  return()
+endif()
+find_package(nlohmann_json REQUIRED)
+
+add_executable(lps_bench_echo lps_bench_echo.cc)
+target_link_libraries(lps_bench_echo PRIVATE lps::dds_types lps::warnings CLI11::CLI11)
+
+add_executable(lps_bench_e2e lps_bench_e2e.cc)
+target_link_libraries(lps_bench_e2e PRIVATE lps::core lps::dds_types lps::warnings CLI11::CLI11
+                      nlohmann_json::nlohmann_json)
+add_dependencies(lps_bench_e2e lps_bench_echo)
+if(TARGET lps_node)
+  add_dependencies(lps_bench_e2e lps_node)
+endif()

@@ -1,0 +1,601 @@
+// lps_bench_e2e: end-to-end latency of the pose service, separate processes
+// over loopback (issue 6; bench/README.md).
+//
+// The driver (this process) spawns the target — lps_node, or the pass-through
+// baseline lps_bench_echo — publishes <prefix>timing samples (idl/lps.idl) at
+// the sweep rate for 1..N transmitters and subscribes to <prefix>pose.
+// Latency = pose received - timing written, matched by (transmitter, sweep),
+// both instants taken in this process on CLOCK_MONOTONIC (the node's own
+// stamps are not used). The transmitters' sweeps are spread evenly over the
+// period (independent strobe phases).
+//
+// Timings: lps::Simulator on the reference calibration and landmarks
+// (config/lps.yaml), one lps::CircleWeave per transmitter (phase 2 pi i / N),
+// sigma 2 arcsec, rotor speed = the publishing rate; by default the pose is
+// frozen at each strobe (--moving: each hit at the pose of its instant).
+// The node gets a generated configuration: the base file's first transmitter
+// replicated as ids 1..N with rev_per_s = rate (optionally --chain), and
+// node.qos_file / domain_id / log_level set.
+//
+// Per case: published, received, lost, late (latency > one period), reader
+// deadline misses (on_requested_deadline_missed, from the QoS profile),
+// latency p50/p90/p99/p99.9/max (us), and the target's CPU% from
+// /proc/<pid>/stat over the measured window.
+//
+//   lps_bench_e2e --case echo:1:30:30 --case node:1:30:30 --out e2e.json --md e2e.md
+//   lps_bench_e2e --search node:5           # highest 1-transmitter rate without loss or late poses
+#include "e2e_dds.h"
+
+#include <lps/config.h>
+#include <lps/simulator.h>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+#include <yaml-cpp/yaml.h>
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+namespace {
+
+using namespace lps::bench;
+using json = nlohmann::json;
+
+struct Options {
+  std::vector<std::string> cases, searches;
+  std::string qos, recv = "listener", config, chain, out, md, logdir = ".", node_exe, echo_exe, prefix = "lps/";
+  std::string label;
+  int domain = 77;
+  bool moving = false, echo_waitset = false;
+  double warmup_s = 1.0, drain_s = 1.0;
+};
+
+struct Spec {
+  std::string target;  // node | echo
+  int ntx = 1;
+  double rate = 30;
+  double duration = 10;
+  std::string Name() const {
+    std::ostringstream s;
+    s << target << " " << ntx << "tx@" << rate << "Hz " << duration << "s";
+    return s.str();
+  }
+};
+
+struct Result {
+  Spec spec;
+  bool ok = false;
+  std::string error;
+  uint64_t published = 0, received = 0, lost = 0, late = 0, deadline_missed = 0, driver_late = 0;
+  uint64_t status_ok = 0, status_flagged = 0, status_failed = 0;
+  std::string chain;
+  double p50 = 0, p90 = 0, p99 = 0, p999 = 0, max = 0, mean = 0, cpu_pct = 0;
+};
+
+// ---- process control
+pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
+  pid_t pid = fork();
+  if (pid == 0) {
+    int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) dup2(fd, 1), dup2(fd, 2);
+    std::vector<char*> argv;
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    std::perror("execv");
+    _exit(127);
+  }
+  return pid;
+}
+
+void Stop(pid_t pid) {
+  if (pid <= 0) return;
+  kill(pid, SIGINT);
+  for (int i = 0; i < 100; ++i) {
+    int st;
+    if (waitpid(pid, &st, WNOHANG) == pid) return;
+    usleep(50000);
+  }
+  kill(pid, SIGKILL);
+  waitpid(pid, nullptr, 0);
+}
+
+bool Alive(pid_t pid) {
+  int st;
+  return waitpid(pid, &st, WNOHANG) == 0;
+}
+
+// utime + stime in seconds.
+double CpuSeconds(pid_t pid) {
+  std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
+  std::string s((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const size_t p = s.rfind(')');
+  if (p == std::string::npos) return 0;
+  std::istringstream in(s.substr(p + 2));
+  std::string tok;
+  double ut = 0, st = 0;
+  for (int field = 3; in >> tok; ++field) {  // field 3 = state
+    if (field == 14) ut = std::stod(tok);
+    if (field == 15) {
+      st = std::stod(tok);
+      break;
+    }
+  }
+  return (ut + st) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+std::string CpuModel() {
+  std::ifstream f("/proc/cpuinfo");
+  std::string line, model;
+  int n = 0;
+  while (std::getline(f, line)) {
+    if (line.rfind("model name", 0) == 0 && model.empty()) model = line.substr(line.find(':') + 2);
+    if (line.rfind("processor", 0) == 0) ++n;
+  }
+  return model + " x" + std::to_string(n);
+}
+
+std::string Abs(const std::string& p) {
+  if (p.empty() || p[0] == '/') return p;
+  char buf[4096];
+  return std::string(getcwd(buf, sizeof buf) ? buf : ".") + "/" + p;
+}
+
+// ---- timings
+struct TxTrack {
+  std::vector<std::vector<lps::msg::Hit>> revs;  // hits relative to t0 = 0
+};
+
+std::vector<TxTrack> Simulate(const lps::Config& cfg, int ntx, double rate, bool moving) {
+  std::vector<TxTrack> out(ntx);
+  constexpr int kRevs = 240;
+  for (int i = 0; i < ntx; ++i) {
+    lps::TransmitterCalibration cal = cfg.transmitters.at(0).calib;
+    cal.id = i + 1;
+    cal.omega = lps::kTwoPi * rate;
+    lps::SimOptions so;
+    so.sigma = 2 * lps::kArcsec;
+    so.freeze_pose = !moving;
+    so.seed = 100 + i;
+    so.start_ns = 0;
+    lps::Simulator sim(cal, cfg.landmarks, so);
+    lps::CircleWeave traj;
+    traj.phase = lps::kTwoPi * i / ntx;
+    for (const auto& r : sim.Run(traj, kRevs)) {
+      std::vector<lps::msg::Hit> hits;
+      for (const auto& h : r.hits) {
+        lps::msg::Hit m;
+        m.receiver_id(h.receiver_id);
+        m.t0(0);
+        m.t1(h.t1 - h.t0);
+        m.t2(h.t2 - h.t0);
+        hits.push_back(m);
+      }
+      out[i].revs.push_back(std::move(hits));
+    }
+  }
+  return out;
+}
+
+std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& path) {
+  YAML::Node root = YAML::LoadFile(o.config);
+  YAML::Node tx0 = root["transmitters"][0];
+  YAML::Node txs(YAML::NodeType::Sequence);
+  for (int i = 0; i < s.ntx; ++i) {
+    YAML::Node t = YAML::Clone(tx0);
+    t["id"] = i + 1;
+    t["rev_per_s"] = s.rate;
+    if (!o.chain.empty()) {
+      YAML::Node c(YAML::NodeType::Sequence);
+      std::stringstream ss(o.chain);
+      std::string x;
+      while (std::getline(ss, x, ',')) c.push_back(x);
+      t["chain"] = c;
+    }
+    txs.push_back(t);
+  }
+  root["transmitters"] = txs;
+  YAML::Node node = root["node"] ? root["node"] : YAML::Node(YAML::NodeType::Map);
+  if (!o.qos.empty()) node["qos_file"] = o.qos;
+  node["domain_id"] = o.domain;
+  node["log_level"] = "warn";
+  node["topic_prefix"] = o.prefix;
+  root["node"] = node;
+  YAML::Emitter e;
+  e << root;
+  std::ofstream f(path);
+  f << "# generated by lps_bench_e2e from " << o.config << "\n" << e.c_str() << "\n";
+  return path;
+}
+
+// ---- pose reception
+struct Rx : public fdds::DataReaderListener {
+  static constexpr int kRing = 256;
+  int ntx = 1;
+  std::vector<std::atomic<int64_t>> sweep_of, written_at;  // [tx * kRing + sweep % kRing]
+  std::atomic<int64_t> first_measured{INT64_MAX};
+  std::vector<int64_t> lat;
+  std::atomic<size_t> nlat{0};
+  std::atomic<uint64_t> deadline_missed{0}, unmatched{0}, ok{0}, flagged{0}, failed{0};
+  std::string chain;
+  lps::msg::Pose p;
+
+  explicit Rx(int n, size_t cap) : ntx(n), sweep_of(n * kRing), written_at(n * kRing), lat(cap) {
+    for (auto& s : sweep_of) s = -1;
+  }
+  void Written(int tx, int64_t sweep, int64_t t) {
+    const int k = (tx - 1) * kRing + static_cast<int>(sweep % kRing);
+    written_at[k].store(t, std::memory_order_relaxed);
+    sweep_of[k].store(sweep, std::memory_order_release);
+  }
+  void Drain(fdds::DataReader* r) {
+    fdds::SampleInfo info;
+    while (r->take_next_sample(&p, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      const int64_t now = MonoNs();
+      const int tx = p.transmitter_id();
+      const int64_t sw = p.sweep();
+      if (tx < 1 || tx > ntx || sw < 0) {
+        ++unmatched;
+        continue;
+      }
+      const int k = (tx - 1) * kRing + static_cast<int>(sw % kRing);
+      if (sweep_of[k].load(std::memory_order_acquire) != sw) {
+        ++unmatched;
+        continue;
+      }
+      const int64_t w = written_at[k].exchange(0, std::memory_order_relaxed);
+      if (w == 0 || sw < first_measured.load(std::memory_order_relaxed)) continue;
+      const size_t i = nlat.fetch_add(1);
+      if (i < lat.size()) lat[i] = now - w;
+      const auto st = p.status();
+      if (st == lps::msg::OK) ++ok;
+      else if (st == lps::msg::HIGH_RESIDUAL) ++flagged;
+      else ++failed;
+      if (chain.empty()) chain = p.chain().to_string();
+    }
+  }
+  void on_data_available(fdds::DataReader* r) override { Drain(r); }
+  void on_requested_deadline_missed(fdds::DataReader*, const fdds::RequestedDeadlineMissedStatus& s) override {
+    if (first_measured.load() != INT64_MAX) deadline_missed += s.total_count_change;
+  }
+};
+
+double Pct(std::vector<int64_t>& v, double q) {
+  if (v.empty()) return 0;
+  const size_t i = std::min(v.size() - 1, static_cast<size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1);
+  return static_cast<double>(v[i]) * 1e-3;
+}
+
+Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int index) {
+  Result res;
+  res.spec = s;
+  const std::string tag = s.target + "_" + std::to_string(s.ntx) + "tx_" + std::to_string(static_cast<int>(s.rate)) +
+                          "hz_" + std::to_string(index);
+  const auto tracks = Simulate(cfg, s.ntx, s.rate, o.moving);
+
+  Dds d;
+  std::string err;
+  if (!d.Create(o.domain, o.qos, o.prefix, &err)) {
+    res.error = err;
+    return res;
+  }
+  const size_t cap = static_cast<size_t>(s.ntx * s.rate * (s.duration + o.warmup_s + 2)) + 1024;
+  Rx rx(s.ntx, cap);
+  fdds::DataWriter* w = d.Writer(d.timing, "lps_timing_writer");
+  const bool waitset = o.recv == "waitset";
+  fdds::DataReader* r = waitset ? d.Reader(d.pose, "lps_pose_reader", &rx,
+                                          fdds::StatusMask::requested_deadline_missed())
+                               : d.Reader(d.pose, "lps_pose_reader", &rx);
+  if (!w || !r) {
+    res.error = "cannot create timing writer / pose reader";
+    return res;
+  }
+  std::atomic<bool> stop_rx{false};
+  std::thread ws_thread;
+  if (waitset) {
+    ws_thread = std::thread([&] {
+      fdds::WaitSet ws;
+      fdds::StatusCondition& c = r->get_statuscondition();
+      c.set_enabled_statuses(fdds::StatusMask::data_available());
+      ws.attach_condition(c);
+      fdds::ConditionSeq active;
+      while (!stop_rx)
+        if (ws.wait(active, eprosima::fastrtps::Duration_t(0, 100000000)) == ReturnCode_t::RETCODE_OK) rx.Drain(r);
+    });
+  }
+
+  std::vector<std::string> args;
+  const std::string log = o.logdir + "/" + tag + ".log";
+  if (s.target == "echo") {
+    args = {o.echo_exe, "--domain", std::to_string(o.domain), "--prefix", o.prefix};
+    if (!o.qos.empty()) args.insert(args.end(), {"--qos", o.qos});
+    if (o.echo_waitset) args.push_back("--waitset");
+  } else {
+    const std::string yaml = WriteNodeConfig(o, s, o.logdir + "/" + tag + ".yaml");
+    args = {o.node_exe, "--config", yaml, "--domain", std::to_string(o.domain), "--log-level", "warn"};
+  }
+  const pid_t pid = Spawn(args, log);
+  auto fail = [&](const std::string& e) {
+    res.error = e + " (log " + log + ")";
+    stop_rx = true;
+    if (ws_thread.joinable()) ws_thread.join();
+    Stop(pid);
+    return res;
+  };
+  // Wait for discovery both ways.
+  const int64_t t_wait = MonoNs();
+  for (;;) {
+    fdds::PublicationMatchedStatus pm;
+    fdds::SubscriptionMatchedStatus sm;
+    w->get_publication_matched_status(pm);
+    r->get_subscription_matched_status(sm);
+    if (pm.current_count >= 1 && sm.current_count >= 1) break;
+    if (!Alive(pid)) return fail("target exited before matching");
+    if (MonoNs() - t_wait > 30'000'000'000LL) return fail("no match with the target within 30 s");
+    usleep(20000);
+  }
+  usleep(300000);
+
+  // Publish.
+  const double period_ns = 1e9 / s.rate;
+  const int64_t warm_revs = static_cast<int64_t>(std::ceil(o.warmup_s * s.rate));
+  const int64_t total_revs = warm_revs + static_cast<int64_t>(std::llround(s.duration * s.rate));
+  const int64_t hub_base = 1'700'000'000'000'000'000LL;
+  lps::msg::Timing m;
+  m.hits().reserve(64);
+  const int64_t start = MonoNs() + 10'000'000;
+  double cpu0 = 0;
+  int64_t wall0 = 0;
+  for (int64_t k = 0; k < total_revs; ++k) {
+    if (k == warm_revs) {
+      rx.first_measured = k;
+      cpu0 = CpuSeconds(pid);
+      wall0 = MonoNs();
+    }
+    const int64_t t0 = hub_base + std::llround(static_cast<double>(k) * period_ns);
+    for (int i = 0; i < s.ntx; ++i) {
+      const int64_t due = start + std::llround((static_cast<double>(k) + static_cast<double>(i) / s.ntx) * period_ns);
+      timespec ts{static_cast<time_t>(due / 1000000000LL), static_cast<long>(due % 1000000000LL)};
+      while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+      }
+      const auto& hits = tracks[i].revs[k % tracks[i].revs.size()];
+      m.transmitter_id(i + 1);
+      m.sweep(k);
+      auto& mh = m.hits();
+      mh.resize(hits.size());
+      for (size_t h = 0; h < hits.size(); ++h) {
+        mh[h] = hits[h];
+        mh[h].t0(t0);
+        mh[h].t1(t0 + hits[h].t1());
+        mh[h].t2(t0 + hits[h].t2());
+      }
+      timespec rt;
+      clock_gettime(CLOCK_REALTIME, &rt);
+      m.source_stamp_ns(static_cast<int64_t>(rt.tv_sec) * 1000000000LL + rt.tv_nsec);
+      const int64_t now = MonoNs();
+      if (now - due > 1'000'000) ++res.driver_late;
+      rx.Written(i + 1, k, now);
+      w->write(&m);
+      if (k >= warm_revs) ++res.published;
+    }
+  }
+  const double wall = static_cast<double>(MonoNs() - wall0) * 1e-9;
+  const double cpu1 = CpuSeconds(pid);
+  // Drain.
+  const int64_t t_drain = MonoNs();
+  while (rx.nlat.load() < res.published && MonoNs() - t_drain < static_cast<int64_t>(o.drain_s * 1e9)) usleep(10000);
+  stop_rx = true;
+  if (ws_thread.joinable()) ws_thread.join();
+  const bool alive = Alive(pid);
+  d.sub->delete_datareader(r);
+  Stop(pid);
+  if (!alive) res.error = "target died during the run (log " + log + ")";
+
+  std::vector<int64_t> lat(rx.lat.begin(), rx.lat.begin() + std::min(rx.nlat.load(), rx.lat.size()));
+  std::sort(lat.begin(), lat.end());
+  res.received = lat.size();
+  res.lost = res.published > res.received ? res.published - res.received : 0;
+  for (int64_t v : lat) res.late += v > static_cast<int64_t>(period_ns);
+  res.deadline_missed = rx.deadline_missed;
+  res.status_ok = rx.ok;
+  res.status_flagged = rx.flagged;
+  res.status_failed = rx.failed;
+  res.chain = rx.chain;
+  res.p50 = Pct(lat, 0.5);
+  res.p90 = Pct(lat, 0.9);
+  res.p99 = Pct(lat, 0.99);
+  res.p999 = Pct(lat, 0.999);
+  res.max = lat.empty() ? 0 : static_cast<double>(lat.back()) * 1e-3;
+  double sum = 0;
+  for (int64_t v : lat) sum += static_cast<double>(v);
+  res.mean = lat.empty() ? 0 : sum / static_cast<double>(lat.size()) * 1e-3;
+  res.cpu_pct = wall > 0 ? 100.0 * (cpu1 - cpu0) / wall : 0;
+  res.ok = res.error.empty();
+  return res;
+}
+
+json ToJson(const Result& r) {
+  return {{"target", r.spec.target},   {"transmitters", r.spec.ntx}, {"rate_hz", r.spec.rate},
+          {"duration_s", r.spec.duration}, {"ok", r.ok},             {"error", r.error},
+          {"published", r.published},  {"received", r.received},     {"lost", r.lost},
+          {"late", r.late},            {"deadline_missed", r.deadline_missed},
+          {"driver_late", r.driver_late}, {"status_ok", r.status_ok}, {"status_high_residual", r.status_flagged},
+          {"status_failed", r.status_failed}, {"chain", r.chain},
+          {"latency_us", {{"p50", r.p50}, {"p90", r.p90}, {"p99", r.p99}, {"p99.9", r.p999}, {"max", r.max},
+                          {"mean", r.mean}}},
+          {"target_cpu_pct", r.cpu_pct}};
+}
+
+std::string Markdown(const Options& o, const std::vector<Result>& rs) {
+  std::ostringstream s;
+  char b[512];
+  s << "| case | chain | published | lost | late | dl miss | p50 µs | p90 µs | p99 µs | p99.9 µs | max µs | CPU % |\n"
+       "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
+  for (const auto& r : rs) {
+    std::snprintf(b, sizeof b, "| %s%s | %s | %llu | %llu | %llu | %llu | %.0f | %.0f | %.0f | %.0f | %.0f | %.1f |\n",
+                  r.spec.Name().c_str(), r.ok ? "" : (" (" + r.error + ")").c_str(),
+                  r.spec.target == "echo" ? "(echo)" : r.chain.c_str(), (unsigned long long)r.published,
+                  (unsigned long long)r.lost, (unsigned long long)r.late, (unsigned long long)r.deadline_missed,
+                  r.p50, r.p90, r.p99, r.p999, r.max, r.cpu_pct);
+    s << b;
+  }
+  // Node overhead over the echo baseline of the same (transmitters, rate).
+  bool header = false;
+  for (const auto& n : rs) {
+    if (n.spec.target != "node" || !n.ok) continue;
+    for (const auto& e : rs) {
+      if (e.spec.target != "echo" || !e.ok || e.spec.ntx != n.spec.ntx || e.spec.rate != n.spec.rate) continue;
+      if (!header) {
+        s << "\nNode overhead over the echo baseline (same transmitters and rate):\n\n"
+             "| case | chain | Δp50 µs | Δp90 µs | Δp99 µs |\n| --- | --- | ---: | ---: | ---: |\n";
+        header = true;
+      }
+      std::snprintf(b, sizeof b, "| %dtx@%gHz | %s | %.0f | %.0f | %.0f |\n", n.spec.ntx, n.spec.rate,
+                    n.chain.c_str(), n.p50 - e.p50, n.p90 - e.p90, n.p99 - e.p99);
+      s << b;
+      break;
+    }
+  }
+  (void)o;
+  return s.str();
+}
+
+bool ParseSpec(const std::string& text, Spec* s) {
+  std::vector<std::string> f;
+  std::stringstream ss(text);
+  std::string x;
+  while (std::getline(ss, x, ':')) f.push_back(x);
+  if (f.size() != 4 || (f[0] != "node" && f[0] != "echo")) return false;
+  try {
+    s->target = f[0];
+    s->ntx = std::stoi(f[1]);
+    s->rate = std::stod(f[2]);
+    s->duration = std::stod(f[3]);
+  } catch (...) {
+    return false;
+  }
+  return s->ntx >= 1 && s->ntx <= 1000 && s->rate > 0 && s->duration > 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  signal(SIGPIPE, SIG_IGN);
+  CLI::App app{"LPS end-to-end latency benchmark: timing -> lps_node (or lps_bench_echo) -> pose, over loopback"};
+  Options o;
+  const std::string exe_dir = lps::ExecutableDir();
+  o.node_exe = exe_dir + "/lps_node";
+  o.echo_exe = exe_dir + "/lps_bench_echo";
+  o.config = lps::DefaultConfigPath();
+  app.add_option("--case", o.cases, "TARGET:TRANSMITTERS:RATE_HZ:SECONDS, TARGET node|echo (repeatable)");
+  app.add_option("--search", o.searches,
+                 "TARGET:SECONDS: highest 1-transmitter rate (30 Hz doubling, then one bisection step) "
+                 "without loss or late poses");
+  app.add_option("--qos", o.qos, "Fast DDS XML profiles for driver, echo and node (default: lps_qos.xml beside "
+                                 "the config; 'none' = Fast DDS defaults)");
+  app.add_option("--recv", o.recv, "pose reception in the driver: listener | waitset")->check(CLI::IsMember({"listener", "waitset"}));
+  app.add_flag("--echo-waitset", o.echo_waitset, "echo takes timing samples on a WaitSet thread");
+  app.add_option("--config", o.config, "base configuration (default: " + o.config + ")");
+  app.add_option("--chain", o.chain, "node chain override, comma-separated (default: the configuration's)");
+  app.add_flag("--moving", o.moving, "simulate motion within each revolution (default: pose frozen per revolution)");
+  app.add_option("-d,--domain", o.domain, "DDS domain id (keep away from other runs)");
+  app.add_option("--prefix", o.prefix, "topic prefix");
+  app.add_option("--warmup", o.warmup_s, "seconds published before measuring");
+  app.add_option("--out", o.out, "JSON results file");
+  app.add_option("--md", o.md, "Markdown table file");
+  app.add_option("--logdir", o.logdir, "directory for target logs and generated configs");
+  app.add_option("--label", o.label, "free text stored in the JSON (e.g. the profile variant)");
+  app.add_option("--node", o.node_exe, "lps_node executable");
+  app.add_option("--echo", o.echo_exe, "lps_bench_echo executable");
+  CLI11_PARSE(app, argc, argv);
+
+  if (o.qos.empty()) {
+    const std::string beside = o.config.substr(0, o.config.rfind('/') + 1) + "lps_qos.xml";
+    if (std::ifstream(beside).good()) o.qos = beside;
+  } else if (o.qos == "none") {
+    o.qos.clear();
+  }
+  o.qos = Abs(o.qos);
+  o.config = Abs(o.config);
+  o.logdir = Abs(o.logdir);
+  lps::Config cfg;
+  try {
+    cfg = lps::LoadConfig(o.config);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "lps_bench_e2e: %s\n", e.what());
+    return 2;
+  }
+  std::vector<Spec> specs;
+  for (const auto& c : o.cases) {
+    Spec s;
+    if (!ParseSpec(c, &s)) {
+      std::fprintf(stderr, "lps_bench_e2e: bad --case '%s' (TARGET:TRANSMITTERS:RATE_HZ:SECONDS)\n", c.c_str());
+      return 2;
+    }
+    specs.push_back(s);
+  }
+  std::fprintf(stderr, "lps_bench_e2e: CPU %s; qos %s; recv %s; domain %d\n", CpuModel().c_str(),
+               o.qos.empty() ? "(Fast DDS defaults)" : o.qos.c_str(), o.recv.c_str(), o.domain);
+  std::vector<Result> results;
+  int index = 0;
+  auto run = [&](const Spec& s) {
+    std::fprintf(stderr, "lps_bench_e2e: %s ...\n", s.Name().c_str());
+    Result r = RunCase(o, cfg, s, index++);
+    std::fprintf(stderr,
+                 "  %s published %llu received %llu lost %llu late %llu dl %llu | p50 %.0f p90 %.0f p99 %.0f p99.9 "
+                 "%.0f max %.0f us | cpu %.1f%% %s\n",
+                 r.ok ? "ok" : r.error.c_str(), (unsigned long long)r.published, (unsigned long long)r.received,
+                 (unsigned long long)r.lost, (unsigned long long)r.late, (unsigned long long)r.deadline_missed, r.p50,
+                 r.p90, r.p99, r.p999, r.max, r.cpu_pct, r.chain.c_str());
+    results.push_back(r);
+    return r;
+  };
+  for (const auto& s : specs) run(s);
+  json searches = json::array();
+  for (const auto& text : o.searches) {
+    const size_t c = text.find(':');
+    Spec s;
+    s.target = text.substr(0, c);
+    s.duration = c == std::string::npos ? 5.0 : std::stod(text.substr(c + 1));
+    double good = 0, bad = 0;
+    auto sustained = [](const Result& r) { return r.ok && r.lost == 0 && r.late == 0 && r.received > 0; };
+    for (double rate = 30; rate <= 30 * 512; rate *= 2) {
+      s.rate = rate;
+      if (sustained(run(s))) good = rate;
+      else {
+        bad = rate;
+        break;
+      }
+    }
+    if (bad > 0 && good > 0) {
+      s.rate = std::round((good + bad) / 2);
+      if (sustained(run(s))) good = s.rate;
+    }
+    searches.push_back({{"target", s.target}, {"max_sustained_rate_hz", good}, {"first_failed_rate_hz", bad}});
+    std::fprintf(stderr, "lps_bench_e2e: %s sustains %g Hz (first failure at %g Hz)\n", s.target.c_str(), good, bad);
+  }
+
+  json j = {{"cpu", CpuModel()}, {"qos", o.qos.empty() ? "(Fast DDS defaults)" : o.qos}, {"recv", o.recv},
+            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"cases", json::array()},
+            {"searches", searches}};
+  for (const auto& r : results) j["cases"].push_back(ToJson(r));
+  if (!o.out.empty()) std::ofstream(o.out) << j.dump(2) << "\n";
+  const std::string md = Markdown(o, results);
+  if (!o.md.empty()) std::ofstream(o.md) << md;
+  std::printf("%s", md.c_str());
+  bool all_ok = true;
+  for (const auto& r : results) all_ok &= r.ok;
+  return all_ok ? 0 : 1;
+}

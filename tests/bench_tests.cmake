@@ -1,0 +1,19 @@
+# Benchmark smoke tests (issue 6): each benchmark binary runs briefly and must
+# exit cleanly. No wall-clock thresholds: the numbers are not checked here.
+if(LPS_BUILD_BENCH)
+  add_test(NAME bench_micro_smoke
+           COMMAND $<TARGET_FILE:lps_bench_micro> --benchmark_min_time=0.01
+                   "--benchmark_filter=^(HitAngles|TimingToAngles|FinalizeResult)/6$|^Solve/.*/6$|^Pipeline/.*/frozen/6$")
+  set_tests_properties(bench_micro_smoke PROPERTIES TIMEOUT 120 LABELS bench)
+  if(LPS_BUILD_NODE)
+    # Driver against the echo baseline and against lps_node, ~2 s of 30 Hz each
+    # (own DDS domains so that concurrent tests do not cross-talk).
+    add_test(NAME bench_e2e_echo_smoke
+             COMMAND $<TARGET_FILE:lps_bench_e2e> --case echo:1:30:2 --warmup 0.5 --domain 171
+                     --logdir ${CMAKE_CURRENT_BINARY_DIR})
+    add_test(NAME bench_e2e_node_smoke
+             COMMAND $<TARGET_FILE:lps_bench_e2e> --case node:1:30:2 --warmup 0.5 --domain 172
+                     --logdir ${CMAKE_CURRENT_BINARY_DIR})
+    set_tests_properties(bench_e2e_echo_smoke bench_e2e_node_smoke PROPERTIES TIMEOUT 120 LABELS bench)
+  endif()
+endif()
