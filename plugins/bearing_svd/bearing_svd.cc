@@ -148,6 +148,9 @@ SolveStatus BearingSvd::Solve(const SolveInput& in, SolveResult* out) {
   co.degenerate_ratio = opt_.degenerate_ratio;
   bearing::CoreResult& cr = last_.core;
 
+  // Height unknown: round 0 uses direction azimuths, later rounds exact
+  // azimuths at the height estimated from the previous round, until the height
+  // changes by less than 1e-10 m or height_iterations re-solves were made.
   const int rounds = known ? 1 : 1 + opt_.height_iterations;
   for (int round = 0; round < rounds; ++round) {
     const bool use_h = known || round > 0;
@@ -168,21 +171,35 @@ SolveStatus BearingSvd::Solve(const SolveInput& in, SolveResult* out) {
     out->iterations += cr.svds;
     if (cs != bearing::CoreStatus::kOk) {
       char buf[200];
-      if (cs == bearing::CoreStatus::kDegenerate)
+      SolveStatus st = MapStatus(cs);
+      Eigen::Matrix3d c;
+      if (cs == bearing::CoreStatus::kDegenerate) {
         std::snprintf(buf, sizeof buf,
                       "bearings nearly consistent with a circle of positions (the robot on the circle through the "
                       "landmarks): sv2/sv_max %.3g < %.3g",
                       cr.cond_ratio, co.degenerate_ratio);
-      else
+      } else if (cs == bearing::CoreStatus::kNotConverged &&
+                 (!bearing::PlanarCovariance(cr.pose, L, sig, n, &c) ||
+                  (opt_.max_position_std_m > 0 && !(std::sqrt(c(0, 0) + c(1, 1)) <= opt_.max_position_std_m)))) {
+        // Weights that do not settle near the ambiguity circle: report the geometry.
+        st = SolveStatus::DEGENERATE_GEOMETRY;
+        std::snprintf(buf, sizeof buf,
+                      "weighted iteration did not settle in %d eigen-solves and the bearing Jacobian is (nearly) "
+                      "singular: robot near the circle through the landmarks",
+                      cr.svds);
+      } else {
         std::snprintf(buf, sizeof buf, "bearing solve: %s (%d eigen-solves)", bearing::ToString(cs), cr.svds);
-      out->Fail(MapStatus(cs), buf);
+      }
+      out->Fail(st, buf);
       return out->status;
     }
     if (!known) {
+      const double h_prev = h;
       if (!EstimateHeight(lines, in.obs, n, cr.pose.x, cr.pose.y, &h, &h_var)) {
         out->Fail(SolveStatus::DEGENERATE_GEOMETRY, "height cannot be estimated from the receivers' elevations");
         return out->status;
       }
+      if (round > 0 && std::fabs(h - h_prev) < 1e-10) break;
     }
   }
   last_.height = h;

@@ -21,8 +21,9 @@
 //    of order |d_2| / range (about 5e-4 rad at 5 m for the reference
 //    hardware). After the solve, the height is estimated from the elevation of
 //    each receiver's line at its horizontal range (mean over receivers), and
-//    the solve repeated `height_iterations` times with exact azimuths at that
-//    height (default 2, which recovers the noise-free pose to ~1e-9 m).
+//    the solve repeated with exact azimuths at that height until the height
+//    changes by < 1e-10 m, at most `height_iterations` times (default 5;
+//    noise-free it typically stops after 3-4, see the tests).
 //
 // Weights. sigma_i of each azimuth is propagated from the hit-angle sigma
 // (calibration): beta = atan2(y_b, x_b) with (x_b, y_b) from (theta_1,
@@ -45,7 +46,9 @@
 // circle through the landmarks: sv2/sv_max of the scaled system below
 // degenerate_ratio, or the predicted position standard deviation above
 // max_position_std_m; also receivers whose two planes do not meet in a lit
-// line), NOT_CONVERGED (weighted iteration did not settle in max_svds).
+// line; also a weighted iteration that did not settle where the Jacobian is
+// nearly singular), NOT_CONVERGED (weighted iteration did not settle in
+// max_svds elsewhere).
 #pragma once
 
 #include <lps/solver.h>
@@ -62,7 +65,7 @@ class BearingSvd final : public Solver {
   struct Options {
     bearing::Variant variant = bearing::Variant::kWeighted;
     double height_m = TransmitterCalibration::kNaN();  // NaN: the calibration's height (or estimate)
-    int height_iterations = 2;       // height unknown: re-solves with the estimated height (0: direction azimuths)
+    int height_iterations = 5;       // height unknown: max re-solves with the estimated height (0: direction azimuths)
     double weight_tol = 1e-3;        // weighted: relative weight change counted as converged
     int max_svds = 10;               // weighted: eigen-solves before NOT_CONVERGED
     double degenerate_ratio = 1e-6;  // sv2/sv_max of the scaled system below this => DEGENERATE_GEOMETRY

@@ -1,6 +1,7 @@
 #include "bearing_svd_core.h"
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
 
 #include <algorithm>
 #include <cmath>
@@ -70,6 +71,19 @@ Vec4 SmallestVector(const System& s, const double* w, double sv[4]) {
   Eigen::SelfAdjointEigenSolver<Mat4> es(N);
   for (int k = 0; k < 4; ++k) sv[k] = std::sqrt(std::max(0.0, es.eigenvalues()(k)));
   return es.eigenvectors().col(0);
+}
+
+// The same from an SVD of the rows themselves (no squaring of the condition
+// number; used in world coordinates, where A^T A would lose half the digits).
+Vec4 SmallestVectorSvd(const System& s, double sv[4]) {
+  Eigen::Matrix<double, Eigen::Dynamic, 4, Eigen::RowMajor, kMaxBearings, 4> A(s.n, 4);
+  for (int i = 0; i < s.n; ++i) A.row(i) = s.row[i].transpose();
+  Eigen::JacobiSVD<decltype(A), Eigen::ColPivHouseholderQRPreconditioner> svd(A, Eigen::ComputeFullV);
+  const auto& S = svd.singularValues();  // descending, min(n, 4) of them
+  const int m = static_cast<int>(S.size());  // 3 when n = 3 (exact null space)
+  for (int k = 0; k < 4; ++k) sv[k] = 0.0;
+  for (int k = 0; k < m; ++k) sv[3 - k] = S(k);
+  return svd.matrixV().col(3);
 }
 
 // Scale (W1^2 + W2^2 = 1) and sign (cheirality). Returns false if W1 = W2 = 0.
@@ -189,7 +203,7 @@ CoreStatus SolvePlanar(const Eigen::Vector2d* L, const double* beta, const doubl
         o.row[i] /= o.sb[i];
       }
     }
-    W = SmallestVector(o, nullptr, r->sv);
+    W = SmallestVectorSvd(o, r->sv);
     r->svds = 1;  // the variant's own solve (the degeneracy check above is not counted)
   }
   if (!Normalize(s, &W, &r->cheirality_agree)) return r->status = CoreStatus::kDegenerate;

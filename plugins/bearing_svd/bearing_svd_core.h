@@ -25,9 +25,13 @@
 //             by the largest distance from it; the result is mapped back
 //   weighted  scaled, then each row divided by d_i = sigma_i dA_i/dbeta_i . W
 //             and re-solved until the weights settle (criterion below)
-// W is the eigenvector of the smallest eigenvalue of the 4x4 normal matrix
-// A^T A (the right singular vector of A's smallest singular value; fixed-size
-// Eigen, no heap). Scale: W_1^2 + W_2^2 = 1. Sign: cheirality of the
+// W is the right singular vector of A's smallest singular value. `scaled` and
+// `weighted` (the product's path) take it as the eigenvector of the smallest
+// eigenvalue of the 4x4 normal matrix A^T A (fixed-size Eigen, no heap, about
+// 0.2 us per solve); `initial` and `bounded` work in raw world coordinates,
+// where A^T A would lose half the digits (noise-free errors ~1e-8 instead of
+// 1e-12), so they use a Jacobi SVD of A itself (V only, fixed maximum size,
+// no heap). Scale: W_1^2 + W_2^2 = 1. Sign: cheirality of the
 // un-eliminated equations (eq. 2): M_i . (cos b_i, sin b_i) > 0, by majority.
 //
 // Weighted convergence criterion: after SVD k (k >= 2) the weights 1/d_i are

@@ -1,0 +1,9 @@
+# bearing_svd (issue 4): planar algebra, Ceres reference, plugin, pipeline chain.
+lps_add_test(bearing_svd_test SOURCES bearing_svd_test.cpp LIBS lps_bearing_nonlinear TIMEOUT 120)
+# Smoke run of the Table I reproduction (few experiments, into the build tree).
+if(LPS_BUILD_BENCH)
+  add_test(NAME bearings_table_smoke
+    COMMAND $<TARGET_FILE:lps_bearings_table> --experiments 40 --histogram-experiments 200
+            --out-dir ${CMAKE_CURRENT_BINARY_DIR}/bearings_table_smoke)
+  set_tests_properties(bearings_table_smoke PROPERTIES TIMEOUT 60)
+endif()
