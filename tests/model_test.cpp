@@ -2,6 +2,7 @@
 #include "test_util.h"
 
 #include <lps/model.h>
+#include <lps/timing.h>
 
 #include <Eigen/Eigenvalues>
 
@@ -158,6 +159,45 @@ TEST(Covariance, IsSymmetricPositiveAndScalesWithSigmaSquared) {
   EXPECT_NEAR((c2 - 4 * c1).norm() / c2.norm(), 0, 1e-9);
   // Two receivers cannot determine six degrees of freedom.
   EXPECT_FALSE(PoseCovariance(RefCal(), pose, L.data(), 2, 1e-5, &c1));
+}
+
+}  // namespace
+}  // namespace lps
+
+namespace lps {
+namespace {
+
+TEST(Model, MovingBodyLineContainsTheStrobeInstantPoint) {
+  // Pure spin-axis rotation plus translation: BodyLineFromAnglesMoving is exact.
+  std::mt19937_64 rng(21);
+  int checked = 0;
+  for (int k = 0; k < 200; ++k) {
+    const Pose p0 = RandomPose(rng, Volume{}, 0.0);
+    Twist tw;
+    tw.v = Vec3(0.2, -0.1, 0.02);
+    tw.w = p0.C * Vec3(0, 0, 0.35);  // 20 deg/s about the spin axis
+    SimOptions so;
+    so.sigma = 0;
+    Simulator sim(test::RefCal(), test::RefMap(), so);
+    const auto rev = sim.Revolution(0, 0, [&](double t) { return Propagate(p0, tw, t); });
+    for (const auto& h : rev.hits) {
+      double th[2];
+      std::string e;
+      ASSERT_TRUE(TimingToAngles(h, test::RefCal().omega, &th[0], &th[1], &e));
+      BodyLine bl;
+      ASSERT_TRUE(BodyLineFromAnglesMoving(test::RefCal(), th[0], th[1], test::RefCal().omega,
+                                           (p0.C.transpose() * tw.w).z(), p0.C.transpose() * tw.v, &bl));
+      const Vec3 pb = p0.ToBody(test::RefMap().Find(h.receiver_id)->p);
+      // The 1 ns timing rounding (<= 9.4e-8 rad) moves a line by up to ~1.5e-5 m
+      // at these ranges; ignoring the motion would cost millimetres.
+      EXPECT_LT((pb - bl.point).cross(bl.dir).norm(), 3e-5);
+      BodyLine frozen;
+      ASSERT_TRUE(BodyLineFromAngles(test::RefCal(), th[0], th[1], &frozen));
+      EXPECT_GT((pb - frozen.point).cross(frozen.dir).norm(), 1e-3);
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 800);
 }
 
 }  // namespace

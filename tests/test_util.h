@@ -3,6 +3,7 @@
 #pragma once
 
 #include <lps/config.h>
+#include <lps/pipeline.h>
 #include <lps/plugin_host.h>
 #include <lps/simulator.h>
 #include <lps/solver.h>

@@ -20,14 +20,13 @@ std::optional<std::array<double, 2>> HitAngles(const TransmitterCalibration& cal
   return std::array<double, 2>{*a, *b};
 }
 
-bool BodyLineFromAngles(const TransmitterCalibration& cal, double theta1, double theta2, BodyLine* line) {
-  const Vec3 n1 = RotatedNormal(cal.planes[0], theta1);
-  const Vec3 n2 = RotatedNormal(cal.planes[1], theta2);
+namespace {
+
+bool LineFromPlanes(const Vec3& n1, double h1, const Vec3& n2, double h2, BodyLine* line) {
   Vec3 u = n1.cross(n2);
   const double uu = u.squaredNorm();
   if (!(uu > 1e-12)) return false;
-  // Point on both planes n1.x = -d1, n2.x = -d2, closest to the origin.
-  const double h1 = -cal.planes[0].d, h2 = -cal.planes[1].d;
+  // Point on both planes n1.x = h1, n2.x = h2, closest to the origin.
   line->point = (h1 * n2.cross(u) + h2 * u.cross(n1)) / uu;
   u /= std::sqrt(uu);
   // Fan side: (Rz(theta_m) h_m) . P > 0 with h_m = e_z x n_m; for far points the
@@ -39,6 +38,21 @@ bool BodyLineFromAngles(const TransmitterCalibration& cal, double theta1, double
   if ((s1 < 0 ? -s2 : s2) <= 0) return false;
   line->dir = u;
   return true;
+}
+
+}  // namespace
+
+bool BodyLineFromAngles(const TransmitterCalibration& cal, double theta1, double theta2, BodyLine* line) {
+  return LineFromPlanes(RotatedNormal(cal.planes[0], theta1), -cal.planes[0].d, RotatedNormal(cal.planes[1], theta2),
+                        -cal.planes[1].d, line);
+}
+
+bool BodyLineFromAnglesMoving(const TransmitterCalibration& cal, double theta1, double theta2, double omega,
+                              double spin_rate, const Vec3& v_body, BodyLine* line) {
+  const double t1 = theta1 / omega, t2 = theta2 / omega;
+  const Vec3 n1 = RotatedNormal(cal.planes[0], theta1 + spin_rate * t1);
+  const Vec3 n2 = RotatedNormal(cal.planes[1], theta2 + spin_rate * t2);
+  return LineFromPlanes(n1, -cal.planes[0].d + n1.dot(v_body) * t1, n2, -cal.planes[1].d + n2.dot(v_body) * t2, line);
 }
 
 Eigen::RowVector3d HitAngleGradient(const Plane& pl, const Vec3& p) {

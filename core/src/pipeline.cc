@@ -105,12 +105,14 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
     if (stages) {
       if (!stages->empty()) *stages += '>';
       *stages += names_[i];
-      if (s != SolveStatus::OK) {
+      if (s != SolveStatus::OK) {  // e.g. closed_form_3pt!HIGH_RESIDUAL
         *stages += '!';
         *stages += ToString(s);
       }
     }
-    if (s == SolveStatus::OK) {
+    if (HasPose(s) && !(have && s == SolveStatus::HIGH_RESIDUAL && out->status == SolveStatus::OK)) {
+      // OK, or flagged (HIGH_RESIDUAL): either seeds the next stage; a flagged
+      // stage never replaces an OK one.
       *out = stage_result_;
       seed = out->pose;
       have = true;
@@ -125,6 +127,8 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
                   out->rms_residual_rad / calib_.sigma, residual_flag_factor_);
     out->message = buf;
   }
+  // Only OK poses are tracked: a flagged pose must not seed the next
+  // revolution or the twist.
   if (have && out->status == SolveStatus::OK) {
     history_.push_back({t, out->pose});
     while (static_cast<int>(history_.size()) > tracking_.twist_window) history_.pop_front();

@@ -22,7 +22,7 @@ bool ClosedForm3pt::Options::IsValid(std::string* error) const {
 
 std::unique_ptr<ClosedForm3pt> ClosedForm3pt::Create(const SolverOptions& so, std::string* error) {
   Options o;
-  if (!so.Get("collinear_sine", &o.collinear_sine, error) || !so.Get("max_triples", &o.max_triples, error) ||
+  if (!so.Get("collinear_sine", &o.collinear_sine, error) || !so.Get("use_twist", &o.use_twist, error) || !so.Get("max_triples", &o.max_triples, error) ||
       !so.Get("max_residual_rad", &o.max_residual_rad, error) || !so.Get("tie_factor", &o.tie_factor, error) ||
       !so.CheckAllUsed(error))
     return nullptr;
@@ -59,6 +59,22 @@ double RmsResidual(const TransmitterCalibration& cal, const Pose& p, const Obser
   return std::sqrt(ss / (2 * n));
 }
 
+// Residual with each hit at the pose of its own instant under in.twist.
+double RmsResidualMoving(const SolveInput& in, const Pose& p) {
+  double ss = 0;
+  for (int i = 0; i < in.num_obs; ++i) {
+    const Observation& o = in.obs[i];
+    for (int m = 0; m < 2; ++m) {
+      const Vec3 pb = Propagate(p, *in.twist, o.theta[m] / in.omega).ToBody(o.landmark);
+      double th;
+      if (!HitAngleT(in.calib->planes[m], pb.x(), pb.y(), pb.z(), &th)) return 1e9;
+      const double r = WrapPi(o.theta[m] - th);
+      ss += r * r;
+    }
+  }
+  return std::sqrt(ss / (2 * in.num_obs));
+}
+
 }  // namespace
 
 SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
@@ -74,9 +90,18 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
   }
   const TransmitterCalibration& cal = *in.calib;
   p3p::Line lines[kMaxObs];
+  // With a twist from tracking (and a prior to express it in the body frame),
+  // the lines are corrected for the spin-axis rotation and the translation
+  // during the revolution (BodyLineFromAnglesMoving).
+  const bool moving = in.twist && in.prior && opt_.use_twist;
+  const double spin_rate = moving ? (in.prior->C.transpose() * in.twist->w).z() : 0.0;
+  const Vec3 v_body = moving ? Vec3(in.prior->C.transpose() * in.twist->v) : Vec3::Zero();
   for (int i = 0; i < n; ++i) {
     BodyLine bl;
-    if (!BodyLineFromAngles(cal, in.obs[i].theta[0], in.obs[i].theta[1], &bl)) {
+    const bool ok = moving ? BodyLineFromAnglesMoving(cal, in.obs[i].theta[0], in.obs[i].theta[1], in.omega,
+                                                      spin_rate, v_body, &bl)
+                           : BodyLineFromAngles(cal, in.obs[i].theta[0], in.obs[i].theta[1], &bl);
+    if (!ok) {
       char buf[128];
       std::snprintf(buf, sizeof buf, "receiver %d: the two laser planes at its hit angles do not meet in a lit line",
                     in.obs[i].receiver_id);
@@ -143,7 +168,7 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
       Pose p;
       if (!AlignThreePoints(B, X, &p)) continue;
       cands[nc] = p;
-      res[nc] = RmsResidual(cal, p, in.obs, n);
+      res[nc] = moving ? RmsResidualMoving(in, p) : RmsResidual(cal, p, in.obs, n);
       good |= res[nc] <= opt_.max_residual_rad;
       ++nc;
     }
@@ -184,19 +209,23 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
       return out->status;
     }
   }
+  out->pose = cands[pick];
   if (n > 3 && res[pick] > opt_.max_residual_rad) {
+    // Still the best estimate there is (e.g. the first revolution of a fast
+    // transmitter, before tracking gives its twist): kept, flagged, so that a
+    // refinement stage can start from it.
     char buf[200];
     std::snprintf(buf, sizeof buf,
-                  "no candidate explains all %d receivers (best residual RMS %.3g rad > %.3g); a receiver may be "
-                  "wrong",
+                  "no candidate explains all %d receivers (best residual RMS %.3g rad > %.3g): motion not "
+                  "modelled, or a receiver is wrong",
                   n, res[pick], opt_.max_residual_rad);
-    out->Fail(SolveStatus::NOT_CONVERGED, buf);
+    FinalizeResult(in, out, moving ? in.twist : nullptr);
+    out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
     return out->status;
   }
-  out->pose = cands[pick];
   out->status = SolveStatus::OK;
   out->message.clear();
-  FinalizeResult(in, out);
+  FinalizeResult(in, out, moving ? in.twist : nullptr);
   return out->status;
 }
 

@@ -16,10 +16,17 @@
 // pose (previous stage or tracking) disambiguates; otherwise several
 // candidates give AMBIGUOUS.
 //
+// Motion: with a twist from tracking, the lines are corrected for the
+// spin-axis rotation and translation during the revolution
+// (lps::BodyLineFromAnglesMoving) and candidates are scored with each hit at
+// the pose of its own instant.
+//
 // Preconditions: >= 3 receivers, a non-collinear triple among them.
 // Statuses: INSUFFICIENT_RECEIVERS (< 3), DEGENERATE_GEOMETRY (only collinear
 // triples, or degenerate body lines), NOT_CONVERGED (no real solution with
-// positive ranges), AMBIGUOUS (3 receivers, several solutions, no prior).
+// positive ranges), AMBIGUOUS (3 receivers, several solutions, no prior),
+// HIGH_RESIDUAL (pose kept: the best candidate misses the other receivers by
+// more than max_residual_rad).
 #pragma once
 
 #include <lps/solver.h>
@@ -37,7 +44,7 @@ class ClosedForm3pt final : public Solver {
     // to about 2e-3 (a few mm over metres).
     double collinear_sine = 0.02;
     // Triples tried, best-conditioned first, before giving up.
-    int max_triples = 3;
+    int max_triples = 8;
     // With >= 4 receivers: a candidate whose residual RMS exceeds this (rad)
     // does not explain the data. Used to decide that a triple failed. Loose
     // on purpose: a transmitter moving at 0.2 m/s and 20 deg/s yaw rate makes
@@ -47,6 +54,10 @@ class ClosedForm3pt final : public Solver {
     // With a prior: candidates within this factor of the best residual count
     // as tied and the one nearest the prior wins.
     double tie_factor = 10.0;
+
+    // Correct the body lines for the motion during the revolution when the
+    // pipeline passes a twist from tracking (and a prior pose).
+    bool use_twist = true;
 
     bool IsValid(std::string* error) const;
   };

@@ -68,6 +68,16 @@ struct BodyLine {
 // sides disagree (no point far along the line is lit by both fans).
 bool BodyLineFromAngles(const TransmitterCalibration& cal, double theta1, double theta2, BodyLine* line);
 
+// The same line in the body frame of the strobe instant for a transmitter
+// that moves during the revolution: yaw rate `spin_rate` about its own spin
+// axis Z_b (rad/s) and velocity `v_body` (m/s, in the strobe body frame),
+// hits at t_m = theta_m / omega after the strobe. A rotation about Z_b
+// commutes with the rotor, so it shifts each angle to theta_m + spin_rate t_m;
+// the translation shifts plane m's offset by -(Rz n_m) . v_body t_m. Exact for
+// that motion; rotation about the other axes is ignored (ground robots).
+bool BodyLineFromAnglesMoving(const TransmitterCalibration& cal, double theta1, double theta2, double omega,
+                              double spin_rate, const Vec3& v_body, BodyLine* line);
+
 // Gradient of the (unwrapped) hit angle with respect to the body point.
 Eigen::RowVector3d HitAngleGradient(const Plane& pl, const Vec3& p_body);
 

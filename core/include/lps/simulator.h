@@ -88,7 +88,7 @@ struct CircleWeave {
   Vec3 center{2.2, 3.2, 1.2};
   double radius = 1.5;
   double speed = 0.2;  // m/s
-  double weave = 20 * kDeg;
+  double weave = 12 * kDeg;  // with 0.2 m/s on r = 1.5 m: yaw rate up to ~20 deg/s
   double weave_period = 6.0;  // s
   double pitch = 1 * kDeg, roll = 0.5 * kDeg;
   double phase = 0;  // start angle on the circle
