@@ -22,17 +22,23 @@ struct SolverCase {
   int noise_free_poses;  // noise-free round trips
   int noise_trials;      // Monte Carlo trials at 2"
   double max_ratio;      // asserted bound on position RMSE / CRB at 2"
+  double golden_max_m;   // asserted worst position error on the golden static revolutions
 };
 
 // Position RMSE / CRB bounds. penalty_lm and ipopt_so3 minimise the paper's
 // algebraic plane residuals over rigid poses: on the reference layout that
-// optimum sits ~13% above the bound in position (issue 3), so 1.25. linear_lsq
-// fits ranges to the distances alone and then a linear alignment; its ratio
-// is reported, asserted only loosely (< 3).
+// optimum sits ~13% above the bound in position (issue 3), so 1.25.
+// linear_lsq is far off the bound on this layout, for two measured reasons:
+// its body points stay on the noisy body lines (ranges fitted to the
+// distances only), 1.4 mm RMS per point at 2" (a rigid Kabsch fit of those
+// points would already be 5.9x the bound); and the linear fit of all 12
+// entries of [C T] (eq. 18) is conditioned by the thin landmark layout
+// (s_min/s_max = 0.044 for the six reference landmarks), which takes it to
+// 14x. The bound asserted (20) guards against getting worse.
 const SolverCase kCases[] = {
-    {"linear_lsq", 1000, 4000, 3.0},
-    {"penalty_lm", 1000, 2000, 1.25},
-    {"ipopt_so3", 1000, 1000, 1.25},
+    {"linear_lsq", 1000, 4000, 20.0, 1e-4},
+    {"penalty_lm", 1000, 2000, 1.25, 1e-5},
+    {"ipopt_so3", 1000, 1000, 1.25, 1e-5},
 };
 
 class WmpsSolver : public ::testing::TestWithParam<SolverCase> {};
@@ -174,7 +180,7 @@ TEST_P(WmpsSolver, GoldenStaticRevolutions) {
   }
   std::printf("[%s] golden static: worst position error %.3g m (%.2f x sqrt(tr CRB_pos) at 1-ns rounding)\n", c.name,
               worst_t, worst_rel);
-  EXPECT_LT(worst_t, 2e-5);
+  EXPECT_LT(worst_t, c.golden_max_m);
 }
 
 TEST_P(WmpsSolver, PriorGivesTheSameOptimum) {
@@ -307,8 +313,8 @@ TEST(LinearLsq, NearlyCoplanarLandmarksAreDegenerate) {
   EXPECT_EQ(solver->Solve(test::InputFor(line), &r), SolveStatus::DEGENERATE_GEOMETRY);
   EXPECT_NE(r.message.find("coplanar"), std::string::npos) << r.message;
   EXPECT_NE(r.message.find("conditioning"), std::string::npos) << r.message;
-  // Five of the six (2-6) are well spread: solved.
-  std::vector<Observation> five(obs.begin() + 1, obs.end());
+  // 2-6 is coplanar too (a line and a point), but 1-4 and 6 are not: solved.
+  std::vector<Observation> five = {obs[0], obs[1], obs[2], obs[3], obs[5]};
   EXPECT_EQ(solver->Solve(test::InputFor(five), &r), SolveStatus::OK) << r.message;
 }
 

@@ -42,8 +42,6 @@ std::unique_ptr<LinearLsq> LinearLsq::Create(const SolverOptions& so, std::strin
 namespace {
 
 using wmps::kMaxObs;
-using VecN = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxObs, 1>;
-using MatN = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxObs, kMaxObs>;
 
 // kappa = s_min / s_max of the centred points (singular values of the 3 x n
 // centred matrix = square roots of the scatter matrix's eigenvalues).
@@ -91,54 +89,15 @@ SolveStatus LinearLsq::Solve(const SolveInput& in, SolveResult* out) {
   wmps::SeedOptions so;
   so.collinear_sine = opt_.collinear_sine;
   so.max_triples = opt_.max_triples;
-  so.max_misfit_rad = opt_.max_residual_rad;
   wmps::Seed seed;
   if (!wmps::MakeSeed(in, n, so, "linear_lsq", &seed, out)) return out->status;
   out->candidates = seed.candidates;
 
-  // Gauss-Newton on the ranges: r_ij = |P_i - P_j| - L_ij.
-  double L[kMaxObs * (kMaxObs - 1) / 2];
-  {
-    int k = 0;
-    for (int i = 0; i < n; ++i)
-      for (int j = i + 1; j < n; ++j) L[k++] = (in.obs[i].landmark - in.obs[j].landmark).norm();
-  }
-  VecN lam(n), g(n), step(n);
-  for (int i = 0; i < n; ++i) lam(i) = seed.range[i];
-  MatN H(n, n);
-  Eigen::LDLT<MatN> ldlt(n);
-  bool converged = false;
+  // Gauss-Newton on the ranges (distance constraints of eq. 24).
   int it = 0;
-  for (; it < opt_.max_iterations && !converged; ++it) {
-    H.setZero();
-    g.setZero();
-    Vec3 P[kMaxObs];
-    for (int i = 0; i < n; ++i) P[i] = seed.lines[i].p + lam(i) * seed.lines[i].f;
-    int k = 0;
-    for (int i = 0; i < n; ++i)
-      for (int j = i + 1; j < n; ++j, ++k) {
-        const Vec3 d = P[i] - P[j];
-        const double r = d.norm();
-        if (!(r > 0)) continue;
-        const Vec3 u = d / r;
-        const double e = r - L[k];
-        const double ji = u.dot(seed.lines[i].f), jj = -u.dot(seed.lines[j].f);
-        H(i, i) += ji * ji;
-        H(j, j) += jj * jj;
-        H(i, j) += ji * jj;
-        H(j, i) += ji * jj;
-        g(i) += ji * e;
-        g(j) += jj * e;
-      }
-    ldlt.compute(H);
-    if (ldlt.info() != Eigen::Success) break;
-    step = ldlt.solve(g);
-    if (!step.allFinite()) break;
-    lam -= step;
-    converged = step.lpNorm<Eigen::Infinity>() < opt_.range_tolerance;
-  }
+  const bool converged = wmps::RefineRanges(in.obs, opt_.max_iterations, opt_.range_tolerance, &seed, &it);
   out->iterations = it;
-  if (!converged || !(lam.minCoeff() > 0)) {
+  if (!converged) {
     char buf[200];
     std::snprintf(buf, sizeof buf,
                   "linear_lsq: Gauss-Newton on the receiver ranges did not converge in %d iterations (tolerance %.3g m)",
@@ -151,7 +110,7 @@ SolveStatus LinearLsq::Solve(const SolveInput& in, SolveResult* out) {
   Vec3 cb = Vec3::Zero(), cn = Vec3::Zero();
   Vec3 Pb[kMaxObs];
   for (int i = 0; i < n; ++i) {
-    Pb[i] = seed.lines[i].p + lam(i) * seed.lines[i].f;
+    Pb[i] = seed.lines[i].p + seed.range[i] * seed.lines[i].f;
     cb += Pb[i];
     cn += in.obs[i].landmark;
   }

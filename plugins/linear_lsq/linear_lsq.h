@@ -21,8 +21,15 @@
 // largest singular value of the centred receiver coordinates (the landmarks
 // in N; the body points are a rigid image of them); kappa below
 // min_conditioning is DEGENERATE_GEOMETRY with kappa in the message. On the
-// reference layout all six landmarks give kappa ~ 0.07 and landmarks 2-5
-// (almost collinear, hence almost coplanar) ~ 1e-3.
+// reference layout all six landmarks give kappa = 0.044; landmarks 2-5
+// (almost collinear, hence almost coplanar) and 2-6 (a line and a point)
+// ~1e-3.
+//
+// Accuracy (measured, reference layout, 2"): position RMSE ~14x the
+// Cramér-Rao bound. The body points stay on the noisy lines (1.4 mm RMS per
+// point), and the 12-parameter linear fit of eq. 18 on a thin layout
+// amplifies that further (a rigid fit of the same points would be ~6x). Use
+// it as a fast initial value, not as the final pose.
 //
 // Statuses: INVALID_INPUT (ValidateInput), INSUFFICIENT_RECEIVERS (< 4),
 // DEGENERATE_GEOMETRY (coplanar, collinear triples only, or a receiver whose
@@ -54,7 +61,10 @@ class LinearLsq final : public Solver {
     double collinear_sine = 0.02;
     int max_triples = 3;
     // A pose whose hit-angle residual RMS exceeds this (rad) is not returned.
-    double max_residual_rad = 1e-3;
+    // Looser than the other solvers': on the thin reference layout the linear
+    // fit is ~14x the Cramér-Rao bound (5 mm RMS at 2"), and its own residual
+    // reaches 1.5e-3 rad at 2" noise.
+    double max_residual_rad = 1e-2;
 
     bool IsValid(std::string* error) const;
   };

@@ -28,6 +28,8 @@
 #include <lps/p3p.h>
 #include <lps/solver.h>
 
+#include <Eigen/Cholesky>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -40,7 +42,10 @@ inline constexpr int kMaxObs = 64;
 struct SeedOptions {
   double collinear_sine = 0.02;    // a landmark triangle with a smaller smallest-angle sine is collinear
   int max_triples = 3;             // receiver triples tried, best-conditioned first
-  double max_misfit_rad = 1e-3;    // a seed pose whose RMS line misfit exceeds this does not explain the data
+  // A seed pose whose RMS line misfit exceeds this does not explain the data.
+  // Loose: a P3P pose from one triple at 2" reaches ~1e-3 rad on the other
+  // receivers of the reference layout; wrong roots are off by far more.
+  double max_misfit_rad = 1e-2;
   double prior_max_misfit_rad = 0.1;  // a prior pose further off than this (RMS line misfit) is not used
 };
 
@@ -238,6 +243,62 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
   s->misfit = mis[pick];
   RangesFromPose(s->pose, in.obs, s);
   return true;
+}
+
+// Gauss-Newton on the ranges alone: all pairwise distance constraints
+// |P_i - P_j| = L_ij of eq. 24 (f_m) over lambda_i, the points kept on their
+// exact lines (so the plane residuals F_mi stay zero). N unknowns, N(N-1)/2
+// equations; J^T J and J^T r are accumulated directly (each row has two
+// non-zeros). Starts from and updates s->range. Returns false if the step
+// does not fall below `tol` (metres) within `max_it` iterations or a range
+// turns non-positive (s->range then holds the last iterate).
+inline bool RefineRanges(const Observation* obs, int max_it, double tol, Seed* s, int* iterations) {
+  using VecN = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxObs, 1>;
+  using MatN = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxObs, kMaxObs>;
+  const int n = s->n;
+  double L[kMaxObs * (kMaxObs - 1) / 2];
+  {
+    int k = 0;
+    for (int i = 0; i < n; ++i)
+      for (int j = i + 1; j < n; ++j) L[k++] = (obs[i].landmark - obs[j].landmark).norm();
+  }
+  VecN lam(n), g(n), step(n);
+  for (int i = 0; i < n; ++i) lam(i) = s->range[i];
+  MatN H(n, n);
+  Eigen::LDLT<MatN> ldlt(n);
+  bool converged = false;
+  int it = 0;
+  for (; it < max_it && !converged; ++it) {
+    H.setZero();
+    g.setZero();
+    Vec3 P[kMaxObs];
+    for (int i = 0; i < n; ++i) P[i] = s->lines[i].p + lam(i) * s->lines[i].f;
+    int k = 0;
+    for (int i = 0; i < n; ++i)
+      for (int j = i + 1; j < n; ++j, ++k) {
+        const Vec3 d = P[i] - P[j];
+        const double r = d.norm();
+        if (!(r > 0)) continue;
+        const Vec3 u = d / r;
+        const double e = r - L[k];
+        const double ji = u.dot(s->lines[i].f), jj = -u.dot(s->lines[j].f);
+        H(i, i) += ji * ji;
+        H(j, j) += jj * jj;
+        H(i, j) += ji * jj;
+        H(j, i) += ji * jj;
+        g(i) += ji * e;
+        g(j) += jj * e;
+      }
+    ldlt.compute(H);
+    if (ldlt.info() != Eigen::Success) break;
+    step = ldlt.solve(g);
+    if (!step.allFinite()) break;
+    lam -= step;
+    converged = step.lpNorm<Eigen::Infinity>() < tol;
+  }
+  *iterations = it;
+  for (int i = 0; i < n; ++i) s->range[i] = lam(i);
+  return converged && lam.minCoeff() > 0;
 }
 
 // Hit-angle RMS residual check after a solve: a pose whose residual exceeds

@@ -21,6 +21,7 @@ bool PenaltyLm::Options::IsValid(std::string* error) const {
   if (!(gradient_tolerance >= 0)) return *error = "gradient_tolerance must be >= 0", false;
   if (!(parameter_tolerance >= 0)) return *error = "parameter_tolerance must be >= 0", false;
   if (max_iterations < 1) return *error = "max_iterations must be >= 1", false;
+  if (!(initial_trust_region_radius > 0)) return *error = "initial_trust_region_radius must be > 0", false;
   if (linear_solver != "dense_qr" && linear_solver != "dense_normal_cholesky")
     return *error = "linear_solver must be dense_qr or dense_normal_cholesky", false;
   if (!(collinear_sine > 0 && collinear_sine < 1)) return *error = "collinear_sine must be in (0, 1)", false;
@@ -37,6 +38,7 @@ std::unique_ptr<PenaltyLm> PenaltyLm::Create(const SolverOptions& so, std::strin
       !so.Get("gradient_tolerance", &o.gradient_tolerance, error) ||
       !so.Get("parameter_tolerance", &o.parameter_tolerance, error) ||
       !so.Get("max_iterations", &o.max_iterations, error) ||
+      !so.Get("initial_trust_region_radius", &o.initial_trust_region_radius, error) ||
       !so.GetChoice("linear_solver", {"dense_qr", "dense_normal_cholesky"}, &o.linear_solver, error) ||
       !so.Get("collinear_sine", &o.collinear_sine, error) || !so.Get("max_triples", &o.max_triples, error) ||
       !so.Get("max_residual_rad", &o.max_residual_rad, error) || !so.CheckAllUsed(error))
@@ -184,6 +186,7 @@ PenaltyLm::PenaltyLm(const Options& o) : opt_(o), impl_(std::make_unique<Impl>()
   s.gradient_tolerance = o.gradient_tolerance;
   s.parameter_tolerance = o.parameter_tolerance;
   s.max_num_iterations = o.max_iterations;
+  s.initial_trust_region_radius = o.initial_trust_region_radius;
   impl_->data.sqrt_md = std::sqrt(o.distance_penalty);
   impl_->data.sqrt_mo = std::sqrt(o.orthogonality_penalty);
 }
@@ -205,10 +208,20 @@ SolveStatus PenaltyLm::Solve(const SolveInput& in, SolveResult* out) {
   wmps::SeedOptions so;
   so.collinear_sine = opt_.collinear_sine;
   so.max_triples = opt_.max_triples;
-  so.max_misfit_rad = opt_.max_residual_rad;
   wmps::Seed seed;
   if (!wmps::MakeSeed(in, n, so, "penalty_lm", &seed, out)) return out->status;
   out->candidates = seed.candidates;
+  // The ranges fitted to every inter-landmark distance along the exact lines
+  // (eq. 29 over all receivers): the body points then satisfy the plane
+  // constraints exactly and the distance constraints up to the noise, so LM
+  // starts inside the narrow valley that a large M makes. If that fit does
+  // not converge, the unrefined ranges are kept.
+  {
+    double saved[kMaxObs];
+    std::copy(seed.range, seed.range + n, saved);
+    int it = 0;
+    if (!wmps::RefineRanges(in.obs, 20, 1e-10, &seed, &it)) std::copy(saved, saved + n, seed.range);
+  }
 
   Impl& im = *impl_;
   Data& d = im.data;

@@ -26,7 +26,11 @@
 // from core's non-central P3P on the best-conditioned triple, the root that
 // explains every receiver best, points on the lines (eq. 28); or, with a prior
 // pose (tracking or a previous chain stage), eq. 30: P_i = prior.ToBody(P_i^n)
-// projected on the receiver's line. Stage (b) starts from the seed pose.
+// projected on the receiver's line. Before LM, the ranges along the lines
+// are fitted to all the inter-landmark distances (Gauss-Newton, eq. 29
+// generalised to N receivers; wmps::RefineRanges), so stage (a) starts with
+// the plane residuals zero and the distance residuals at the noise level.
+// Stage (b) starts from the seed pose.
 // (wmps_seed.h, shared with linear_lsq and ipopt_so3.)
 //
 // The penalty factors M_d, M_o are options (the paper uses one M for both;
@@ -61,6 +65,13 @@ class PenaltyLm final : public Solver {
     double gradient_tolerance = 1e-14;
     double parameter_tolerance = 1e-12;
     int max_iterations = 50;                // per stage
+    // LM starts with damping 1 / radius on the Jacobi-scaled normal equations.
+    // With M = 1e6 the curvatures differ by ~M between the distance and the
+    // plane directions, and Ceres' default (1e4) damps the soft directions so
+    // much that each stage takes 10-20 iterations; 1e12 starts as
+    // Gauss-Newton (4 + 3 iterations from the seed; the radius shrinks on
+    // any rejected step as usual).
+    double initial_trust_region_radius = 1e12;
     std::string linear_solver = "dense_qr";  // or dense_normal_cholesky
     // Initial value (wmps_seed.h) and the final residual check.
     double collinear_sine = 0.02;
