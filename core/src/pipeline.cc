@@ -91,6 +91,7 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
 
   if (stages) stages->clear();
   bool have = false;
+  bool last_stage_ok = false;
   Pose seed;
   out->status = SolveStatus::INTERNAL_ERROR;
   out->message.clear();
@@ -102,6 +103,7 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
     stage_result_.candidates = 0;
     stage_result_.iterations = 0;
     const SolveStatus s = stages_[i]->Solve(in, &stage_result_);
+    if (i + 1 == stages_.size()) last_stage_ok = HasPose(s);
     if (stages) {
       if (!stages->empty()) *stages += '>';
       *stages += names_[i];
@@ -127,9 +129,12 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
                   out->rms_residual_rad / calib_.sigma, residual_flag_factor_);
     out->message = buf;
   }
-  // Only OK poses are tracked: a flagged pose must not seed the next
-  // revolution or the twist.
-  if (have && out->status == SolveStatus::OK) {
+  // Tracked: OK poses, and flagged poses produced by the chain's last stage
+  // (the refinement). A moving transmitter's first revolutions are flagged
+  // until the twist from tracking lets the stages model the motion, so those
+  // refined poses must seed it; a flagged pose from an earlier stage (whose
+  // refinement failed) is not trusted.
+  if (have && (out->status == SolveStatus::OK || (out->status == SolveStatus::HIGH_RESIDUAL && last_stage_ok))) {
     history_.push_back({t, out->pose});
     while (static_cast<int>(history_.size()) > tracking_.twist_window) history_.pop_front();
   }
