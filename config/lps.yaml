@@ -12,6 +12,10 @@ tracking:
 
 residual_flag_factor: 5   # residual RMS above 5 sigma => status HIGH_RESIDUAL (pose kept, flagged)
 
+solver_options:           # defaults for every transmitter (a transmitter's own solver_options override)
+  ml_refine:
+    motion: joint         # estimate the yaw rate from each revolution; v from tracking (see plugins/ml_refine)
+
 transmitters:
   - id: 1
     rev_per_s: 30                 # omega = 60 pi rad/s
@@ -21,7 +25,7 @@ transmitters:
       - {a: -0.81989998, b: 0.00766409,  c: 0.57245549, d: 0.0027458}
     elevation_limits_deg: [-60, 60]
     sigma_arcsec: 2               # scanning-angle accuracy (1 sigma)
-    chain: [closed_form_3pt]
+    chain: [closed_form_3pt, ml_refine]   # default 6-DoF chain: closed form seeds the maximum-likelihood refinement
 
 landmarks:
   - {id: 1, x: 6.610839, y: 0.129120, z: 0.952740}
@@ -30,3 +34,16 @@ landmarks:
   - {id: 4, x: 4.724948, y: 4.671676, z: 2.144130}
   - {id: 5, x: 4.719113, y: 5.831355, z: 2.150470}
   - {id: 6, x: 6.604870, y: 6.478240, z: 1.601700}
+
+# The DDS node (lps_node, lps_sim_pub, lps_echo). Topics <topic_prefix>timing,
+# pose, health, truth. QoS profiles from qos_file (relative to this file).
+node:
+  name: lps_node
+  domain_id: 0
+  topic_prefix: "lps/"
+  qos_file: lps_qos.xml
+  queue_depth: 2                  # revolutions queued per transmitter; older ones are dropped and counted
+  max_hits: 64                    # more hits in one timing sample => INVALID_INPUT
+  max_strobe_spread_ns: 1000      # the hits of one sample must share the strobe t0
+  health_period_s: 1.0
+  log_level: info
