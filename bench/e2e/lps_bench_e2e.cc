@@ -11,8 +11,9 @@
 //
 // Timings: lps::Simulator on the reference calibration and landmarks
 // (config/lps.yaml), one lps::CircleWeave per transmitter (phase 2 pi i / N),
-// sigma 2 arcsec, rotor speed = the publishing rate; by default the pose is
-// frozen at each strobe (--moving: each hit at the pose of its instant).
+// sigma 2 arcsec, rotor speed = the publishing rate; each hit at the pose of
+// its own instant (--frozen: pose frozen over each revolution, which the
+// node's tracking twist then contradicts).
 // The node gets a generated configuration: the base file's first transmitter
 // replicated as ids 1..N with rev_per_s = rate (optionally --chain), and
 // node.qos_file / domain_id / log_level set.
@@ -57,18 +58,19 @@ struct Options {
   std::string qos, recv = "listener", config, chain, out, md, logdir = ".", node_exe, echo_exe, prefix = "lps/";
   std::string label;
   int domain = 77;
-  bool moving = false, echo_waitset = false;
+  bool moving = true, echo_waitset = false;
   double warmup_s = 1.0, drain_s = 1.0;
 };
 
 struct Spec {
   std::string target;  // node | echo
+  std::string chain;   // node: chain override "a>b" ("" = --chain or the configuration's)
   int ntx = 1;
   double rate = 30;
   double duration = 10;
   std::string Name() const {
     std::ostringstream s;
-    s << target << " " << ntx << "tx@" << rate << "Hz " << duration << "s";
+    s << target << (chain.empty() ? "" : "/" + chain) << " " << ntx << "tx@" << rate << "Hz " << duration << "s";
     return s.str();
   }
 };
@@ -196,11 +198,12 @@ std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& 
     YAML::Node t = YAML::Clone(tx0);
     t["id"] = i + 1;
     t["rev_per_s"] = s.rate;
-    if (!o.chain.empty()) {
+    const std::string chain = !s.chain.empty() ? s.chain : o.chain;
+    if (!chain.empty()) {
       YAML::Node c(YAML::NodeType::Sequence);
-      std::stringstream ss(o.chain);
+      std::stringstream ss(chain);
       std::string x;
-      while (std::getline(ss, x, ',')) c.push_back(x);
+      while (std::getline(ss, x, chain.find('>') != std::string::npos ? '>' : ',')) c.push_back(x);
       t["chain"] = c;
     }
     txs.push_back(t);
@@ -228,7 +231,8 @@ struct Rx : public fdds::DataReaderListener {
   std::vector<int64_t> lat;
   std::atomic<size_t> nlat{0};
   std::atomic<uint64_t> deadline_missed{0}, unmatched{0}, ok{0}, flagged{0}, failed{0};
-  std::string chain;
+  std::string chain;  // of the first pose with a pose (else of the first pose)
+  bool chain_ok = false;
   lps::msg::Pose p;
 
   explicit Rx(int n, size_t cap) : ntx(n), sweep_of(n * kRing), written_at(n * kRing), lat(cap) {
@@ -263,7 +267,10 @@ struct Rx : public fdds::DataReaderListener {
       if (st == lps::msg::OK) ++ok;
       else if (st == lps::msg::HIGH_RESIDUAL) ++flagged;
       else ++failed;
-      if (chain.empty()) chain = p.chain().to_string();
+      if (chain.empty() || (!chain_ok && (st == lps::msg::OK || st == lps::msg::HIGH_RESIDUAL))) {
+        chain = p.chain().to_string();
+        chain_ok = st == lps::msg::OK || st == lps::msg::HIGH_RESIDUAL;
+      }
     }
   }
   void on_data_available(fdds::DataReader* r) override { Drain(r); }
@@ -281,7 +288,7 @@ double Pct(std::vector<int64_t>& v, double q) {
 Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int index) {
   Result res;
   res.spec = s;
-  const std::string tag = s.target + "_" + std::to_string(s.ntx) + "tx_" + std::to_string(static_cast<int>(s.rate)) +
+  const std::string tag = s.target + (s.chain.empty() ? "" : "_chain") + "_" + std::to_string(s.ntx) + "tx_" + std::to_string(static_cast<int>(s.rate)) +
                           "hz_" + std::to_string(index);
   const auto tracks = Simulate(cfg, s.ntx, s.rate, o.moving);
 
@@ -427,7 +434,7 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
 }
 
 json ToJson(const Result& r) {
-  return {{"target", r.spec.target},   {"transmitters", r.spec.ntx}, {"rate_hz", r.spec.rate},
+  return {{"target", r.spec.target}, {"chain_override", r.spec.chain},   {"transmitters", r.spec.ntx}, {"rate_hz", r.spec.rate},
           {"duration_s", r.spec.duration}, {"ok", r.ok},             {"error", r.error},
           {"published", r.published},  {"received", r.received},     {"lost", r.lost},
           {"late", r.late},            {"deadline_missed", r.deadline_missed},
@@ -477,7 +484,10 @@ bool ParseSpec(const std::string& text, Spec* s) {
   std::stringstream ss(text);
   std::string x;
   while (std::getline(ss, x, ':')) f.push_back(x);
-  if (f.size() != 4 || (f[0] != "node" && f[0] != "echo")) return false;
+  if (f.size() != 4) return false;
+  const size_t slash = f[0].find('/');
+  if (slash != std::string::npos) s->chain = f[0].substr(slash + 1), f[0] = f[0].substr(0, slash);
+  if (f[0] != "node" && f[0] != "echo") return false;
   try {
     s->target = f[0];
     s->ntx = std::stoi(f[1]);
@@ -499,7 +509,9 @@ int main(int argc, char** argv) {
   o.node_exe = exe_dir + "/lps_node";
   o.echo_exe = exe_dir + "/lps_bench_echo";
   o.config = lps::DefaultConfigPath();
-  app.add_option("--case", o.cases, "TARGET:TRANSMITTERS:RATE_HZ:SECONDS, TARGET node|echo (repeatable)");
+  app.add_option("--case", o.cases,
+                 "TARGET:TRANSMITTERS:RATE_HZ:SECONDS, TARGET echo | node | node/CHAIN (e.g. "
+                 "node/closed_form_3pt>ml_refine) (repeatable)");
   app.add_option("--search", o.searches,
                  "TARGET:SECONDS: highest 1-transmitter rate (30 Hz doubling, then one bisection step) "
                  "without loss or late poses");
@@ -509,7 +521,10 @@ int main(int argc, char** argv) {
   app.add_flag("--echo-waitset", o.echo_waitset, "echo takes timing samples on a WaitSet thread");
   app.add_option("--config", o.config, "base configuration (default: " + o.config + ")");
   app.add_option("--chain", o.chain, "node chain override, comma-separated (default: the configuration's)");
-  app.add_flag("--moving", o.moving, "simulate motion within each revolution (default: pose frozen per revolution)");
+  bool frozen = false;
+  app.add_flag("--frozen", frozen,
+               "freeze the pose over each revolution (default: each hit at the pose of its own instant, as the "
+               "tracking twist assumes)");
   app.add_option("-d,--domain", o.domain, "DDS domain id (keep away from other runs)");
   app.add_option("--prefix", o.prefix, "topic prefix");
   app.add_option("--warmup", o.warmup_s, "seconds published before measuring");
@@ -520,6 +535,7 @@ int main(int argc, char** argv) {
   app.add_option("--node", o.node_exe, "lps_node executable");
   app.add_option("--echo", o.echo_exe, "lps_bench_echo executable");
   CLI11_PARSE(app, argc, argv);
+  o.moving = !frozen;
 
   if (o.qos.empty()) {
     const std::string beside = o.config.substr(0, o.config.rfind('/') + 1) + "lps_qos.xml";
@@ -568,6 +584,8 @@ int main(int argc, char** argv) {
     const size_t c = text.find(':');
     Spec s;
     s.target = text.substr(0, c);
+    if (const size_t sl = s.target.find('/'); sl != std::string::npos)
+      s.chain = s.target.substr(sl + 1), s.target = s.target.substr(0, sl);
     s.duration = c == std::string::npos ? 5.0 : std::stod(text.substr(c + 1));
     double good = 0, bad = 0;
     auto sustained = [](const Result& r) { return r.ok && r.lost == 0 && r.late == 0 && r.received > 0; };
@@ -583,7 +601,7 @@ int main(int argc, char** argv) {
       s.rate = std::round((good + bad) / 2);
       if (sustained(run(s))) good = s.rate;
     }
-    searches.push_back({{"target", s.target}, {"max_sustained_rate_hz", good}, {"first_failed_rate_hz", bad}});
+    searches.push_back({{"target", s.target}, {"chain_override", s.chain}, {"max_sustained_rate_hz", good}, {"first_failed_rate_hz", bad}});
     std::fprintf(stderr, "lps_bench_e2e: %s sustains %g Hz (first failure at %g Hz)\n", s.target.c_str(), good, bad);
   }
 

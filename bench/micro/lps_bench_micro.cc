@@ -29,7 +29,8 @@
 //    `frozen` = pose frozen at each strobe, `moving` = each hit at the pose of
 //    its own instant.
 //
-// Counters: success (fraction with a pose within 1 cm of the truth), iters
+// Counters: success (fraction with a pose, OK or HIGH_RESIDUAL, within 1 cm of
+// the truth), high_residual (fraction flagged HIGH_RESIDUAL), iters
 // (mean SolveResult::iterations), pos_err_mm (RMS over successes), allocs
 // (heap allocations per solve after warm-up: every malloc/calloc/realloc,
 // which includes operator new and Eigen's dynamic matrices) and news (the
@@ -348,11 +349,12 @@ const Scenario* GetScenario(const std::string& kind, int n) {
 }
 
 struct Tally {
-  int64_t ok = 0, iters = 0, n = 0;
+  int64_t ok = 0, iters = 0, n = 0, flagged = 0;
   double se = 0;
   void Add(const SolveResult& r, const Pose& truth) {
     ++n;
     iters += r.iterations;
+    flagged += r.status == SolveStatus::HIGH_RESIDUAL;
     if (HasPose(r.status)) {
       const double e = (r.pose.T - truth.T).norm();
       if (e < kSuccessM) ++ok, se += e * e;
@@ -379,6 +381,7 @@ void ReportTally(benchmark::State& st, const Tally& t) {
   st.counters["success"] = t.n ? static_cast<double>(t.ok) / t.n : 0;
   st.counters["iters"] = t.n ? static_cast<double>(t.iters) / t.n : 0;
   st.counters["pos_err_mm"] = t.ok ? 1e3 * std::sqrt(t.se / t.ok) : 0;
+  st.counters["high_residual"] = t.n ? static_cast<double>(t.flagged) / t.n : 0;
 }
 
 void BM_Solve(benchmark::State& st, Solver* solver, const Scenario* sc) {
@@ -589,19 +592,35 @@ int Setup(int* argc, char** argv) {
     benchmark::RegisterBenchmark(("TimingToAngles/" + std::to_string(n)).c_str(), BM_TimingToAngles, sc);
     benchmark::RegisterBenchmark(("FinalizeResult/" + std::to_string(n)).c_str(), BM_FinalizeResult, sc);
   }
+  // Solvers with paper variants are timed per variant (option -> values); the rest with their options.
+  const std::map<std::string, std::pair<std::string, std::vector<std::string>>> variants = {
+      {"bearing_svd", {"variant", {"initial", "bounded", "scaled", "weighted"}}}};
   for (const std::string& name : G->host.Available()) {
-    auto s = G->host.Create(name, OptionsFor(name), &err);
-    if (!s) {
-      std::fprintf(stderr, "lps_bench_micro: cannot create %s: %s\n", name.c_str(), err.c_str());
-      continue;
+    std::vector<std::pair<std::string, SolverOptions>> configs;  // label, options
+    auto v = variants.find(name);
+    if (v != variants.end()) {
+      for (const auto& value : v->second.second) {
+        SolverOptions o = OptionsFor(name);
+        if (o.Has(v->second.first)) continue;  // fixed by --lps_opt or the configuration
+        o.Set(v->second.first, value);
+        configs.emplace_back(name + ":" + value, o);
+      }
     }
-    Solver* solver = s.get();
-    G->solvers.push_back(std::move(s));
-    const bool planar = name.rfind("bearing", 0) == 0;
-    for (int n : kReceivers) {
-      const Scenario* sc = GetScenario(planar ? "planar" : "static", n);
-      benchmark::RegisterBenchmark(("Solve/" + name + "/" + std::to_string(n)).c_str(), BM_Solve, solver, sc)
-          ->Unit(benchmark::kMicrosecond);
+    if (configs.empty()) configs.emplace_back(name, OptionsFor(name));
+    for (const auto& [label, opts] : configs) {
+      auto s = G->host.Create(name, opts, &err);
+      if (!s) {
+        std::fprintf(stderr, "lps_bench_micro: cannot create %s: %s\n", label.c_str(), err.c_str());
+        continue;
+      }
+      Solver* solver = s.get();
+      G->solvers.push_back(std::move(s));
+      const bool planar = name.rfind("bearing", 0) == 0;
+      for (int n : kReceivers) {
+        const Scenario* sc = GetScenario(planar ? "planar" : "static", n);
+        benchmark::RegisterBenchmark(("Solve/" + label + "/" + std::to_string(n)).c_str(), BM_Solve, solver, sc)
+            ->Unit(benchmark::kMicrosecond);
+      }
     }
   }
   // Chains: the configured default, closed_form_3pt>ml_refine, and any --lps_chain.
