@@ -60,14 +60,15 @@ struct Seed {
   bool from_prior = false;
 };
 
-// Angle between receiver i's line and its landmark mapped into the body frame by
-// `pose` (perpendicular distance / range). Large when the point is behind.
+// Misfit of receiver i's line and its landmark mapped into the body frame by
+// `pose`: perpendicular distance / range, the tangent of the angle (equal to
+// it for the small angles that matter; no trigonometry on the hot path).
+// Large when the point is behind the transmitter.
 inline double LineMisfit(const p3p::Line& l, const Pose& pose, const Vec3& landmark) {
   const Vec3 q = pose.ToBody(landmark) - l.p;
   const double along = q.dot(l.f);
-  const double perp = (q - along * l.f).norm();
   if (!(along > 0)) return kPi;
-  return std::atan2(perp, along);
+  return (q - along * l.f).norm() / along;
 }
 
 inline double RmsMisfit(const Seed& s, const Pose& pose, const Observation* obs) {
