@@ -1,0 +1,142 @@
+// Pipeline: chains, fallback, tracking (wMPS eq. 30), the residual flag.
+#include "test_util.h"
+
+#include <lps/model.h>
+#include <lps/timing.h>
+
+namespace lps {
+namespace {
+
+std::unique_ptr<Pipeline> Make(const std::vector<std::string>& chain, Config* cfg_out = nullptr) {
+  Config cfg = test::ReferenceConfig();
+  cfg.transmitters[0].chain = chain;
+  std::string e;
+  auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  EXPECT_TRUE(p) << e;
+  if (cfg_out) *cfg_out = cfg;
+  return p;
+}
+
+std::vector<Observation> ToObs(const SimRevolution& rev) {
+  std::vector<Observation> obs;
+  for (const auto& h : rev.hits) {
+    Observation o;
+    o.receiver_id = h.receiver_id;
+    o.landmark = test::RefMap().Find(h.receiver_id)->p;
+    std::string e;
+    EXPECT_TRUE(TimingToAngles(h, test::RefCal().omega, &o.theta[0], &o.theta[1], &e)) << e;
+    obs.push_back(o);
+  }
+  return obs;
+}
+
+TEST(Pipeline, ChainStringAndStagesRun) {
+  auto p = Make({"closed_form_3pt", "closed_form_3pt"});
+  ASSERT_TRUE(p);
+  EXPECT_EQ(p->ChainString(), "closed_form_3pt>closed_form_3pt");
+  const Pose truth = Pose::FromQuaternion(Eigen::Quaterniond::Identity(), Vec3(2, 3, 1));
+  const auto obs = test::ObservationsAt(truth);
+  SolveResult r;
+  std::string stages;
+  ASSERT_EQ(p->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega, 0.0, &r, &stages),
+            SolveStatus::OK)
+      << r.message;
+  EXPECT_EQ(stages, "closed_form_3pt>closed_form_3pt");
+  EXPECT_LT((r.pose.T - truth.T).norm(), 1e-6);
+  EXPECT_GT(r.solve_ns, 0);
+  EXPECT_TRUE(r.has_covariance);
+}
+
+TEST(Pipeline, FailedStageFallsThroughAndIsReported) {
+  // Two receivers: every stage fails with INSUFFICIENT_RECEIVERS, the first failure is kept.
+  auto p = Make({"closed_form_3pt", "closed_form_3pt"});
+  const auto obs = test::ObservationsAt(Pose::FromQuaternion(Eigen::Quaterniond::Identity(), Vec3(2, 3, 1)));
+  SolveResult r;
+  std::string stages;
+  EXPECT_EQ(p->Solve(obs.data(), 2, test::RefCal().omega, 0.0, &r, &stages), SolveStatus::INSUFFICIENT_RECEIVERS);
+  EXPECT_EQ(stages, "closed_form_3pt!INSUFFICIENT_RECEIVERS>closed_form_3pt!INSUFFICIENT_RECEIVERS");
+  EXPECT_FALSE(r.message.empty());
+}
+
+TEST(Pipeline, TrackingPriorDisambiguatesThreeReceivers) {
+  // Three receivers admit several exact poses; the tracked pose of the
+  // previous revolution (within max_age_s) picks the right one.
+  auto p = Make({"closed_form_3pt"});
+  std::mt19937_64 rng(17);
+  int ambiguous_without = 0, checked = 0;
+  for (int k = 0; k < 100 && checked < 30; ++k) {
+    const Pose truth = RandomPose(rng);
+    auto all = test::ObservationsAt(truth);
+    if (all.size() != 6) continue;
+    std::vector<Observation> three = {all[0], all[2], all[5]};
+    p->ResetTracking();
+    SolveResult r;
+    std::string st;
+    if (p->Solve(three.data(), 3, test::RefCal().omega, 0.0, &r, &st) == SolveStatus::AMBIGUOUS) ++ambiguous_without;
+    // Six receivers first (unique), then three 1/30 s later: tracking resolves.
+    p->ResetTracking();
+    ASSERT_EQ(p->Solve(all.data(), 6, test::RefCal().omega, 0.0, &r, &st), SolveStatus::OK);
+    ASSERT_EQ(p->Solve(three.data(), 3, test::RefCal().omega, 1.0 / 30, &r, &st), SolveStatus::OK) << r.message;
+    EXPECT_LT((r.pose.T - truth.T).norm(), 1e-6);
+    // Too old a track (> max_age_s) is not used.
+    const SolveStatus late = p->Solve(three.data(), 3, test::RefCal().omega, 10.0, &r, &st);
+    EXPECT_TRUE(late == SolveStatus::AMBIGUOUS || (late == SolveStatus::OK && (r.pose.T - truth.T).norm() < 1e-6));
+    ++checked;
+  }
+  EXPECT_EQ(checked, 30);
+  EXPECT_GT(ambiguous_without, 0);
+}
+
+TEST(Pipeline, HighResidualIsFlaggedWithThePoseKept) {
+  // One receiver's timing is off by 2 mrad (~400 sigma): the pose is kept
+  // and flagged HIGH_RESIDUAL.
+  auto p = Make({"closed_form_3pt"});
+  const Pose truth = Pose::FromQuaternion(Eigen::Quaterniond(Eigen::AngleAxisd(1.0, Vec3::UnitZ())), Vec3(2, 3, 1));
+  auto obs = test::ObservationsAt(truth);
+  obs[3].theta[0] += 2e-3;
+  SolveResult r;
+  std::string st;
+  const SolveStatus s = p->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega, 0.0, &r, &st);
+  EXPECT_EQ(s, SolveStatus::HIGH_RESIDUAL) << r.message;
+  EXPECT_TRUE(HasPose(s));
+  EXPECT_GT(r.rms_residual_rad, 5 * test::RefCal().sigma);
+  EXPECT_NE(r.message.find("sigma"), std::string::npos) << r.message;
+}
+
+TEST(Pipeline, DefaultChainOnAMovingTransmitter) {
+  // The reference configuration's chain (closed_form_3pt > ml_refine, joint
+  // yaw rate) on a transmitter moving at 0.2 m/s with ~20 deg/s of yaw rate.
+  const Config& cfg = test::ReferenceConfig();
+  std::string e;
+  auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  if (!p) GTEST_FAIL() << e;
+  SimOptions so;
+  so.seed = 5;
+  Simulator sim(test::RefCal(), test::RefMap(), so);
+  const auto revs = sim.Run(CircleWeave{}, 150);
+  int ok = 0;
+  double ss = 0;
+  int n = 0;
+  double worst = 0;
+  for (const auto& rev : revs) {
+    const auto obs = ToObs(rev);
+    SolveResult r;
+    std::string st;
+    const SolveStatus s = p->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega,
+                                   (rev.t0 - so.start_ns) * 1e-9, &r, &st);
+    ok += s == SolveStatus::OK;
+    if (rev.sweep >= 10 && HasPose(s)) {
+      const double d = (r.pose.T - rev.truth.T).norm();
+      ss += d * d;
+      ++n;
+      worst = std::max(worst, d);
+    }
+  }
+  EXPECT_GE(ok, 140);
+  ASSERT_GT(n, 130);
+  EXPECT_LT(std::sqrt(ss / n), 2e-3) << "position RMS after ten revolutions of tracking";
+  EXPECT_LT(worst, 1e-2);
+}
+
+}  // namespace
+}  // namespace lps
