@@ -18,6 +18,7 @@
 
 #include <fstream>
 #include <random>
+#include <regex>
 #include <sstream>
 
 namespace lps {
@@ -382,10 +383,10 @@ TEST(BearingSvdPlugin, ChainThroughPipeline) {
   std::stringstream ss;
   ss << f.rdbuf();
   std::string text = ss.str();
-  const std::string from = "chain: [closed_form_3pt]";
-  const auto pos = text.find(from);
-  ASSERT_NE(pos, std::string::npos);
-  text.replace(pos, from.size(), "height_m: 1.1\n    chain: [bearing_svd]");
+  // Replace the transmitter's chain line (whatever it is) by height + [bearing_svd].
+  const std::regex chain_line(R"((\n[ \t]*)chain:[^\n]*)");
+  ASSERT_TRUE(std::regex_search(text, chain_line));
+  text = std::regex_replace(text, chain_line, "$1height_m: 1.1$1chain: [bearing_svd]", std::regex_constants::format_first_only);
   const Config cfg = ParseConfig(text, "bearing_svd_test.yaml");
   ASSERT_EQ(cfg.transmitters.size(), 1u);
   EXPECT_DOUBLE_EQ(cfg.transmitters[0].calib.height, 1.1);

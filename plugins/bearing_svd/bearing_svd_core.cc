@@ -59,8 +59,7 @@ struct System {
   double cb[kMaxBearings], sb[kMaxBearings];
 };
 
-// Smallest eigenvector of sum_i w_i^2 row_i row_i^T; sv ascending singular values.
-Vec4 SmallestVector(const System& s, const double* w, double sv[4]) {
+Mat4 Normal(const System& s, const double* w) {
   Mat4 N = Mat4::Zero();
   for (int i = 0; i < s.n; ++i) {
     const double wi = w ? w[i] : 1.0;
@@ -68,9 +67,44 @@ Vec4 SmallestVector(const System& s, const double* w, double sv[4]) {
     N.selfadjointView<Eigen::Lower>().rankUpdate(r);
   }
   N = N.selfadjointView<Eigen::Lower>();
+  return N;
+}
+
+// Smallest eigenvector of sum_i w_i^2 row_i row_i^T; sv ascending singular values.
+Vec4 SmallestVector(const System& s, const double* w, double sv[4]) {
+  const Mat4 N = Normal(s, w);
   Eigen::SelfAdjointEigenSolver<Mat4> es(N);
   for (int k = 0; k < 4; ++k) sv[k] = std::sqrt(std::max(0.0, es.eigenvalues()(k)));
   return es.eigenvectors().col(0);
+}
+
+// The same by inverse iteration from a nearby vector (the re-weighted solves
+// of `weighted`, whose weights change little): converges by the ratio of the
+// two smallest eigenvalues per step. Falls back to the full eigen-solve if it
+// has not converged to 1e-13 in 30 steps. Only sv[0] is updated.
+Vec4 SmallestVectorFrom(const System& s, const double* w, const Vec4& start, double sv[4]) {
+  const Mat4 N = Normal(s, w);
+  // A tiny shift keeps the Cholesky factor regular when N is exactly singular
+  // (noise-free); it does not change the eigenvectors. (LDLT would treat the
+  // near-zero pivot as zero and drop exactly the wanted direction.)
+  const Eigen::LLT<Mat4> ldlt(N + (1e-13 * N.trace()) * Mat4::Identity());
+  if (ldlt.info() == Eigen::Success) {
+    Vec4 v = start.normalized();
+    for (int it = 0; it < 30; ++it) {
+      Vec4 x = ldlt.solve(v);
+      const double nx = x.norm();
+      if (!(nx > 0) || !std::isfinite(nx)) break;
+      x /= nx;
+      if (x.dot(v) < 0) x = -x;
+      const double change = (x - v).norm();
+      v = x;
+      if (change < 1e-13) {
+        sv[0] = std::sqrt(std::max(0.0, v.dot(N * v)));
+        return v;
+      }
+    }
+  }
+  return SmallestVector(s, w, sv);
 }
 
 // The same from an SVD of the rows themselves (no squaring of the condition
@@ -219,7 +253,7 @@ CoreStatus SolvePlanar(const Eigen::Vector2d* L, const double* beta, const doubl
     weights(W, w);
     bool converged = false;
     while (r->svds < opt.max_svds) {
-      W = SmallestVector(s, w, r->sv);
+      W = SmallestVectorFrom(s, w, W, r->sv);
       ++r->svds;
       if (!Normalize(s, &W, &r->cheirality_agree)) return r->status = CoreStatus::kDegenerate;
       weights(W, wn);

@@ -28,7 +28,9 @@
 // W is the right singular vector of A's smallest singular value. `scaled` and
 // `weighted` (the product's path) take it as the eigenvector of the smallest
 // eigenvalue of the 4x4 normal matrix A^T A (fixed-size Eigen, no heap, about
-// 0.2 us per solve); `initial` and `bounded` work in raw world coordinates,
+// 0.7 us per solve; the re-weighted solves of `weighted` start from the
+// previous W and use inverse iteration on a Cholesky factor of the same 4x4 matrix,
+// falling back to the full eigen-solve); `initial` and `bounded` work in raw world coordinates,
 // where A^T A would lose half the digits (noise-free errors ~1e-8 instead of
 // 1e-12), so they use a Jacobi SVD of A itself (V only, fixed maximum size,
 // no heap). Scale: W_1^2 + W_2^2 = 1. Sign: cheirality of the
@@ -80,7 +82,9 @@ struct CoreResult {
   CoreStatus status = CoreStatus::kInvalid;
   PlanarPose pose;
   int svds = 0;               // eigen-solves performed (weighted: 2-3 typically)
-  double sv[4] = {0, 0, 0, 0};  // singular values of the final system, ascending
+  // Singular values, ascending: of the variant's system; for `weighted`, sv[0]
+  // is the final weighted system's and sv[1..3] the unweighted scaled one's.
+  double sv[4] = {0, 0, 0, 0};
   double cond_ratio = -1;     // sv2 / sv_max of the scaled unweighted system (-1: not computed)
   int cheirality_agree = 0;   // bearings whose sign agreed with the chosen W
 };
