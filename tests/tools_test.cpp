@@ -1,0 +1,109 @@
+// The offline tools end to end: lps_sim -> lps_solve, malformed rows reported
+// with line numbers and skipped, the run going on.
+#include "test_util.h"
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include <unistd.h>
+
+namespace lps {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string Shell(const std::string& cmd, int* status) {
+  std::string out;
+  FILE* f = popen((cmd + " 2>&1").c_str(), "r");
+  if (!f) return out;
+  char buf[4096];
+  while (size_t n = fread(buf, 1, sizeof buf, f)) out.append(buf, n);
+  *status = pclose(f);
+  return out;
+}
+
+class Tools : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("lps_tools_test_" + std::to_string(getpid()));
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string P(const std::string& f) const { return (dir_ / f).string(); }
+  std::string Bin(const std::string& t) const { return std::string(LPS_BIN_DIR) + "/" + t; }
+  fs::path dir_;
+};
+
+TEST_F(Tools, SimulateAndSolveWithTruth) {
+  int st;
+  std::string out = Shell(Bin("lps_sim") + " --trajectory random -n 40 --seed 3 --timing " + P("t.csv") + " --truth " +
+                            P("g.csv"),
+                        &st);
+  ASSERT_EQ(st, 0) << out;
+  out = Shell(Bin("lps_solve") + " -q --solver 'closed_form_3pt>ml_refine' -i " + P("t.csv") + " -o " + P("p.csv") +
+                " --truth " + P("g.csv"),
+            &st);
+  ASSERT_EQ(st, 0) << out;
+  EXPECT_NE(out.find("40 revolutions"), std::string::npos) << out;
+  EXPECT_NE(out.find("OK=40"), std::string::npos) << out;
+  const auto csv = test::ReadCsv(P("p.csv"));
+  ASSERT_EQ(csv.rows.size(), 40u);
+  EXPECT_EQ(csv.header.size(), 17u + 36u);
+  EXPECT_EQ(csv.header[4], "x");
+  EXPECT_EQ(csv.header.back(), "cov_35");
+  EXPECT_EQ(csv.rows[0][3], "closed_form_3pt>ml_refine");
+}
+
+TEST_F(Tools, MalformedRowsAreReportedAndSkipped) {
+  {
+    std::ofstream f(P("bad.csv"));
+    f << "transmitter_id,sweep,receiver_id,t0_ns,t1_ns,t2_ns\n";
+    // A good revolution from the golden static vectors (sweep 0).
+    const auto g = test::ReadCsv(test::VectorsDir() + "/static/timing.csv");
+    for (int r = 0; r < 6; ++r) {
+      for (size_t c = 0; c < g.rows[r].size(); ++c) f << (c ? "," : "") << g.rows[r][c];
+      f << "\n";
+    }
+    f << "1,1,2,17000,abc,18000\n";                 // line 8: not an integer
+    f << "1,1,2\n";                                // line 9: too few fields
+    f << "9,2,1,1700000000000000000,1700000000000000001,1700000000000000002\n";  // unknown transmitter
+    f << "1,3,77,1700000000000000000,1700000000000000001,1700000000000000002\n";  // unknown receiver
+  }
+  int st;
+  const std::string out = Shell(Bin("lps_solve") + " -i " + P("bad.csv") + " -o " + P("p.csv"), &st);
+  ASSERT_EQ(st, 0) << out;
+  EXPECT_NE(out.find("bad.csv:8: t1_ns 'abc' is not an integer"), std::string::npos) << out;
+  EXPECT_NE(out.find("bad.csv:9: expected 6 fields"), std::string::npos) << out;
+  EXPECT_NE(out.find("transmitter 9 is not in the configuration"), std::string::npos) << out;
+  EXPECT_NE(out.find("receiver 77: unknown receiver id"), std::string::npos) << out;
+  EXPECT_NE(out.find("skipped: 2 malformed rows, 2 hits, 1 revolutions"), std::string::npos) << out;
+  // The good revolution was still solved, the one without valid hits reported.
+  const auto csv = test::ReadCsv(P("p.csv"));
+  ASSERT_GE(csv.rows.size(), 1u);
+  EXPECT_EQ(csv.rows[0][2], "OK");
+}
+
+TEST_F(Tools, UnknownSolverListsAvailable) {
+  int st;
+  const std::string out =
+      Shell(Bin("lps_solve") + " --solver nope -i " + test::VectorsDir() + "/static/timing.csv -o " + P("p.csv"), &st);
+  EXPECT_NE(st, 0);
+  EXPECT_NE(out.find("unknown solver 'nope'; available: "), std::string::npos) << out;
+  EXPECT_NE(out.find("closed_form_3pt"), std::string::npos) << out;
+}
+
+TEST_F(Tools, BadConfigNamesTheField) {
+  {
+    std::ofstream f(P("c.yaml"));
+    f << "transmitters:\n  - id: 1\n    rev_per_s: 0\n";
+  }
+  int st;
+  const std::string out = Shell(Bin("lps_solve") + " --config " + P("c.yaml") + " -i x -o y", &st);
+  EXPECT_NE(st, 0);
+  EXPECT_NE(out.find("c.yaml"), std::string::npos) << out;
+  EXPECT_NE(out.find("missing field"), std::string::npos) << out;
+}
+
+}  // namespace
+}  // namespace lps
