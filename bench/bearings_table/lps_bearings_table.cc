@@ -33,6 +33,7 @@
 #include <random>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace {
@@ -111,7 +112,7 @@ struct LayoutReport {
   double speed_ratio = 0;             // time weighted / time nonlinear-from-weighted
   std::vector<std::pair<double, std::vector<int>>> histograms;  // tol -> counts by number of SVDs
   int histogram_experiments = 0;
-  int nonlinear_disagree = 0;  // experiments where the two Ceres starts ended > 1e-6 apart
+  int nonlinear_disagree = 0;  // experiments where the two Ceres starts ended > 1e-3 apart
 };
 
 LayoutReport RunLayout(const Args& a, int n, uint64_t layout_seed) {
@@ -186,7 +187,7 @@ LayoutReport RunLayout(const Args& a, int n, uint64_t layout_seed) {
     rep.methods.push_back(Summarise(start == 0 ? "nonlinear (Ceres, from truth)" : "nonlinear (Ceres, from weighted)",
                                     nl_est[start], tv, fail, t));
   }
-  for (int e = 0; e < a.experiments; ++e) rep.nonlinear_disagree += (nl_est[0][e] - nl_est[1][e]).norm() > 1e-6;
+  for (int e = 0; e < a.experiments; ++e) rep.nonlinear_disagree += (nl_est[0][e] - nl_est[1][e]).norm() > 1e-3;
   rep.speed_ratio = rep.methods[3].time_s / rep.methods[5].time_s;
 
   // Convergence histogram of weighted over more experiments.
@@ -297,6 +298,13 @@ std::string Fmt(const char* f, double v) {
   return buf;
 }
 
+std::string LoadAverage() {
+  std::ifstream f("/proc/loadavg");
+  std::string l1, l5, l15;
+  f >> l1 >> l5 >> l15;
+  return l1 + " " + l5 + " " + l15;
+}
+
 std::string Markdown(const Args& a, const std::vector<LayoutReport>& reps, const PluginTiming& pt) {
   std::ostringstream md;
   md << "# Bearings paper, Table I — reproduction (`lps_bearings_table`)\n\n";
@@ -308,7 +316,9 @@ std::string Markdown(const Args& a, const std::vector<LayoutReport>& reps, const
         "one core, Release build; the linear variants are timed over repeated passes (>= 50 ms), Ceres over one "
         "pass including problem construction. Weighted convergence criterion: every row weight 1/d_i changes by "
         "less than "
-     << a.weight_tol << " (relative) between consecutive solves.\n\n";
+     << a.weight_tol << " (relative) between consecutive solves. Machine: " << std::thread::hardware_concurrency()
+     << " hardware threads, load average " << LoadAverage()
+     << " at the end of the run (times scale with the load: the machine is shared).\n\n";
   md << "Paper (Matlab, 2002; layout not given):\n\n| method | mean | variance | time (s) |\n|---|---|---|---|\n";
   for (const auto& p : kPaper)
     md << "| " << p.name << " | (" << p.mx << ", " << p.my << ") | (" << p.vx << ", " << p.vy << ") | " << p.t
@@ -336,7 +346,7 @@ std::string Markdown(const Args& a, const std::vector<LayoutReport>& reps, const
        << Fmt("%.4g", (r.methods[1].vx + r.methods[1].vy) / (r.methods[2].vx + r.methods[2].vy)) << "\n";
     md << "- speed ratio weighted / nonlinear (Ceres from weighted): " << Fmt("%.5f", r.speed_ratio) << " (1 : "
        << Fmt("%.0f", 1.0 / r.speed_ratio) << ")\n";
-    md << "- Ceres from the truth and from weighted ended more than 1e-6 apart in " << r.nonlinear_disagree
+    md << "- Ceres from the truth and from weighted ended more than 1e-3 apart (a different local optimum) in " << r.nonlinear_disagree
        << " of " << a.experiments << " experiments\n\n";
     md << "Weighted: number of SVDs (eigen-solves, the first unweighted one included) over "
        << r.histogram_experiments << " experiments:\n\n| weight tol |";
@@ -364,7 +374,7 @@ nlohmann::json Json(const Args& a, const std::vector<LayoutReport>& reps, const 
   nlohmann::json j;
   j["setup"] = {{"radius", a.radius},       {"robot", {a.robot_x, a.robot_y}}, {"heading", a.heading},
                 {"sigma_deg", a.sigma_deg}, {"experiments", a.experiments},    {"seed", a.seed},
-                {"weight_tol", a.weight_tol}};
+                {"weight_tol", a.weight_tol}, {"load_average", LoadAverage()}};
   for (const auto& p : kPaper)
     j["paper"].push_back({{"method", p.name}, {"mean", {p.mx, p.my}}, {"variance", {p.vx, p.vy}}, {"time_s", p.t}});
   for (const auto& r : reps) {
