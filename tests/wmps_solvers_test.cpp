@@ -136,6 +136,59 @@ TEST_P(WmpsSolver, AccuracyAgainstCramerRaoAt2Arcsec) {
   EXPECT_GT(ratio_r, 0.95);
 }
 
+TEST_P(WmpsSolver, SubsetsOfFourAndFiveReceivers) {
+  // Every 4- and 5-receiver subset of the six at 2": statuses as the
+  // preconditions say, and the errors of the OK poses measured against the bound.
+  const SolverCase& c = GetParam();
+  auto solver = test::MakeSolver(c.name);
+  const bool linear = std::string(c.name) == "linear_lsq";
+  std::mt19937_64 rng(1234);
+  double se = 0, crb = 0;
+  int ok = 0, degenerate = 0, trials = 0;
+  for (int k = 0; k < 40; ++k) {
+    const Pose truth = RandomPose(rng);
+    const auto all = Noisy(test::ObservationsAt(truth), 2 * kArcsec, rng);
+    if (all.size() != 6) continue;
+    for (int mask = 0; mask < 64; ++mask) {
+      const int bits = __builtin_popcount(mask);
+      if (bits < 4 || bits > 5) continue;
+      std::vector<Observation> obs;
+      for (int i = 0; i < 6; ++i)
+        if (mask & (1 << i)) obs.push_back(all[i]);
+      ++trials;
+      // Landmarks 2-5 are collinear to a few mm; with 6 they are coplanar.
+      const bool line_only = (mask & 0b100001) == 0;                  // {2,3,4,5}
+      const bool coplanar = line_only || (mask & 0b000001) == 0 || (mask & 0b100000) == 0;  // a line + one point
+      SolveResult r;
+      const SolveStatus st = solver->Solve(test::InputFor(obs), &r);
+      if (linear ? coplanar : line_only) {
+        EXPECT_EQ(st, SolveStatus::DEGENERATE_GEOMETRY) << c.name << " mask " << mask << ": " << r.message;
+        ++degenerate;
+        continue;
+      }
+      ASSERT_EQ(st, SolveStatus::OK) << c.name << " mask " << mask << ": " << r.message;
+      double pt, pr;
+      CrbTraces(truth, obs, 2 * kArcsec, &pt, &pr);
+      se += (r.pose.T - truth.T).squaredNorm();
+      crb += pt;
+      ++ok;
+    }
+  }
+  const double ratio = std::sqrt(se / crb);
+  std::printf("[%s] 4/5-receiver subsets at 2\": %d trials, %d OK, %d degenerate, position RMSE/CRB %.3f\n", c.name,
+              trials, ok, degenerate, ratio);
+  EXPECT_GT(ok, trials / 3);
+  // Subsets with a line and one point off it (e.g. 3, 4, 5, 6) are nearly
+  // coplanar and have large bounds that the nonlinear estimators do not
+  // follow exactly. Measured: ipopt_so3 0.88, linear_lsq 6.0 (non-coplanar
+  // subsets only), penalty_lm 1.7: a flat set of body points can fold to
+  // first order without changing its distances, so stage (a) leaves the fold
+  // to the noisy plane residuals, and stage (b) aligns a slightly
+  // non-congruent set (ipopt_so3, rigid by construction, does not). Only an
+  // upper bound is asserted.
+  EXPECT_LT(ratio, 2 * c.max_ratio);
+}
+
 TEST_P(WmpsSolver, GoldenStaticRevolutions) {
   const SolverCase& c = GetParam();
   std::vector<TimedRevolution> revs;

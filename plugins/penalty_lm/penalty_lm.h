@@ -39,6 +39,15 @@
 // plane residuals over rigid poses, which on the reference layout sits ~13%
 // above the Cramér-Rao bound in position.
 //
+// Caveat of the two-stage method (measured): on nearly coplanar receiver sets
+// (landmarks 2-5 are almost on one line, so any of them plus one other is
+// almost flat) a flat set of points can fold to first order without changing
+// its distances; the fold is left to the noisy plane residuals and stage (b)
+// aligns a slightly non-congruent set. Over all 4- and 5-receiver subsets of
+// the reference layout at 2" the position RMSE is 1.7x the bound here against
+// 0.9x for ipopt_so3 (rigid by construction), and a few poses carry a
+// residual of ~50" (flagged HIGH_RESIDUAL by the pipeline).
+//
 // Preconditions: >= 3 receivers (paper: N(N-1)/2 + 2N >= 3N); with exactly 3
 // a prior pose is needed to choose among the P3P roots (else AMBIGUOUS).
 // Statuses: INVALID_INPUT, INSUFFICIENT_RECEIVERS (< 3), DEGENERATE_GEOMETRY
@@ -64,7 +73,9 @@ class PenaltyLm final : public Solver {
     double function_tolerance = 1e-12;
     double gradient_tolerance = 1e-14;
     double parameter_tolerance = 1e-12;
-    int max_iterations = 50;                // per stage
+    // Per stage. From the seed a stage takes 3-5 iterations; nearly coplanar
+    // subsets (a line of landmarks and one point, e.g. 3, 4, 5, 6) take ~50.
+    int max_iterations = 200;
     // LM starts with damping 1 / radius on the Jacobi-scaled normal equations.
     // With M = 1e6 the curvatures differ by ~M between the distance and the
     // plane directions, and Ceres' default (1e4) damps the soft directions so
