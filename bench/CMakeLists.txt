@@ -2,3 +2,4 @@
 add_subdirectory(micro)
 add_subdirectory(e2e)
 add_subdirectory(bearings_table)
+add_subdirectory(accuracy)

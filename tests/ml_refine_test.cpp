@@ -469,6 +469,7 @@ TEST(MlRefine, Statuses) {
 
 TEST(MlRefine, RobustLossRejectsABadReceiver) {
   SolverOptions o("ml_refine");
+  o.Set("motion", "none");
   o.Set("loss", "cauchy");
   o.Set("loss_scale", "3");
   auto robust = test::MakeSolver("ml_refine", o);

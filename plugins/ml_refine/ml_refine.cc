@@ -119,13 +119,13 @@ struct HitFunctor {
   const Context* ctx;
   const Slot* slot;
   template <typename T>
-  bool operator()(const T* q, const T* p, const T* w, T* res) const {
+  bool operator()(const T* q, const T* p, const T* w, const T* v, T* res) const {
     const Eigen::Map<const Eigen::Quaternion<T>> Q(q);
     for (int m = 0; m < 2; ++m) {
       const T tm(slot->t[m]);
       T y[3], phi[3], y2[3];
       for (int k = 0; k < 3; ++k) {
-        y[k] = T(slot->L[k]) - p[k] - T(ctx->v[k] * slot->t[m]);
+        y[k] = T(slot->L[k]) - p[k] - v[k] * tm;
         phi[k] = -w[k] * tm;
       }
       ceres::AngleAxisRotatePoint(phi, y, y2);
@@ -138,19 +138,20 @@ struct HitFunctor {
 };
 
 // The same residuals with analytic Jacobians (lps::HitAngleGradient).
-class HitAnalytic final : public ceres::SizedCostFunction<2, 4, 3, 3> {
+class HitAnalytic final : public ceres::SizedCostFunction<2, 4, 3, 3, 3> {
  public:
   HitAnalytic(const Context* ctx, const Slot* slot) : ctx_(ctx), slot_(slot) {}
   bool Evaluate(double const* const* params, double* res, double** jac) const override {
     const Eigen::Map<const Eigen::Quaterniond> Q(params[0]);
     const Eigen::Map<const Vec3> p(params[1]);
     const Eigen::Map<const Vec3> w(params[2]);
+    const Eigen::Map<const Vec3> v(params[3]);
     const Mat3 Ct = Q.toRotationMatrix().transpose();
     Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
     if (jac && jac[0]) manifold_.PlusJacobian(params[0], P.data());
     for (int m = 0; m < 2; ++m) {
       const double tm = slot_->t[m];
-      const Vec3 y = slot_->L - p - ctx_->v * tm;
+      const Vec3 y = slot_->L - p - v * tm;
       const Vec3 phi = -w * tm;
       const Mat3 Rt = ExpSO3(phi);  // Exp(-[w t]x)
       const Vec3 y2 = Rt * y;
@@ -178,6 +179,10 @@ class HitAnalytic final : public ceres::SizedCostFunction<2, 4, 3, 3> {
         Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> J(jac[2]);
         J.row(m) = g * Ct * (tm * Skew(y2) * LeftJacobian(phi));
       }
+      if (jac[3]) {
+        Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> J(jac[3]);
+        J.row(m) = -g * Ct * Rt * tm;
+      }
     }
     return true;
   }
@@ -196,16 +201,18 @@ struct MlRefine::Impl {
   double q[4] = {0, 0, 0, 1};
   double p[3] = {0, 0, 0};
   double w[3] = {0, 0, 0};
+  double v[3] = {0, 0, 0};
   ceres::EigenQuaternionManifold quat_manifold;
   ceres::SubsetManifold yaw_only{3, {0, 1}};
   std::unique_ptr<ceres::LossFunction> loss;
-  // Problems cached by (joint, number of receivers): the residual blocks read
+  // Problems cached by (mode, number of receivers): the residual blocks read
   // the slots, so a cached problem is reused for every revolution of that size.
-  std::unique_ptr<ceres::Problem> problems[2][kMaxObs + 1];
+  // Modes: 0 twist fixed, 1 yaw rate free, 2 yaw rate and velocity free.
+  std::unique_ptr<ceres::Problem> problems[3][kMaxObs + 1];
   ceres::Solver::Options solver_options;
 
-  ceres::Problem* Get(bool joint, int n, bool analytic) {
-    auto& pr = problems[joint][n];
+  ceres::Problem* Get(int mode, int n, bool analytic) {
+    auto& pr = problems[mode][n];
     if (pr) return pr.get();
     ceres::Problem::Options po;
     po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -216,22 +223,24 @@ struct MlRefine::Impl {
       if (analytic) {
         cf = new HitAnalytic(&ctx, &slots[i]);
       } else {
-        cf = new ceres::AutoDiffCostFunction<HitFunctor, 2, 4, 3, 3>(new HitFunctor{&ctx, &slots[i]});
+        cf = new ceres::AutoDiffCostFunction<HitFunctor, 2, 4, 3, 3, 3>(new HitFunctor{&ctx, &slots[i]});
       }
-      pr->AddResidualBlock(cf, loss.get(), q, p, w);
+      pr->AddResidualBlock(cf, loss.get(), q, p, w, v);
     }
     pr->SetManifold(q, &quat_manifold);
-    if (joint) {
+    if (mode >= 1) {
       pr->SetManifold(w, &yaw_only);
     } else {
       pr->SetParameterBlockConstant(w);
     }
+    if (mode < 2) pr->SetParameterBlockConstant(v);
     return pr.get();
   }
 };
 
 bool MlRefine::Options::IsValid(std::string* error) const {
   if (joint_min_receivers < 4) return *error = "joint_min_receivers must be >= 4", false;
+  if (bootstrap_min_receivers < 6) return *error = "bootstrap_min_receivers must be >= 6", false;
   if (!(loss_scale > 0)) return *error = "loss_scale must be > 0 (units of sigma)", false;
   if (max_iterations < 1) return *error = "max_iterations must be >= 1", false;
   if (!(function_tolerance > 0) || !(gradient_tolerance > 0) || !(parameter_tolerance > 0))
@@ -241,9 +250,10 @@ bool MlRefine::Options::IsValid(std::string* error) const {
 
 std::unique_ptr<MlRefine> MlRefine::Create(const SolverOptions& so, std::string* error) {
   Options o;
-  std::string motion = "history", loss = "none", deriv = "auto";
+  std::string motion = "history", loss = "none", deriv = "analytic";
   if (!so.GetChoice("motion", {"none", "history", "joint"}, &motion, error) ||
       !so.Get("joint_min_receivers", &o.joint_min_receivers, error) ||
+      !so.Get("bootstrap_min_receivers", &o.bootstrap_min_receivers, error) ||
       !so.GetChoice("derivatives", {"auto", "analytic"}, &deriv, error) ||
       !so.GetChoice("loss", {"none", "huber", "cauchy"}, &loss, error) || !so.Get("loss_scale", &o.loss_scale, error) ||
       !so.Get("max_iterations", &o.max_iterations, error) ||
@@ -317,7 +327,12 @@ SolveStatus MlRefine::Solve(const SolveInput& in, SolveResult* out) {
 
   const int n = in.num_obs;
   const bool use_twist = opt_.motion != Motion::kNone;
-  const bool joint = opt_.motion == Motion::kJoint && n >= opt_.joint_min_receivers;
+  bool joint = opt_.motion == Motion::kJoint && n >= opt_.joint_min_receivers;
+  // Start-up of a moving transmitter: no twist from tracking yet. A frozen
+  // pose would be biased (and flagged), so the velocity and the yaw rate are
+  // estimated with the pose (10 unknowns from 2n >= 12 angles).
+  const bool bootstrap = use_twist && !in.twist && n >= opt_.bootstrap_min_receivers;
+  if (bootstrap) joint = true;
   Impl& im = *impl_;
   im.ctx.planes[0] = in.calib->planes[0];
   im.ctx.planes[1] = in.calib->planes[1];
@@ -338,9 +353,10 @@ SolveStatus MlRefine::Solve(const SolveInput& in, SolveResult* out) {
   for (int k = 0; k < 3; ++k) {
     im.p[k] = in.prior->T[k];
     im.w[k] = tw.w[k];
+    im.v[k] = tw.v[k];
   }
 
-  ceres::Problem* problem = im.Get(joint, n, opt_.analytic);
+  ceres::Problem* problem = im.Get(bootstrap ? 2 : joint ? 1 : 0, n, opt_.analytic);
   ceres::Solver::Summary summary;
   ceres::Solve(im.solver_options, problem, &summary);
   out->iterations = static_cast<int>(summary.iterations.size());
@@ -358,6 +374,7 @@ SolveStatus MlRefine::Solve(const SolveInput& in, SolveResult* out) {
   }
 
   if (joint) tw.w.z() = im.w[2];
+  if (bootstrap) tw.v = Vec3(im.v[0], im.v[1], im.v[2]);
   for (int i = 0; i < n; ++i) {
     for (int m = 0; m < 2; ++m) {
       const Pose pm = use_twist ? Propagate(out->pose, tw, im.slots[i].t[m]) : out->pose;

@@ -34,7 +34,10 @@
 // Options (all optional):
 //   motion: none|history|joint            (default history)
 //   joint_min_receivers: int >= 4          (default 5)
-//   derivatives: auto|analytic             (default auto; analytic uses lps::HitAngleGradient)
+//   bootstrap_min_receivers: int >= 6      (default 6; with motion history/joint and no twist given, as at
+//                                           the start of tracking, the velocity and the yaw rate are
+//                                           estimated with the pose: 10 unknowns, 2n angles)
+//   derivatives: analytic|auto             (default analytic, via lps::HitAngleGradient; auto = Ceres Jets)
 //   loss: none|huber|cauchy                (default none)
 //   loss_scale: > 0, in units of sigma     (default 3)
 //   max_iterations: >= 1                   (default 50)
@@ -55,7 +58,11 @@ class MlRefine final : public Solver {
   struct Options {
     Motion motion = Motion::kHistory;
     int joint_min_receivers = 5;
-    bool analytic = false;
+    // motion history/joint without a twist (start-up of tracking): the
+    // velocity and yaw rate are estimated with the pose from this many
+    // receivers up; fewer: frozen pose.
+    int bootstrap_min_receivers = 6;
+    bool analytic = true;  // measured 2.5x faster than auto (55 vs 138 us, 6 receivers)
     Loss loss = Loss::kNone;
     double loss_scale = 3.0;  // sigma units
     int max_iterations = 50;
