@@ -56,7 +56,9 @@ class LinearLsq final : public Solver {
     double min_conditioning = 0.01;
     // Gauss-Newton on the ranges: iteration limit and step tolerance (m).
     int max_iterations = 20;
-    double range_tolerance = 1e-10;
+    // The iteration converges fast (residuals at the noise level), so the
+    // error left after a step below 1e-8 m is far below 1e-10 m.
+    double range_tolerance = 1e-8;
     // Initial value (wmps_seed.h): collinearity of a triple, triples tried.
     double collinear_sine = 0.02;
     int max_triples = 3;

@@ -29,6 +29,7 @@
 #include <lps/solver.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 
 #include <algorithm>
 #include <cmath>
@@ -112,6 +113,23 @@ inline double TriangleMinSine(const Vec3& a, const Vec3& b, const Vec3& c, doubl
   return std::min({cr / (lab * lac), cr / (lab * lbc), cr / (lac * lbc)});
 }
 
+// Three-point alignment of eq. 7-13 without the projection onto SO(3):
+// C = N B^-1 with B = [P1P2, P2P3, P1P2 x P2P3] in the body frame and N the
+// same in N, T = mean(P^n - C P^b). The P3P roots are exact, so C is
+// orthogonal to rounding and good enough to score a candidate; only the
+// winner is projected (saves an SVD per candidate).
+inline bool AlignTripleRaw(const Vec3 b[3], const Vec3 n[3], Pose* pose) {
+  const Vec3 b12 = b[1] - b[0], b23 = b[2] - b[1], n12 = n[1] - n[0], n23 = n[2] - n[1];
+  Mat3 B, N;
+  B << b12, b23, b12.cross(b23);
+  N << n12, n23, n12.cross(n23);
+  const double det = B.determinant();
+  if (!(std::fabs(det) > 1e-12)) return false;
+  pose->C = N * B.inverse();
+  pose->T = (n[0] + n[1] + n[2] - pose->C * (b[0] + b[1] + b[2])) / 3.0;
+  return pose->C.allFinite();
+}
+
 // Lines plus initial ranges (see the file comment). `solver` names the caller
 // in messages. Returns false with out->status set on failure.
 inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const char* solver, Seed* s,
@@ -177,6 +195,8 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
 
   Pose cands[4 * 8];
   double mis[4 * 8];
+  int pick_triple[4 * 8];
+  double cand_l[4 * 8][3];
   int nc = 0, unconverged = 0;
   for (int t = 0; t < nb; ++t) {
     const int idx[3] = {best[t].i, best[t].j, best[t].k};
@@ -192,8 +212,10 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
       Vec3 B[3];
       for (int q = 0; q < 3; ++q) B[q] = L[q].p + r[c].l[q] * L[q].f;
       Pose p;
-      if (!AlignThreePoints(B, X, &p)) continue;
+      if (!AlignTripleRaw(B, X, &p)) continue;
       cands[nc] = p;
+      pick_triple[nc] = t;
+      for (int q = 0; q < 3; ++q) cand_l[nc][q] = r[c].l[q];
       mis[nc] = RmsMisfit(*s, p, in.obs);
       good |= mis[nc] <= opt.max_misfit_rad;
       ++nc;
@@ -241,6 +263,16 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
     return false;
   }
   s->pose = cands[pick];
+  s->pose.C = ProjectToSO3(s->pose.C);  // only the winner needs the SVD
+  {
+    // T re-solved for the projected C over the triple (eq. 13).
+    const Triple& t = best[pick_triple[pick]];
+    const int idx[3] = {t.i, t.j, t.k};
+    Vec3 sum = Vec3::Zero();
+    for (int q = 0; q < 3; ++q)
+      sum += in.obs[idx[q]].landmark - s->pose.C * (s->lines[idx[q]].p + cand_l[pick][q] * s->lines[idx[q]].f);
+    s->pose.T = sum / 3.0;
+  }
   s->misfit = mis[pick];
   RangesFromPose(s->pose, in.obs, s);
   return true;
