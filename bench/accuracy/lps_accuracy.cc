@@ -228,7 +228,13 @@ int main(int argc, char** argv) {
      << "poses uniform in the volume x 0.5-3.75, y 0.75-5.5, z 0.4-1.9 m, yaw anywhere, pitch/roll within "
         "+-10 deg. CRB = (J^T J)^-1 sigma^2 at the true pose (lps::PoseCovariance); ratio = RMSE / sqrt(mean "
         "trace of the CRB block). Failure = no pose (any non-OK status) or a pose more than 0.1 m / 1 deg off. "
-        "Times: median wall time of Solve() on this machine (single thread).\n\n";
+        "Times: median wall time of Solve() on this machine (single thread, each solver run over all trials in "
+        "turn; for 'ml_refine (seeded by closed_form_3pt)' only the ml_refine stage is timed). A pose flagged "
+        "HIGH_RESIDUAL counts as a pose.\n\n"
+     << "Run: `cmake --build build --target lps_accuracy && build/bin/lps_accuracy --out-dir <dir>` (options: "
+        "--trials N per sigma, --repeats N, --moving-revs N, --seed S, --config, --plugin-dir; the ctest "
+        "`accuracy_smoke` runs it with --trials 20). ml_refine runs with `motion: none` on the static sets, with "
+        "analytic derivatives unless the row says otherwise.\n\n";
   for (const auto& n : notes) md << "- note: " << n << "\n";
   if (!notes.empty()) md << "\n";
 
@@ -242,29 +248,41 @@ int main(int argc, char** argv) {
     cal.sigma = sigma;
     std::mt19937_64 rng(seed + static_cast<uint64_t>(sig_as * 1000));
     std::vector<std::vector<Trial>> res(entries.size());
+    struct Case {
+      Pose truth;
+      std::vector<Observation> obs;
+      Mat6 crb;
+      bool crb_ok;
+    };
+    std::vector<Case> cases_mc;
+    cases_mc.reserve(trials);
     for (int k = 0; k < trials; ++k) {
-      const Pose truth = RandomPose(rng);
-      const auto obs = Noisy(cal, map, truth, sigma, rng);
-      bool cok;
-      const Mat6 crb = Crb(cal, truth, obs, sigma, &cok);
-      SolveInput in;
-      in.calib = &cal;
-      in.landmarks = &map;
-      in.obs = obs.data();
-      in.num_obs = static_cast<int>(obs.size());
-      in.omega = cal.omega;
-      for (size_t i = 0; i < entries.size(); ++i) {
-        SolveResult r;
-        r.message.reserve(256);
+      Case c;
+      c.truth = RandomPose(rng);
+      c.obs = Noisy(cal, map, c.truth, sigma, rng);
+      c.crb = Crb(cal, c.truth, c.obs, sigma, &c.crb_ok);
+      cases_mc.push_back(std::move(c));
+    }
+    // One solver at a time over all trials, so that each runs with warm caches.
+    for (size_t i = 0; i < entries.size(); ++i) {
+      SolveResult r;
+      r.message.reserve(256);
+      for (const Case& c : cases_mc) {
+        SolveInput in;
+        in.calib = &cal;
+        in.landmarks = &map;
+        in.obs = c.obs.data();
+        in.num_obs = static_cast<int>(c.obs.size());
+        in.omega = cal.omega;
         Trial t;
         const SolveStatus s = RunEntry(entries[i], in, &r, &t.ns);
-        const double ep = (r.pose.T - truth.T).norm();
-        const double er = RotationDistance(r.pose.C, truth.C);
-        t.ok = HasPose(s) && cok && ep < 0.1 && er < kDeg;
+        const double ep = (r.pose.T - c.truth.T).norm();
+        const double er = RotationDistance(r.pose.C, c.truth.C);
+        t.ok = HasPose(s) && c.crb_ok && ep < 0.1 && er < kDeg;
         t.e_pos2 = ep * ep;
         t.e_rot2 = er * er;
-        t.crb_pos = crb.topLeftCorner<3, 3>().trace();
-        t.crb_rot = crb.bottomRightCorner<3, 3>().trace();
+        t.crb_pos = c.crb.topLeftCorner<3, 3>().trace();
+        t.crb_rot = c.crb.bottomRightCorner<3, 3>().trace();
         res[i].push_back(t);
       }
     }
