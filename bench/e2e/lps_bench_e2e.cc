@@ -24,7 +24,7 @@
 // /proc/<pid>/stat over the measured window.
 //
 //   lps_bench_e2e --case echo:1:30:30 --case node:1:30:30 --out e2e.json --md e2e.md
-//   lps_bench_e2e --search node:5           # highest 1-transmitter rate without loss or late poses
+//   lps_bench_e2e --search node:5           # highest 1-transmitter rate without a lost pose
 #include "e2e_dds.h"
 
 #include <lps/config.h>
@@ -210,7 +210,10 @@ std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& 
   }
   root["transmitters"] = txs;
   YAML::Node node = root["node"] ? root["node"] : YAML::Node(YAML::NodeType::Map);
-  if (!o.qos.empty()) node["qos_file"] = o.qos;
+  if (!o.qos.empty())
+    node["qos_file"] = o.qos;
+  else
+    node.remove("qos_file");  // Fast DDS defaults
   node["domain_id"] = o.domain;
   node["log_level"] = "warn";
   node["topic_prefix"] = o.prefix;
@@ -288,7 +291,7 @@ double Pct(std::vector<int64_t>& v, double q) {
 Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int index) {
   Result res;
   res.spec = s;
-  const std::string tag = s.target + (s.chain.empty() ? "" : "_chain") + "_" + std::to_string(s.ntx) + "tx_" + std::to_string(static_cast<int>(s.rate)) +
+  const std::string tag = (o.label.empty() ? "" : o.label + "_") + s.target + (s.chain.empty() ? "" : "_chain") + "_" + std::to_string(s.ntx) + "tx_" + std::to_string(static_cast<int>(s.rate)) +
                           "hz_" + std::to_string(index);
   const auto tracks = Simulate(cfg, s.ntx, s.rate, o.moving);
 
@@ -514,7 +517,7 @@ int main(int argc, char** argv) {
                  "node/closed_form_3pt>ml_refine) (repeatable)");
   app.add_option("--search", o.searches,
                  "TARGET:SECONDS: highest 1-transmitter rate (30 Hz doubling, then one bisection step) "
-                 "without loss or late poses");
+                 "without a lost pose");
   app.add_option("--qos", o.qos, "Fast DDS XML profiles for driver, echo and node (default: lps_qos.xml beside "
                                  "the config; 'none' = Fast DDS defaults)");
   app.add_option("--recv", o.recv, "pose reception in the driver: listener | waitset")->check(CLI::IsMember({"listener", "waitset"}));
@@ -588,7 +591,9 @@ int main(int argc, char** argv) {
       s.chain = s.target.substr(sl + 1), s.target = s.target.substr(0, sl);
     s.duration = c == std::string::npos ? 5.0 : std::stod(text.substr(c + 1));
     double good = 0, bad = 0;
-    auto sustained = [](const Result& r) { return r.ok && r.lost == 0 && r.late == 0 && r.received > 0; };
+    // Sustained = every pose arrives (no drop); late poses are reported, not disqualifying
+    // (one scheduler hiccup on a shared machine would end the search).
+    auto sustained = [](const Result& r) { return r.ok && r.lost == 0 && r.received > 0; };
     for (double rate = 30; rate <= 30 * 512; rate *= 2) {
       s.rate = rate;
       if (sustained(run(s))) good = rate;
