@@ -262,6 +262,36 @@ TEST(MlRefine, StaticStatisticsReachCramerRaoBound) {
   EXPECT_LT(std::fabs(ratio_rot - 1.0), 0.05);
 }
 
+TEST(MlRefine, DefaultOptionsOnIndependentStaticRevolutionsStayAtBound) {
+  // Default motion (history) with no twist given: a static revolution fits,
+  // so the start-up bootstrap (velocity + yaw rate) must not kick in.
+  auto cf = test::MakeSolver("closed_form_3pt");
+  auto ml = test::MakeSolver("ml_refine");
+  const TransmitterCalibration& cal = RefCal();
+  std::mt19937_64 rng(99);
+  std::normal_distribution<double> g(0, 1);
+  double se = 0, crb = 0;
+  for (int k = 0; k < 500; ++k) {
+    const Pose truth = RandomPose(rng);
+    auto obs = test::ObservationsAt(truth);
+    for (auto& o : obs)
+      for (double& th : o.theta) th = WrapTwoPi(th + cal.sigma * g(rng));
+    auto in = test::InputFor(obs);
+    SolveResult r0, r1;
+    ASSERT_EQ(cf->Solve(in, &r0), SolveStatus::OK) << r0.message;
+    in.prior = &r0.pose;
+    ASSERT_EQ(ml->Solve(in, &r1), SolveStatus::OK) << r1.message;
+    EXPECT_FALSE(r1.has_twist) << k;
+    std::vector<Vec3> pts;
+    for (const auto& o : obs) pts.push_back(o.landmark);
+    Mat6 c;
+    ASSERT_TRUE(PoseCovariance(cal, truth, pts.data(), static_cast<int>(pts.size()), cal.sigma, &c));
+    se += (r1.pose.T - truth.T).squaredNorm();
+    crb += PositionBound(c);
+  }
+  EXPECT_LT(std::sqrt(se / crb), 1.1);
+}
+
 struct MovingRun {
   double rmse = 0, bound_joint = 0, bound_static = 0, worst = 0;
   int used = 0, failures = 0;

@@ -241,6 +241,7 @@ struct MlRefine::Impl {
 bool MlRefine::Options::IsValid(std::string* error) const {
   if (joint_min_receivers < 4) return *error = "joint_min_receivers must be >= 4", false;
   if (bootstrap_min_receivers < 6) return *error = "bootstrap_min_receivers must be >= 6", false;
+  if (!(bootstrap_residual_sigma > 0)) return *error = "bootstrap_residual_sigma must be > 0", false;
   if (!(loss_scale > 0)) return *error = "loss_scale must be > 0 (units of sigma)", false;
   if (max_iterations < 1) return *error = "max_iterations must be >= 1", false;
   if (!(function_tolerance > 0) || !(gradient_tolerance > 0) || !(parameter_tolerance > 0))
@@ -254,6 +255,7 @@ std::unique_ptr<MlRefine> MlRefine::Create(const SolverOptions& so, std::string*
   if (!so.GetChoice("motion", {"none", "history", "joint"}, &motion, error) ||
       !so.Get("joint_min_receivers", &o.joint_min_receivers, error) ||
       !so.Get("bootstrap_min_receivers", &o.bootstrap_min_receivers, error) ||
+      !so.Get("bootstrap_residual_sigma", &o.bootstrap_residual_sigma, error) ||
       !so.GetChoice("derivatives", {"auto", "analytic"}, &deriv, error) ||
       !so.GetChoice("loss", {"none", "huber", "cauchy"}, &loss, error) || !so.Get("loss_scale", &o.loss_scale, error) ||
       !so.Get("max_iterations", &o.max_iterations, error) ||
@@ -328,11 +330,12 @@ SolveStatus MlRefine::Solve(const SolveInput& in, SolveResult* out) {
   const int n = in.num_obs;
   const bool use_twist = opt_.motion != Motion::kNone;
   bool joint = opt_.motion == Motion::kJoint && n >= opt_.joint_min_receivers;
-  // Start-up of a moving transmitter: no twist from tracking yet. A frozen
-  // pose would be biased (and flagged), so the velocity and the yaw rate are
-  // estimated with the pose (10 unknowns from 2n >= 12 angles).
-  const bool bootstrap = use_twist && !in.twist && n >= opt_.bootstrap_min_receivers;
-  if (bootstrap) joint = true;
+  // Start-up of a moving transmitter: no twist from tracking yet. When the
+  // frozen (or yaw-rate-only) solve does not fit (residual RMS above
+  // bootstrap_residual_sigma), the velocity and the yaw rate are estimated
+  // with the pose (10 unknowns from 2n >= 12 angles) so that tracking can start.
+  const bool can_bootstrap = use_twist && !in.twist && n >= opt_.bootstrap_min_receivers;
+  bool bootstrap = false;
   Impl& im = *impl_;
   im.ctx.planes[0] = in.calib->planes[0];
   im.ctx.planes[1] = in.calib->planes[1];
@@ -348,18 +351,27 @@ SolveStatus MlRefine::Solve(const SolveInput& in, SolveResult* out) {
       s.t[m] = use_twist ? in.obs[i].theta[m] / omega : 0.0;
     }
   }
-  const Eigen::Quaterniond q0(in.prior->C);
-  Eigen::Map<Eigen::Quaterniond>(im.q) = q0.normalized();
-  for (int k = 0; k < 3; ++k) {
-    im.p[k] = in.prior->T[k];
-    im.w[k] = tw.w[k];
-    im.v[k] = tw.v[k];
-  }
-
-  ceres::Problem* problem = im.Get(bootstrap ? 2 : joint ? 1 : 0, n, opt_.analytic);
+  auto init = [&]() {
+    const Eigen::Quaterniond q0(in.prior->C);
+    Eigen::Map<Eigen::Quaterniond>(im.q) = q0.normalized();
+    for (int k = 0; k < 3; ++k) {
+      im.p[k] = in.prior->T[k];
+      im.w[k] = tw.w[k];
+      im.v[k] = tw.v[k];
+    }
+  };
+  init();
   ceres::Solver::Summary summary;
-  ceres::Solve(im.solver_options, problem, &summary);
+  ceres::Solve(im.solver_options, im.Get(joint ? 1 : 0, n, opt_.analytic), &summary);
   out->iterations = static_cast<int>(summary.iterations.size());
+  // final_cost = 0.5 sum (r / sigma)^2 over 2n residuals.
+  if (can_bootstrap && std::isfinite(summary.final_cost) &&
+      std::sqrt(summary.final_cost / n) > opt_.bootstrap_residual_sigma) {
+    bootstrap = joint = true;
+    init();
+    ceres::Solve(im.solver_options, im.Get(2, n, opt_.analytic), &summary);
+    out->iterations += static_cast<int>(summary.iterations.size());
+  }
   const Eigen::Quaterniond q = Eigen::Map<const Eigen::Quaterniond>(im.q).normalized();
   out->pose.C = q.toRotationMatrix();
   out->pose.T = Vec3(im.p[0], im.p[1], im.p[2]);

@@ -34,9 +34,11 @@
 // Options (all optional):
 //   motion: none|history|joint            (default history)
 //   joint_min_receivers: int >= 4          (default 5)
-//   bootstrap_min_receivers: int >= 6      (default 6; with motion history/joint and no twist given, as at
-//                                           the start of tracking, the velocity and the yaw rate are
-//                                           estimated with the pose: 10 unknowns, 2n angles)
+//   bootstrap_min_receivers: int >= 6      (default 6) and bootstrap_residual_sigma: > 0 (default 3): with
+//                                           motion history/joint and no twist given (start of tracking),
+//                                           when the fit is worse than bootstrap_residual_sigma (RMS, in
+//                                           sigma), the velocity and the yaw rate are estimated with the
+//                                           pose (10 unknowns from 2n angles) so that tracking can start
 //   derivatives: analytic|auto             (default analytic, via lps::HitAngleGradient; auto = Ceres Jets)
 //   loss: none|huber|cauchy                (default none)
 //   loss_scale: > 0, in units of sigma     (default 3)
@@ -62,6 +64,8 @@ class MlRefine final : public Solver {
     // velocity and yaw rate are estimated with the pose from this many
     // receivers up; fewer: frozen pose.
     int bootstrap_min_receivers = 6;
+    // ... when the solve with the twist as given fits worse than this (residual RMS in sigma).
+    double bootstrap_residual_sigma = 3.0;
     bool analytic = true;  // measured 2.5x faster than auto (55 vs 138 us, 6 receivers)
     Loss loss = Loss::kNone;
     double loss_scale = 3.0;  // sigma units
