@@ -1,0 +1,76 @@
+// Fast DDS plumbing shared by lps_node, lps_sim_pub, lps_echo and the tests:
+// XML QoS profiles (loaded explicitly), a participant with the four LPS
+// topics, entity creation by profile, and conversions between the wire types
+// (idl/lps.idl) and the node's plain types.
+#pragma once
+
+#include <lps_node/health.h>
+#include <lps_node/node_options.h>
+#include <lps_node/sample.h>
+
+#include <fastdds/dds/core/status/StatusMask.hpp>
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/DataWriterListener.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/Topic.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+
+#include <lps.h>
+#include <lpsPubSubTypes.h>
+
+#include <string>
+
+namespace lps::node {
+
+namespace dds = eprosima::fastdds::dds;
+
+// Loads a Fast DDS XML profiles file once per process. "" is a no-op.
+bool LoadQosProfiles(const std::string& file, std::string* error);
+
+// A participant on opt.domain_id with the LPS topics (types registered),
+// one publisher and one subscriber. Deletes everything it created.
+class LpsParticipant {
+ public:
+  // Loads opt.qos_file, creates the participant with opt.profiles.participant
+  // (default QoS when that profile does not exist) named `name`.
+  static std::unique_ptr<LpsParticipant> Create(const NodeOptions& opt, const std::string& name, std::string* error);
+  ~LpsParticipant();
+
+  dds::DataWriter* CreateWriter(dds::Topic* topic, const std::string& profile, dds::DataWriterListener* l,
+                                const dds::StatusMask& mask, std::string* error);
+  dds::DataReader* CreateReader(dds::Topic* topic, const std::string& profile, dds::DataReaderListener* l,
+                                const dds::StatusMask& mask, std::string* error);
+  // Deletes one entity early (listeners stop before the caller's state goes).
+  void Delete(dds::DataReader* r);
+  void Delete(dds::DataWriter* w);
+
+  dds::DomainParticipant* participant() { return participant_; }
+  dds::Topic* timing() { return timing_; }
+  dds::Topic* pose() { return pose_; }
+  dds::Topic* health() { return health_; }
+  dds::Topic* truth() { return truth_; }
+
+ private:
+  LpsParticipant() = default;
+  dds::DomainParticipant* participant_ = nullptr;
+  dds::Publisher* pub_ = nullptr;
+  dds::Subscriber* sub_ = nullptr;
+  dds::Topic *timing_ = nullptr, *pose_ = nullptr, *health_ = nullptr, *truth_ = nullptr;
+};
+
+// Conversions.
+void FromMsg(const msg::Timing& m, TimingSample* s);
+void ToMsg(const TimingSample& s, msg::Timing* m);
+void ToMsg(const PoseOut& p, int64_t stamp_ns, msg::Pose* m);
+Pose PoseOf(const msg::Pose& m);
+Pose PoseOf(const msg::Truth& m);
+void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m);
+const char* StatusName(msg::PoseStatus s);
+
+}  // namespace lps::node

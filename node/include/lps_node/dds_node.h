@@ -1,0 +1,62 @@
+// DDS glue of lps_node: the timing reader (its listener only converts and
+// hands samples to NodeCore::OnTiming, which never solves there), the pose
+// writer (a PoseSink), the periodic health writer, and the QoS status
+// callbacks (deadline misses, liveliness) feeding health and the log.
+//
+// Order: Create() (participant, writers) -> NodeCore(sink = this).Start() ->
+// StartInput(&core) (reader, health thread). Shutdown: StopInput() (no more
+// samples), NodeCore::Stop() (workers joined), then destroy.
+#pragma once
+
+#include <lps_node/dds_common.h>
+#include <lps_node/node_core.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace lps::node {
+
+class DdsNode : public PoseSink {
+ public:
+  static std::unique_ptr<DdsNode> Create(const NodeOptions& opt, std::string* error);
+  ~DdsNode() override;
+
+  bool StartInput(NodeCore* core, std::string* error);
+  void StopInput();
+
+  void Publish(const PoseOut& pose) override;
+  void PublishHealth();
+
+  dds::DataWriter* pose_writer() { return pose_writer_; }
+  dds::DataReader* timing_reader() { return timing_reader_; }
+
+ private:
+  class ReaderListener;
+  class WriterListener;
+  DdsNode() = default;
+  int PoseInstance(const dds::InstanceHandle_t& h);
+  void HealthLoop();
+
+  NodeOptions opt_;
+  std::unique_ptr<LpsParticipant> part_;
+  std::unique_ptr<ReaderListener> reader_listener_;
+  std::unique_ptr<WriterListener> writer_listener_;
+  dds::DataReader* timing_reader_ = nullptr;
+  dds::DataWriter* pose_writer_ = nullptr;
+  dds::DataWriter* health_writer_ = nullptr;
+  NodeCore* core_ = nullptr;
+
+  std::mutex inst_m_;
+  std::vector<std::pair<dds::InstanceHandle_t, int>> pose_instances_;
+
+  std::mutex health_m_;
+  std::condition_variable health_cv_;
+  bool stop_health_ = false;
+  std::thread health_thread_;
+};
+
+}  // namespace lps::node

@@ -1,0 +1,91 @@
+// Health counters of the node, per node and per transmitter (issue 5).
+// Thread-safe (one mutex; a few updates per revolution); Snapshot() computes
+// the solve-time percentiles over the last kWindow solves of each transmitter.
+#pragma once
+
+#include <lps/status.h>
+#include <lps_node/validator.h>
+
+#include <array>
+#include <cstdint>
+#include <map>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace lps::node {
+
+struct TransmitterHealthSnapshot {
+  int transmitter_id = 0;
+  std::string chain;
+  uint64_t samples_in = 0;
+  uint64_t poses_out = 0;
+  std::array<uint64_t, 8> poses_by_status{};                                    // index = SolveStatus
+  uint64_t rejected = 0;
+  std::array<uint64_t, static_cast<size_t>(RejectReason::kCount)> rejected_by{};  // index = RejectReason
+  uint64_t dropped_stale = 0;
+  uint64_t requested_deadline_missed = 0;
+  uint64_t offered_deadline_missed = 0;
+  int64_t solve_ns_p50 = 0, solve_ns_p90 = 0, solve_ns_p99 = 0, solve_ns_max = 0;
+  std::string last_reject;
+
+  uint64_t poses(SolveStatus s) const { return poses_by_status[static_cast<size_t>(s)]; }
+  uint64_t rejected_for(RejectReason r) const { return rejected_by[static_cast<size_t>(r)]; }
+};
+
+struct HealthSnapshot {
+  std::string node_name;
+  int64_t uptime_ns = 0;
+  uint64_t samples_in = 0, poses_out = 0, rejected = 0, rejected_unknown_transmitter = 0, dropped_stale = 0;
+  uint64_t requested_deadline_missed = 0, offered_deadline_missed = 0;
+  uint64_t liveliness_lost = 0, liveliness_changes = 0;
+  int alive_timing_writers = 0;
+  uint64_t reloads_ok = 0, reloads_failed = 0;
+  std::string last_reload;
+  std::vector<TransmitterHealthSnapshot> transmitters;  // by id
+
+  const TransmitterHealthSnapshot* Find(int id) const {
+    for (const auto& t : transmitters)
+      if (t.transmitter_id == id) return &t;
+    return nullptr;
+  }
+};
+
+class HealthRegistry {
+ public:
+  static constexpr size_t kWindow = 1024;
+  explicit HealthRegistry(std::string node_name = "lps_node");
+
+  void SetNodeName(const std::string& name);
+  // Registers (or renames the chain of) a configured transmitter.
+  void SetTransmitter(int id, const std::string& chain);
+  void RemoveTransmitter(int id);
+
+  // Return the count after the update (for rate-limited logging).
+  void OnSample(int id);
+  uint64_t OnReject(int id, RejectReason r, const std::string& why);  // unknown id: node level only
+  void OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved);  // solved: solve_ns is a real solve
+  uint64_t OnDropped(int id, uint64_t n = 1);
+  uint64_t OnRequestedDeadlineMissed(int id, uint64_t n);  // id < 0: instance unknown
+  uint64_t OnOfferedDeadlineMissed(int id, uint64_t n);
+  void OnLivelinessLost(uint64_t n);
+  void OnLivelinessChanged(int alive_count, uint64_t changes);
+  void OnReload(bool ok, const std::string& what);
+
+  HealthSnapshot Snapshot() const;
+
+ private:
+  struct Tx {
+    TransmitterHealthSnapshot c;
+    std::vector<int64_t> window;  // ring of solve times, kWindow
+    size_t next = 0, filled = 0;
+  };
+  Tx* FindLocked(int id);
+
+  mutable std::mutex m_;
+  HealthSnapshot node_;  // node-level counters (transmitters left empty)
+  std::map<int, Tx> tx_;
+  int64_t start_ns_;
+};
+
+}  // namespace lps::node

@@ -1,0 +1,69 @@
+// The node without DDS (issue 5): configuration (load, validate, reload),
+// plugins, validation of every Timing sample, dispatch to the transmitters'
+// pipelines, health. The DDS glue (dds_node.h) feeds OnTiming() from its
+// listener and publishes what the PoseSink receives.
+#pragma once
+
+#include <lps/config.h>
+#include <lps/plugin_host.h>
+#include <lps_node/dispatcher.h>
+#include <lps_node/health.h>
+#include <lps_node/node_options.h>
+#include <lps_node/validator.h>
+
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace lps::node {
+
+class NodeCore {
+ public:
+  explicit NodeCore(PoseSink* sink);
+  ~NodeCore();
+
+  // Loads the configuration, the plugins and every transmitter's pipeline.
+  // False with *error (file:line: field: what) on any failure.
+  bool Start(const std::string& config_path, std::string* error);
+  bool Start(const Config& cfg, std::string* error);
+
+  // Re-reads the configuration and validates all of it (parses, builds every
+  // new pipeline) before applying anything; on error the running chains stay
+  // and *error says why. Changes to the `node:` section other than
+  // log_level need a restart (logged). Counted in health.
+  bool Reload(const std::string& config_path, std::string* error);
+  bool Reload(const Config& cfg, std::string* error);
+
+  // DDS listener thread: validate, count, reject (INVALID_INPUT pose) or queue.
+  void OnTiming(const TimingSample& s);
+
+  void Stop();
+  bool WaitIdle(std::chrono::milliseconds t) const { return !dispatcher_ || dispatcher_->WaitIdle(t); }
+
+  HealthRegistry& health() { return health_; }
+  const NodeOptions& options() const { return options_; }
+  std::string ChainOf(int id) const { return dispatcher_ ? dispatcher_->ChainOf(id) : std::string(); }
+  std::vector<std::string> AvailablePlugins() const;
+
+ private:
+  bool Build(const Config& cfg, std::vector<std::unique_ptr<Pipeline>>* pipelines, NodeOptions* opts,
+             std::shared_ptr<PluginHost>* host, std::string* error);
+  void Apply(const Config& cfg, std::vector<std::unique_ptr<Pipeline>> pipelines, const NodeOptions& opts);
+  std::shared_ptr<const SampleValidator> validator() const;
+
+  PoseSink* sink_;
+  HealthRegistry health_;
+  std::unique_ptr<Dispatcher> dispatcher_;  // created by Start (queue depth from the options)
+  NodeOptions options_;
+  std::vector<std::shared_ptr<PluginHost>> hosts_;  // kept alive: solvers' code lives there
+  mutable std::mutex vm_;
+  std::shared_ptr<const SampleValidator> validator_;
+  bool started_ = false;
+  PoseOut reject_;  // rejection pose, listener thread only
+};
+
+// spdlog level from a name (trace, debug, info, warn, error); false if unknown.
+bool SetLogLevel(const std::string& name);
+
+}  // namespace lps::node

@@ -1,0 +1,59 @@
+// The `node:` section of the LPS configuration (Config::node), parsed with
+// the same "file:line: field: what" errors as the rest of the configuration.
+//
+//   node:
+//     name: lps_node                 # health instance key and participant name
+//     domain_id: 0
+//     topic_prefix: "lps/"           # topics <prefix>timing, pose, health, truth
+//     qos_file: lps_qos.xml          # Fast DDS XML profiles, relative to the YAML file
+//     queue_depth: 2                 # revolutions queued per transmitter before the oldest is dropped
+//     max_hits: 64                   # more hits in one sample => rejected (TOO_MANY_HITS)
+//     max_strobe_spread_ns: 1000     # hits of one sample must share the strobe t0 within this
+//     health_period_s: 1.0
+//     log_level: info                # trace, debug, info, warn, error
+//     profiles: {participant: lps_participant, timing_reader: lps_timing_reader, ...}
+#pragma once
+
+#include <lps/config.h>
+
+#include <cstdint>
+#include <string>
+
+namespace lps::node {
+
+struct QosProfiles {
+  std::string participant = "lps_participant";
+  std::string timing_reader = "lps_timing_reader";
+  std::string timing_writer = "lps_timing_writer";
+  std::string pose_writer = "lps_pose_writer";
+  std::string pose_reader = "lps_pose_reader";
+  std::string health_writer = "lps_health_writer";
+  std::string health_reader = "lps_health_reader";
+  std::string truth_writer = "lps_truth_writer";
+  std::string truth_reader = "lps_truth_reader";
+};
+
+struct NodeOptions {
+  std::string name = "lps_node";
+  int domain_id = 0;
+  std::string topic_prefix = "lps/";
+  std::string qos_file;  // absolute or relative to the working directory after parsing; "" = none
+  QosProfiles profiles;
+  int queue_depth = 2;
+  int max_hits = 64;
+  int64_t max_strobe_spread_ns = 1000;
+  double health_period_s = 1.0;
+  std::string log_level = "info";
+
+  std::string TimingTopic() const { return topic_prefix + "timing"; }
+  std::string PoseTopic() const { return topic_prefix + "pose"; }
+  std::string HealthTopic() const { return topic_prefix + "health"; }
+  std::string TruthTopic() const { return topic_prefix + "truth"; }
+};
+
+// Throws ConfigError. A missing section gives the defaults; qos_file, when
+// relative, is resolved against the directory of cfg.path. When the section
+// has no qos_file, lps_qos.xml beside the YAML file is used if it exists.
+NodeOptions ParseNodeOptions(const Config& cfg);
+
+}  // namespace lps::node

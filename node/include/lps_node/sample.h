@@ -1,0 +1,49 @@
+// Plain (DDS-free) forms of the node's inputs and outputs.
+#pragma once
+
+#include <lps/status.h>
+#include <lps/timing.h>
+#include <lps/types.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace lps::node {
+
+// One Timing sample: one revolution of one transmitter.
+struct TimingSample {
+  int transmitter_id = 0;
+  int64_t sweep = 0;
+  int64_t source_stamp_ns = 0;  // host time the sample was published (0 = unknown)
+  std::vector<TimingHit> hits;
+};
+
+// One pose to publish (solved, failed, or rejected input).
+struct PoseOut {
+  int transmitter_id = 0;
+  int64_t sweep = 0;
+  int64_t source_stamp_ns = 0;
+  int64_t t0_ns = 0;
+  SolveStatus status = SolveStatus::INTERNAL_ERROR;
+  std::string message;
+  std::string chain;
+  Pose pose;
+  Mat6 covariance = Mat6::Zero();
+  double residual_rms_rad = 0;
+  int receivers_used = 0;
+  int64_t solve_ns = 0;
+};
+
+// Where poses go (the DDS writer, or a test collector). Called from worker
+// threads and from the DDS listener thread (rejections): must be thread-safe.
+class PoseSink {
+ public:
+  virtual ~PoseSink() = default;
+  virtual void Publish(const PoseOut& pose) = 0;
+};
+
+// Host wall clock (CLOCK_REALTIME), ns since the epoch: the *_stamp_ns fields.
+int64_t HostNowNs();
+
+}  // namespace lps::node

@@ -1,0 +1,278 @@
+// lps_echo: prints LPS poses live with their error against the simulated
+// truth (when <prefix>truth is published) and their latency (receive time -
+// the timing sample's publish time, same host clock). With --summary, after
+// --duration seconds (or SIGINT) prints poses/s, median and worst position
+// and angle error, median and p99 latency, and the deadline misses (from the
+// node's health topic and this reader's own); --json prints it as JSON.
+#include <lps_node/dds_common.h>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <map>
+#include <mutex>
+#include <thread>
+#include <unordered_map>
+
+namespace fdds = eprosima::fastdds::dds;
+
+namespace {
+
+using namespace lps;
+using namespace lps::node;
+using eprosima::fastrtps::types::ReturnCode_t;
+
+volatile std::sig_atomic_t g_stop = 0;
+void OnSignal(int) { g_stop = 1; }
+
+uint64_t Key(int tx, int64_t sweep) { return (static_cast<uint64_t>(static_cast<uint32_t>(tx)) << 40) ^ static_cast<uint64_t>(sweep); }
+
+struct Store {
+  std::mutex m;
+  bool live = true;
+  std::unordered_map<uint64_t, Pose> truth;
+  std::unordered_map<uint64_t, Pose> pending;  // OK poses waiting for their truth
+  std::map<std::string, uint64_t> by_status;
+  std::map<int, std::map<std::string, uint64_t>> by_tx_status;
+  std::map<int, std::string> chain;
+  std::vector<double> pos_err, ang_err, latency_ms;
+  uint64_t poses = 0;
+  int64_t first_ns = 0, last_ns = 0;
+  bool have_health = false;
+  msg::Health health;
+  uint64_t own_deadline_missed = 0;
+
+  void Match(const Pose& p, const Pose& t) {
+    pos_err.push_back((p.T - t.T).norm());
+    ang_err.push_back(RotationDistance(p.C, t.C));
+  }
+};
+
+class PoseListener : public fdds::DataReaderListener {
+ public:
+  explicit PoseListener(Store* s) : s_(s) {}
+  void on_data_available(fdds::DataReader* r) override {
+    fdds::SampleInfo info;
+    while (r->take_next_sample(&m_, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      const int64_t now = HostNowNs();
+      std::lock_guard<std::mutex> l(s_->m);
+      ++s_->poses;
+      if (!s_->first_ns) s_->first_ns = now;
+      s_->last_ns = now;
+      const std::string st = StatusName(m_.status());
+      ++s_->by_status[st];
+      ++s_->by_tx_status[m_.transmitter_id()][st];
+      s_->chain[m_.transmitter_id()] = m_.chain().to_string();
+      const double lat = m_.source_stamp_ns() > 0 ? 1e-6 * static_cast<double>(now - m_.source_stamp_ns()) : -1;
+      if (lat >= 0) s_->latency_ms.push_back(lat);
+      const bool has_pose = m_.status() == msg::OK || m_.status() == msg::HIGH_RESIDUAL;
+      double pe = -1, ae = -1;
+      if (has_pose) {
+        const Pose p = PoseOf(m_);
+        const uint64_t k = Key(m_.transmitter_id(), m_.sweep());
+        auto it = s_->truth.find(k);
+        if (it != s_->truth.end()) {
+          s_->Match(p, it->second);
+          pe = s_->pos_err.back();
+          ae = s_->ang_err.back();
+          s_->truth.erase(it);
+        } else {
+          s_->pending[k] = p;
+        }
+      }
+      if (s_->live) {
+        if (has_pose)
+          std::printf("tx %d sweep %lld %s  p = (%.4f, %.4f, %.4f) m  q = (%.5f, %.5f, %.5f, %.5f)  err %s  latency %.2f ms  [%s]\n",
+                      m_.transmitter_id(), static_cast<long long>(m_.sweep()), st.c_str(), m_.position().x(),
+                      m_.position().y(), m_.position().z(), m_.orientation().w(), m_.orientation().x(),
+                      m_.orientation().y(), m_.orientation().z(),
+                      pe >= 0 ? (std::to_string(pe * 1e3).substr(0, 6) + " mm " +
+                                 std::to_string(ae / kArcsec).substr(0, 6) + "\"").c_str()
+                              : "(no truth)",
+                      lat, m_.chain().c_str());
+        else
+          std::printf("tx %d sweep %lld %s: %s  [%s]\n", m_.transmitter_id(), static_cast<long long>(m_.sweep()),
+                      st.c_str(), m_.message().c_str(), m_.chain().c_str());
+      }
+    }
+  }
+  void on_requested_deadline_missed(fdds::DataReader*, const fdds::RequestedDeadlineMissedStatus& st) override {
+    std::lock_guard<std::mutex> l(s_->m);
+    s_->own_deadline_missed += static_cast<uint64_t>(st.total_count_change);
+  }
+
+ private:
+  Store* s_;
+  msg::Pose m_;
+};
+
+class TruthListener : public fdds::DataReaderListener {
+ public:
+  explicit TruthListener(Store* s) : s_(s) {}
+  void on_data_available(fdds::DataReader* r) override {
+    fdds::SampleInfo info;
+    while (r->take_next_sample(&m_, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      std::lock_guard<std::mutex> l(s_->m);
+      const uint64_t k = Key(m_.transmitter_id(), m_.sweep());
+      const Pose t = PoseOf(m_);
+      auto it = s_->pending.find(k);
+      if (it != s_->pending.end()) {
+        s_->Match(it->second, t);
+        s_->pending.erase(it);
+      } else {
+        s_->truth[k] = t;
+        if (s_->truth.size() > 20000) s_->truth.clear();  // unmatched truths (no node running)
+      }
+    }
+  }
+
+ private:
+  Store* s_;
+  msg::Truth m_;
+};
+
+class HealthListener : public fdds::DataReaderListener {
+ public:
+  explicit HealthListener(Store* s) : s_(s) {}
+  void on_data_available(fdds::DataReader* r) override {
+    fdds::SampleInfo info;
+    while (r->take_next_sample(&m_, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      std::lock_guard<std::mutex> l(s_->m);
+      s_->health = m_;
+      s_->have_health = true;
+    }
+  }
+
+ private:
+  Store* s_;
+  msg::Health m_;
+};
+
+double Pct(std::vector<double> v, double p) {
+  if (v.empty()) return -1;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size() - 1) + 0.5))];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Print LPS poses live, with error against truth and latency; --summary for statistics"};
+  std::string config = DefaultConfigPath();
+  int domain = -1;
+  double duration = 0;
+  bool summary = false, json = false, quiet = false;
+  app.add_option("-c,--config", config, "configuration YAML (node section: domain, topics, QoS file)");
+  app.add_option("-d,--domain", domain, "DDS domain id (overrides node.domain_id)");
+  app.add_option("--duration", duration, "seconds to listen (0 = until SIGINT)");
+  app.add_flag("--summary", summary, "print a summary at the end (implies --quiet unless --live)");
+  app.add_flag("--json", json, "print the summary as JSON on stdout");
+  bool live = false;
+  app.add_flag("--live", live, "print every pose even with --summary");
+  app.add_flag("-q,--quiet", quiet, "do not print every pose");
+  CLI11_PARSE(app, argc, argv);
+  if (json) summary = true;
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+
+  Config cfg;
+  NodeOptions opt;
+  try {
+    cfg = LoadConfig(config);
+    opt = ParseNodeOptions(cfg);
+  } catch (const ConfigError& e) {
+    std::fprintf(stderr, "%s\n", e.what());
+    return 2;
+  }
+  if (domain >= 0) opt.domain_id = domain;
+  Store store;
+  store.live = !quiet && (!summary || live);
+  std::string err;
+  auto part = LpsParticipant::Create(opt, "lps_echo", &err);
+  if (!part) {
+    std::fprintf(stderr, "lps_echo: %s\n", err.c_str());
+    return 1;
+  }
+  PoseListener pl(&store);
+  TruthListener tl(&store);
+  HealthListener hl(&store);
+  auto* pr = part->CreateReader(part->pose(), opt.profiles.pose_reader, &pl, fdds::StatusMask::all(), &err);
+  auto* ur = pr ? part->CreateReader(part->truth(), opt.profiles.truth_reader, &tl, fdds::StatusMask::all(), &err) : nullptr;
+  auto* hr = ur ? part->CreateReader(part->health(), opt.profiles.health_reader, &hl, fdds::StatusMask::all(), &err) : nullptr;
+  if (!hr) {
+    std::fprintf(stderr, "lps_echo: %s\n", err.c_str());
+    return 1;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!g_stop) {
+    if (duration > 0 && std::chrono::steady_clock::now() - t0 >= std::chrono::duration<double>(duration)) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  // Stop the listeners before reading the store.
+  part->Delete(pr);
+  part->Delete(ur);
+  part->Delete(hr);
+  if (!summary) return 0;
+
+  std::lock_guard<std::mutex> l(store.m);
+  const double span = store.last_ns > store.first_ns ? 1e-9 * static_cast<double>(store.last_ns - store.first_ns) : 0;
+  nlohmann::json j;
+  j["duration_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  j["poses"] = store.poses;
+  j["poses_per_s"] = span > 0 ? static_cast<double>(store.poses - 1) / span : 0.0;
+  j["by_status"] = store.by_status;
+  j["matched_truth"] = store.pos_err.size();
+  j["pos_err_median_mm"] = Pct(store.pos_err, 0.5) * 1e3;
+  j["pos_err_max_mm"] = Pct(store.pos_err, 1.0) * 1e3;
+  j["ang_err_median_arcsec"] = Pct(store.ang_err, 0.5) / kArcsec;
+  j["ang_err_max_arcsec"] = Pct(store.ang_err, 1.0) / kArcsec;
+  j["latency_median_ms"] = Pct(store.latency_ms, 0.5);
+  j["latency_p99_ms"] = Pct(store.latency_ms, 0.99);
+  j["echo_deadline_missed"] = store.own_deadline_missed;
+  j["have_health"] = store.have_health;
+  if (store.have_health) {
+    const auto& h = store.health;
+    j["deadline_missed_requested"] = h.requested_deadline_missed();
+    j["deadline_missed_offered"] = h.offered_deadline_missed();
+    j["rejected"] = h.rejected();
+    j["dropped_stale"] = h.dropped_stale();
+  }
+  for (const auto& [id, st] : store.by_tx_status) {
+    nlohmann::json t;
+    t["by_status"] = st;
+    t["chain"] = store.chain[id];
+    j["transmitters"][std::to_string(id)] = t;
+  }
+  if (json) {
+    std::printf("%s\n", j.dump(2).c_str());
+    return 0;
+  }
+  std::printf("lps_echo summary over %.1f s:\n", j["duration_s"].get<double>());
+  std::printf("  poses            %llu (%.1f poses/s)", static_cast<unsigned long long>(store.poses), j["poses_per_s"].get<double>());
+  for (const auto& [s, n] : store.by_status) std::printf("  %s %llu", s.c_str(), static_cast<unsigned long long>(n));
+  std::printf("\n");
+  for (const auto& [id, c] : store.chain) std::printf("  transmitter %d    chain %s\n", id, c.c_str());
+  std::printf("  position error   median %.3f mm, worst %.3f mm (%zu matched to truth)\n",
+              j["pos_err_median_mm"].get<double>(), j["pos_err_max_mm"].get<double>(), store.pos_err.size());
+  std::printf("  angle error      median %.2f arcsec, worst %.2f arcsec\n", j["ang_err_median_arcsec"].get<double>(),
+              j["ang_err_max_arcsec"].get<double>());
+  std::printf("  latency          median %.3f ms, p99 %.3f ms (timing publish -> pose received)\n",
+              j["latency_median_ms"].get<double>(), j["latency_p99_ms"].get<double>());
+  if (store.have_health)
+    std::printf("  deadline misses  %llu requested (timing in), %llu offered (pose out); rejected %llu, dropped %llu\n",
+                static_cast<unsigned long long>(store.health.requested_deadline_missed()),
+                static_cast<unsigned long long>(store.health.offered_deadline_missed()),
+                static_cast<unsigned long long>(store.health.rejected()),
+                static_cast<unsigned long long>(store.health.dropped_stale()));
+  else
+    std::printf("  deadline misses  (no health sample received)\n");
+  std::printf("  echo reader deadline misses %llu\n", static_cast<unsigned long long>(store.own_deadline_missed));
+  return 0;
+}

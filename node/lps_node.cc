@@ -1,0 +1,106 @@
+// lps_node --config <file>: the LPS DDS node (issue 5). Subscribes to
+// <prefix>timing, validates every sample, solves each transmitter's
+// revolutions on its own worker with the chain its configuration names,
+// publishes <prefix>pose and <prefix>health.
+//
+// Signals: SIGHUP reloads the configuration (validated fully first; on error
+// the running chains stay), SIGINT/SIGTERM shut down cleanly.
+#include <lps_node/dds_node.h>
+#include <lps_node/node_core.h>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include <csignal>
+#include <pthread.h>
+
+int main(int argc, char** argv) {
+  CLI::App app{"LPS pose node: timing in, pose out over DDS (Fast DDS)"};
+  std::string config = lps::DefaultConfigPath();
+  int domain = -1;
+  std::string level;
+  app.add_option("-c,--config", config, "configuration YAML (default: " + config + ")");
+  app.add_option("-d,--domain", domain, "DDS domain id (overrides node.domain_id)");
+  app.add_option("--log-level", level, "trace, debug, info, warn, error (overrides node.log_level)");
+  CLI11_PARSE(app, argc, argv);
+
+  // Signals are taken synchronously by the main thread only: block them
+  // before any other thread (DDS, workers) exists.
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
+
+  spdlog::set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");
+  lps::Config cfg;
+  lps::node::NodeOptions opt;
+  try {
+    cfg = lps::LoadConfig(config);
+    opt = lps::node::ParseNodeOptions(cfg);
+  } catch (const lps::ConfigError& e) {
+    spdlog::critical("{}", e.what());
+    return 2;
+  }
+  if (domain >= 0) {
+    opt.domain_id = domain;
+    cfg.node["domain_id"] = domain;
+  }
+  if (!level.empty()) {
+    cfg.node["log_level"] = level;
+    opt.log_level = level;
+  }
+  if (!lps::node::SetLogLevel(opt.log_level)) {
+    spdlog::critical("unknown log level '{}'", opt.log_level);
+    return 2;
+  }
+  spdlog::info("lps_node: configuration {}", config);
+
+  std::string err;
+  auto dds = lps::node::DdsNode::Create(opt, &err);
+  if (!dds) {
+    spdlog::critical("DDS: {}", err);
+    return 1;
+  }
+  lps::node::NodeCore core(dds.get());
+  if (!core.Start(cfg, &err)) {
+    spdlog::critical("{}", err);
+    return 2;
+  }
+  if (!dds->StartInput(&core, &err)) {
+    spdlog::critical("DDS: {}", err);
+    return 1;
+  }
+  spdlog::info("lps_node running (SIGHUP reloads {}, SIGINT/SIGTERM stop)", config);
+
+  for (;;) {
+    int sig = 0;
+    if (sigwait(&set, &sig) != 0) continue;
+    if (sig == SIGHUP) {
+      spdlog::info("SIGHUP: reloading {}", config);
+      try {
+        lps::Config next = lps::LoadConfig(config);
+        if (domain >= 0) next.node["domain_id"] = domain;
+        if (!level.empty()) next.node["log_level"] = level;
+        if (core.Reload(next, &err)) spdlog::info("reload applied");
+      } catch (const lps::ConfigError& e) {
+        err = e.what();
+        core.health().OnReload(false, err);
+        spdlog::error("reload rejected, keeping the running chains: {}", err);
+      }
+      continue;
+    }
+    spdlog::info("{}: shutting down", sig == SIGINT ? "SIGINT" : "SIGTERM");
+    break;
+  }
+  dds->StopInput();  // no more samples
+  core.Stop();       // workers joined (they publish through dds)
+  dds->PublishHealth();
+  const auto h = core.health().Snapshot();
+  spdlog::info("served {} samples: {} poses, {} rejected, {} dropped stale, deadline misses {} requested / {} offered",
+               h.samples_in, h.poses_out, h.rejected, h.dropped_stale, h.requested_deadline_missed,
+               h.offered_deadline_missed);
+  dds.reset();
+  return 0;
+}

@@ -1,0 +1,223 @@
+#include <lps_node/dds_common.h>
+
+#include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
+#include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
+#include <fastrtps/xmlparser/XMLProfileManager.h>
+
+#include <mutex>
+#include <set>
+
+namespace lps::node {
+
+using eprosima::fastrtps::types::ReturnCode_t;
+
+bool LoadQosProfiles(const std::string& file, std::string* error) {
+  static std::mutex m;
+  static std::set<std::string> loaded;
+  if (file.empty()) return true;
+  std::lock_guard<std::mutex> l(m);
+  if (loaded.count(file)) return true;
+  if (dds::DomainParticipantFactory::get_instance()->load_XML_profiles_file(file) != ReturnCode_t::RETCODE_OK) {
+    *error = "cannot load Fast DDS XML profiles from " + file;
+    return false;
+  }
+  loaded.insert(file);
+  return true;
+}
+
+std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, const std::string& name,
+                                                       std::string* error) {
+  if (!LoadQosProfiles(opt.qos_file, error)) return nullptr;
+  auto* f = dds::DomainParticipantFactory::get_instance();
+  std::unique_ptr<LpsParticipant> p(new LpsParticipant());
+  dds::DomainParticipantQos pq;
+  if (f->get_participant_qos_from_profile(opt.profiles.participant, pq) != ReturnCode_t::RETCODE_OK)
+    pq = dds::PARTICIPANT_QOS_DEFAULT;
+  pq.name(name);
+  p->participant_ = f->create_participant(static_cast<dds::DomainId_t>(opt.domain_id), pq);
+  if (!p->participant_) {
+    *error = "cannot create a DDS participant on domain " + std::to_string(opt.domain_id);
+    return nullptr;
+  }
+  struct T {
+    dds::TypeSupport ts;
+    std::string topic;
+    dds::Topic** out;
+  };
+  T types[] = {{dds::TypeSupport(new msg::TimingPubSubType()), opt.TimingTopic(), &p->timing_},
+               {dds::TypeSupport(new msg::PosePubSubType()), opt.PoseTopic(), &p->pose_},
+               {dds::TypeSupport(new msg::HealthPubSubType()), opt.HealthTopic(), &p->health_},
+               {dds::TypeSupport(new msg::TruthPubSubType()), opt.TruthTopic(), &p->truth_}};
+  for (auto& t : types) {
+    if (t.ts.register_type(p->participant_) != ReturnCode_t::RETCODE_OK) {
+      *error = "cannot register type " + t.ts.get_type_name();
+      return nullptr;
+    }
+    *t.out = p->participant_->create_topic(t.topic, t.ts.get_type_name(), dds::TOPIC_QOS_DEFAULT);
+    if (!*t.out) {
+      *error = "cannot create topic " + t.topic;
+      return nullptr;
+    }
+  }
+  p->pub_ = p->participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+  p->sub_ = p->participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+  if (!p->pub_ || !p->sub_) {
+    *error = "cannot create publisher/subscriber";
+    return nullptr;
+  }
+  return p;
+}
+
+LpsParticipant::~LpsParticipant() {
+  if (!participant_) return;
+  participant_->delete_contained_entities();
+  dds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
+}
+
+dds::DataWriter* LpsParticipant::CreateWriter(dds::Topic* topic, const std::string& profile,
+                                              dds::DataWriterListener* l, const dds::StatusMask& mask,
+                                              std::string* error) {
+  dds::DataWriterQos q;
+  if (pub_->get_datawriter_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK) {
+    *error = "no data_writer profile '" + profile + "' (is the QoS file loaded?)";
+    return nullptr;
+  }
+  dds::DataWriter* w = pub_->create_datawriter(topic, q, l, mask);
+  if (!w) *error = "cannot create a writer on " + topic->get_name() + " with profile " + profile;
+  return w;
+}
+
+dds::DataReader* LpsParticipant::CreateReader(dds::Topic* topic, const std::string& profile,
+                                              dds::DataReaderListener* l, const dds::StatusMask& mask,
+                                              std::string* error) {
+  dds::DataReaderQos q;
+  if (sub_->get_datareader_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK) {
+    *error = "no data_reader profile '" + profile + "' (is the QoS file loaded?)";
+    return nullptr;
+  }
+  dds::DataReader* r = sub_->create_datareader(topic, q, l, mask);
+  if (!r) *error = "cannot create a reader on " + topic->get_name() + " with profile " + profile;
+  return r;
+}
+
+void LpsParticipant::Delete(dds::DataReader* r) {
+  if (r) sub_->delete_datareader(r);
+}
+void LpsParticipant::Delete(dds::DataWriter* w) {
+  if (w) pub_->delete_datawriter(w);
+}
+
+void FromMsg(const msg::Timing& m, TimingSample* s) {
+  s->transmitter_id = m.transmitter_id();
+  s->sweep = m.sweep();
+  s->source_stamp_ns = m.source_stamp_ns();
+  s->hits.resize(m.hits().size());
+  for (size_t i = 0; i < m.hits().size(); ++i) {
+    const msg::Hit& h = m.hits()[i];
+    s->hits[i] = TimingHit{h.receiver_id(), h.t0(), h.t1(), h.t2()};
+  }
+}
+
+void ToMsg(const TimingSample& s, msg::Timing* m) {
+  m->transmitter_id(s.transmitter_id);
+  m->sweep(s.sweep);
+  m->source_stamp_ns(s.source_stamp_ns);
+  m->hits().resize(s.hits.size());
+  for (size_t i = 0; i < s.hits.size(); ++i) {
+    msg::Hit& h = m->hits()[i];
+    h.receiver_id(s.hits[i].receiver_id);
+    h.t0(s.hits[i].t0);
+    h.t1(s.hits[i].t1);
+    h.t2(s.hits[i].t2);
+  }
+}
+
+void ToMsg(const PoseOut& p, int64_t stamp_ns, msg::Pose* m) {
+  m->transmitter_id(p.transmitter_id);
+  m->sweep(p.sweep);
+  m->stamp_ns(stamp_ns);
+  m->source_stamp_ns(p.source_stamp_ns);
+  m->t0_ns(p.t0_ns);
+  m->status(static_cast<msg::PoseStatus>(static_cast<uint32_t>(p.status)));
+  m->message(p.message.c_str());
+  m->chain(p.chain.c_str());
+  m->position().x(p.pose.T.x());
+  m->position().y(p.pose.T.y());
+  m->position().z(p.pose.T.z());
+  const Eigen::Quaterniond q = p.pose.Quaternion();
+  m->orientation().w(q.w());
+  m->orientation().x(q.x());
+  m->orientation().y(q.y());
+  m->orientation().z(q.z());
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) m->covariance()[static_cast<size_t>(6 * r + c)] = p.covariance(r, c);
+  m->residual_rms_rad(p.residual_rms_rad);
+  m->receivers_used(p.receivers_used);
+  m->solve_ns(p.solve_ns);
+}
+
+Pose PoseOf(const msg::Pose& m) {
+  return Pose::FromQuaternion(
+      Eigen::Quaterniond(m.orientation().w(), m.orientation().x(), m.orientation().y(), m.orientation().z()),
+      Vec3(m.position().x(), m.position().y(), m.position().z()));
+}
+
+Pose PoseOf(const msg::Truth& m) {
+  return Pose::FromQuaternion(
+      Eigen::Quaterniond(m.orientation().w(), m.orientation().x(), m.orientation().y(), m.orientation().z()),
+      Vec3(m.position().x(), m.position().y(), m.position().z()));
+}
+
+void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
+  m->node_name(h.node_name.c_str());
+  m->stamp_ns(stamp_ns);
+  m->uptime_ns(h.uptime_ns);
+  m->samples_in(h.samples_in);
+  m->poses_out(h.poses_out);
+  m->rejected(h.rejected);
+  m->rejected_unknown_transmitter(h.rejected_unknown_transmitter);
+  m->dropped_stale(h.dropped_stale);
+  m->requested_deadline_missed(h.requested_deadline_missed);
+  m->offered_deadline_missed(h.offered_deadline_missed);
+  m->liveliness_lost(h.liveliness_lost);
+  m->liveliness_changes(h.liveliness_changes);
+  m->alive_timing_writers(h.alive_timing_writers);
+  m->reloads_ok(h.reloads_ok);
+  m->reloads_failed(h.reloads_failed);
+  m->last_reload(h.last_reload.c_str());
+  m->transmitters().resize(std::min<size_t>(h.transmitters.size(), msg::MAX_TRANSMITTERS));
+  for (size_t i = 0; i < m->transmitters().size(); ++i) {
+    const TransmitterHealthSnapshot& t = h.transmitters[i];
+    msg::TransmitterHealth& o = m->transmitters()[i];
+    o.transmitter_id(t.transmitter_id);
+    o.chain(t.chain.c_str());
+    o.samples_in(t.samples_in);
+    o.poses_out(t.poses_out);
+    o.poses_ok(t.poses(SolveStatus::OK));
+    o.poses_high_residual(t.poses(SolveStatus::HIGH_RESIDUAL));
+    o.poses_insufficient_receivers(t.poses(SolveStatus::INSUFFICIENT_RECEIVERS));
+    o.poses_degenerate_geometry(t.poses(SolveStatus::DEGENERATE_GEOMETRY));
+    o.poses_not_converged(t.poses(SolveStatus::NOT_CONVERGED));
+    o.poses_invalid_input(t.poses(SolveStatus::INVALID_INPUT));
+    o.poses_ambiguous(t.poses(SolveStatus::AMBIGUOUS));
+    o.poses_internal_error(t.poses(SolveStatus::INTERNAL_ERROR));
+    o.rejected(t.rejected);
+    o.rejected_unknown_receiver(t.rejected_for(RejectReason::UNKNOWN_RECEIVER));
+    o.rejected_duplicate_receiver(t.rejected_for(RejectReason::DUPLICATE_RECEIVER));
+    o.rejected_time_out_of_range(t.rejected_for(RejectReason::TIME_OUT_OF_RANGE));
+    o.rejected_bad_timestamp(t.rejected_for(RejectReason::BAD_TIMESTAMP));
+    o.rejected_too_many_hits(t.rejected_for(RejectReason::TOO_MANY_HITS));
+    o.dropped_stale(t.dropped_stale);
+    o.requested_deadline_missed(t.requested_deadline_missed);
+    o.offered_deadline_missed(t.offered_deadline_missed);
+    o.solve_ns_p50(t.solve_ns_p50);
+    o.solve_ns_p90(t.solve_ns_p90);
+    o.solve_ns_p99(t.solve_ns_p99);
+    o.solve_ns_max(t.solve_ns_max);
+    o.last_reject(t.last_reject.c_str());
+  }
+}
+
+const char* StatusName(msg::PoseStatus s) { return ToString(static_cast<SolveStatus>(static_cast<int>(s))); }
+
+}  // namespace lps::node

@@ -1,0 +1,248 @@
+#include <lps_node/dispatcher.h>
+
+#include <spdlog/spdlog.h>
+
+#include <vector>
+
+namespace lps::node {
+
+struct Dispatcher::Worker {
+  int id = 0;
+  std::mutex m;
+  std::condition_variable cv;       // work or stop
+  mutable std::condition_variable idle_cv;
+  std::vector<TimingSample> ring;   // preallocated slots (hits reserved to max_hits)
+  size_t head = 0, count = 0;
+  bool busy = false, stop = false;
+  std::unique_ptr<Pipeline> pipeline;  // used by the worker thread only (outside the lock)
+  std::unique_ptr<Pipeline> pending;   // installed at the next revolution
+  std::string chain;                   // of the newest installed pipeline
+  std::thread thread;
+};
+
+Dispatcher::Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits)
+    : sink_(sink), health_(health), depth_(queue_depth < 1 ? 1 : queue_depth), max_hits_(max_hits) {}
+
+Dispatcher::~Dispatcher() { Stop(); }
+
+void Dispatcher::SetPipeline(std::unique_ptr<Pipeline> p) {
+  const int id = p->calib().id;
+  const std::string chain = p->ChainString();
+  std::lock_guard<std::mutex> l(m_);
+  auto it = workers_.find(id);
+  if (it != workers_.end()) {
+    Worker* w = it->second.get();
+    std::lock_guard<std::mutex> wl(w->m);
+    w->pending = std::move(p);
+    w->chain = chain;
+    w->cv.notify_one();
+    return;
+  }
+  auto w = std::make_unique<Worker>();
+  w->id = id;
+  w->ring.resize(static_cast<size_t>(depth_));
+  for (auto& s : w->ring) s.hits.reserve(static_cast<size_t>(max_hits_));
+  w->pending = std::move(p);
+  w->chain = chain;
+  Worker* raw = w.get();
+  workers_[id] = std::move(w);
+  raw->thread = std::thread([this, raw] { Run(raw); });
+}
+
+void Dispatcher::Remove(int id) {
+  std::unique_ptr<Worker> w;
+  {
+    std::lock_guard<std::mutex> l(m_);
+    auto it = workers_.find(id);
+    if (it == workers_.end()) return;
+    w = std::move(it->second);
+    workers_.erase(it);
+  }
+  {
+    std::lock_guard<std::mutex> wl(w->m);
+    w->stop = true;
+    w->cv.notify_one();
+  }
+  if (w->thread.joinable()) w->thread.join();
+}
+
+bool Dispatcher::Has(int id) const {
+  std::lock_guard<std::mutex> l(m_);
+  return workers_.count(id) != 0;
+}
+
+std::string Dispatcher::ChainOf(int id) const {
+  std::lock_guard<std::mutex> l(m_);
+  auto it = workers_.find(id);
+  if (it == workers_.end()) return {};
+  std::lock_guard<std::mutex> wl(it->second->m);
+  return it->second->chain;
+}
+
+bool Dispatcher::Submit(const TimingSample& s) {
+  std::lock_guard<std::mutex> l(m_);
+  auto it = workers_.find(s.transmitter_id);
+  if (it == workers_.end()) return false;
+  Worker* w = it->second.get();
+  bool dropped = false;
+  {
+    std::lock_guard<std::mutex> wl(w->m);
+    if (w->stop) return false;
+    const size_t cap = w->ring.size();
+    if (w->count == cap) {  // fallen behind: the oldest queued revolution is stale
+      w->head = (w->head + 1) % cap;
+      --w->count;
+      dropped = true;
+    }
+    TimingSample& slot = w->ring[(w->head + w->count) % cap];
+    slot.transmitter_id = s.transmitter_id;
+    slot.sweep = s.sweep;
+    slot.source_stamp_ns = s.source_stamp_ns;
+    slot.hits.assign(s.hits.begin(), s.hits.end());
+    ++w->count;
+    w->cv.notify_one();
+  }
+  if (dropped) {
+    const uint64_t n = health_->OnDropped(s.transmitter_id);
+    if (n <= 5 || n % 100 == 0)
+      spdlog::warn("transmitter {}: solver fell behind, dropped a stale revolution ({} dropped so far)",
+                   s.transmitter_id, n);
+  }
+  return true;
+}
+
+bool Dispatcher::WaitIdle(std::chrono::milliseconds timeout) const {
+  const auto until = std::chrono::steady_clock::now() + timeout;
+  std::vector<Worker*> ws;
+  {
+    std::lock_guard<std::mutex> l(m_);
+    for (const auto& [id, w] : workers_) ws.push_back(w.get());
+  }
+  for (Worker* w : ws) {
+    std::unique_lock<std::mutex> wl(w->m);
+    if (!w->idle_cv.wait_until(wl, until, [w] { return w->stop || (w->count == 0 && !w->busy); })) return false;
+  }
+  return true;
+}
+
+void Dispatcher::Stop() {
+  std::map<int, std::unique_ptr<Worker>> ws;
+  {
+    std::lock_guard<std::mutex> l(m_);
+    ws.swap(workers_);
+  }
+  for (auto& [id, w] : ws) {
+    std::lock_guard<std::mutex> wl(w->m);
+    w->stop = true;
+    w->cv.notify_one();
+  }
+  for (auto& [id, w] : ws)
+    if (w->thread.joinable()) w->thread.join();
+}
+
+void Dispatcher::Run(Worker* w) {
+  TimingSample work;
+  work.hits.reserve(static_cast<size_t>(max_hits_));
+  std::vector<Observation> obs;
+  obs.reserve(static_cast<size_t>(max_hits_));
+  PoseOut out;
+  out.message.reserve(256);
+  out.chain.reserve(256);
+  SolveResult result;
+  result.message.reserve(256);
+  std::string stages, why;
+  stages.reserve(256);
+  std::unique_ptr<OmegaEstimator> omega;
+  bool have_origin = false;
+  int64_t origin_ns = 0;
+
+  for (;;) {
+    std::unique_ptr<Pipeline> retired;
+    {
+      std::unique_lock<std::mutex> l(w->m);
+      w->busy = false;
+      w->idle_cv.notify_all();
+      w->cv.wait(l, [w] { return w->stop || w->count > 0 || w->pending; });
+      if (w->stop) break;
+      if (w->pending) {  // chain swap between two revolutions
+        retired = std::move(w->pipeline);
+        w->pipeline = std::move(w->pending);
+        const auto& cal = w->pipeline->calib();
+        omega = std::make_unique<OmegaEstimator>(cal.omega, cal.omega_tolerance);
+        have_origin = false;
+      }
+      if (w->count == 0) continue;
+      TimingSample& slot = w->ring[w->head];
+      work.transmitter_id = slot.transmitter_id;
+      work.sweep = slot.sweep;
+      work.source_stamp_ns = slot.source_stamp_ns;
+      work.hits.assign(slot.hits.begin(), slot.hits.end());
+      w->head = (w->head + 1) % w->ring.size();
+      --w->count;
+      w->busy = true;
+    }
+    retired.reset();  // outside the lock
+
+    Pipeline& p = *w->pipeline;
+    out.transmitter_id = work.transmitter_id;
+    out.sweep = work.sweep;
+    out.source_stamp_ns = work.source_stamp_ns;
+    out.t0_ns = work.hits.empty() ? 0 : work.hits[0].t0;
+    out.covariance.setZero();
+    out.pose = Pose();
+    out.residual_rms_rad = 0;
+    out.receivers_used = 0;
+    out.solve_ns = 0;
+    out.message.clear();
+
+    const double om = work.hits.empty() ? p.calib().omega : omega->Update(work.hits[0].t0);
+    obs.clear();
+    bool bad = false;
+    for (const TimingHit& h : work.hits) {
+      Observation o;
+      o.receiver_id = h.receiver_id;
+      const Landmark* lm = p.landmarks().Find(h.receiver_id);
+      if (!lm) {
+        why = "receiver " + std::to_string(h.receiver_id) + " is not in the landmark map";
+        bad = true;
+        break;
+      }
+      o.landmark = lm->p;
+      if (!TimingToAngles(h, om, &o.theta[0], &o.theta[1], &why)) {
+        bad = true;
+        break;
+      }
+      obs.push_back(o);
+    }
+    if (bad) {
+      out.status = SolveStatus::INVALID_INPUT;
+      out.message = why;
+      out.chain = p.ChainString();
+      sink_->Publish(out);
+      health_->OnReject(work.transmitter_id, RejectReason::TIME_OUT_OF_RANGE, why);
+      health_->OnPose(work.transmitter_id, out.status, 0, false);
+      continue;
+    }
+    if (!have_origin && !work.hits.empty()) {
+      origin_ns = work.hits[0].t0;
+      have_origin = true;
+    }
+    const double t_s = have_origin ? 1e-9 * static_cast<double>(out.t0_ns - origin_ns) : 0.0;
+    stages.clear();
+    const SolveStatus st = p.Solve(obs.data(), static_cast<int>(obs.size()), om, t_s, &result, &stages);
+    out.status = st;
+    out.chain = stages.empty() ? p.ChainString() : stages;
+    if (st != SolveStatus::OK) out.message = result.message;
+    if (HasPose(st)) {
+      out.pose = result.pose;
+      if (result.has_covariance) out.covariance = result.covariance;
+      out.residual_rms_rad = result.rms_residual_rad;
+      out.receivers_used = result.receivers_used;
+    }
+    out.solve_ns = result.solve_ns;
+    sink_->Publish(out);
+    health_->OnPose(work.transmitter_id, st, result.solve_ns, true);
+  }
+}
+
+}  // namespace lps::node

@@ -1,0 +1,135 @@
+#include <lps_node/health.h>
+#include <lps_node/sample.h>
+
+#include <algorithm>
+#include <chrono>
+
+namespace lps::node {
+
+int64_t HostNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+HealthRegistry::HealthRegistry(std::string node_name) : start_ns_(HostNowNs()) { node_.node_name = std::move(node_name); }
+
+HealthRegistry::Tx* HealthRegistry::FindLocked(int id) {
+  auto it = tx_.find(id);
+  return it == tx_.end() ? nullptr : &it->second;
+}
+
+void HealthRegistry::SetNodeName(const std::string& name) {
+  std::lock_guard<std::mutex> l(m_);
+  node_.node_name = name;
+}
+
+void HealthRegistry::SetTransmitter(int id, const std::string& chain) {
+  std::lock_guard<std::mutex> l(m_);
+  Tx& t = tx_[id];
+  t.c.transmitter_id = id;
+  t.c.chain = chain;
+  if (t.window.empty()) t.window.assign(kWindow, 0);
+}
+
+void HealthRegistry::RemoveTransmitter(int id) {
+  std::lock_guard<std::mutex> l(m_);
+  tx_.erase(id);
+}
+
+void HealthRegistry::OnSample(int id) {
+  std::lock_guard<std::mutex> l(m_);
+  ++node_.samples_in;
+  if (Tx* t = FindLocked(id)) ++t->c.samples_in;
+}
+
+uint64_t HealthRegistry::OnReject(int id, RejectReason r, const std::string& why) {
+  std::lock_guard<std::mutex> l(m_);
+  ++node_.rejected;
+  if (r == RejectReason::UNKNOWN_TRANSMITTER) {
+    return ++node_.rejected_unknown_transmitter;
+  }
+  Tx* t = FindLocked(id);
+  if (!t) return node_.rejected;
+  ++t->c.rejected_by[static_cast<size_t>(r)];
+  t->c.last_reject = why;
+  return ++t->c.rejected;
+}
+
+void HealthRegistry::OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved) {
+  std::lock_guard<std::mutex> l(m_);
+  ++node_.poses_out;
+  Tx* t = FindLocked(id);
+  if (!t) return;
+  ++t->c.poses_out;
+  const auto k = static_cast<size_t>(s);
+  if (k < t->c.poses_by_status.size()) ++t->c.poses_by_status[k];
+  if (solved) {
+    t->window[t->next] = solve_ns;
+    t->next = (t->next + 1) % kWindow;
+    t->filled = std::min(t->filled + 1, kWindow);
+  }
+}
+
+uint64_t HealthRegistry::OnDropped(int id, uint64_t n) {
+  std::lock_guard<std::mutex> l(m_);
+  node_.dropped_stale += n;
+  Tx* t = FindLocked(id);
+  return t ? (t->c.dropped_stale += n) : node_.dropped_stale;
+}
+
+uint64_t HealthRegistry::OnRequestedDeadlineMissed(int id, uint64_t n) {
+  std::lock_guard<std::mutex> l(m_);
+  node_.requested_deadline_missed += n;
+  Tx* t = FindLocked(id);
+  return t ? (t->c.requested_deadline_missed += n) : node_.requested_deadline_missed;
+}
+
+uint64_t HealthRegistry::OnOfferedDeadlineMissed(int id, uint64_t n) {
+  std::lock_guard<std::mutex> l(m_);
+  node_.offered_deadline_missed += n;
+  Tx* t = FindLocked(id);
+  return t ? (t->c.offered_deadline_missed += n) : node_.offered_deadline_missed;
+}
+
+void HealthRegistry::OnLivelinessLost(uint64_t n) {
+  std::lock_guard<std::mutex> l(m_);
+  node_.liveliness_lost += n;
+}
+
+void HealthRegistry::OnLivelinessChanged(int alive_count, uint64_t changes) {
+  std::lock_guard<std::mutex> l(m_);
+  node_.alive_timing_writers = alive_count;
+  node_.liveliness_changes += changes;
+}
+
+void HealthRegistry::OnReload(bool ok, const std::string& what) {
+  std::lock_guard<std::mutex> l(m_);
+  ++(ok ? node_.reloads_ok : node_.reloads_failed);
+  node_.last_reload = what;
+}
+
+HealthSnapshot HealthRegistry::Snapshot() const {
+  std::lock_guard<std::mutex> l(m_);
+  HealthSnapshot s = node_;
+  s.uptime_ns = HostNowNs() - start_ns_;
+  std::vector<int64_t> w;
+  for (const auto& [id, t] : tx_) {
+    TransmitterHealthSnapshot c = t.c;
+    if (t.filled > 0) {
+      w.assign(t.window.begin(), t.window.begin() + static_cast<long>(t.filled));
+      std::sort(w.begin(), w.end());
+      auto pct = [&](double p) {
+        const size_t i = std::min(w.size() - 1, static_cast<size_t>(p * static_cast<double>(w.size() - 1) + 0.5));
+        return w[i];
+      };
+      c.solve_ns_p50 = pct(0.5);
+      c.solve_ns_p90 = pct(0.9);
+      c.solve_ns_p99 = pct(0.99);
+      c.solve_ns_max = w.back();
+    }
+    s.transmitters.push_back(std::move(c));
+  }
+  return s;
+}
+
+}  // namespace lps::node

@@ -1,0 +1,192 @@
+#include <lps_node/node_core.h>
+
+#include <spdlog/spdlog.h>
+
+#include <set>
+
+namespace lps::node {
+
+bool SetLogLevel(const std::string& name) {
+  const auto lvl = spdlog::level::from_str(name);
+  if (lvl == spdlog::level::off && name != "off") return false;
+  spdlog::set_level(lvl);
+  return true;
+}
+
+NodeCore::NodeCore(PoseSink* sink) : sink_(sink) { reject_.message.reserve(256); }
+
+NodeCore::~NodeCore() { Stop(); }
+
+std::vector<std::string> NodeCore::AvailablePlugins() const {
+  return hosts_.empty() ? std::vector<std::string>() : hosts_.back()->Available();
+}
+
+bool NodeCore::Build(const Config& cfg, std::vector<std::unique_ptr<Pipeline>>* pipelines, NodeOptions* opts,
+                     std::shared_ptr<PluginHost>* host, std::string* error) {
+  try {
+    *opts = ParseNodeOptions(cfg);
+  } catch (const ConfigError& e) {
+    *error = e.what();
+    return false;
+  }
+  auto h = std::make_shared<PluginHost>();
+  const std::string dir = cfg.plugin_dir.empty() ? PluginHost::DefaultPluginDir() : cfg.plugin_dir;
+  std::string e;
+  if (!h->LoadDirectory(dir, &e)) {
+    if (h->Available().empty()) {
+      *error = "plugins: " + e;
+      return false;
+    }
+    spdlog::warn("plugins: {}", e);
+  }
+  for (const auto& t : cfg.transmitters) {
+    auto p = Pipeline::Create(*h, t, cfg, &e);
+    if (!p) {
+      *error = (cfg.path.empty() ? std::string() : cfg.path + ":" + std::to_string(t.line) + ": ") + e;
+      return false;
+    }
+    pipelines->push_back(std::move(p));
+  }
+  *host = std::move(h);
+  return true;
+}
+
+void NodeCore::Apply(const Config& cfg, std::vector<std::unique_ptr<Pipeline>> pipelines, const NodeOptions& opts) {
+  ValidatorLimits lim;
+  lim.max_hits = opts.max_hits;
+  lim.max_strobe_spread_ns = opts.max_strobe_spread_ns;
+  auto v = std::make_shared<const SampleValidator>(cfg, lim);
+  std::set<int> ids;
+  for (auto& p : pipelines) {
+    const int id = p->calib().id;
+    ids.insert(id);
+    const std::string chain = p->ChainString();
+    const std::string old = dispatcher_->ChainOf(id);
+    health_.SetTransmitter(id, chain);
+    if (old.empty())
+      spdlog::info("transmitter {}: chain {} ({:.2f} rev/s)", id, chain, p->calib().omega / kTwoPi);
+    else if (old != chain)
+      spdlog::info("transmitter {}: chain {} -> {} from the next revolution", id, old, chain);
+    else
+      spdlog::info("transmitter {}: chain {} (calibration reloaded)", id, chain);
+    dispatcher_->SetPipeline(std::move(p));
+  }
+  {
+    std::lock_guard<std::mutex> l(vm_);
+    validator_ = v;  // new ids valid from now on; removed ones rejected
+  }
+  for (int id : std::vector<int>([&] {
+         std::vector<int> gone;
+         for (const auto& t : health_.Snapshot().transmitters)
+           if (!ids.count(t.transmitter_id)) gone.push_back(t.transmitter_id);
+         return gone;
+       }())) {
+    spdlog::info("transmitter {}: removed from the configuration", id);
+    dispatcher_->Remove(id);
+    health_.RemoveTransmitter(id);
+  }
+}
+
+bool NodeCore::Start(const std::string& path, std::string* error) {
+  try {
+    return Start(LoadConfig(path), error);
+  } catch (const ConfigError& e) {
+    *error = e.what();
+    return false;
+  }
+}
+
+bool NodeCore::Start(const Config& cfg, std::string* error) {
+  std::vector<std::unique_ptr<Pipeline>> pipelines;
+  NodeOptions opts;
+  std::shared_ptr<PluginHost> host;
+  if (!Build(cfg, &pipelines, &opts, &host, error)) return false;
+  options_ = opts;
+  SetLogLevel(opts.log_level);
+  spdlog::info("plugins in {}: {}", host->directory(), host->AvailableList());
+  for (const auto& e : host->errors()) spdlog::warn("plugin not loaded: {}", e);
+  hosts_.push_back(host);
+  dispatcher_ = std::make_unique<Dispatcher>(sink_, &health_, opts.queue_depth, opts.max_hits);
+  health_.SetNodeName(opts.name);
+  Apply(cfg, std::move(pipelines), opts);
+  started_ = true;
+  return true;
+}
+
+bool NodeCore::Reload(const std::string& path, std::string* error) {
+  try {
+    return Reload(LoadConfig(path), error);
+  } catch (const ConfigError& e) {
+    *error = e.what();
+    health_.OnReload(false, *error);
+    spdlog::error("reload rejected, keeping the running chains: {}", *error);
+    return false;
+  }
+}
+
+bool NodeCore::Reload(const Config& cfg, std::string* error) {
+  if (!started_) return Start(cfg, error);
+  std::vector<std::unique_ptr<Pipeline>> pipelines;
+  NodeOptions opts;
+  std::shared_ptr<PluginHost> host;
+  if (!Build(cfg, &pipelines, &opts, &host, error)) {
+    health_.OnReload(false, *error);
+    spdlog::error("reload rejected, keeping the running chains: {}", *error);
+    return false;
+  }
+  if (opts.domain_id != options_.domain_id || opts.topic_prefix != options_.topic_prefix ||
+      opts.qos_file != options_.qos_file || opts.queue_depth != options_.queue_depth ||
+      opts.max_hits != options_.max_hits || opts.name != options_.name)
+    spdlog::warn("reload: changes to node.{{name, domain_id, topic_prefix, qos_file, queue_depth, max_hits}} "
+                 "need a restart; keeping the running values");
+  if (opts.log_level != options_.log_level) {
+    SetLogLevel(opts.log_level);
+    options_.log_level = opts.log_level;
+  }
+  options_.max_strobe_spread_ns = opts.max_strobe_spread_ns;
+  options_.health_period_s = opts.health_period_s;
+  opts.max_hits = options_.max_hits;
+  hosts_.push_back(host);
+  spdlog::info("reload: plugins available: {}", host->AvailableList());
+  Apply(cfg, std::move(pipelines), opts);
+  health_.OnReload(true, "reloaded " + (cfg.path.empty() ? std::string("configuration") : cfg.path));
+  return true;
+}
+
+std::shared_ptr<const SampleValidator> NodeCore::validator() const {
+  std::lock_guard<std::mutex> l(vm_);
+  return validator_;
+}
+
+void NodeCore::OnTiming(const TimingSample& s) {
+  if (!started_) return;
+  health_.OnSample(s.transmitter_id);
+  const auto v = validator();
+  const RejectReason r = v->Check(s, &reject_.message);
+  if (r == RejectReason::NONE && dispatcher_->Submit(s)) return;
+  if (r == RejectReason::NONE) reject_.message = "UNKNOWN_TRANSMITTER: transmitter " +
+                                                 std::to_string(s.transmitter_id) + " has no pipeline";
+  const RejectReason reason = r == RejectReason::NONE ? RejectReason::UNKNOWN_TRANSMITTER : r;
+  const uint64_t n = health_.OnReject(s.transmitter_id, reason, reject_.message);
+  if (n <= 10 || n % 100 == 0)
+    spdlog::warn("transmitter {} sweep {}: rejected ({} so far): {}", s.transmitter_id, s.sweep, n, reject_.message);
+  reject_.transmitter_id = s.transmitter_id;
+  reject_.sweep = s.sweep;
+  reject_.source_stamp_ns = s.source_stamp_ns;
+  reject_.t0_ns = s.hits.empty() ? 0 : s.hits[0].t0;
+  reject_.status = SolveStatus::INVALID_INPUT;
+  reject_.chain = ChainOf(s.transmitter_id);
+  reject_.pose = Pose();
+  reject_.covariance.setZero();
+  reject_.residual_rms_rad = 0;
+  reject_.receivers_used = 0;
+  reject_.solve_ns = 0;
+  sink_->Publish(reject_);
+  health_.OnPose(s.transmitter_id, SolveStatus::INVALID_INPUT, 0, false);
+}
+
+void NodeCore::Stop() {
+  if (dispatcher_) dispatcher_->Stop();
+}
+
+}  // namespace lps::node

@@ -1,0 +1,137 @@
+#include <lps_node/node_options.h>
+
+#include <filesystem>
+#include <set>
+#include <sstream>
+
+namespace lps::node {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+[[noreturn]] void Fail(const Config& cfg, const YAML::Node& n, const std::string& field, const std::string& what) {
+  std::ostringstream os;
+  os << (cfg.path.empty() ? std::string("<config>") : cfg.path);
+  if (n.IsDefined() && n.Mark().line >= 0) os << ":" << n.Mark().line + 1;
+  os << ": node." << field << ": " << what;
+  throw ConfigError(os.str());
+}
+
+std::string Str(const Config& cfg, const YAML::Node& n, const std::string& f) {
+  if (!n.IsScalar()) Fail(cfg, n, f, "expected a string");
+  return n.Scalar();
+}
+
+int64_t Int(const Config& cfg, const YAML::Node& n, const std::string& f, int64_t lo, int64_t hi) {
+  if (!n.IsScalar()) Fail(cfg, n, f, "expected an integer");
+  int64_t v = 0;
+  try {
+    v = n.as<int64_t>();
+  } catch (const YAML::BadConversion&) {
+    Fail(cfg, n, f, "expected an integer, got '" + n.Scalar() + "'");
+  }
+  if (v < lo || v > hi) Fail(cfg, n, f, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  return v;
+}
+
+double Double(const Config& cfg, const YAML::Node& n, const std::string& f, double lo, double hi) {
+  if (!n.IsScalar()) Fail(cfg, n, f, "expected a number");
+  double v = 0;
+  try {
+    v = n.as<double>();
+  } catch (const YAML::BadConversion&) {
+    Fail(cfg, n, f, "expected a number, got '" + n.Scalar() + "'");
+  }
+  if (!(v >= lo && v <= hi)) {
+    std::ostringstream os;
+    os << "must be in [" << lo << ", " << hi << "]";
+    Fail(cfg, n, f, os.str());
+  }
+  return v;
+}
+
+void CheckKeys(const Config& cfg, const YAML::Node& map, const std::string& field, const std::set<std::string>& ok) {
+  if (!map.IsMap()) Fail(cfg, map, field, "expected a mapping");
+  for (const auto& kv : map) {
+    const std::string k = kv.first.as<std::string>();
+    if (!ok.count(k)) {
+      std::string list;
+      for (const auto& a : ok) list += (list.empty() ? "" : ", ") + a;
+      Fail(cfg, kv.first, field.empty() ? k : field + "." + k, "unknown key (allowed: " + list + ")");
+    }
+  }
+}
+
+}  // namespace
+
+NodeOptions ParseNodeOptions(const Config& cfg) {
+  NodeOptions o;
+  const fs::path base = cfg.path.empty() || cfg.path[0] == '<' ? fs::path() : fs::path(cfg.path).parent_path();
+  const YAML::Node n = cfg.node;
+  bool have_qos = false;
+  if (n.IsDefined() && !n.IsNull()) {
+    if (!n.IsMap()) {
+      std::ostringstream os;
+      os << cfg.path << ":" << n.Mark().line + 1 << ": node: expected a mapping";
+      throw ConfigError(os.str());
+    }
+    CheckKeys(cfg, n, "",
+              {"name", "domain_id", "topic_prefix", "qos_file", "profiles", "queue_depth", "max_hits",
+               "max_strobe_spread_ns", "health_period_s", "log_level"});
+    if (n["name"]) {
+      o.name = Str(cfg, n["name"], "name");
+      if (o.name.empty() || o.name.size() > 63) Fail(cfg, n["name"], "name", "must be 1-63 characters");
+    }
+    if (n["domain_id"]) o.domain_id = static_cast<int>(Int(cfg, n["domain_id"], "domain_id", 0, 232));
+    if (n["topic_prefix"]) o.topic_prefix = Str(cfg, n["topic_prefix"], "topic_prefix");
+    if (n["qos_file"]) {
+      o.qos_file = Str(cfg, n["qos_file"], "qos_file");
+      have_qos = true;
+      if (!o.qos_file.empty()) {
+        fs::path p(o.qos_file);
+        if (p.is_relative()) p = base / p;
+        o.qos_file = p.lexically_normal().string();
+        std::error_code ec;
+        if (!fs::exists(o.qos_file, ec)) Fail(cfg, n["qos_file"], "qos_file", "no such file: " + o.qos_file);
+      }
+    }
+    if (n["profiles"]) {
+      const YAML::Node p = n["profiles"];
+      CheckKeys(cfg, p, "profiles",
+                {"participant", "timing_reader", "timing_writer", "pose_writer", "pose_reader", "health_writer",
+                 "health_reader", "truth_writer", "truth_reader"});
+      auto get = [&](const char* k, std::string* v) {
+        if (p[k]) *v = Str(cfg, p[k], std::string("profiles.") + k);
+      };
+      get("participant", &o.profiles.participant);
+      get("timing_reader", &o.profiles.timing_reader);
+      get("timing_writer", &o.profiles.timing_writer);
+      get("pose_writer", &o.profiles.pose_writer);
+      get("pose_reader", &o.profiles.pose_reader);
+      get("health_writer", &o.profiles.health_writer);
+      get("health_reader", &o.profiles.health_reader);
+      get("truth_writer", &o.profiles.truth_writer);
+      get("truth_reader", &o.profiles.truth_reader);
+    }
+    if (n["queue_depth"]) o.queue_depth = static_cast<int>(Int(cfg, n["queue_depth"], "queue_depth", 1, 1024));
+    if (n["max_hits"]) o.max_hits = static_cast<int>(Int(cfg, n["max_hits"], "max_hits", 1, 64));
+    if (n["max_strobe_spread_ns"])
+      o.max_strobe_spread_ns = Int(cfg, n["max_strobe_spread_ns"], "max_strobe_spread_ns", 0, 1000000000);
+    if (n["health_period_s"]) o.health_period_s = Double(cfg, n["health_period_s"], "health_period_s", 0.01, 3600);
+    if (n["log_level"]) {
+      o.log_level = Str(cfg, n["log_level"], "log_level");
+      static const std::set<std::string> levels = {"trace", "debug", "info", "warn", "error", "critical", "off"};
+      if (!levels.count(o.log_level))
+        Fail(cfg, n["log_level"], "log_level", "unknown level '" + o.log_level + "' (trace, debug, info, warn, error)");
+    }
+  }
+  if (!have_qos && !base.empty()) {
+    std::error_code ec;
+    const fs::path beside = base / "lps_qos.xml";
+    if (fs::exists(beside, ec)) o.qos_file = beside.lexically_normal().string();
+  }
+  return o;
+}
+
+}  // namespace lps::node

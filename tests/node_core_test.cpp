@@ -1,0 +1,349 @@
+// Unit tests of the node's non-DDS classes (issue 5): node options parsing,
+// sample validation, health counters, dispatch (bounded queues, stale drops),
+// NodeCore (rejections, chain swap on reload, invalid reload kept out).
+#include <lps_node/dispatcher.h>
+#include <lps_node/node_core.h>
+#include <lps_node/sim_source.h>
+
+#include "test_util.h"
+
+#include <gtest/gtest.h>
+
+#include <condition_variable>
+#include <fstream>
+#include <map>
+#include <mutex>
+
+namespace lps::node {
+namespace {
+
+const char* kPlanes = R"(
+    planes:
+      - {a: 0.0,         b: -0.79452674, c: 0.60722917, d: 0.0}
+      - {a: -0.81989998, b: 0.00766409,  c: 0.57245549, d: 0.0027458}
+)";
+
+std::string Yaml(const std::string& chain1, const std::string& chain2, const std::string& node = "") {
+  std::string y = "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntransmitters:\n";
+  y += "  - id: 1\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain1 + "\n";
+  y += "  - id: 2\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain2 + "\n";
+  y += R"(landmarks:
+  - {id: 1, x: 6.610839, y: 0.129120, z: 0.952740}
+  - {id: 2, x: 4.719442, y: 1.728299, z: 2.153040}
+  - {id: 3, x: 4.723476, y: 2.703185, z: 2.150540}
+  - {id: 4, x: 4.724948, y: 4.671676, z: 2.144130}
+  - {id: 5, x: 4.719113, y: 5.831355, z: 2.150470}
+  - {id: 6, x: 6.604870, y: 6.478240, z: 1.601700}
+)";
+  y += node;
+  return y;
+}
+
+// Chains that solve every revolution of these tests (the closed form alone is
+// a seed: it flags most poses HIGH_RESIDUAL).
+const std::string kChainA = "[closed_form_3pt, ml_refine]";
+const std::string kChainB = "[linear_lsq, ml_refine]";
+const std::string kChainC = "[penalty_lm, ml_refine]";
+
+// A transmitter standing still (no motion within a revolution): every chain solves it.
+SimSourceOptions Static() {
+  SimSourceOptions o;
+  o.speed = 0;
+  o.weave_deg = 0;
+  return o;
+}
+
+Config Cfg(const std::string& text) { return ParseConfig(text, std::string(LPS_SOURCE_DIR) + "/config/test.yaml"); }
+
+class Collector : public PoseSink {
+ public:
+  void Publish(const PoseOut& p) override {
+    std::unique_lock<std::mutex> l(m_);
+    ++entered_;
+    cv_.notify_all();
+    gate_cv_.wait(l, [this] { return open_; });
+    poses_.push_back(p);
+    cv_.notify_all();
+  }
+  std::vector<PoseOut> poses() {
+    std::lock_guard<std::mutex> l(m_);
+    return poses_;
+  }
+  bool WaitFor(size_t n) {
+    std::unique_lock<std::mutex> l(m_);
+    return cv_.wait_for(l, std::chrono::seconds(10), [&] { return poses_.size() >= n; });
+  }
+  bool WaitEntered(size_t n) {
+    std::unique_lock<std::mutex> l(m_);
+    return cv_.wait_for(l, std::chrono::seconds(10), [&] { return entered_ >= n; });
+  }
+  void SetOpen(bool open) {
+    std::lock_guard<std::mutex> l(m_);
+    open_ = open;
+    gate_cv_.notify_all();
+  }
+
+ private:
+  std::mutex m_;
+  std::condition_variable cv_, gate_cv_;
+  bool open_ = true;
+  size_t entered_ = 0;
+  std::vector<PoseOut> poses_;
+};
+
+TimingSample ToSample(const SimRevolution& r) {
+  TimingSample s;
+  s.transmitter_id = r.transmitter_id;
+  s.sweep = r.sweep;
+  s.hits = r.hits;
+  return s;
+}
+
+// ---------------------------------------------------------------- options
+TEST(NodeOptions, DefaultsAndQosFileBesideTheYaml) {
+  const NodeOptions o = ParseNodeOptions(Cfg(Yaml(kChainA, kChainB)));
+  EXPECT_EQ(o.TimingTopic(), "lps/timing");
+  EXPECT_EQ(o.PoseTopic(), "lps/pose");
+  EXPECT_EQ(o.queue_depth, 2);
+  EXPECT_EQ(o.qos_file, std::string(LPS_SOURCE_DIR) + "/config/lps_qos.xml");
+}
+
+TEST(NodeOptions, ParsesTheSection) {
+  const NodeOptions o = ParseNodeOptions(Cfg(Yaml(kChainA, kChainB,
+                                                  "node:\n  domain_id: 17\n  topic_prefix: rt/lps/\n"
+                                                  "  qos_file: lps_qos.xml\n  queue_depth: 5\n  max_hits: 8\n")));
+  EXPECT_EQ(o.domain_id, 17);
+  EXPECT_EQ(o.HealthTopic(), "rt/lps/health");
+  EXPECT_EQ(o.queue_depth, 5);
+  EXPECT_EQ(o.max_hits, 8);
+}
+
+TEST(NodeOptions, ErrorsNameFileLineAndField) {
+  const std::string y = Yaml(kChainA, kChainB, "node:\n  domain_id: 1\n  queue_dept: 3\n");
+  const int line = static_cast<int>(std::count(y.begin(), y.end(), '\n'));  // the last line
+  try {
+    ParseNodeOptions(Cfg(y));
+    FAIL() << "accepted an unknown key";
+  } catch (const ConfigError& e) {
+    const std::string w = e.what();
+    EXPECT_NE(w.find("test.yaml:" + std::to_string(line) + ": node.queue_dept: unknown key"), std::string::npos) << w;
+  }
+  EXPECT_THROW(ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  queue_depth: 0\n"))),
+               ConfigError);
+  EXPECT_THROW(ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  qos_file: nope.xml\n"))),
+               ConfigError);
+  EXPECT_THROW(ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  log_level: loud\n"))),
+               ConfigError);
+}
+
+// ---------------------------------------------------------------- validator
+class ValidatorTest : public ::testing::Test {
+ protected:
+  ValidatorTest() : cfg_(Cfg(Yaml(kChainA, kChainB))), v_(cfg_, ValidatorLimits()) {
+    SimSource src(cfg_, {1}, Static());
+    good_ = ToSample(src.Next(0));
+  }
+  RejectReason Check(const TimingSample& s) {
+    why_.clear();
+    return v_.Check(s, &why_);
+  }
+  Config cfg_;
+  SampleValidator v_;
+  TimingSample good_;
+  std::string why_;
+};
+
+TEST_F(ValidatorTest, AcceptsASimulatedRevolution) {
+  ASSERT_GE(good_.hits.size(), 4u);
+  EXPECT_EQ(Check(good_), RejectReason::NONE) << why_;
+}
+
+TEST_F(ValidatorTest, RejectsEachKindWithAMessage) {
+  const double period = PeriodNs(60 * kPi);
+  struct Case {
+    const char* name;
+    std::function<void(TimingSample&)> edit;
+    RejectReason want;
+  };
+  const std::vector<Case> cases = {
+      {"unknown transmitter", [](TimingSample& s) { s.transmitter_id = 99; }, RejectReason::UNKNOWN_TRANSMITTER},
+      {"unknown receiver", [](TimingSample& s) { s.hits[1].receiver_id = 42; }, RejectReason::UNKNOWN_RECEIVER},
+      {"duplicate receiver", [](TimingSample& s) { s.hits[2].receiver_id = s.hits[0].receiver_id; },
+       RejectReason::DUPLICATE_RECEIVER},
+      {"t1 before t0", [](TimingSample& s) { s.hits[0].t1 = s.hits[0].t0 - 1; }, RejectReason::TIME_OUT_OF_RANGE},
+      {"t2 a period after t0",
+       [&](TimingSample& s) { s.hits[1].t2 = s.hits[1].t0 + static_cast<int64_t>(std::ceil(period)); },
+       RejectReason::TIME_OUT_OF_RANGE},
+      {"zero t0", [](TimingSample& s) { s.hits[0].t0 = 0; }, RejectReason::BAD_TIMESTAMP},
+      {"absurd t1", [](TimingSample& s) { s.hits[0].t1 = 5000000000000000000LL; }, RejectReason::BAD_TIMESTAMP},
+      {"strobes disagree", [](TimingSample& s) { for (auto* t : {&s.hits[1].t0, &s.hits[1].t1, &s.hits[1].t2}) *t += 5000; },
+       RejectReason::BAD_TIMESTAMP},
+      {"too many hits", [](TimingSample& s) { s.hits.resize(65, s.hits[0]); }, RejectReason::TOO_MANY_HITS},
+  };
+  for (const auto& c : cases) {
+    TimingSample s = good_;
+    c.edit(s);
+    EXPECT_EQ(Check(s), c.want) << c.name << ": " << why_;
+    EXPECT_NE(why_.find(ToString(c.want)), std::string::npos) << c.name << ": " << why_;
+    EXPECT_GT(why_.size(), std::string(ToString(c.want)).size() + 10) << c.name;
+  }
+}
+
+// ---------------------------------------------------------------- health
+TEST(Health, CountsAndPercentiles) {
+  HealthRegistry h("n");
+  h.SetTransmitter(1, "a");
+  h.SetTransmitter(2, "b");
+  for (int i = 1; i <= 100; ++i) {
+    h.OnSample(1);
+    h.OnPose(1, SolveStatus::OK, i * 1000, true);
+  }
+  h.OnSample(2);
+  h.OnReject(2, RejectReason::DUPLICATE_RECEIVER, "dup");
+  h.OnPose(2, SolveStatus::INVALID_INPUT, 0, false);
+  h.OnReject(7, RejectReason::UNKNOWN_TRANSMITTER, "who");
+  h.OnDropped(1, 3);
+  h.OnRequestedDeadlineMissed(2, 4);
+  h.OnOfferedDeadlineMissed(2, 1);
+  const HealthSnapshot s = h.Snapshot();
+  EXPECT_EQ(s.samples_in, 101u);
+  EXPECT_EQ(s.rejected, 2u);
+  EXPECT_EQ(s.rejected_unknown_transmitter, 1u);
+  const auto* t1 = s.Find(1);
+  const auto* t2 = s.Find(2);
+  ASSERT_TRUE(t1 && t2);
+  EXPECT_EQ(t1->poses(SolveStatus::OK), 100u);
+  EXPECT_EQ(t1->dropped_stale, 3u);
+  EXPECT_EQ(t1->solve_ns_max, 100000);
+  EXPECT_NEAR(t1->solve_ns_p50, 50000, 1000);
+  EXPECT_NEAR(t1->solve_ns_p99, 99000, 1000);
+  EXPECT_EQ(t2->rejected_for(RejectReason::DUPLICATE_RECEIVER), 1u);
+  EXPECT_EQ(t2->poses(SolveStatus::INVALID_INPUT), 1u);
+  EXPECT_EQ(t2->requested_deadline_missed, 4u);
+  EXPECT_EQ(t2->offered_deadline_missed, 1u);
+  EXPECT_EQ(t2->solve_ns_max, 0);  // no solve ran
+  EXPECT_EQ(t2->last_reject, "dup");
+}
+
+// ---------------------------------------------------------------- dispatcher
+TEST(Dispatcher, DropsStaleRevolutionsWhenBehindAndKeepsOrder) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB));
+  Collector sink;
+  HealthRegistry health;
+  health.SetTransmitter(1, "closed_form_3pt");
+  Dispatcher d(&sink, &health, 2, 64);
+  std::string e;
+  auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  ASSERT_TRUE(p) << e;
+  d.SetPipeline(std::move(p));
+  SimSource src(cfg, {1}, Static());
+  sink.SetOpen(false);  // the worker blocks publishing its first pose: it has "fallen behind"
+  ASSERT_TRUE(d.Submit(ToSample(src.Next(0))));
+  // The worker takes sweep 0 off the queue and blocks in Publish (the queue is empty again).
+  ASSERT_TRUE(sink.WaitEntered(1));
+  for (int k = 1; k <= 5; ++k) ASSERT_TRUE(d.Submit(ToSample(src.Next(0))));
+  EXPECT_EQ(health.Snapshot().Find(1)->dropped_stale, 3u);  // 5 queued into 2 slots
+  sink.SetOpen(true);
+  ASSERT_TRUE(d.WaitIdle(std::chrono::seconds(10)));
+  const auto poses = sink.poses();
+  ASSERT_EQ(poses.size(), 3u);
+  EXPECT_EQ(poses[0].sweep, 0);
+  EXPECT_EQ(poses[1].sweep, 4);  // the newest two survive
+  EXPECT_EQ(poses[2].sweep, 5);
+  for (const auto& q : poses) EXPECT_EQ(q.status, SolveStatus::OK) << q.message;
+  EXPECT_FALSE(d.Submit([] { TimingSample s; s.transmitter_id = 3; return s; }()));
+}
+
+// ---------------------------------------------------------------- node core
+TEST(NodeCore, SolvesRejectsAndIsolatesTransmitters) {
+  Collector sink;
+  NodeCore core(&sink);
+  std::string e;
+  ASSERT_TRUE(core.Start(Cfg(Yaml(kChainA, kChainB)), &e)) << e;
+  SimSource src(Cfg(Yaml(kChainA, kChainB)), {}, Static());
+  std::map<std::pair<int, int64_t>, SimRevolution> truth;
+  int bad = 0;
+  for (int k = 0; k < 40; ++k) {
+    for (size_t i = 0; i < 2; ++i) {
+      SimRevolution r = src.Next(i);
+      TimingSample s = ToSample(r);
+      if (i == 1 && k % 4 == 1) {  // every fourth revolution of transmitter 2 is broken
+        s.hits[0].receiver_id = s.hits[1].receiver_id;
+        ++bad;
+      }
+      truth[{r.transmitter_id, r.sweep}] = r;
+      core.OnTiming(s);
+      ASSERT_TRUE(core.WaitIdle(std::chrono::seconds(10)));  // offline pace: no drops
+    }
+  }
+  const auto poses = sink.poses();
+  ASSERT_EQ(poses.size(), 80u);
+  int ok1 = 0, ok2 = 0, invalid2 = 0;
+  for (const auto& p : poses) {
+    const auto& r = truth.at({p.transmitter_id, p.sweep});
+    if (p.status == SolveStatus::INVALID_INPUT) {
+      EXPECT_EQ(p.transmitter_id, 2);
+      EXPECT_NE(p.message.find("DUPLICATE_RECEIVER"), std::string::npos) << p.message;
+      ++invalid2;
+      continue;
+    }
+    ASSERT_EQ(p.status, SolveStatus::OK) << p.message;
+    EXPECT_LT((p.pose.T - r.truth.T).norm(), 0.01);  // static: sub-mm to mm
+    (p.transmitter_id == 1 ? ok1 : ok2)++;
+  }
+  EXPECT_EQ(ok1, 40);
+  EXPECT_EQ(invalid2, bad);
+  EXPECT_EQ(ok2, 40 - bad);
+  const auto h = core.health().Snapshot();
+  EXPECT_EQ(h.Find(2)->rejected_for(RejectReason::DUPLICATE_RECEIVER), static_cast<uint64_t>(bad));
+  EXPECT_EQ(h.Find(1)->rejected, 0u);
+  EXPECT_EQ(h.Find(1)->poses(SolveStatus::OK), 40u);
+}
+
+TEST(NodeCore, ChainSwapTakesEffectOnTheNextRevolutionAndBadReloadsKeepTheOldChain) {
+  Collector sink;
+  NodeCore core(&sink);
+  std::string e;
+  const std::string second = kChainC;
+  ASSERT_TRUE(core.Start(Cfg(Yaml(kChainA, kChainB)), &e)) << e;
+  SimSource src(Cfg(Yaml(kChainA, kChainB)), {}, Static());
+  auto feed = [&](int n) {
+    for (int k = 0; k < n; ++k)
+      for (size_t i = 0; i < 2; ++i) {
+        core.OnTiming(ToSample(src.Next(i)));
+        ASSERT_TRUE(core.WaitIdle(std::chrono::seconds(10)));  // offline pace: no drops
+      }
+  };
+  feed(5);
+  ASSERT_TRUE(core.Reload(Cfg(Yaml(kChainA, second)), &e)) << e;
+  const std::string want = "penalty_lm>ml_refine";
+  EXPECT_EQ(core.ChainOf(2), want);
+  feed(5);
+  // Invalid: an unknown solver; a syntax error in the file. Both rejected, old chain kept.
+  EXPECT_FALSE(core.Reload(Cfg(Yaml(kChainA, "[no_such_solver]")), &e));
+  EXPECT_NE(e.find("no_such_solver"), std::string::npos) << e;
+  const std::string path = ::testing::TempDir() + "/node_core_bad.yaml";
+  std::ofstream(path) << "transmitters: [\n";
+  EXPECT_FALSE(core.Reload(path, &e));
+  EXPECT_NE(e.find("node_core_bad.yaml"), std::string::npos) << e;
+  EXPECT_EQ(core.ChainOf(2), want);
+  feed(5);
+  const auto poses = sink.poses();
+  ASSERT_EQ(poses.size(), 30u);
+  for (const auto& p : poses) {
+    ASSERT_EQ(p.status, SolveStatus::OK) << p.message;
+    if (p.transmitter_id == 1)
+      EXPECT_EQ(p.chain, "closed_form_3pt>ml_refine") << "sweep " << p.sweep;
+    else if (p.sweep < 5)
+      EXPECT_EQ(p.chain, "linear_lsq>ml_refine") << "tx 2 sweep " << p.sweep;
+    else
+      EXPECT_EQ(p.chain, want) << "tx 2 sweep " << p.sweep;  // from sweep 5, the first after the reload
+  }
+  const auto h = core.health().Snapshot();
+  EXPECT_EQ(h.reloads_ok, 1u);
+  EXPECT_EQ(h.reloads_failed, 2u);
+  EXPECT_EQ(h.Find(2)->chain, want);
+}
+
+}  // namespace
+}  // namespace lps::node

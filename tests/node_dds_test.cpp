@@ -1,0 +1,551 @@
+// In-process DDS tests of the node over loopback (issue 5): NodeCore + DdsNode
+// in this process, a test participant publishing simulated timings in real
+// time and reading poses and health. Each test case has its own DDS domain.
+// One test runs the real lps_node binary (SIGHUP reload, SIGTERM shutdown).
+#include <lps_node/dds_node.h>
+#include <lps_node/node_core.h>
+#include <lps_node/sim_source.h>
+
+#include "test_util.h"
+
+#include <gtest/gtest.h>
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <condition_variable>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <thread>
+
+namespace lps::node {
+namespace {
+
+using eprosima::fastrtps::types::ReturnCode_t;
+
+// Domain ids 160-169 are this test's (other suites use other ranges).
+constexpr int kDomainBase = 160;
+
+const char* kPlanes = R"(
+    planes:
+      - {a: 0.0,         b: -0.79452674, c: 0.60722917, d: 0.0}
+      - {a: -0.81989998, b: 0.00766409,  c: 0.57245549, d: 0.0027458}
+)";
+
+std::string Yaml(const std::string& chain1, const std::string& chain2, int domain, const std::string& extra2 = "",
+                 const std::string& top = "") {
+  std::string y = top + "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntransmitters:\n";
+  y += "  - id: 1\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain1 + "\n";
+  y += "  - id: 2\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain2 + "\n" + extra2;
+  y += R"(landmarks:
+  - {id: 1, x: 6.610839, y: 0.129120, z: 0.952740}
+  - {id: 2, x: 4.719442, y: 1.728299, z: 2.153040}
+  - {id: 3, x: 4.723476, y: 2.703185, z: 2.150540}
+  - {id: 4, x: 4.724948, y: 4.671676, z: 2.144130}
+  - {id: 5, x: 4.719113, y: 5.831355, z: 2.150470}
+  - {id: 6, x: 6.604870, y: 6.478240, z: 1.601700}
+node:
+  name: test_node
+  qos_file: )" + std::string(LPS_SOURCE_DIR) + R"(/config/lps_qos.xml
+  domain_id: )" + std::to_string(domain) + R"(
+  health_period_s: 0.2
+  queue_depth: 4
+  max_hits: 8
+  log_level: warn
+)";
+  return y;
+}
+
+// Chains that solve every revolution of these tests (the closed form alone is
+// a seed: it flags most poses HIGH_RESIDUAL).
+const std::string kChainA = "[closed_form_3pt, ml_refine]";
+const std::string kChainB = "[linear_lsq, ml_refine]";
+const std::string kChainC = "[penalty_lm, ml_refine]";
+std::string ChainString(const std::string& list) {
+  std::string s;
+  for (char c : list)
+    if (c == ',') s += '>';
+    else if (c != '[' && c != ']' && c != ' ') s += c;
+  return s;
+}
+
+// A transmitter standing still: every chain solves it (the solver tests cover motion).
+SimSourceOptions Static() {
+  SimSourceOptions o;
+  o.speed = 0;
+  o.weave_deg = 0;
+  return o;
+}
+
+// "a!HIGH_RESIDUAL>b" -> "a>b": the stages that ran, without their statuses.
+std::string StripStatuses(const std::string& chain) {
+  std::string s;
+  bool skip = false;
+  for (char c : chain) {
+    if (c == '!') skip = true;
+    else if (c == '>') skip = false;
+    if (!skip) s += c;
+  }
+  return s;
+}
+
+Config Cfg(const std::string& text) { return ParseConfig(text, std::string(LPS_SOURCE_DIR) + "/config/test.yaml"); }
+
+struct Received {
+  std::mutex m;
+  std::condition_variable cv;
+  std::map<std::pair<int, int64_t>, msg::Pose> poses;  // by (transmitter, sweep)
+  std::vector<msg::Pose> all;
+  msg::Health health;
+  int health_samples = 0;
+};
+
+class PoseL : public dds::DataReaderListener {
+ public:
+  explicit PoseL(Received* r) : r_(r) {}
+  void on_data_available(dds::DataReader* rd) override {
+    dds::SampleInfo info;
+    while (rd->take_next_sample(&m_, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      std::lock_guard<std::mutex> l(r_->m);
+      r_->poses[{m_.transmitter_id(), m_.sweep()}] = m_;
+      r_->all.push_back(m_);
+      r_->cv.notify_all();
+    }
+  }
+
+ private:
+  Received* r_;
+  msg::Pose m_;
+};
+
+class HealthL : public dds::DataReaderListener {
+ public:
+  explicit HealthL(Received* r) : r_(r) {}
+  void on_data_available(dds::DataReader* rd) override {
+    dds::SampleInfo info;
+    while (rd->take_next_sample(&m_, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      std::lock_guard<std::mutex> l(r_->m);
+      r_->health = m_;
+      ++r_->health_samples;
+      r_->cv.notify_all();
+    }
+  }
+
+ private:
+  Received* r_;
+  msg::Health m_;
+};
+
+// The remote side: a "hub" writing timings, a user reading poses and health.
+class Peer {
+ public:
+  explicit Peer(const NodeOptions& opt) : pl_(&rx), hl_(&rx) {
+    std::string e;
+    part_ = LpsParticipant::Create(opt, "test_peer", &e);
+    EXPECT_TRUE(part_) << e;
+    if (!part_) return;
+    writer = part_->CreateWriter(part_->timing(), opt.profiles.timing_writer, nullptr, dds::StatusMask::none(), &e);
+    EXPECT_TRUE(writer) << e;
+    pose_reader_ = part_->CreateReader(part_->pose(), opt.profiles.pose_reader, &pl_, dds::StatusMask::all(), &e);
+    EXPECT_TRUE(pose_reader_) << e;
+    health_reader_ = part_->CreateReader(part_->health(), opt.profiles.health_reader, &hl_, dds::StatusMask::all(), &e);
+    EXPECT_TRUE(health_reader_) << e;
+  }
+  ~Peer() {
+    if (!part_) return;
+    part_->Delete(pose_reader_);
+    part_->Delete(health_reader_);
+  }
+  // Waits until the node's reader and writer are matched with ours.
+  bool WaitMatched() {
+    for (int i = 0; i < 500; ++i) {
+      dds::PublicationMatchedStatus pm;
+      dds::SubscriptionMatchedStatus sm;
+      writer->get_publication_matched_status(pm);
+      pose_reader_->get_subscription_matched_status(sm);
+      if (pm.current_count > 0 && sm.current_count > 0) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  }
+  void Write(const TimingSample& s) {
+    ToMsg(s, &m_);
+    EXPECT_TRUE(writer->write(&m_));
+  }
+  // Waits (bounded) for a pose of (tx, sweep).
+  bool WaitPose(int tx, int64_t sweep, double seconds = 5) {
+    std::unique_lock<std::mutex> l(rx.m);
+    return rx.cv.wait_for(l, std::chrono::duration<double>(seconds), [&] { return rx.poses.count({tx, sweep}) > 0; });
+  }
+  // Waits (bounded) for a health sample satisfying pred.
+  template <class F>
+  bool WaitHealth(F pred, double seconds = 5) {
+    std::unique_lock<std::mutex> l(rx.m);
+    return rx.cv.wait_for(l, std::chrono::duration<double>(seconds), [&] { return rx.health_samples > 0 && pred(rx.health); });
+  }
+
+  Received rx;
+  dds::DataWriter* writer = nullptr;
+
+ private:
+  PoseL pl_;
+  HealthL hl_;
+  std::unique_ptr<LpsParticipant> part_;
+  dds::DataReader* pose_reader_ = nullptr;
+  dds::DataReader* health_reader_ = nullptr;
+  msg::Timing m_;
+};
+
+// lps_node in this process.
+class InProcessNode {
+ public:
+  explicit InProcessNode(const Config& cfg) {
+    std::string e;
+    opt = ParseNodeOptions(cfg);
+    dds_ = DdsNode::Create(opt, &e);
+    EXPECT_TRUE(dds_) << e;
+    if (!dds_) return;
+    core = std::make_unique<NodeCore>(dds_.get());
+    EXPECT_TRUE(core->Start(cfg, &e)) << e;
+    EXPECT_TRUE(dds_->StartInput(core.get(), &e)) << e;
+  }
+  ~InProcessNode() {
+    if (dds_) dds_->StopInput();
+    if (core) core->Stop();
+    dds_.reset();
+  }
+  NodeOptions opt;
+  std::unique_ptr<NodeCore> core;
+
+ private:
+  std::unique_ptr<DdsNode> dds_;
+};
+
+TimingSample ToSample(const SimRevolution& r) {
+  TimingSample s;
+  s.transmitter_id = r.transmitter_id;
+  s.sweep = r.sweep;
+  s.source_stamp_ns = HostNowNs();
+  s.hits = r.hits;
+  return s;
+}
+
+// Publishes `n` revolutions of every transmitter of src in real time (each
+// at its own rate), calling edit(sample) before writing.
+template <class Edit>
+std::vector<SimRevolution> PublishRealTime(Peer& peer, SimSource& src, int n, Edit edit) {
+  std::vector<SimRevolution> out;
+  const double t_first = src.NextTime(src.Earliest());
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<int> done(src.size(), 0);
+  for (;;) {
+    size_t i = src.Earliest();
+    bool all = true;
+    for (size_t k = 0; k < src.size(); ++k) all &= done[k] >= n;
+    if (all) break;
+    if (done[i] >= n) {
+      src.Next(i);
+      continue;
+    }
+    const double t = src.NextTime(i) - t_first + src.period_s(i);
+    std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                              std::chrono::duration<double>(t)));
+    SimRevolution r = src.Next(i);
+    TimingSample s = ToSample(r);
+    edit(s);
+    peer.Write(s);
+    out.push_back(std::move(r));
+    ++done[i];
+  }
+  return out;
+}
+std::vector<SimRevolution> PublishRealTime(Peer& peer, SimSource& src, int n) {
+  return PublishRealTime(peer, src, n, [](TimingSample&) {});
+}
+
+// ------------------------------------------------------------------------
+TEST(NodeDds, EndToEndTwoTransmittersTwoChainsMatchOffline) {
+  // Moving transmitters (CircleWeave, 0.2 m/s), the refinement estimating the
+  // motion jointly; transmitter 2 runs an extra Levenberg-Marquardt stage.
+  const std::string chain1 = "[closed_form_3pt, ml_refine]", chain2 = "[closed_form_3pt, penalty_lm, ml_refine]";
+  const Config cfg = Cfg(Yaml(chain1, chain2, kDomainBase + 0, "", "solver_options:\n  ml_refine: {motion: joint}\n"));
+  InProcessNode node(cfg);
+  ASSERT_TRUE(node.core);
+  Peer peer(node.opt);
+  ASSERT_TRUE(peer.WaitMatched());
+
+  constexpr int kRevs = 320;
+  SimSourceOptions so;
+  so.seed = 7;
+  SimSource src(cfg, {}, so);
+  const auto revs = PublishRealTime(peer, src, kRevs);
+  ASSERT_EQ(revs.size(), 2u * kRevs);
+  ASSERT_TRUE(peer.WaitPose(1, kRevs - 1));
+  ASSERT_TRUE(peer.WaitPose(2, kRevs - 1));
+
+  // The same revolutions solved offline by the same chains.
+  std::map<int, std::unique_ptr<Pipeline>> offline;
+  for (const auto& t : cfg.transmitters) {
+    std::string e;
+    offline[t.calib.id] = Pipeline::Create(test::Plugins(), t, cfg, &e);
+    ASSERT_TRUE(offline[t.calib.id]) << e;
+  }
+  std::map<int, double> worst_offline;
+  std::map<std::pair<int, int64_t>, SolveResult> off;
+  for (const auto& r : revs) {
+    Pipeline& p = *offline[r.transmitter_id];
+    std::vector<Observation> obs;
+    for (const auto& h : r.hits) {
+      Observation o;
+      o.receiver_id = h.receiver_id;
+      o.landmark = cfg.landmarks.Find(h.receiver_id)->p;
+      std::string e;
+      ASSERT_TRUE(TimingToAngles(h, p.calib().omega, &o.theta[0], &o.theta[1], &e)) << e;
+      obs.push_back(o);
+    }
+    SolveResult res;
+    std::string stages;
+    p.Solve(obs.data(), static_cast<int>(obs.size()), p.calib().omega, 1e-9 * static_cast<double>(r.t0 - revs[0].t0),
+            &res, &stages);
+    if (res.status == SolveStatus::OK)
+      worst_offline[r.transmitter_id] = std::max(worst_offline[r.transmitter_id], (res.pose.T - r.truth.T).norm());
+    off[{r.transmitter_id, r.sweep}] = res;
+  }
+
+  std::lock_guard<std::mutex> l(peer.rx.m);
+  std::map<int, int> ok, same_status;
+  std::map<int, std::map<std::string, int>> node_status, offline_status;
+  for (const auto& [k, res] : off) ++offline_status[k.first][ToString(res.status)];
+  for (const auto& r : revs) {
+    auto it = peer.rx.poses.find({r.transmitter_id, r.sweep});
+    if (it == peer.rx.poses.end()) continue;
+    ++node_status[r.transmitter_id][StatusName(it->second.status())];
+    same_status[r.transmitter_id] += StatusName(it->second.status()) == std::string(ToString(off[{r.transmitter_id, r.sweep}].status));
+    if (it->second.status() != msg::OK) continue;
+    const msg::Pose& m = it->second;
+    const Pose p = PoseOf(m);
+    // Within the accuracy the chain achieves offline on the same data.
+    EXPECT_LE((p.T - r.truth.T).norm(), worst_offline[r.transmitter_id] * (1 + 1e-6) + 1e-9)
+        << "tx " << r.transmitter_id << " sweep " << r.sweep;
+    EXPECT_EQ(StripStatuses(m.chain().to_string()), ChainString(r.transmitter_id == 1 ? chain1 : chain2));
+    EXPECT_GT(m.solve_ns(), 0);
+    EXPECT_GE(m.receivers_used(), 3);
+    EXPECT_GT(m.covariance()[0], 0.0);
+    ++ok[r.transmitter_id];
+  }
+  for (int id : {1, 2}) {
+    std::string st;
+    for (const auto& [n, c] : node_status[id]) st += " " + n + "=" + std::to_string(c);
+    st += "; offline:";
+    for (const auto& [n, c] : offline_status[id]) st += " " + n + "=" + std::to_string(c);
+    EXPECT_GE(ok[id], kRevs * 99 / 100) << "transmitter " << id << ":" << st;
+    EXPECT_GE(same_status[id], kRevs * 99 / 100) << "transmitter " << id << ":" << st;
+    RecordProperty("ok_poses_tx" + std::to_string(id), ok[id]);
+  }
+  const auto h = node.core->health().Snapshot();
+  EXPECT_EQ(h.samples_in, 2u * kRevs);
+  EXPECT_EQ(h.rejected, 0u);
+  EXPECT_EQ(h.Find(2)->chain, ChainString(chain2));
+  EXPECT_GT(h.Find(1)->solve_ns_p50, 0);
+}
+
+TEST(NodeDds, BadSamplesGiveInvalidInputPosesAndHealthWhileTheOtherTransmitterWorks) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, kDomainBase + 1));
+  InProcessNode node(cfg);
+  ASSERT_TRUE(node.core);
+  Peer peer(node.opt);
+  ASSERT_TRUE(peer.WaitMatched());
+  // Transmitter 2's sweeps 3, 6, 9, ... are broken, one kind after the other.
+  const std::vector<std::pair<std::string, std::function<void(TimingSample&)>>> kinds = {
+      {"UNKNOWN_RECEIVER", [](TimingSample& s) { s.hits[0].receiver_id = 77; }},
+      {"DUPLICATE_RECEIVER", [](TimingSample& s) { s.hits[1].receiver_id = s.hits[0].receiver_id; }},
+      {"TIME_OUT_OF_RANGE", [](TimingSample& s) { s.hits[0].t1 = s.hits[0].t0 - 10; }},
+      {"TIME_OUT_OF_RANGE", [](TimingSample& s) { s.hits[0].t2 = s.hits[0].t0 + 40000000; }},
+      {"BAD_TIMESTAMP", [](TimingSample& s) { s.hits[0].t0 = 0; }},
+      {"BAD_TIMESTAMP", [](TimingSample& s) { s.hits[0].t1 = 9000000000000000000LL; }},
+      {"TOO_MANY_HITS", [](TimingSample& s) { s.hits.resize(9, s.hits[0]); }},  // node.max_hits: 8
+      {"UNKNOWN_TRANSMITTER", [](TimingSample& s) { s.transmitter_id = 9; }},
+  };
+  std::map<int64_t, std::string> broken;
+  SimSource src(cfg, {}, Static());
+  const int n = static_cast<int>(3 * kinds.size() + 6);
+  PublishRealTime(peer, src, n, [&](TimingSample& s) {
+    if (s.transmitter_id != 2 || s.sweep % 3 != 0 || s.sweep == 0) return;
+    const size_t k = static_cast<size_t>(s.sweep / 3 - 1);
+    if (k >= kinds.size()) return;
+    kinds[k].second(s);
+    broken[s.sweep] = kinds[k].first;
+  });
+  ASSERT_EQ(broken.size(), kinds.size());
+  ASSERT_TRUE(peer.WaitPose(1, n - 1));
+  ASSERT_TRUE(peer.WaitPose(2, n - 1));
+  ASSERT_TRUE(peer.WaitHealth([&](const msg::Health& h) { return h.rejected() >= kinds.size(); }));
+  std::lock_guard<std::mutex> l(peer.rx.m);
+  for (int64_t k = 0; k < n; ++k) {
+    ASSERT_TRUE(peer.rx.poses.count({1, k})) << "tx 1 sweep " << k;
+    EXPECT_EQ((peer.rx.poses[{1, k}].status()), msg::OK) << "tx 1 sweep " << k;
+    auto b = broken.find(k);
+    const int tx = b != broken.end() && b->second == "UNKNOWN_TRANSMITTER" ? 9 : 2;
+    ASSERT_TRUE(peer.rx.poses.count({tx, k})) << "tx " << tx << " sweep " << k;
+    const msg::Pose& p = peer.rx.poses[{tx, k}];
+    if (b == broken.end()) {
+      EXPECT_EQ(p.status(), msg::OK) << "tx 2 sweep " << k << ": " << p.message();
+    } else {
+      EXPECT_EQ(p.status(), msg::INVALID_INPUT) << b->second;
+      EXPECT_NE(p.message().to_string().find(b->second), std::string::npos) << p.message();
+    }
+  }
+  const msg::Health& h = peer.rx.health;
+  EXPECT_EQ(h.node_name().to_string(), "test_node");
+  EXPECT_EQ(h.rejected(), kinds.size());
+  EXPECT_EQ(h.rejected_unknown_transmitter(), 1u);
+  const msg::TransmitterHealth* t2 = nullptr;
+  const msg::TransmitterHealth* t1 = nullptr;
+  for (const auto& t : h.transmitters()) (t.transmitter_id() == 2 ? t2 : t1) = &t;
+  ASSERT_TRUE(t1 && t2);
+  EXPECT_EQ(t1->rejected(), 0u);
+  EXPECT_EQ(t2->rejected(), kinds.size() - 1);
+  EXPECT_EQ(t2->rejected_unknown_receiver(), 1u);
+  EXPECT_EQ(t2->rejected_duplicate_receiver(), 1u);
+  EXPECT_EQ(t2->rejected_time_out_of_range(), 2u);
+  EXPECT_EQ(t2->rejected_bad_timestamp(), 2u);
+  EXPECT_EQ(t2->rejected_too_many_hits(), 1u);
+  EXPECT_EQ(t2->poses_invalid_input(), kinds.size() - 1);
+  EXPECT_NE(t2->last_reject().to_string().find("TOO_MANY_HITS"), std::string::npos);
+}
+
+TEST(NodeDds, PausingThePublisherCountsDeadlineMissesAndResumingRestoresPoses) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, kDomainBase + 2));
+  InProcessNode node(cfg);
+  ASSERT_TRUE(node.core);
+  Peer peer(node.opt);
+  ASSERT_TRUE(peer.WaitMatched());
+  SimSource src(cfg, {}, Static());
+  PublishRealTime(peer, src, 15);
+  ASSERT_TRUE(peer.WaitPose(2, 14));
+  const auto before = node.core->health().Snapshot();
+  // Pause: the rotors keep turning (15 revolutions, 0.5 s) but nothing is published.
+  for (int k = 0; k < 15; ++k)
+    for (size_t i = 0; i < src.size(); ++i) src.Next(i);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const auto paused = node.core->health().Snapshot();
+  for (int id : {1, 2}) {
+    // 0.5 s without data at a 50 ms deadline: about ten misses per instance, both directions.
+    EXPECT_GE(paused.Find(id)->requested_deadline_missed, before.Find(id)->requested_deadline_missed + 3) << id;
+    EXPECT_GE(paused.Find(id)->offered_deadline_missed, before.Find(id)->offered_deadline_missed + 3) << id;
+  }
+  ASSERT_TRUE(peer.WaitHealth([&](const msg::Health& h) {
+    return h.requested_deadline_missed() >= paused.requested_deadline_missed &&
+           h.offered_deadline_missed() >= paused.offered_deadline_missed;
+  }));
+  // Resume.
+  const auto revs = PublishRealTime(peer, src, 15);
+  ASSERT_TRUE(peer.WaitPose(1, revs.back().sweep));
+  ASSERT_TRUE(peer.WaitPose(2, revs.back().sweep));
+  std::lock_guard<std::mutex> l(peer.rx.m);
+  for (const auto& r : revs) {
+    ASSERT_TRUE(peer.rx.poses.count({r.transmitter_id, r.sweep}));
+    EXPECT_EQ((peer.rx.poses[{r.transmitter_id, r.sweep}].status()), msg::OK) << r.sweep;
+  }
+}
+
+TEST(NodeDds, RuntimeChainSwapTakesEffectOnTheNextRevolutionAndBadConfigKeepsTheOld) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, kDomainBase + 3));
+  InProcessNode node(cfg);
+  ASSERT_TRUE(node.core);
+  Peer peer(node.opt);
+  ASSERT_TRUE(peer.WaitMatched());
+  SimSource src(cfg, {}, Static());
+  auto phase = [&](int n) {
+    const auto revs = PublishRealTime(peer, src, n);
+    EXPECT_TRUE(peer.WaitPose(1, revs.back().sweep));
+    EXPECT_TRUE(peer.WaitPose(2, revs.back().sweep));
+    return revs;
+  };
+  const std::string second = kChainC;
+  phase(10);
+  std::string e;
+  ASSERT_TRUE(node.core->Reload(Cfg(Yaml(kChainA, second, kDomainBase + 3)), &e)) << e;
+  const auto after_swap = phase(10);
+  EXPECT_FALSE(node.core->Reload(Cfg(Yaml(kChainA, "[not_a_solver]", kDomainBase + 3)), &e));
+  EXPECT_NE(e.find("not_a_solver"), std::string::npos) << e;
+  const auto after_bad = phase(10);
+  std::lock_guard<std::mutex> l(peer.rx.m);
+  for (int64_t k = 0; k < 30; ++k) {
+    EXPECT_EQ((peer.rx.poses[{1, k}].chain().to_string()), ChainString(kChainA)) << k;
+    const std::string want = k < 10 ? ChainString(kChainB) : ChainString(second);
+    EXPECT_EQ((peer.rx.poses[{2, k}].chain().to_string()), want) << "tx 2 sweep " << k;
+    EXPECT_EQ((peer.rx.poses[{2, k}].status()), msg::OK) << k;
+  }
+  EXPECT_EQ(after_swap.front().sweep, 10);
+  EXPECT_EQ(after_bad.front().sweep, 20);
+}
+
+// The lps_node binary: SIGHUP reloads the file (a bad file is rejected and the
+// chain stays), SIGTERM exits cleanly with status 0.
+TEST(NodeDds, LpsNodeProcessReloadsOnSighupAndExitsOnSigterm) {
+  const int domain = kDomainBase + 4;
+  const std::string path = ::testing::TempDir() + "/lps_node_process_test.yaml";
+  const std::string second = kChainC;
+  std::ofstream(path) << Yaml(kChainA, kChainB, domain);
+  const Config cfg = LoadConfig(path);
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    execl(LPS_BIN_DIR "/lps_node", "lps_node", "--config", path.c_str(), "--log-level", "warn",
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  struct Reaper {
+    pid_t pid;
+    ~Reaper() {
+      if (pid > 0) {
+        kill(pid, SIGKILL);
+        waitpid(pid, nullptr, 0);
+      }
+    }
+  } reaper{pid};
+  Peer peer(ParseNodeOptions(cfg));
+  ASSERT_TRUE(peer.WaitMatched());
+  SimSource src(cfg, {}, Static());
+  auto phase = [&](int n) {
+    const auto revs = PublishRealTime(peer, src, n);
+    EXPECT_TRUE(peer.WaitPose(2, revs.back().sweep));
+    return revs.back().sweep;
+  };
+  phase(5);
+  std::ofstream(path) << Yaml(kChainA, second, domain);
+  ASSERT_EQ(kill(pid, SIGHUP), 0);
+  // The reload is asynchronous: wait (bounded) until health reports it.
+  ASSERT_TRUE(peer.WaitHealth([](const msg::Health& h) { return h.reloads_ok() >= 1; }));
+  const int64_t last = phase(5);
+  std::ofstream(path) << "transmitters: [ {id: 1\n";  // broken YAML
+  ASSERT_EQ(kill(pid, SIGHUP), 0);
+  ASSERT_TRUE(peer.WaitHealth([](const msg::Health& h) { return h.reloads_failed() >= 1; }));
+  const int64_t last2 = phase(5);
+  {
+    std::lock_guard<std::mutex> l(peer.rx.m);
+    EXPECT_EQ((peer.rx.poses[{2, 0}].chain().to_string()), ChainString(kChainB));
+    EXPECT_EQ((peer.rx.poses[{2, last}].chain().to_string()), ChainString(second));
+    EXPECT_EQ((peer.rx.poses[{2, last2}].chain().to_string()), ChainString(second));
+    EXPECT_EQ((peer.rx.poses[{2, last2}].status()), msg::OK);
+  }
+  ASSERT_EQ(kill(pid, SIGTERM), 0);
+  int status = 0;
+  pid_t r = 0;
+  for (int i = 0; i < 500 && r == 0; ++i) {
+    r = waitpid(pid, &status, WNOHANG);
+    if (r == 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(r, pid) << "lps_node did not exit within 5 s of SIGTERM";
+  reaper.pid = 0;
+  EXPECT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+}
+
+}  // namespace
+}  // namespace lps::node
