@@ -413,6 +413,24 @@ TEST(BearingSvdPlugin, ChainThroughPipeline) {
     ++solved;
   }
   EXPECT_GE(solved, 40);
+  // With the calibrated 2 arc-second noise the residual (azimuth misfit in
+  // hit-angle units) stays near sigma: no HIGH_RESIDUAL flag.
+  std::normal_distribution<double> nd(0.0, cfg.transmitters[0].calib.sigma);
+  int ok = 0, tried = 0;
+  for (int k = 0; k < 50; ++k) {
+    Pose truth = RandomPose(rng, Volume(), 0.0);
+    truth.T.z() = 1.1;
+    auto obs = test::ObservationsAt(truth, cfg.transmitters[0].calib, cfg.landmarks);
+    if (obs.size() < 4) continue;
+    for (auto& o : obs)
+      for (double& t : o.theta) t = WrapTwoPi(t + nd(rng));
+    SolveResult r;
+    ++tried;
+    ok += pipe->Solve(obs.data(), static_cast<int>(obs.size()), cfg.transmitters[0].calib.omega, 200 + k, &r,
+                      nullptr) == SolveStatus::OK;
+    EXPECT_LT((r.pose.T - truth.T).norm(), 0.02);
+  }
+  EXPECT_GE(ok, tried - 1) << ok << " of " << tried;
   // A tilted transmitter breaks the planar assumption: the hit-angle residual flags it.
   Pose tilted = RandomPose(rng, Volume(), 0.0);
   tilted.T.z() = 1.1;

@@ -229,25 +229,18 @@ SolveStatus BearingSvd::Solve(const SolveInput& in, SolveResult* out) {
   out->covariance(2, 2) = known ? 0.0 : h_var;
   out->has_covariance = true;
 
-  // Hit-angle residual RMS at the planar pose (as FinalizeResult).
+  // Residual: the azimuth misfits, each scaled to hit-angle units by
+  // sigma / sigma_beta_i, RMS over the receivers. (The raw hit-angle residual
+  // would also carry the elevation information this solver does not use: at
+  // the reference layout a planar pose within its covariance has hit-angle
+  // residuals of ~10 sigma, and every revolution would be flagged.) A tilted
+  // transmitter or a wrong height still shows: its azimuths do not fit.
   double ss = 0;
-  for (int i = 0; i < in.num_obs; ++i) {
-    const Observation& o = in.obs[i];
-    double r[2];
-    if (in.twist) {
-      for (int m = 0; m < 2; ++m) {
-        const Pose pm = Propagate(out->pose, *in.twist, o.theta[m] / in.omega);
-        const Vec3 pb = pm.ToBody(o.landmark);
-        double th;
-        HitAngleT(cal.planes[m], pb.x(), pb.y(), pb.z(), &th);
-        r[m] = WrapPi(o.theta[m] - th);
-      }
-    } else {
-      HitResiduals(cal, out->pose, o, r);
-    }
-    ss += r[0] * r[0] + r[1] * r[1];
+  for (int i = 0; i < n; ++i) {
+    const double e = WrapPi(beta[i] - bearing::PredictBearing(cr.pose, L[i])) * (cal.sigma / sig[i]);
+    ss += e * e;
   }
-  out->rms_residual_rad = std::sqrt(ss / (2 * in.num_obs));
+  out->rms_residual_rad = std::sqrt(ss / n);
   out->receivers_used = n;
   out->candidates = 1;
   out->status = SolveStatus::OK;

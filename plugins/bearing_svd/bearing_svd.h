@@ -36,8 +36,13 @@
 // bearing Jacobian, (J^T diag(sigma_i^-2) J)^-1, placed at indices (0, 1, 5);
 // z, rx, ry have zero variance (fixed by assumption) - except z when the
 // height was estimated, where it gets the variance of the mean of the
-// per-receiver height estimates. rms_residual_rad is over the hit angles at
-// that pose (so a tilted transmitter shows up as a high residual).
+// per-receiver height estimates. rms_residual_rad is the RMS of the azimuth
+// misfits beta_i - beta_hat_i, each scaled to hit-angle units by
+// sigma / sigma_i, so the pipeline's residual flag (factor x sigma) means
+// "the azimuths do not fit a planar pose" (tilt, wrong height, a bad
+// receiver); it is not the hit-angle residual, which also carries the
+// elevation information the planar solve does not use (chain ml_refine
+// after bearing_svd for that).
 // iterations = total eigen-solves. The prior and twist are not used (the
 // solve is closed-form and unique; motion within a revolution is ignored).
 //
