@@ -363,7 +363,7 @@ std::string Markdown(const Args& a, const std::vector<LayoutReport>& reps, const
     md << "\n";
   }
   md << "## Through the LPS sensor model\n\n`lps::BearingSvd::Solve` (weighted, height known, exact azimuths from "
-        "the body lines, covariance, hit-angle residual) on the wMPS reference layout, "
+        "the body lines, covariance, azimuth residual) on the wMPS reference layout, "
      << pt.receivers << " receivers, 2 arc-second noise: " << Fmt("%.0f", pt.solver_ns) << " ns per solve ("
      << pt.mean_svds << " eigen-solves); the planar core alone on " << pt.receivers
      << " bearings: " << Fmt("%.0f", pt.core_ns) << " ns.\n";
