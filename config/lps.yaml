@@ -8,7 +8,7 @@
 
 tracking:
   max_age_s: 0.2          # a previous pose younger than this seeds iterative solvers (wMPS eq. 30)
-  twist_window: 5         # revolutions over which the velocity is smoothed for motion models
+  twist_window: 3         # revolutions over which the velocity is fitted (least-squares line) for motion models
 
 residual_flag_factor: 5   # residual RMS above 5 sigma => status HIGH_RESIDUAL (pose kept, flagged)
 

@@ -49,26 +49,42 @@ bool Pipeline::TrackedPrior(double t, Pose* prior, Twist* twist) const {
   const Tracked& last = history_.back();
   const double age = t - last.t;
   if (!(age >= 0 && age <= tracking_.max_age_s)) return false;
-  *prior = last.pose;
   *twist = Twist();
-  // Twist from the oldest pose within the window that is still recent.
-  const Tracked* first = nullptr;
+  // Twist from a least-squares line through the last twist_window poses
+  // (position, and rotation vectors relative to the last pose). Measured on
+  // the 0.2 m/s, 20 deg/s test path at 2": windows of 3, 5 and 10 give
+  // 1.23, 1.28 and 1.56 x the joint bound (lag beats noise); a quadratic fit
+  // over 10 was worse still (2.0 x), though best on exact data.
   const int n = static_cast<int>(history_.size());
-  for (int i = std::max(0, n - tracking_.twist_window); i < n - 1; ++i) {
-    if (last.t - history_[i].t <= tracking_.max_age_s * tracking_.twist_window) {
-      first = &history_[i];
-      break;
+  int first = n - 1;
+  while (first > 0 && last.t - history_[first - 1].t <= tracking_.max_age_s * tracking_.twist_window) --first;
+  const int m = n - first;
+  if (m >= 2) {
+    double x[64];
+    Vec3 r[64];
+    double xm = 0;
+    for (int i = 0; i < m && i < 64; ++i) {
+      const Tracked& h = history_[first + i];
+      x[i] = h.t - last.t;
+      const Eigen::AngleAxisd aa(h.pose.C * last.pose.C.transpose());
+      r[i] = aa.axis() * aa.angle();
+      xm += x[i];
+    }
+    const int k = std::min(m, 64);
+    xm /= k;
+    double sxx = 0;
+    Vec3 sxr = Vec3::Zero(), sxp = Vec3::Zero();
+    for (int i = 0; i < k; ++i) {
+      sxx += (x[i] - xm) * (x[i] - xm);
+      sxr += (x[i] - xm) * r[i];
+      sxp += (x[i] - xm) * history_[first + i].pose.T;
+    }
+    if (sxx > 0) {
+      twist->w = sxr / sxx;
+      twist->v = sxp / sxx;
     }
   }
-  if (first) {
-    const double dt = last.t - first->t;
-    if (dt > 0) {
-      twist->v = (last.pose.T - first->pose.T) / dt;
-      const Eigen::AngleAxisd aa(last.pose.C * first->pose.C.transpose());
-      twist->w = aa.axis() * aa.angle() / dt;
-    }
-  }
-  // Propagate the prior to this revolution's strobe.
+  // Propagate the last pose to this revolution's strobe.
   *prior = Propagate(last.pose, *twist, age);
   return true;
 }

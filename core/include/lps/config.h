@@ -27,8 +27,9 @@ struct TrackingOptions {
   // A previous pose of the same transmitter younger than this seeds the
   // iterative solvers (wMPS eq. 30). 0 disables tracking.
   double max_age_s = 0.2;
-  // Revolutions over which the twist (velocity) is smoothed for motion models.
-  int twist_window = 5;
+  // Revolutions over which the twist (velocity) is fitted for motion models
+  // (least-squares line; see Pipeline::TrackedPrior for the measured choice).
+  int twist_window = 3;
 };
 
 struct TransmitterConfig {
