@@ -24,7 +24,7 @@
 // /proc/<pid>/stat over the measured window.
 //
 //   lps_bench_e2e --case echo:1:30:30 --case node:1:30:30 --out e2e.json --md e2e.md
-//   lps_bench_e2e --search node:5           # highest 1-transmitter rate without a lost pose
+//   lps_bench_e2e --search node:5           # highest 1-transmitter rate, no loss, <= 1 % late
 #include "e2e_dds.h"
 
 #include <lps/config.h>
@@ -517,7 +517,7 @@ int main(int argc, char** argv) {
                  "node/closed_form_3pt>ml_refine) (repeatable)");
   app.add_option("--search", o.searches,
                  "TARGET:SECONDS: highest 1-transmitter rate (30 Hz doubling, then one bisection step) "
-                 "without a lost pose");
+                 "without a lost pose and with at most 1 % late");
   app.add_option("--qos", o.qos, "Fast DDS XML profiles for driver, echo and node (default: lps_qos.xml beside "
                                  "the config; 'none' = Fast DDS defaults)");
   app.add_option("--recv", o.recv, "pose reception in the driver: listener | waitset")->check(CLI::IsMember({"listener", "waitset"}));
@@ -591,9 +591,11 @@ int main(int argc, char** argv) {
       s.chain = s.target.substr(sl + 1), s.target = s.target.substr(0, sl);
     s.duration = c == std::string::npos ? 5.0 : std::stod(text.substr(c + 1));
     double good = 0, bad = 0;
-    // Sustained = every pose arrives (no drop); late poses are reported, not disqualifying
-    // (one scheduler hiccup on a shared machine would end the search).
-    auto sustained = [](const Result& r) { return r.ok && r.lost == 0 && r.received > 0; };
+    // Sustained = every pose arrives (no drop) and at most 1 % arrive later than one period
+    // (zero late would let one scheduler hiccup on a shared machine end the search).
+    auto sustained = [](const Result& r) {
+      return r.ok && r.lost == 0 && r.received > 0 && r.late * 100 <= r.published;
+    };
     for (double rate = 30; rate <= 30 * 512; rate *= 2) {
       s.rate = rate;
       if (sustained(run(s))) good = rate;

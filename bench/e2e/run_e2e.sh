@@ -52,9 +52,14 @@ fi
     python3 - "$out/main.json" <<'PY' || true
 import json, sys
 j = json.load(open(sys.argv[1]))
-for s in j.get("searches", []):
-    print(f"- highest 1-transmitter rate without loss or late pose, {s['target']}{('/' + s['chain_override']) if s['chain_override'] else ''}: "
-          f"{s['max_sustained_rate_hz']:g} Hz (first failure at {s['first_failed_rate_hz']:g} Hz)")
+# Highest 1-transmitter rate of the search steps with no lost pose and <= 1 % late (> one period).
+for t in ("echo", "node"):
+    steps = [c for c in j["cases"] if c["target"] == t and c["transmitters"] == 1 and c["duration_s"] < 10]
+    good = [c["rate_hz"] for c in steps if c["ok"] and c["lost"] == 0 and c["received"] > 0 and c["late"] * 100 <= c["published"]]
+    nolost = [c["rate_hz"] for c in steps if c["ok"] and c["lost"] == 0 and c["received"] > 0]
+    if steps:
+        print(f"- {t}: highest 1-transmitter rate with no lost pose and <= 1 % late: {max(good) if good else 0:g} Hz; "
+              f"with no lost pose at all (latency unbounded): {max(nolost) if nolost else 0:g} Hz")
 PY
     echo
   fi
