@@ -1,6 +1,6 @@
 #include "linear_lsq.h"
 
-#include "wmps_seed.h"
+#include <lps/wmps_seed.h>
 
 #include <lps/alignment.h>
 #include <lps/solver_plugin.h>

@@ -1,6 +1,6 @@
 #include "penalty_lm.h"
 
-#include "wmps_seed.h"
+#include <lps/wmps_seed.h>
 
 #include <lps/alignment.h>
 #include <lps/solver_plugin.h>

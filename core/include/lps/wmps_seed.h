@@ -1,4 +1,5 @@
-// Shared by the wMPS §III-B solver plugins (linear_lsq, penalty_lm,
+// In core so that plugins depend on core only. Shared by the wMPS §III-B
+// solver plugins (linear_lsq, penalty_lm,
 // ipopt_so3): the body-frame line of every receiver and the initial value of
 // the receivers' body coordinates (wMPS §III-C, eq. 26-30).
 //
