@@ -95,7 +95,7 @@ bool PoseCovariance(const TransmitterCalibration& cal, const Pose& pose, const V
   }
   Eigen::LDLT<Mat6> ldlt(info);
   if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
-  const Eigen::VectorXd dia = ldlt.vectorD();
+  const Vec6 dia = ldlt.vectorD();  // fixed size: no heap allocation
   if (dia.minCoeff() <= 1e-12 * dia.maxCoeff()) return false;
   *cov = ldlt.solve(Mat6::Identity()) * (sigma * sigma);
   return true;
