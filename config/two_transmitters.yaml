@@ -5,7 +5,7 @@
 
 tracking:
   max_age_s: 0.2
-  twist_window: 5
+  twist_window: 3
 
 residual_flag_factor: 5
 
