@@ -3,6 +3,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
+#include <algorithm>
 #include <cmath>
 
 namespace lps::p3p {
@@ -168,6 +169,40 @@ int SolveRanges(const Line L[3], const Vec3 X[3], Ranges out[4], int* unconverge
     if (++n == 4) break;
   }
   return n;
+}
+
+double TriangleMinSine(const Vec3& a, const Vec3& b, const Vec3& c, double* area2) {
+  const Vec3 ab = b - a, ac = c - a, bc = c - b;
+  const double cr = ab.cross(ac).norm();
+  *area2 = cr;
+  const double lab = ab.norm(), lac = ac.norm(), lbc = bc.norm();
+  if (lab == 0 || lac == 0 || lbc == 0) return 0;
+  // sin A = |ab x ac| / (|ab||ac|), and the same cross-product magnitude at each vertex.
+  return std::min({cr / (lab * lac), cr / (lab * lbc), cr / (lac * lbc)});
+}
+
+void RankTriples(const Vec3* L, int n, double collinear_sine, int max_triples, TripleRanking* out) {
+  const int max_t = std::clamp(max_triples, 1, 8);
+  out->count = 0;
+  out->most_sine = 0;
+  out->most_i = 0, out->most_j = 1, out->most_k = 2;
+  const int m = std::min(n, 12);
+  for (int i = 0; i < m; ++i)
+    for (int j = i + 1; j < m; ++j)
+      for (int k = j + 1; k < m; ++k) {
+        double area2;
+        const double sn = TriangleMinSine(L[i], L[j], L[k], &area2);
+        if (sn > out->most_sine) out->most_sine = sn, out->most_i = i, out->most_j = j, out->most_k = k;
+        if (sn < collinear_sine) continue;
+        const Triple t{i, j, k, sn * area2};
+        int pos = out->count;
+        while (pos > 0 && out->best[pos - 1].score < t.score) --pos;
+        if (pos < max_t) {
+          for (int q = std::min(out->count, max_t - 1); q > pos; --q) out->best[q] = out->best[q - 1];
+          out->best[pos] = t;
+          out->count = std::min(out->count + 1, max_t);
+        }
+      }
 }
 
 }  // namespace lps::p3p

@@ -38,17 +38,6 @@ namespace {
 
 constexpr int kMaxObs = 64;
 
-// Smallest sine of the triangle's angles, and twice its area.
-double MinSine(const Vec3& a, const Vec3& b, const Vec3& c, double* area2) {
-  const Vec3 ab = b - a, ac = c - a, bc = c - b;
-  const double cr = ab.cross(ac).norm();
-  *area2 = cr;
-  const double lab = ab.norm(), lac = ac.norm(), lbc = bc.norm();
-  if (lab == 0 || lac == 0 || lbc == 0) return 0;
-  // sin A = cr / (|ab||ac|), etc. (same cross-product magnitude for each vertex)
-  return std::min({cr / (lab * lac), cr / (lab * lbc), cr / (lac * lbc)});
-}
-
 double RmsResidual(const TransmitterCalibration& cal, const Pose& p, const Observation* obs, int n) {
   double ss = 0;
   for (int i = 0; i < n; ++i) {
@@ -111,40 +100,20 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
     lines[i] = {bl.point, bl.dir};
   }
 
-  // Rank triples by conditioning (limit the search to the first 12 receivers).
-  struct Triple {
-    int i, j, k;
-    double score, sine;
-  };
-  Triple best[8];
-  int nb = 0;
-  double best_sine = 0;
-  int bi = 0, bj = 1, bk = 2;
-  const int m = std::min(n, 12);
-  for (int i = 0; i < m; ++i)
-    for (int j = i + 1; j < m; ++j)
-      for (int k = j + 1; k < m; ++k) {
-        double area2;
-        const double s = MinSine(in.obs[i].landmark, in.obs[j].landmark, in.obs[k].landmark, &area2);
-        if (s > best_sine) best_sine = s, bi = i, bj = j, bk = k;
-        if (s < opt_.collinear_sine) continue;
-        const Triple t{i, j, k, s * area2, s};
-        // Keep the top max_triples (<= 8) by score, insertion sort.
-        int pos = nb;
-        while (pos > 0 && best[pos - 1].score < t.score) --pos;
-        if (pos < std::min(opt_.max_triples, 8)) {
-          for (int q = std::min(nb, std::min(opt_.max_triples, 8) - 1); q > pos; --q) best[q] = best[q - 1];
-          best[pos] = t;
-          nb = std::min(nb + 1, std::min(opt_.max_triples, 8));
-        }
-      }
+  // Rank triples by conditioning (among the first 12 receivers).
+  Vec3 landmarks[kMaxObs];
+  for (int i = 0; i < n; ++i) landmarks[i] = in.obs[i].landmark;
+  p3p::TripleRanking rank;
+  p3p::RankTriples(landmarks, n, opt_.collinear_sine, opt_.max_triples, &rank);
+  const int nb = rank.count;
+  const p3p::Triple* best = rank.best;
   if (nb == 0) {
     char buf[200];
     std::snprintf(buf, sizeof buf,
                   "every receiver triple is collinear: best is receivers %d,%d,%d with smallest triangle angle "
                   "sine %.2g < %.2g",
-                  in.obs[bi].receiver_id, in.obs[bj].receiver_id, in.obs[bk].receiver_id, best_sine,
-                  opt_.collinear_sine);
+                  in.obs[rank.most_i].receiver_id, in.obs[rank.most_j].receiver_id, in.obs[rank.most_k].receiver_id,
+                  rank.most_sine, opt_.collinear_sine);
     out->Fail(SolveStatus::DEGENERATE_GEOMETRY, buf);
     return out->status;
   }

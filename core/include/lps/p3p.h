@@ -32,6 +32,26 @@ struct Ranges {
 // `unconverged` counts real seeds Newton could not carry to the exact system.
 int SolveRanges(const Line lines[3], const Vec3 landmarks[3], Ranges out[4], int* unconverged);
 
+// Receiver triples for P3P, best-conditioned first. A triple whose landmark
+// triangle has a smallest angle with sine below `collinear_sine` is skipped
+// as collinear; the rest are ranked by (smallest sine x twice the area).
+// Only the first 12 landmarks are searched (220 triples).
+struct Triple {
+  int i, j, k;
+  double score;
+};
+struct TripleRanking {
+  Triple best[8];
+  int count = 0;             // 0: every triple is collinear
+  int most_i = 0, most_j = 1, most_k = 2;  // the least collinear triple, for messages
+  double most_sine = 0;
+};
+// Fills up to min(max_triples, 8) triples of `landmarks[0..n)`.
+void RankTriples(const Vec3* landmarks, int n, double collinear_sine, int max_triples, TripleRanking* out);
+
+// Smallest sine of a triangle's angles, and twice its area.
+double TriangleMinSine(const Vec3& a, const Vec3& b, const Vec3& c, double* area2);
+
 // Real roots of c[0] + c[1] x + ... + c[deg] x^deg (deg <= 4), plus for each
 // complex pair the two seeds re -+ |im|; `roots` holds up to 8. Returns the count.
 int RealRoots(const double* c, int deg, double* roots);

@@ -104,16 +104,6 @@ inline void RangesFromPose(const Pose& pose, const Observation* obs, Seed* s) {
   for (int i = 0; i < s->n; ++i) s->range[i] = s->lines[i].f.dot(pose.ToBody(obs[i].landmark) - s->lines[i].p);
 }
 
-// Smallest sine of a triangle's angles and twice its area.
-inline double TriangleMinSine(const Vec3& a, const Vec3& b, const Vec3& c, double* area2) {
-  const Vec3 ab = b - a, ac = c - a, bc = c - b;
-  const double cr = ab.cross(ac).norm();
-  *area2 = cr;
-  const double lab = ab.norm(), lac = ac.norm(), lbc = bc.norm();
-  if (lab == 0 || lac == 0 || lbc == 0) return 0;
-  return std::min({cr / (lab * lac), cr / (lab * lbc), cr / (lac * lbc)});
-}
-
 // Three-point alignment of eq. 7-13 without the projection onto SO(3):
 // C = N B^-1 with B = [P1P2, P2P3, P1P2 x P2P3] in the body frame and N the
 // same in N, T = mean(P^n - C P^b). The P3P roots are exact, so C is
@@ -157,39 +147,19 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
   }
 
   // Rank triples by conditioning (among the first 12 receivers).
-  struct Triple {
-    int i, j, k;
-    double score;
-  };
-  const int max_t = std::clamp(opt.max_triples, 1, 8);
-  Triple best[8];
-  int nb = 0;
-  double best_sine = 0;
-  int bi = 0, bj = 1, bk = 2;
-  const int m = std::min(n, 12);
-  for (int i = 0; i < m; ++i)
-    for (int j = i + 1; j < m; ++j)
-      for (int k = j + 1; k < m; ++k) {
-        double area2;
-        const double sn = TriangleMinSine(in.obs[i].landmark, in.obs[j].landmark, in.obs[k].landmark, &area2);
-        if (sn > best_sine) best_sine = sn, bi = i, bj = j, bk = k;
-        if (sn < opt.collinear_sine) continue;
-        const Triple t{i, j, k, sn * area2};
-        int pos = nb;
-        while (pos > 0 && best[pos - 1].score < t.score) --pos;
-        if (pos < max_t) {
-          for (int q = std::min(nb, max_t - 1); q > pos; --q) best[q] = best[q - 1];
-          best[pos] = t;
-          nb = std::min(nb + 1, max_t);
-        }
-      }
+  Vec3 landmarks[kMaxObs];
+  for (int i = 0; i < n; ++i) landmarks[i] = in.obs[i].landmark;
+  p3p::TripleRanking rank;
+  p3p::RankTriples(landmarks, n, opt.collinear_sine, opt.max_triples, &rank);
+  const int nb = rank.count;
+  const p3p::Triple* best = rank.best;
   if (nb == 0) {
     char buf[220];
     std::snprintf(buf, sizeof buf,
                   "%s: every receiver triple is collinear: best is receivers %d,%d,%d with smallest triangle angle "
                   "sine %.2g < %.2g",
-                  solver, in.obs[bi].receiver_id, in.obs[bj].receiver_id, in.obs[bk].receiver_id, best_sine,
-                  opt.collinear_sine);
+                  solver, in.obs[rank.most_i].receiver_id, in.obs[rank.most_j].receiver_id,
+                  in.obs[rank.most_k].receiver_id, rank.most_sine, opt.collinear_sine);
     out->Fail(SolveStatus::DEGENERATE_GEOMETRY, buf);
     return false;
   }
@@ -267,7 +237,7 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
   s->pose.C = ProjectToSO3(s->pose.C);  // only the winner needs the SVD
   {
     // T re-solved for the projected C over the triple (eq. 13).
-    const Triple& t = best[pick_triple[pick]];
+    const p3p::Triple& t = best[pick_triple[pick]];
     const int idx[3] = {t.i, t.j, t.k};
     Vec3 sum = Vec3::Zero();
     for (int q = 0; q < 3; ++q)
