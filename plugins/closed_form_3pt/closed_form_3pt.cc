@@ -105,9 +105,7 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
   for (int i = 0; i < n; ++i) landmarks[i] = in.obs[i].landmark;
   p3p::TripleRanking rank;
   p3p::RankTriples(landmarks, n, opt_.collinear_sine, opt_.max_triples, &rank);
-  const int nb = rank.count;
-  const p3p::Triple* best = rank.best;
-  if (nb == 0) {
+  if (rank.count == 0) {
     char buf[200];
     std::snprintf(buf, sizeof buf,
                   "every receiver triple is collinear: best is receivers %d,%d,%d with smallest triangle angle "
@@ -118,33 +116,16 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
     return out->status;
   }
 
-  Pose cands[4 * 8];
-  double res[4 * 8];
-  int nc = 0, unconverged = 0;
-  for (int t = 0; t < nb; ++t) {
-    const int idx[3] = {best[t].i, best[t].j, best[t].k};
-    const p3p::Line L[3] = {lines[idx[0]], lines[idx[1]], lines[idx[2]]};
-    const Vec3 X[3] = {in.obs[idx[0]].landmark, in.obs[idx[1]].landmark, in.obs[idx[2]].landmark};
-    p3p::Ranges r[4];
-    int unc = 0;
-    const int k = p3p::SolveRanges(L, X, r, &unc);
-    unconverged += unc;
-    ++out->iterations;
-    bool good = false;
-    for (int c = 0; c < k; ++c) {
-      Vec3 B[3];
-      for (int q = 0; q < 3; ++q) B[q] = L[q].p + r[c].l[q] * L[q].f;
-      Pose p;
-      if (!AlignThreePoints(B, X, &p)) continue;
-      cands[nc] = p;
-      res[nc] = moving ? RmsResidualMoving(in, p) : RmsResidual(cal, p, in.obs, n);
-      good |= res[nc] <= opt_.max_residual_rad;
-      ++nc;
-    }
-    // With 3 receivers every candidate fits; with more, stop at the first
-    // triple that produced a candidate explaining all receivers.
-    if (n == 3 || good) break;
-  }
+  p3p::Candidate cands[p3p::kMaxCandidates];
+  int unconverged = 0, tried = 0;
+  // With 3 receivers every candidate fits; with more, stop at the first
+  // triple that produced a candidate explaining all receivers.
+  const int nc = p3p::EnumerateCandidates(
+      lines, landmarks, rank, n == 3, opt_.max_residual_rad,
+      [](const Vec3 b[3], const Vec3 x[3], Pose* p) { return AlignThreePoints(b, x, p); },
+      [&](const Pose& p) { return moving ? RmsResidualMoving(in, p) : RmsResidual(cal, p, in.obs, n); }, cands,
+      &unconverged, &tried);
+  out->iterations = tried;
   out->candidates = nc;
   if (nc == 0) {
     char buf[160];
@@ -156,20 +137,20 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
 
   int pick = 0;
   for (int c = 1; c < nc; ++c)
-    if (res[c] < res[pick]) pick = c;
+    if (cands[c].score < cands[pick].score) pick = c;
   if (in.prior) {
     // Among candidates tied with the best residual, the one nearest the prior.
-    const double tie = std::max(res[pick] * opt_.tie_factor, 3 * cal.sigma);
+    const double tie = std::max(cands[pick].score * opt_.tie_factor, 3 * cal.sigma);
     double best_d = 1e300;
     for (int c = 0; c < nc; ++c) {
-      if (res[c] > tie) continue;
-      const double d = (cands[c].T - in.prior->T).norm() + RotationDistance(cands[c].C, in.prior->C);
+      if (cands[c].score > tie) continue;
+      const double d = (cands[c].pose.T - in.prior->T).norm() + RotationDistance(cands[c].pose.C, in.prior->C);
       if (d < best_d) best_d = d, pick = c;
     }
   } else if (n == 3) {
     // Distinct candidates, all exact: nothing disambiguates them.
     int distinct = 0;
-    for (int c = 0; c < nc; ++c) distinct += (cands[c].T - cands[pick].T).norm() > 1e-6 || c == pick;
+    for (int c = 0; c < nc; ++c) distinct += (cands[c].pose.T - cands[pick].pose.T).norm() > 1e-6 || c == pick;
     if (distinct > 1) {
       char buf[160];
       std::snprintf(buf, sizeof buf,
@@ -178,8 +159,8 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
       return out->status;
     }
   }
-  out->pose = cands[pick];
-  if (n > 3 && res[pick] > opt_.max_residual_rad) {
+  out->pose = cands[pick].pose;
+  if (n > 3 && cands[pick].score > opt_.max_residual_rad) {
     // Still the best estimate there is (e.g. the first revolution of a fast
     // transmitter, before tracking gives its twist): kept, flagged, so that a
     // refinement stage can start from it.
@@ -187,7 +168,7 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
     std::snprintf(buf, sizeof buf,
                   "no candidate explains all %d receivers (best residual RMS %.3g rad > %.3g): motion not "
                   "modelled, or a receiver is wrong",
-                  n, res[pick], opt_.max_residual_rad);
+                  n, cands[pick].score, opt_.max_residual_rad);
     FinalizeResult(in, out, moving ? in.twist : nullptr);
     out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
     return out->status;

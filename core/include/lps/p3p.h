@@ -49,6 +49,53 @@ struct TripleRanking {
 // Fills up to min(max_triples, 8) triples of `landmarks[0..n)`.
 void RankTriples(const Vec3* landmarks, int n, double collinear_sine, int max_triples, TripleRanking* out);
 
+// A pose candidate from one P3P root of one ranked triple.
+struct Candidate {
+  Pose pose;
+  double score = 0;  // the caller's fit measure, smaller is better
+  int triple = 0;    // index into TripleRanking::best
+  double l[3] = {0, 0, 0};  // the root's ranges along the triple's lines
+};
+inline constexpr int kMaxCandidates = 4 * 8;
+
+// For each ranked triple in turn: every P3P root (SolveRanges), body points
+// on the lines, `align(body[3], nav[3], &pose)` (false = skip), and
+// `score(pose)`. Stops after the first triple when `first_only` (exactly three
+// receivers: every root fits), else after the first triple that produced a
+// candidate with score <= good_score. Returns the number of candidates.
+template <class Align, class Score>
+int EnumerateCandidates(const Line* lines, const Vec3* landmarks, const TripleRanking& rank, bool first_only,
+                        double good_score, Align align, Score score, Candidate* out, int* unconverged,
+                        int* triples_tried) {
+  int nc = 0;
+  *unconverged = 0;
+  *triples_tried = 0;
+  for (int t = 0; t < rank.count; ++t) {
+    const int idx[3] = {rank.best[t].i, rank.best[t].j, rank.best[t].k};
+    const Line L[3] = {lines[idx[0]], lines[idx[1]], lines[idx[2]]};
+    const Vec3 X[3] = {landmarks[idx[0]], landmarks[idx[1]], landmarks[idx[2]]};
+    Ranges r[4];
+    int unc = 0;
+    const int k = SolveRanges(L, X, r, &unc);
+    *unconverged += unc;
+    ++*triples_tried;
+    bool good = false;
+    for (int c = 0; c < k && nc < kMaxCandidates; ++c) {
+      Vec3 B[3];
+      for (int q = 0; q < 3; ++q) B[q] = L[q].p + r[c].l[q] * L[q].f;
+      Candidate& cand = out[nc];
+      if (!align(B, X, &cand.pose)) continue;
+      cand.score = score(cand.pose);
+      cand.triple = t;
+      for (int q = 0; q < 3; ++q) cand.l[q] = r[c].l[q];
+      good |= cand.score <= good_score;
+      ++nc;
+    }
+    if (first_only || good) break;
+  }
+  return nc;
+}
+
 // Smallest sine of a triangle's angles, and twice its area.
 double TriangleMinSine(const Vec3& a, const Vec3& b, const Vec3& c, double* area2);
 

@@ -151,9 +151,7 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
   for (int i = 0; i < n; ++i) landmarks[i] = in.obs[i].landmark;
   p3p::TripleRanking rank;
   p3p::RankTriples(landmarks, n, opt.collinear_sine, opt.max_triples, &rank);
-  const int nb = rank.count;
-  const p3p::Triple* best = rank.best;
-  if (nb == 0) {
+  if (rank.count == 0) {
     char buf[220];
     std::snprintf(buf, sizeof buf,
                   "%s: every receiver triple is collinear: best is receivers %d,%d,%d with smallest triangle angle "
@@ -164,35 +162,12 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
     return false;
   }
 
-  Pose cands[4 * 8];
-  double mis[4 * 8];
-  int pick_triple[4 * 8];
-  double cand_l[4 * 8][3];
-  int nc = 0, unconverged = 0;
-  for (int t = 0; t < nb; ++t) {
-    const int idx[3] = {best[t].i, best[t].j, best[t].k};
-    const p3p::Line L[3] = {s->lines[idx[0]], s->lines[idx[1]], s->lines[idx[2]]};
-    const Vec3 X[3] = {in.obs[idx[0]].landmark, in.obs[idx[1]].landmark, in.obs[idx[2]].landmark};
-    p3p::Ranges r[4];
-    int unc = 0;
-    const int k = p3p::SolveRanges(L, X, r, &unc);
-    unconverged += unc;
-    ++s->triples;
-    bool good = false;
-    for (int c = 0; c < k; ++c) {
-      Vec3 B[3];
-      for (int q = 0; q < 3; ++q) B[q] = L[q].p + r[c].l[q] * L[q].f;
-      Pose p;
-      if (!AlignTripleRaw(B, X, &p)) continue;
-      cands[nc] = p;
-      pick_triple[nc] = t;
-      for (int q = 0; q < 3; ++q) cand_l[nc][q] = r[c].l[q];
-      mis[nc] = RmsMisfit(*s, p, in.obs);
-      good |= mis[nc] <= opt.max_misfit_rad;
-      ++nc;
-    }
-    if (n == 3 || good) break;
-  }
+  p3p::Candidate cands[p3p::kMaxCandidates];
+  int unconverged = 0;
+  const int nc = p3p::EnumerateCandidates(
+      s->lines, landmarks, rank, n == 3, opt.max_misfit_rad,
+      [](const Vec3 b[3], const Vec3 x[3], Pose* p) { return AlignTripleRaw(b, x, p); },
+      [&](const Pose& p) { return RmsMisfit(*s, p, in.obs); }, cands, &unconverged, &s->triples);
   s->candidates = nc;
   if (nc == 0) {
     char buf[200];
@@ -204,17 +179,17 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
   }
   int pick = 0;
   for (int c = 1; c < nc; ++c)
-    if (mis[c] < mis[pick]) pick = c;
+    if (cands[c].score < cands[pick].score) pick = c;
   if (n == 3 && in.prior) {
     // Every root fits three receivers exactly: the one nearest the prior.
     double best_d = 1e300;
     for (int c = 0; c < nc; ++c) {
-      const double d = (cands[c].T - in.prior->T).norm() + RotationDistance(cands[c].C, in.prior->C);
+      const double d = (cands[c].pose.T - in.prior->T).norm() + RotationDistance(cands[c].pose.C, in.prior->C);
       if (d < best_d) best_d = d, pick = c;
     }
   } else if (n == 3) {
     int distinct = 0;
-    for (int c = 0; c < nc; ++c) distinct += (cands[c].T - cands[pick].T).norm() > 1e-6 || c == pick;
+    for (int c = 0; c < nc; ++c) distinct += (cands[c].pose.T - cands[pick].pose.T).norm() > 1e-6 || c == pick;
     if (distinct > 1) {
       char buf[200];
       std::snprintf(buf, sizeof buf,
@@ -224,27 +199,27 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
       return false;
     }
   }
-  if (mis[pick] > opt.max_misfit_rad) {
+  if (cands[pick].score > opt.max_misfit_rad) {
     char buf[220];
     std::snprintf(buf, sizeof buf,
                   "%s: no P3P initial value explains all %d receivers (best RMS line misfit %.3g rad > %.3g); a "
                   "receiver may be wrong",
-                  solver, n, mis[pick], opt.max_misfit_rad);
+                  solver, n, cands[pick].score, opt.max_misfit_rad);
     out->Fail(SolveStatus::NOT_CONVERGED, buf);
     return false;
   }
-  s->pose = cands[pick];
+  s->pose = cands[pick].pose;
   s->pose.C = ProjectToSO3(s->pose.C);  // only the winner needs the SVD
   {
     // T re-solved for the projected C over the triple (eq. 13).
-    const p3p::Triple& t = best[pick_triple[pick]];
+    const p3p::Triple& t = rank.best[cands[pick].triple];
     const int idx[3] = {t.i, t.j, t.k};
     Vec3 sum = Vec3::Zero();
     for (int q = 0; q < 3; ++q)
-      sum += in.obs[idx[q]].landmark - s->pose.C * (s->lines[idx[q]].p + cand_l[pick][q] * s->lines[idx[q]].f);
+      sum += in.obs[idx[q]].landmark - s->pose.C * (s->lines[idx[q]].p + cands[pick].l[q] * s->lines[idx[q]].f);
     s->pose.T = sum / 3.0;
   }
-  s->misfit = mis[pick];
+  s->misfit = cands[pick].score;
   RangesFromPose(s->pose, in.obs, s);
   return true;
 }
