@@ -200,5 +200,48 @@ TEST(Model, MovingBodyLineContainsTheStrobeInstantPoint) {
   EXPECT_GT(checked, 800);
 }
 
+TEST(Covariance, EqualsInverseOfStackedHitAngleJacobians) {
+  // PoseCovariance forms J^T J row by row and inverts it by its own LDL^T;
+  // here the same from HitAngleJacobian blocks and Eigen's inverse, over the
+  // receivers visible from random poses.
+  std::mt19937_64 rng(7);
+  int checked = 0;
+  for (int k = 0; k < 40; ++k) {
+    const Pose pose = RandomPose(rng, Volume{}, 10 * kDeg);
+    std::vector<Vec3> L;
+    for (const auto& l : RefMap().all())
+      if (HitAngles(RefCal(), pose.ToBody(l.p))) L.push_back(l.p);
+    if (L.size() < 4) continue;
+    Mat6 info = Mat6::Zero();
+    for (const Vec3& l : L) {
+      const Eigen::Matrix<double, 2, 6> J = HitAngleJacobian(RefCal(), pose, l);
+      info += J.transpose() * J;
+    }
+    const Mat6 expect = info.inverse() * (2e-5 * 2e-5);
+    Mat6 c;
+    ASSERT_TRUE(PoseCovariance(RefCal(), pose, L.data(), static_cast<int>(L.size()), 2e-5, &c)) << "pose " << k;
+    EXPECT_LT((c - expect).norm() / expect.norm(), 1e-9) << "pose " << k;
+    ++checked;
+  }
+  EXPECT_GT(checked, 30);
+}
+
+TEST(WrapPi, FastPathsAgreeWithFmod) {
+  auto ref = [](double a) {
+    double r = std::fmod(a + kPi, kTwoPi);
+    if (r <= 0) r += kTwoPi;
+    return r - kPi;
+  };
+  for (double a = -20.0; a <= 20.0; a += 0.001237) {
+    const double w = WrapPi(a);
+    EXPECT_GT(w, -kPi);
+    EXPECT_LE(w, kPi);
+    EXPECT_NEAR(w, ref(a), 1e-12) << a;
+  }
+  EXPECT_EQ(WrapPi(kPi), kPi);
+  EXPECT_NEAR(WrapPi(-kPi), kPi, 1e-15);
+  EXPECT_EQ(WrapPi(0.25), 0.25);
+}
+
 }  // namespace
 }  // namespace lps

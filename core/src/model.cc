@@ -1,6 +1,7 @@
 #include <lps/model.h>
 
-#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
 
 namespace lps {
 
@@ -88,16 +89,58 @@ Eigen::Matrix<double, 2, 6> HitAngleJacobian(const TransmitterCalibration& cal, 
 
 bool PoseCovariance(const TransmitterCalibration& cal, const Pose& pose, const Vec3* landmarks, int n, double sigma,
                     Mat6* cov) {
+  // Rows of HitAngleJacobian without forming dP: with h = C g^T (the hit
+  // angle's gradient g w.r.t. the body point, in navigation axes) and
+  // r = L - T, the row is [-h^T, (h x r)^T], because g C^T [r]x = (h x r)^T.
   Mat6 info = Mat6::Zero();
+  const Mat3& C = pose.C;
   for (int i = 0; i < n; ++i) {
-    const auto J = HitAngleJacobian(cal, pose, landmarks[i]);
-    info.noalias() += J.transpose() * J;
+    const Vec3 r = landmarks[i] - pose.T;
+    const Vec3 pb = C.transpose() * r;
+    for (int m = 0; m < 2; ++m) {
+      const Vec3 h = C * HitAngleGradient(cal.planes[m], pb).transpose();
+      Vec6 j;
+      j << -h, h.cross(r);
+      info.noalias() += j * j.transpose();
+    }
   }
-  Eigen::LDLT<Mat6> ldlt(info);
-  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
-  const Vec6 dia = ldlt.vectorD();  // fixed size: no heap allocation
-  if (dia.minCoeff() <= 1e-12 * dia.maxCoeff()) return false;
-  *cov = ldlt.solve(Mat6::Identity()) * (sigma * sigma);
+  // info = L D L^T without pivoting (info is symmetric positive
+  // semi-definite), then cov = L^-T D^-1 L^-1 sigma^2; fixed 6x6 loops (Eigen's
+  // LDLT solve against the identity takes its blocked dynamic path here).
+  // Singular, or conditioned worse than 1e12: no covariance.
+  double L[6][6] = {}, D[6];
+  double dmax = 0;
+  for (int j = 0; j < 6; ++j) dmax = std::max(dmax, info(j, j));
+  if (!(dmax > 0) || !std::isfinite(dmax)) return false;
+  for (int j = 0; j < 6; ++j) {
+    double d = info(j, j);
+    for (int k = 0; k < j; ++k) d -= L[j][k] * L[j][k] * D[k];
+    if (!(d > 1e-12 * dmax)) return false;
+    D[j] = d;
+    L[j][j] = 1.0;
+    for (int i = j + 1; i < 6; ++i) {
+      double v = info(i, j);
+      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k] * D[k];
+      L[i][j] = v / d;
+    }
+  }
+  // Li = L^-1 (unit lower triangular), column by column.
+  double Li[6][6] = {};
+  for (int j = 0; j < 6; ++j) {
+    Li[j][j] = 1.0;
+    for (int i = j + 1; i < 6; ++i) {
+      double v = 0;
+      for (int k = j; k < i; ++k) v -= L[i][k] * Li[k][j];
+      Li[i][j] = v;
+    }
+  }
+  const double s2 = sigma * sigma;
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j <= i; ++j) {
+      double v = 0;  // (L^-T D^-1 L^-1)_ij = sum_k Li[k][i] Li[k][j] / D[k], k >= max(i, j) = i
+      for (int k = i; k < 6; ++k) v += Li[k][i] * Li[k][j] / D[k];
+      (*cov)(i, j) = (*cov)(j, i) = v * s2;
+    }
   return true;
 }
 

@@ -1,7 +1,6 @@
 #include <lps/p3p.h>
 
 #include <Eigen/Eigenvalues>
-#include <Eigen/LU>
 
 #include <algorithm>
 #include <cmath>
@@ -64,6 +63,74 @@ int CompanionRoots(const double* c, double* roots) {
   return n;
 }
 
+// Real roots of m^3 + a m^2 + b m + c; returns the largest.
+double LargestCubicRoot(double a, double b, double c) {
+  // m = t - a/3: t^3 + P t + Q = 0.
+  const double a3 = a / 3.0;
+  const double P = b - a * a3;
+  const double Q = c - a3 * b + 2.0 * a3 * a3 * a3;
+  double t;
+  const double disc = 0.25 * Q * Q + P * P * P / 27.0;
+  if (disc > 0) {
+    const double sq = std::sqrt(disc);
+    t = std::cbrt(-0.5 * Q + sq) + std::cbrt(-0.5 * Q - sq);
+  } else {
+    // Three real roots (P <= 0): the largest is the k = 0 trigonometric one.
+    const double r = std::sqrt(-P / 3.0);
+    const double arg = r > 0 ? std::clamp(-0.5 * Q / (r * r * r), -1.0, 1.0) : 0.0;
+    t = 2.0 * r * std::cos(std::acos(arg) / 3.0);
+  }
+  double m = t - a3;
+  for (int it = 0; it < 2; ++it) {  // polish (Cardano loses digits when |disc| is small)
+    const double f = ((m + a) * m + b) * m + c;
+    const double df = (3.0 * m + 2.0 * a) * m + b;
+    if (df == 0) break;
+    m -= f / df;
+  }
+  return m;
+}
+
+// Ferrari: x^4 + b x^3 + c x^2 + d x + e (monic), the same output as
+// CompanionRoots<4> (real roots, and re -+ |im| for each complex pair). False
+// when the factorisation does not reproduce the quartic to working accuracy
+// (near-biquadratic or badly scaled cases): the caller falls back.
+bool FerrariRoots(double b, double c, double d, double e, double* roots, int* n) {
+  const double b4 = 0.25 * b;
+  const double b2 = b4 * b4;
+  // x = y - b/4: y^4 + p y^2 + q y + r.
+  const double p = c - 6.0 * b2;
+  const double q = d - 2.0 * c * b4 + 8.0 * b2 * b4;
+  const double r = e - d * b4 + c * b2 - 3.0 * b2 * b2;
+  // Resolvent: m^3 + p m^2 + (p^2/4 - r) m - q^2/8 = 0, its largest root m >= 0.
+  const double m = LargestCubicRoot(p, 0.25 * p * p - r, -0.125 * q * q);
+  if (!(m > 0)) return false;
+  const double s = std::sqrt(2.0 * m);
+  const double h = 0.5 * p + m, g = 0.5 * q / s;
+  const double c1 = h + g, c2 = h - g;  // (y^2 - s y + c1)(y^2 + s y + c2)
+  const double scale = 1.0 + std::fabs(p) + std::fabs(q) + std::fabs(r);
+  if (!(std::fabs(c1 * c2 - r) <= 1e-10 * scale)) return false;
+  *n = 0;
+  const double sh[2] = {0.5 * s, -0.5 * s}, cc[2] = {c1, c2};
+  for (int k = 0; k < 2; ++k) {
+    // y^2 - 2 sh y + cc = 0: y = sh +- sqrt(sh^2 - cc).
+    const double disc = sh[k] * sh[k] - cc[k];
+    const double tol = 1e-18 * (1.0 + sh[k] * sh[k] + std::fabs(cc[k]));
+    if (disc >= -tol) {
+      const double sq = std::sqrt(std::max(disc, 0.0));
+      // Stable pair: the larger-magnitude root directly, the other by Vieta.
+      const double y1 = sh[k] + (sh[k] >= 0 ? sq : -sq);
+      const double y2 = y1 != 0 ? cc[k] / y1 : 0.0;
+      roots[(*n)++] = y1 - b4;
+      roots[(*n)++] = y2 - b4;
+    } else {
+      const double im = std::sqrt(-disc);
+      roots[(*n)++] = sh[k] - b4 - im;
+      roots[(*n)++] = sh[k] - b4 + im;
+    }
+  }
+  return true;
+}
+
 }  // namespace
 
 int RealRoots(const double* c, int deg, double* roots) {
@@ -78,7 +145,10 @@ int RealRoots(const double* c, int deg, double* roots) {
     case 1: roots[0] = -c[0] / c[1]; return 1;
     case 2: n = CompanionRoots<2>(c, roots); break;
     case 3: n = CompanionRoots<3>(c, roots); break;
-    case 4: n = CompanionRoots<4>(c, roots); break;
+    case 4:
+      if (!FerrariRoots(c[3] / c[4], c[2] / c[4], c[1] / c[4], c[0] / c[4], roots, &n))
+        n = CompanionRoots<4>(c, roots);
+      break;
     default: return 0;
   }
   // Polish the real roots with Newton on the polynomial itself.
@@ -142,11 +212,17 @@ int SolveRanges(const Line L[3], const Vec3 X[3], Ranges out[4], int* unconverge
       for (int i = 0; i < 3; ++i) P[i] = L[i].p + l[i] * L[i].f;
       const Vec3 d01 = P[0] - P[1], d02 = P[0] - P[2], d12 = P[1] - P[2];
       Eigen::Vector3d g(d01.squaredNorm() - D12, d02.squaredNorm() - D13, d12.squaredNorm() - D23);
-      Eigen::Matrix3d J;
-      J << 2 * d01.dot(L[0].f), -2 * d01.dot(L[1].f), 0, 2 * d02.dot(L[0].f), 0, -2 * d02.dot(L[2].f), 0,
-          2 * d12.dot(L[1].f), -2 * d12.dot(L[2].f);
-      Eigen::PartialPivLU<Eigen::Matrix3d> lu(J);
-      const Eigen::Vector3d step = lu.solve(g);
+      // J = [[a, -b, 0], [c, 0, -e], [0, f, -h]] (half of it: the factor 2
+      // cancels with g's), solved by Cramer's rule.
+      const double a = d01.dot(L[0].f), b = d01.dot(L[1].f), c = d02.dot(L[0].f), e = d02.dot(L[2].f),
+                   f = d12.dot(L[1].f), h = d12.dot(L[2].f);
+      const double det = a * e * f - b * c * h;
+      if (!(std::fabs(det) > 1e-300)) break;
+      const Eigen::Vector3d gh = 0.5 * g;
+      // Inverse of [[a,-b,0],[c,0,-e],[0,f,-h]] times gh, by its adjugate.
+      const Eigen::Vector3d step(((e * f) * gh[0] + (-b * h) * gh[1] + (b * e) * gh[2]) / det,
+                                 ((c * h) * gh[0] + (-a * h) * gh[1] + (a * e) * gh[2]) / det,
+                                 ((c * f) * gh[0] + (-a * f) * gh[1] + (b * c) * gh[2]) / det);
       if (!step.allFinite()) break;
       l -= step;
       if (step.lpNorm<Eigen::Infinity>() < 1e-12 * (1.0 + l.lpNorm<Eigen::Infinity>())) {
@@ -179,6 +255,20 @@ double TriangleMinSine(const Vec3& a, const Vec3& b, const Vec3& c, double* area
   if (lab == 0 || lac == 0 || lbc == 0) return 0;
   // sin A = |ab x ac| / (|ab||ac|), and the same cross-product magnitude at each vertex.
   return std::min({cr / (lab * lac), cr / (lab * lbc), cr / (lac * lbc)});
+}
+
+const TripleRanking& RankingCache::Rank(const Vec3* L, int n, double collinear_sine, int max_triples) {
+  const int m = std::min(n, 12);  // RankTriples reads only these
+  bool same = n_ == m && collinear_sine_ == collinear_sine && max_triples_ == max_triples;
+  for (int i = 0; same && i < m; ++i) same = lm_[i] == L[i];
+  if (!same) {
+    RankTriples(L, n, collinear_sine, max_triples, &rank_);
+    n_ = m;
+    collinear_sine_ = collinear_sine;
+    max_triples_ = max_triples;
+    for (int i = 0; i < m; ++i) lm_[i] = L[i];
+  }
+  return rank_;
 }
 
 void RankTriples(const Vec3* L, int n, double collinear_sine, int max_triples, TripleRanking* out) {

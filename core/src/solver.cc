@@ -1,6 +1,7 @@
 #include <lps/model.h>
 #include <lps/solver.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -55,8 +56,6 @@ void FinalizeResult(const SolveInput& in, SolveResult* out, const Twist* motion)
   const TransmitterCalibration& cal = *in.calib;
   double ss = 0;
   int n = 0;
-  Vec3 pts[64];
-  int np = 0;
   for (int i = 0; i < in.num_obs; ++i) {
     const Observation& o = in.obs[i];
     double r[2];
@@ -74,11 +73,17 @@ void FinalizeResult(const SolveInput& in, SolveResult* out, const Twist* motion)
     }
     ss += r[0] * r[0] + r[1] * r[1];
     n += 2;
-    if (np < 64) pts[np++] = o.landmark;
   }
-  out->rms_residual_rad = n ? std::sqrt(ss / n) : 0.0;
+  FinalizeResultWithResidual(in, out, n ? std::sqrt(ss / n) : 0.0);
+}
+
+void FinalizeResultWithResidual(const SolveInput& in, SolveResult* out, double rms_residual_rad) {
+  Vec3 pts[64];
+  const int np = std::min(in.num_obs, 64);
+  for (int i = 0; i < np; ++i) pts[i] = in.obs[i].landmark;
+  out->rms_residual_rad = rms_residual_rad;
   out->receivers_used = in.num_obs;
-  out->has_covariance = PoseCovariance(cal, out->pose, pts, np, cal.sigma, &out->covariance);
+  out->has_covariance = PoseCovariance(*in.calib, out->pose, pts, np, in.calib->sigma, &out->covariance);
   if (!out->has_covariance) out->covariance.setZero();
 }
 

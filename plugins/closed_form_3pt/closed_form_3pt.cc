@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 namespace lps {
 
@@ -38,20 +39,26 @@ namespace {
 
 constexpr int kMaxObs = 64;
 
-double RmsResidual(const TransmitterCalibration& cal, const Pose& p, const Observation* obs, int n) {
+// RMS hit-angle residual of a candidate. Stops early once the RMS must exceed
+// `cutoff` and returns the partial value, a lower bound above the cutoff.
+double RmsResidual(const TransmitterCalibration& cal, const Pose& p, const Observation* obs, int n, double cutoff) {
+  const double limit = cutoff * cutoff * (2 * n);
   double ss = 0;
   for (int i = 0; i < n; ++i) {
     double r[2];
     if (!HitResiduals(cal, p, obs[i], r)) return 1e9;  // out of reach: cannot be the pose
     ss += r[0] * r[0] + r[1] * r[1];
+    if (ss > limit) break;
   }
   return std::sqrt(ss / (2 * n));
 }
 
 // Residual with each hit at the pose of its own instant under in.twist.
-double RmsResidualMoving(const SolveInput& in, const Pose& p) {
+double RmsResidualMoving(const SolveInput& in, const Pose& p, double cutoff) {
+  const double limit = cutoff * cutoff * (2 * in.num_obs);
   double ss = 0;
   for (int i = 0; i < in.num_obs; ++i) {
+    if (ss > limit) break;
     const Observation& o = in.obs[i];
     for (int m = 0; m < 2; ++m) {
       const Vec3 pb = Propagate(p, *in.twist, o.theta[m] / in.omega).ToBody(o.landmark);
@@ -62,6 +69,16 @@ double RmsResidualMoving(const SolveInput& in, const Pose& p) {
     }
   }
   return std::sqrt(ss / (2 * in.num_obs));
+}
+
+// The picked candidate's score is its exact residual RMS under the model
+// FinalizeResult uses (scores cut short are never picked), unless it was
+// out of reach (1e9): then FinalizeResult recomputes the plain residual.
+void Finalize(const SolveInput& in, double score, bool moving, SolveResult* out) {
+  if (score < 1e9)
+    FinalizeResultWithResidual(in, out, score);
+  else
+    FinalizeResult(in, out, moving ? in.twist : nullptr);
 }
 
 }  // namespace
@@ -103,8 +120,7 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
   // Rank triples by conditioning (among the first 12 receivers).
   Vec3 landmarks[kMaxObs];
   for (int i = 0; i < n; ++i) landmarks[i] = in.obs[i].landmark;
-  p3p::TripleRanking rank;
-  p3p::RankTriples(landmarks, n, opt_.collinear_sine, opt_.max_triples, &rank);
+  const p3p::TripleRanking& rank = ranking_.Rank(landmarks, n, opt_.collinear_sine, opt_.max_triples);
   if (rank.count == 0) {
     char buf[200];
     std::snprintf(buf, sizeof buf,
@@ -118,12 +134,24 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
 
   p3p::Candidate cands[p3p::kMaxCandidates];
   int unconverged = 0, tried = 0;
+  // Scoring stops early above `cutoff`: a candidate beyond it can be neither
+  // the best, nor tied with it (best x tie_factor, or 3 sigma, for the prior
+  // to decide), nor "good" (max_residual_rad). Its score is then a lower bound.
+  double best = std::numeric_limits<double>::infinity(), cutoff = best;
+  auto score = [&](const Pose& p) {
+    const double s = moving ? RmsResidualMoving(in, p, cutoff) : RmsResidual(cal, p, in.obs, n, cutoff);
+    if (s < best) {
+      best = s;
+      cutoff = std::max({best * opt_.tie_factor, 3 * cal.sigma, opt_.max_residual_rad});
+    }
+    return s;
+  };
   // With 3 receivers every candidate fits; with more, stop at the first
   // triple that produced a candidate explaining all receivers.
   const int nc = p3p::EnumerateCandidates(
       lines, landmarks, rank, n == 3, opt_.max_residual_rad,
       [](const Vec3 b[3], const Vec3 x[3], Pose* p) { return AlignThreePoints(b, x, p); },
-      [&](const Pose& p) { return moving ? RmsResidualMoving(in, p) : RmsResidual(cal, p, in.obs, n); }, cands,
+      score, cands,
       &unconverged, &tried);
   out->iterations = tried;
   out->candidates = nc;
@@ -169,13 +197,13 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
                   "no candidate explains all %d receivers (best residual RMS %.3g rad > %.3g): motion not "
                   "modelled, or a receiver is wrong",
                   n, cands[pick].score, opt_.max_residual_rad);
-    FinalizeResult(in, out, moving ? in.twist : nullptr);
+    Finalize(in, cands[pick].score, moving, out);
     out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
     return out->status;
   }
   out->status = SolveStatus::OK;
   out->message.clear();
-  FinalizeResult(in, out, moving ? in.twist : nullptr);
+  Finalize(in, cands[pick].score, moving, out);
   return out->status;
 }
 

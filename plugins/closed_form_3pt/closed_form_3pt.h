@@ -29,6 +29,7 @@
 // more than max_residual_rad).
 #pragma once
 
+#include <lps/p3p.h>
 #include <lps/solver.h>
 
 #include <memory>
@@ -69,6 +70,7 @@ class ClosedForm3pt final : public Solver {
 
  private:
   Options opt_;
+  p3p::RankingCache ranking_;  // the receivers seen last revolution, ranked
 };
 
 }  // namespace lps

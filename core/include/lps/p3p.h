@@ -49,6 +49,21 @@ struct TripleRanking {
 // Fills up to min(max_triples, 8) triples of `landmarks[0..n)`.
 void RankTriples(const Vec3* landmarks, int n, double collinear_sine, int max_triples, TripleRanking* out);
 
+// RankTriples with the last result kept: a transmitter usually sees the same
+// receivers, in the same order, revolution after revolution, and the ranking
+// depends only on their surveyed positions (compared exactly). One per
+// solver instance; not thread-safe.
+class RankingCache {
+ public:
+  const TripleRanking& Rank(const Vec3* landmarks, int n, double collinear_sine, int max_triples);
+
+ private:
+  Vec3 lm_[12];
+  int n_ = -1, max_triples_ = 0;
+  double collinear_sine_ = 0;
+  TripleRanking rank_;
+};
+
 // A pose candidate from one P3P root of one ranked triple.
 struct Candidate {
   Pose pose;

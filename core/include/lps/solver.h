@@ -75,6 +75,10 @@ bool ValidateInput(const SolveInput& in, SolveResult* out);
 // (each hit at the pose of its own instant); nullptr for frozen-pose solvers,
 // whose residual is then computed with the frozen model they fitted.
 void FinalizeResult(const SolveInput& in, SolveResult* out, const Twist* motion = nullptr);
+// The same when the solver already has the residual RMS of out->pose under
+// the same model (e.g. closed_form_3pt's candidate score): sets it,
+// receivers_used and the covariance.
+void FinalizeResultWithResidual(const SolveInput& in, SolveResult* out, double rms_residual_rad);
 
 // Predicted wrapped residuals (measured - predicted) of one observation at a
 // pose. Returns false if the landmark is out of reach at that pose.
