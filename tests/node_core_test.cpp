@@ -13,6 +13,7 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <thread>
 
 namespace lps::node {
 namespace {
@@ -111,8 +112,10 @@ TEST(NodeOptions, DefaultsAndQosFileBesideTheYaml) {
 TEST(NodeOptions, ParsesTheSection) {
   const NodeOptions o = ParseNodeOptions(Cfg(Yaml(kChainA, kChainB,
                                                   "node:\n  domain_id: 17\n  topic_prefix: rt/lps/\n"
-                                                  "  qos_file: lps_qos.xml\n  queue_depth: 5\n  max_hits: 8\n")));
+                                                  "  qos_file: lps_qos.xml\n  queue_depth: 5\n  max_hits: 8\n"
+                                                  "  dispatch: inline\n")));
   EXPECT_EQ(o.domain_id, 17);
+  EXPECT_EQ(o.dispatch, "inline");
   EXPECT_EQ(o.HealthTopic(), "rt/lps/health");
   EXPECT_EQ(o.queue_depth, 5);
   EXPECT_EQ(o.max_hits, 8);
@@ -134,6 +137,13 @@ TEST(NodeOptions, ErrorsNameFileLineAndField) {
                ConfigError);
   EXPECT_THROW(ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  log_level: loud\n"))),
                ConfigError);
+  try {
+    ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  dispatch: threads\n")));
+    FAIL() << "accepted an unknown dispatch mode";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("node.dispatch: unknown mode 'threads' (worker, inline)"), std::string::npos)
+        << e.what();
+  }
 }
 
 // ---------------------------------------------------------------- validator
@@ -254,12 +264,55 @@ TEST(Dispatcher, DropsStaleRevolutionsWhenBehindAndKeepsOrder) {
   EXPECT_FALSE(d.Submit([] { TimingSample s; s.transmitter_id = 3; return s; }()));
 }
 
+TEST(Dispatcher, InlineSolvesBeforeSubmitReturnsAndSerialisesConcurrentCallers) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB));
+  Collector sink;
+  HealthRegistry health;
+  health.SetTransmitter(1, "closed_form_3pt>ml_refine");
+  Dispatcher d(&sink, &health, 2, 64, DispatchMode::INLINE);
+  std::string e;
+  auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  ASSERT_TRUE(p) << e;
+  d.SetPipeline(std::move(p));
+  SimSource src(cfg, {1}, Static());
+  ASSERT_TRUE(d.Submit(ToSample(src.Next(0))));
+  ASSERT_EQ(sink.poses().size(), 1u);  // published in the caller's thread, before Submit returned
+  EXPECT_EQ(sink.poses()[0].status, SolveStatus::OK) << sink.poses()[0].message;
+  // Two "DDS receive threads" delivering the same transmitter: processed one at
+  // a time (the pipeline's tracking is not thread-safe), nothing dropped.
+  std::vector<TimingSample> a, b;
+  for (int k = 0; k < 20; ++k) (k % 2 ? a : b).push_back(ToSample(src.Next(0)));
+  std::thread t1([&] { for (const auto& s : a) d.Submit(s); });
+  std::thread t2([&] { for (const auto& s : b) d.Submit(s); });
+  t1.join();
+  t2.join();
+  ASSERT_TRUE(d.WaitIdle(std::chrono::seconds(1)));
+  const auto poses = sink.poses();
+  ASSERT_EQ(poses.size(), 21u);
+  for (const auto& q : poses) EXPECT_NE(q.status, SolveStatus::INTERNAL_ERROR) << q.message;
+  EXPECT_EQ(health.Snapshot().Find(1)->dropped_stale, 0u);
+  EXPECT_FALSE(d.Submit([] { TimingSample s; s.transmitter_id = 3; return s; }()));
+  d.Remove(1);
+  EXPECT_FALSE(d.Submit(ToSample(src.Next(0))));
+}
+
 // ---------------------------------------------------------------- node core
-TEST(NodeCore, SolvesRejectsAndIsolatesTransmitters) {
+// NodeCore over both dispatch modes (node.dispatch).
+class NodeCoreTest : public ::testing::TestWithParam<std::string> {
+ protected:
+  std::string Y(const std::string& c1, const std::string& c2) const {
+    return Yaml(c1, c2, "node:\n  dispatch: " + GetParam() + "\n");
+  }
+};
+INSTANTIATE_TEST_SUITE_P(Dispatch, NodeCoreTest, ::testing::Values("worker", "inline"),
+                         [](const auto& info) { return info.param; });
+
+TEST_P(NodeCoreTest, SolvesRejectsAndIsolatesTransmitters) {
   Collector sink;
   NodeCore core(&sink);
   std::string e;
-  ASSERT_TRUE(core.Start(Cfg(Yaml(kChainA, kChainB)), &e)) << e;
+  ASSERT_TRUE(core.Start(Cfg(Y(kChainA, kChainB)), &e)) << e;
+  EXPECT_EQ(core.options().dispatch, GetParam());
   SimSource src(Cfg(Yaml(kChainA, kChainB)), {}, Static());
   std::map<std::pair<int, int64_t>, SimRevolution> truth;
   int bad = 0;
@@ -300,12 +353,12 @@ TEST(NodeCore, SolvesRejectsAndIsolatesTransmitters) {
   EXPECT_EQ(h.Find(1)->poses(SolveStatus::OK), 40u);
 }
 
-TEST(NodeCore, ChainSwapTakesEffectOnTheNextRevolutionAndBadReloadsKeepTheOldChain) {
+TEST_P(NodeCoreTest, ChainSwapTakesEffectOnTheNextRevolutionAndBadReloadsKeepTheOldChain) {
   Collector sink;
   NodeCore core(&sink);
   std::string e;
   const std::string second = kChainC;
-  ASSERT_TRUE(core.Start(Cfg(Yaml(kChainA, kChainB)), &e)) << e;
+  ASSERT_TRUE(core.Start(Cfg(Y(kChainA, kChainB)), &e)) << e;
   SimSource src(Cfg(Yaml(kChainA, kChainB)), {}, Static());
   auto feed = [&](int n) {
     for (int k = 0; k < n; ++k)
@@ -315,12 +368,12 @@ TEST(NodeCore, ChainSwapTakesEffectOnTheNextRevolutionAndBadReloadsKeepTheOldCha
       }
   };
   feed(5);
-  ASSERT_TRUE(core.Reload(Cfg(Yaml(kChainA, second)), &e)) << e;
+  ASSERT_TRUE(core.Reload(Cfg(Y(kChainA, second)), &e)) << e;
   const std::string want = "penalty_lm>ml_refine";
   EXPECT_EQ(core.ChainOf(2), want);
   feed(5);
   // Invalid: an unknown solver; a syntax error in the file. Both rejected, old chain kept.
-  EXPECT_FALSE(core.Reload(Cfg(Yaml(kChainA, "[no_such_solver]")), &e));
+  EXPECT_FALSE(core.Reload(Cfg(Y(kChainA, "[no_such_solver]")), &e));
   EXPECT_NE(e.find("no_such_solver"), std::string::npos) << e;
   const std::string path = ::testing::TempDir() + "/node_core_bad.yaml";
   std::ofstream(path) << "transmitters: [\n";

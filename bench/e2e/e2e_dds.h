@@ -34,6 +34,13 @@ inline int64_t MonoNs() {
   return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
+// CLOCK_REALTIME in ns: the clock of the IDL's *_stamp_ns fields.
+inline int64_t RealNs() {
+  timespec ts;
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
 // Participant with the timing and pose topics, one publisher, one subscriber.
 struct Dds {
   fdds::DomainParticipant* participant = nullptr;

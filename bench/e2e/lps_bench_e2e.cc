@@ -42,6 +42,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <sstream>
@@ -56,6 +57,7 @@ using json = nlohmann::json;
 struct Options {
   std::vector<std::string> cases, searches;
   std::string qos, recv = "listener", config, chain, out, md, logdir = ".", node_exe, echo_exe, prefix = "lps/";
+  std::string dispatch;  // node.dispatch override ("" = the configuration's)
   std::string label;
   int domain = 77;
   bool moving = true, echo_waitset = false;
@@ -83,6 +85,11 @@ struct Result {
   uint64_t status_ok = 0, status_flagged = 0, status_failed = 0;
   std::string chain;
   double p50 = 0, p90 = 0, p99 = 0, p999 = 0, max = 0, mean = 0, cpu_pct = 0;
+  // Split of each latency by the target's own publish stamp (Pose::stamp_ns,
+  // CLOCK_REALTIME of the same host): in = timing written -> target publishes
+  // (DDS in + the target's work), out = target publishes -> pose received;
+  // solve = the node's Pose::solve_ns (0 for the echo). Medians and p99, µs.
+  double in_p50 = 0, in_p99 = 0, out_p50 = 0, out_p99 = 0, solve_p50 = 0, solve_p99 = 0;
 };
 
 // ---- process control
@@ -216,6 +223,7 @@ std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& 
     node.remove("qos_file");  // Fast DDS defaults
   node["domain_id"] = o.domain;
   node["log_level"] = "warn";
+  if (!o.dispatch.empty()) node["dispatch"] = o.dispatch;
   node["topic_prefix"] = o.prefix;
   root["node"] = node;
   YAML::Emitter e;
@@ -231,14 +239,15 @@ struct Rx : public fdds::DataReaderListener {
   int ntx = 1;
   std::vector<std::atomic<int64_t>> sweep_of, written_at;  // [tx * kRing + sweep % kRing]
   std::atomic<int64_t> first_measured{INT64_MAX};
-  std::vector<int64_t> lat;
+  std::vector<int64_t> lat, in_leg, out_leg, solve;
   std::atomic<size_t> nlat{0};
   std::atomic<uint64_t> deadline_missed{0}, unmatched{0}, ok{0}, flagged{0}, failed{0};
   std::string chain;  // of the first pose with a pose (else of the first pose)
   bool chain_ok = false;
   lps::msg::Pose p;
 
-  explicit Rx(int n, size_t cap) : ntx(n), sweep_of(n * kRing), written_at(n * kRing), lat(cap) {
+  explicit Rx(int n, size_t cap)
+      : ntx(n), sweep_of(n * kRing), written_at(n * kRing), lat(cap), in_leg(cap), out_leg(cap), solve(cap) {
     for (auto& s : sweep_of) s = -1;
   }
   void Written(int tx, int64_t sweep, int64_t t) {
@@ -251,6 +260,7 @@ struct Rx : public fdds::DataReaderListener {
     while (r->take_next_sample(&p, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
       const int64_t now = MonoNs();
+      const int64_t now_rt = RealNs();
       const int tx = p.transmitter_id();
       const int64_t sw = p.sweep();
       if (tx < 1 || tx > ntx || sw < 0) {
@@ -265,7 +275,12 @@ struct Rx : public fdds::DataReaderListener {
       const int64_t w = written_at[k].exchange(0, std::memory_order_relaxed);
       if (w == 0 || sw < first_measured.load(std::memory_order_relaxed)) continue;
       const size_t i = nlat.fetch_add(1);
-      if (i < lat.size()) lat[i] = now - w;
+      if (i < lat.size()) {
+        lat[i] = now - w;
+        in_leg[i] = p.stamp_ns() - p.source_stamp_ns();
+        out_leg[i] = now_rt - p.stamp_ns();
+        solve[i] = p.solve_ns();
+      }
       const auto st = p.status();
       if (st == lps::msg::OK) ++ok;
       else if (st == lps::msg::HIGH_RESIDUAL) ++flagged;
@@ -391,9 +406,7 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
         mh[h].t1(t0 + hits[h].t1());
         mh[h].t2(t0 + hits[h].t2());
       }
-      timespec rt;
-      clock_gettime(CLOCK_REALTIME, &rt);
-      m.source_stamp_ns(static_cast<int64_t>(rt.tv_sec) * 1000000000LL + rt.tv_nsec);
+      m.source_stamp_ns(RealNs());
       const int64_t now = MonoNs();
       if (now - due > 1'000'000) ++res.driver_late;
       rx.Written(i + 1, k, now);
@@ -413,8 +426,18 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   Stop(pid);
   if (!alive) res.error = "target died during the run (log " + log + ")";
 
-  std::vector<int64_t> lat(rx.lat.begin(), rx.lat.begin() + std::min(rx.nlat.load(), rx.lat.size()));
+  const size_t nrx = std::min(rx.nlat.load(), rx.lat.size());
+  std::vector<int64_t> lat(rx.lat.begin(), rx.lat.begin() + nrx);
   std::sort(lat.begin(), lat.end());
+  auto split = [&](std::vector<int64_t>& v, double* p50, double* p99) {
+    v.resize(nrx);
+    std::sort(v.begin(), v.end());
+    *p50 = Pct(v, 0.5);
+    *p99 = Pct(v, 0.99);
+  };
+  split(rx.in_leg, &res.in_p50, &res.in_p99);
+  split(rx.out_leg, &res.out_p50, &res.out_p99);
+  split(rx.solve, &res.solve_p50, &res.solve_p99);
   res.received = lat.size();
   res.lost = res.published > res.received ? res.published - res.received : 0;
   for (int64_t v : lat) res.late += v > static_cast<int64_t>(period_ns);
@@ -445,6 +468,8 @@ json ToJson(const Result& r) {
           {"status_failed", r.status_failed}, {"chain", r.chain},
           {"latency_us", {{"p50", r.p50}, {"p90", r.p90}, {"p99", r.p99}, {"p99.9", r.p999}, {"max", r.max},
                           {"mean", r.mean}}},
+          {"split_us", {{"in_p50", r.in_p50}, {"in_p99", r.in_p99}, {"out_p50", r.out_p50}, {"out_p99", r.out_p99},
+                        {"solve_p50", r.solve_p50}, {"solve_p99", r.solve_p99}}},
           {"target_cpu_pct", r.cpu_pct}};
 }
 
@@ -468,12 +493,18 @@ std::string Markdown(const Options& o, const std::vector<Result>& rs) {
     for (const auto& e : rs) {
       if (e.spec.target != "echo" || !e.ok || e.spec.ntx != n.spec.ntx || e.spec.rate != n.spec.rate) continue;
       if (!header) {
-        s << "\nNode overhead over the echo baseline (same transmitters and rate):\n\n"
-             "| case | chain | Δp50 µs | Δp90 µs | Δp99 µs |\n| --- | --- | ---: | ---: | ---: |\n";
+        s << "\nNode overhead over the echo baseline (same transmitters and rate). Split by the target's publish "
+             "stamp: Δin = difference in (timing written -> target publishes), Δout = in (target publishes -> pose "
+             "received); solve = the node's own Pose::solve_ns (chain time); rest p50 = Δin p50 - solve p50, the "
+             "node's work outside the solver:\n\n"
+             "| case | chain | Δp50 µs | Δp90 µs | Δp99 µs | Δin p50 | Δout p50 | solve p50 | solve p99 | rest p50 |\n"
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
         header = true;
       }
-      std::snprintf(b, sizeof b, "| %dtx@%gHz | %s | %.0f | %.0f | %.0f |\n", n.spec.ntx, n.spec.rate,
-                    n.chain.c_str(), n.p50 - e.p50, n.p90 - e.p90, n.p99 - e.p99);
+      std::snprintf(b, sizeof b, "| %dtx@%gHz | %s | %.0f | %.0f | %.0f | %.0f | %.0f | %.0f | %.0f | %.0f |\n",
+                    n.spec.ntx, n.spec.rate, n.chain.c_str(), n.p50 - e.p50, n.p90 - e.p90, n.p99 - e.p99,
+                    n.in_p50 - e.in_p50, n.out_p50 - e.out_p50, n.solve_p50, n.solve_p99,
+                    n.in_p50 - e.in_p50 - n.solve_p50);
       s << b;
       break;
     }
@@ -523,6 +554,8 @@ int main(int argc, char** argv) {
   app.add_option("--recv", o.recv, "pose reception in the driver: listener | waitset")->check(CLI::IsMember({"listener", "waitset"}));
   app.add_flag("--echo-waitset", o.echo_waitset, "echo takes timing samples on a WaitSet thread");
   app.add_option("--config", o.config, "base configuration (default: " + o.config + ")");
+  app.add_option("--dispatch", o.dispatch, "node.dispatch override: worker | inline (default: the configuration's)")
+      ->check(CLI::IsMember({"worker", "inline"}));
   app.add_option("--chain", o.chain, "node chain override, comma-separated (default: the configuration's)");
   bool frozen = false;
   app.add_flag("--frozen", frozen,
@@ -549,6 +582,14 @@ int main(int argc, char** argv) {
   o.qos = Abs(o.qos);
   o.config = Abs(o.config);
   o.logdir = Abs(o.logdir);
+  {
+    std::error_code ec;
+    std::filesystem::create_directories(o.logdir, ec);
+    if (ec) {
+      std::fprintf(stderr, "lps_bench_e2e: --logdir %s: cannot create: %s\n", o.logdir.c_str(), ec.message().c_str());
+      return 2;
+    }
+  }
   lps::Config cfg;
   try {
     cfg = lps::LoadConfig(o.config);
@@ -613,7 +654,7 @@ int main(int argc, char** argv) {
   }
 
   json j = {{"cpu", CpuModel()}, {"qos", o.qos.empty() ? "(Fast DDS defaults)" : o.qos}, {"recv", o.recv},
-            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"cases", json::array()},
+            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"dispatch", o.dispatch}, {"cases", json::array()},
             {"searches", searches}};
   for (const auto& r : results) j["cases"].push_back(ToJson(r));
   if (!o.out.empty()) std::ofstream(o.out) << j.dump(2) << "\n";

@@ -41,7 +41,7 @@ struct Echo : public fdds::DataReaderListener {
       out.sweep(in.sweep());
       out.source_stamp_ns(in.source_stamp_ns());
       out.t0_ns(in.hits().empty() ? 0 : in.hits()[0].t0());
-      out.stamp_ns(MonoNs());
+      out.stamp_ns(RealNs());  // CLOCK_REALTIME, as lps_node (idl/lps.idl)
       out.receivers_used(static_cast<int32_t>(in.hits().size()));
       writer->write(&out);
       ++echoed;

@@ -57,6 +57,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -67,6 +68,7 @@
 #include <new>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 // ---------------------------------------------------------------------------
@@ -449,6 +451,51 @@ void BM_Pipeline(benchmark::State& st, Pipeline* pl, const Scenario* sc) {
   ReportTally(st, t);
 }
 
+// The chain at the sweep rate: the thread sleeps one sweep period (1/rev_per_s)
+// between revolutions, as the node's worker does, so each solve starts with
+// whatever the idle period left in the caches, TLB and branch predictors.
+// Manual time: only the solve is timed. Compare with Pipeline/... (back-to-back).
+void BM_PipelineAtRate(benchmark::State& st, Pipeline* pl, const Scenario* sc) {
+  if (sc->revs.empty()) {
+    st.SkipWithError("no revolution with enough visible receivers");
+    return;
+  }
+  SolveResult r;
+  r.message.reserve(1024);
+  std::string stages;
+  stages.reserve(256);
+  pl->ResetTracking();
+  for (const Rev& rv : sc->revs)
+    pl->Solve(rv.obs.data(), static_cast<int>(rv.obs.size()), sc->cal.omega, rv.t, &r, &stages);
+  Tally t;
+  size_t i = 0;
+  double t_off = 0;
+  const double span = sc->revs.back().t + sc->cal.PeriodSeconds();
+  const auto period = std::chrono::duration<double>(sc->cal.PeriodSeconds());
+  pl->ResetTracking();
+  for (auto _ : st) {
+    const Rev& rv = sc->revs[i];
+    if (++i == sc->revs.size()) {
+      i = 0;
+      t_off += span + 1.0;
+    }
+    if (std::getenv("LPS_BENCH_SPIN")) {  // experiment: busy-wait instead of sleeping
+      const auto until = std::chrono::steady_clock::now() + period;
+      while (std::chrono::steady_clock::now() < until) {
+      }
+    } else {
+      std::this_thread::sleep_for(period);
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    pl->Solve(rv.obs.data(), static_cast<int>(rv.obs.size()), sc->cal.omega, rv.t + t_off, &r, &stages);
+    const auto t1 = std::chrono::steady_clock::now();
+    benchmark::DoNotOptimize(r.pose);
+    st.SetIterationTime(std::chrono::duration<double>(t1 - t0).count());
+    t.Add(r, rv.truth);
+  }
+  ReportTally(st, t);
+}
+
 // Forward model: both hit angles of every receiver of a revolution (ToBody + HitAngles).
 void BM_HitAngles(benchmark::State& st, const Scenario* sc) {
   size_t i = 0;
@@ -657,6 +704,12 @@ int Setup(int* argc, char** argv) {
             ("Pipeline/" + p->ChainString() + "/" + kind + "/" + std::to_string(n)).c_str(), BM_Pipeline, p, sc)
             ->Unit(benchmark::kMicrosecond);
       }
+    // At the sweep rate (sleeping a period between solves): 6 receivers, moving.
+    benchmark::RegisterBenchmark(("PipelineAtRate/" + p->ChainString() + "/moving/6").c_str(), BM_PipelineAtRate, p,
+                                 GetScenario("moving", 6))
+        ->Unit(benchmark::kMicrosecond)
+        ->UseManualTime()
+        ->Iterations(90);
   }
   return 0;
 }

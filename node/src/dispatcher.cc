@@ -9,19 +9,60 @@ namespace lps::node {
 struct Dispatcher::Worker {
   int id = 0;
   std::mutex m;
-  std::condition_variable cv;       // work or stop
+  std::condition_variable cv;       // work or stop (worker mode)
   mutable std::condition_variable idle_cv;
-  std::vector<TimingSample> ring;   // preallocated slots (hits reserved to max_hits)
+  std::vector<TimingSample> ring;   // preallocated slots (hits reserved to max_hits), worker mode
   size_t head = 0, count = 0;
   bool busy = false, stop = false;
-  std::unique_ptr<Pipeline> pipeline;  // used by the worker thread only (outside the lock)
+  int inline_calls = 0;                // inline mode: Submit calls inside Process (guards destruction)
+  std::unique_ptr<Pipeline> pipeline;  // used by the processing thread only (outside `m`)
   std::unique_ptr<Pipeline> pending;   // installed at the next revolution
   std::string chain;                   // of the newest installed pipeline
   std::thread thread;
+
+  // Processing state, touched only by whoever runs Process: the worker
+  // thread, or (inline mode) the caller of Submit holding `proc_m`.
+  std::mutex proc_m;
+  TimingSample work;
+  std::vector<Observation> obs;
+  PoseOut out;
+  SolveResult result;
+  std::string stages, why;
+  std::unique_ptr<OmegaEstimator> omega;
+  bool have_origin = false;
+  int64_t origin_ns = 0;
+
+  void Reserve(int max_hits) {
+    work.hits.reserve(static_cast<size_t>(max_hits));
+    obs.reserve(static_cast<size_t>(max_hits));
+    out.message.reserve(256);
+    out.chain.reserve(256);
+    result.message.reserve(256);
+    stages.reserve(256);
+    why.reserve(256);
+  }
+  // Under `m`: the pending pipeline (if any) becomes current; returns the
+  // retired one, to be destroyed outside the lock.
+  std::unique_ptr<Pipeline> InstallPending() {
+    if (!pending) return nullptr;
+    std::unique_ptr<Pipeline> retired = std::move(pipeline);
+    pipeline = std::move(pending);
+    const auto& cal = pipeline->calib();
+    omega = std::make_unique<OmegaEstimator>(cal.omega, cal.omega_tolerance);
+    have_origin = false;
+    return retired;
+  }
 };
 
-Dispatcher::Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits)
-    : sink_(sink), health_(health), depth_(queue_depth < 1 ? 1 : queue_depth), max_hits_(max_hits) {}
+const char* DispatchModeName(DispatchMode m) { return m == DispatchMode::INLINE ? "inline" : "worker"; }
+bool ParseDispatchMode(const std::string& s, DispatchMode* m) {
+  if (s == "worker") return *m = DispatchMode::WORKER, true;
+  if (s == "inline") return *m = DispatchMode::INLINE, true;
+  return false;
+}
+
+Dispatcher::Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits, DispatchMode mode)
+    : sink_(sink), health_(health), depth_(queue_depth < 1 ? 1 : queue_depth), max_hits_(max_hits), mode_(mode) {}
 
 Dispatcher::~Dispatcher() { Stop(); }
 
@@ -40,13 +81,16 @@ void Dispatcher::SetPipeline(std::unique_ptr<Pipeline> p) {
   }
   auto w = std::make_unique<Worker>();
   w->id = id;
-  w->ring.resize(static_cast<size_t>(depth_));
-  for (auto& s : w->ring) s.hits.reserve(static_cast<size_t>(max_hits_));
+  w->Reserve(max_hits_);
   w->pending = std::move(p);
   w->chain = chain;
   Worker* raw = w.get();
   workers_[id] = std::move(w);
-  raw->thread = std::thread([this, raw] { Run(raw); });
+  if (mode_ == DispatchMode::WORKER) {
+    raw->ring.resize(static_cast<size_t>(depth_));
+    for (auto& s : raw->ring) s.hits.reserve(static_cast<size_t>(max_hits_));
+    raw->thread = std::thread([this, raw] { Run(raw); });
+  }
 }
 
 void Dispatcher::Remove(int id) {
@@ -59,9 +103,10 @@ void Dispatcher::Remove(int id) {
     workers_.erase(it);
   }
   {
-    std::lock_guard<std::mutex> wl(w->m);
+    std::unique_lock<std::mutex> wl(w->m);
     w->stop = true;
     w->cv.notify_one();
+    w->idle_cv.wait(wl, [&] { return w->inline_calls == 0; });
   }
   if (w->thread.joinable()) w->thread.join();
 }
@@ -80,6 +125,7 @@ std::string Dispatcher::ChainOf(int id) const {
 }
 
 bool Dispatcher::Submit(const TimingSample& s) {
+  if (mode_ == DispatchMode::INLINE) return SubmitInline(s);
   std::lock_guard<std::mutex> l(m_);
   auto it = workers_.find(s.transmitter_id);
   if (it == workers_.end()) return false;
@@ -111,6 +157,38 @@ bool Dispatcher::Submit(const TimingSample& s) {
   return true;
 }
 
+bool Dispatcher::SubmitInline(const TimingSample& s) {
+  Worker* w = nullptr;
+  {
+    std::lock_guard<std::mutex> l(m_);
+    auto it = workers_.find(s.transmitter_id);
+    if (it == workers_.end()) return false;
+    w = it->second.get();
+    std::lock_guard<std::mutex> wl(w->m);
+    if (w->stop) return false;
+    ++w->inline_calls;  // Remove/Stop wait for this to return to 0 before destroying w
+  }
+  std::unique_ptr<Pipeline> retired;
+  {
+    // Several DDS receive threads may deliver the same transmitter: its
+    // revolutions are processed one at a time, in arrival order.
+    std::lock_guard<std::mutex> pl(w->proc_m);
+    {
+      std::lock_guard<std::mutex> wl(w->m);
+      retired = w->InstallPending();
+      w->busy = true;
+    }
+    if (w->pipeline) Process(w, s);
+  }
+  {
+    std::lock_guard<std::mutex> wl(w->m);
+    w->busy = false;
+    --w->inline_calls;
+    w->idle_cv.notify_all();
+  }
+  return true;  // `retired` is destroyed here, outside every lock
+}
+
 bool Dispatcher::WaitIdle(std::chrono::milliseconds timeout) const {
   const auto until = std::chrono::steady_clock::now() + timeout;
   std::vector<Worker*> ws;
@@ -120,7 +198,9 @@ bool Dispatcher::WaitIdle(std::chrono::milliseconds timeout) const {
   }
   for (Worker* w : ws) {
     std::unique_lock<std::mutex> wl(w->m);
-    if (!w->idle_cv.wait_until(wl, until, [w] { return w->stop || (w->count == 0 && !w->busy); })) return false;
+    if (!w->idle_cv.wait_until(wl, until,
+                               [w] { return w->stop || (w->count == 0 && !w->busy && w->inline_calls == 0); }))
+      return false;
   }
   return true;
 }
@@ -132,30 +212,16 @@ void Dispatcher::Stop() {
     ws.swap(workers_);
   }
   for (auto& [id, w] : ws) {
-    std::lock_guard<std::mutex> wl(w->m);
+    std::unique_lock<std::mutex> wl(w->m);
     w->stop = true;
     w->cv.notify_one();
+    w->idle_cv.wait(wl, [&] { return w->inline_calls == 0; });
   }
   for (auto& [id, w] : ws)
     if (w->thread.joinable()) w->thread.join();
 }
 
 void Dispatcher::Run(Worker* w) {
-  TimingSample work;
-  work.hits.reserve(static_cast<size_t>(max_hits_));
-  std::vector<Observation> obs;
-  obs.reserve(static_cast<size_t>(max_hits_));
-  PoseOut out;
-  out.message.reserve(256);
-  out.chain.reserve(256);
-  SolveResult result;
-  result.message.reserve(256);
-  std::string stages, why;
-  stages.reserve(256);
-  std::unique_ptr<OmegaEstimator> omega;
-  bool have_origin = false;
-  int64_t origin_ns = 0;
-
   for (;;) {
     std::unique_ptr<Pipeline> retired;
     {
@@ -164,85 +230,86 @@ void Dispatcher::Run(Worker* w) {
       w->idle_cv.notify_all();
       w->cv.wait(l, [w] { return w->stop || w->count > 0 || w->pending; });
       if (w->stop) break;
-      if (w->pending) {  // chain swap between two revolutions
-        retired = std::move(w->pipeline);
-        w->pipeline = std::move(w->pending);
-        const auto& cal = w->pipeline->calib();
-        omega = std::make_unique<OmegaEstimator>(cal.omega, cal.omega_tolerance);
-        have_origin = false;
-      }
+      retired = w->InstallPending();  // chain swap between two revolutions
       if (w->count == 0) continue;
       TimingSample& slot = w->ring[w->head];
-      work.transmitter_id = slot.transmitter_id;
-      work.sweep = slot.sweep;
-      work.source_stamp_ns = slot.source_stamp_ns;
-      work.hits.assign(slot.hits.begin(), slot.hits.end());
+      w->work.transmitter_id = slot.transmitter_id;
+      w->work.sweep = slot.sweep;
+      w->work.source_stamp_ns = slot.source_stamp_ns;
+      w->work.hits.assign(slot.hits.begin(), slot.hits.end());
       w->head = (w->head + 1) % w->ring.size();
       --w->count;
       w->busy = true;
     }
     retired.reset();  // outside the lock
-
-    Pipeline& p = *w->pipeline;
-    out.transmitter_id = work.transmitter_id;
-    out.sweep = work.sweep;
-    out.source_stamp_ns = work.source_stamp_ns;
-    out.t0_ns = work.hits.empty() ? 0 : work.hits[0].t0;
-    out.covariance.setZero();
-    out.pose = Pose();
-    out.residual_rms_rad = 0;
-    out.receivers_used = 0;
-    out.solve_ns = 0;
-    out.message.clear();
-
-    const double om = work.hits.empty() ? p.calib().omega : omega->Update(work.hits[0].t0);
-    obs.clear();
-    bool bad = false;
-    for (const TimingHit& h : work.hits) {
-      Observation o;
-      o.receiver_id = h.receiver_id;
-      const Landmark* lm = p.landmarks().Find(h.receiver_id);
-      if (!lm) {
-        why = "receiver " + std::to_string(h.receiver_id) + " is not in the landmark map";
-        bad = true;
-        break;
-      }
-      o.landmark = lm->p;
-      if (!TimingToAngles(h, om, &o.theta[0], &o.theta[1], &why)) {
-        bad = true;
-        break;
-      }
-      obs.push_back(o);
-    }
-    if (bad) {
-      out.status = SolveStatus::INVALID_INPUT;
-      out.message = why;
-      out.chain = p.ChainString();
-      sink_->Publish(out);
-      health_->OnReject(work.transmitter_id, RejectReason::TIME_OUT_OF_RANGE, why);
-      health_->OnPose(work.transmitter_id, out.status, 0, false);
-      continue;
-    }
-    if (!have_origin && !work.hits.empty()) {
-      origin_ns = work.hits[0].t0;
-      have_origin = true;
-    }
-    const double t_s = have_origin ? 1e-9 * static_cast<double>(out.t0_ns - origin_ns) : 0.0;
-    stages.clear();
-    const SolveStatus st = p.Solve(obs.data(), static_cast<int>(obs.size()), om, t_s, &result, &stages);
-    out.status = st;
-    out.chain = stages.empty() ? p.ChainString() : stages;
-    if (st != SolveStatus::OK) out.message = result.message;
-    if (HasPose(st)) {
-      out.pose = result.pose;
-      if (result.has_covariance) out.covariance = result.covariance;
-      out.residual_rms_rad = result.rms_residual_rad;
-      out.receivers_used = result.receivers_used;
-    }
-    out.solve_ns = result.solve_ns;
-    sink_->Publish(out);
-    health_->OnPose(work.transmitter_id, st, result.solve_ns, true);
+    Process(w, w->work);
   }
+}
+
+void Dispatcher::Process(Worker* w, const TimingSample& work) {
+  Pipeline& p = *w->pipeline;
+  PoseOut& out = w->out;
+  SolveResult& result = w->result;
+  std::vector<Observation>& obs = w->obs;
+  std::string& why = w->why;
+  out.transmitter_id = work.transmitter_id;
+  out.sweep = work.sweep;
+  out.source_stamp_ns = work.source_stamp_ns;
+  out.t0_ns = work.hits.empty() ? 0 : work.hits[0].t0;
+  out.covariance.setZero();
+  out.pose = Pose();
+  out.residual_rms_rad = 0;
+  out.receivers_used = 0;
+  out.solve_ns = 0;
+  out.message.clear();
+
+  const double om = work.hits.empty() ? p.calib().omega : w->omega->Update(work.hits[0].t0);
+  obs.clear();
+  bool bad = false;
+  for (const TimingHit& h : work.hits) {
+    Observation o;
+    o.receiver_id = h.receiver_id;
+    const Landmark* lm = p.landmarks().Find(h.receiver_id);
+    if (!lm) {
+      why = "receiver " + std::to_string(h.receiver_id) + " is not in the landmark map";
+      bad = true;
+      break;
+    }
+    o.landmark = lm->p;
+    if (!TimingToAngles(h, om, &o.theta[0], &o.theta[1], &why)) {
+      bad = true;
+      break;
+    }
+    obs.push_back(o);
+  }
+  if (bad) {
+    out.status = SolveStatus::INVALID_INPUT;
+    out.message = why;
+    out.chain = p.ChainString();
+    sink_->Publish(out);
+    health_->OnReject(work.transmitter_id, RejectReason::TIME_OUT_OF_RANGE, why);
+    health_->OnPose(work.transmitter_id, out.status, 0, false);
+    return;
+  }
+  if (!w->have_origin && !work.hits.empty()) {
+    w->origin_ns = work.hits[0].t0;
+    w->have_origin = true;
+  }
+  const double t_s = w->have_origin ? 1e-9 * static_cast<double>(out.t0_ns - w->origin_ns) : 0.0;
+  w->stages.clear();
+  const SolveStatus st = p.Solve(obs.data(), static_cast<int>(obs.size()), om, t_s, &result, &w->stages);
+  out.status = st;
+  out.chain = w->stages.empty() ? p.ChainString() : w->stages;
+  if (st != SolveStatus::OK) out.message = result.message;
+  if (HasPose(st)) {
+    out.pose = result.pose;
+    if (result.has_covariance) out.covariance = result.covariance;
+    out.residual_rms_rad = result.rms_residual_rad;
+    out.receivers_used = result.receivers_used;
+  }
+  out.solve_ns = result.solve_ns;
+  sink_->Publish(out);
+  health_->OnPose(work.transmitter_id, st, result.solve_ns, true);
 }
 
 }  // namespace lps::node

@@ -106,7 +106,13 @@ bool NodeCore::Start(const Config& cfg, std::string* error) {
   spdlog::info("plugins in {}: {}", host->directory(), host->AvailableList());
   for (const auto& e : host->errors()) spdlog::warn("plugin not loaded: {}", e);
   hosts_.push_back(host);
-  dispatcher_ = std::make_unique<Dispatcher>(sink_, &health_, opts.queue_depth, opts.max_hits);
+  DispatchMode mode = DispatchMode::WORKER;
+  ParseDispatchMode(opts.dispatch, &mode);  // validated by ParseNodeOptions
+  dispatcher_ = std::make_unique<Dispatcher>(sink_, &health_, opts.queue_depth, opts.max_hits, mode);
+  spdlog::info("dispatch: {} ({})", DispatchModeName(mode),
+               mode == DispatchMode::INLINE ? "solving on the DDS receive thread"
+                                            : "one solver thread per transmitter, queue depth " +
+                                                  std::to_string(opts.queue_depth));
   health_.SetNodeName(opts.name);
   Apply(cfg, std::move(pipelines), opts);
   started_ = true;
@@ -136,8 +142,9 @@ bool NodeCore::Reload(const Config& cfg, std::string* error) {
   }
   if (opts.domain_id != options_.domain_id || opts.topic_prefix != options_.topic_prefix ||
       opts.qos_file != options_.qos_file || opts.queue_depth != options_.queue_depth ||
-      opts.max_hits != options_.max_hits || opts.name != options_.name)
-    spdlog::warn("reload: changes to node.{{name, domain_id, topic_prefix, qos_file, queue_depth, max_hits}} "
+      opts.max_hits != options_.max_hits || opts.name != options_.name || opts.dispatch != options_.dispatch)
+    spdlog::warn("reload: changes to node.{{name, domain_id, topic_prefix, qos_file, dispatch, queue_depth, "
+                 "max_hits}} "
                  "need a restart; keeping the running values");
   if (opts.log_level != options_.log_level) {
     SetLogLevel(opts.log_level);

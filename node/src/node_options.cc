@@ -77,7 +77,7 @@ NodeOptions ParseNodeOptions(const Config& cfg) {
       throw ConfigError(os.str());
     }
     CheckKeys(cfg, n, "",
-              {"name", "domain_id", "topic_prefix", "qos_file", "profiles", "queue_depth", "max_hits",
+              {"name", "domain_id", "topic_prefix", "qos_file", "profiles", "dispatch", "queue_depth", "max_hits",
                "max_strobe_spread_ns", "health_period_s", "log_level"});
     if (n["name"]) {
       o.name = Str(cfg, n["name"], "name");
@@ -113,6 +113,11 @@ NodeOptions ParseNodeOptions(const Config& cfg) {
       get("health_reader", &o.profiles.health_reader);
       get("truth_writer", &o.profiles.truth_writer);
       get("truth_reader", &o.profiles.truth_reader);
+    }
+    if (n["dispatch"]) {
+      o.dispatch = Str(cfg, n["dispatch"], "dispatch");
+      if (o.dispatch != "worker" && o.dispatch != "inline")
+        Fail(cfg, n["dispatch"], "dispatch", "unknown mode '" + o.dispatch + "' (worker, inline)");
     }
     if (n["queue_depth"]) o.queue_depth = static_cast<int>(Int(cfg, n["queue_depth"], "queue_depth", 1, 1024));
     if (n["max_hits"]) o.max_hits = static_cast<int>(Int(cfg, n["max_hits"], "max_hits", 1, 64));

@@ -1,9 +1,19 @@
-// Hand-off from the DDS listener thread to one worker thread per transmitter
-// (issue 5): the listener only copies the sample into a bounded ring of
-// preallocated slots; the worker turns timings into angles (OmegaEstimator,
-// TimingToAngles), runs the transmitter's Pipeline and publishes the pose.
-// When a transmitter falls behind, its oldest queued revolution is dropped
-// and counted (HealthRegistry::OnDropped) rather than queued without bound.
+// From a received timing sample to a published pose, per transmitter: turn
+// timings into angles (OmegaEstimator, TimingToAngles), run the
+// transmitter's Pipeline, publish. Two modes (node.dispatch):
+//
+//  - WORKER (default): the DDS listener only copies the sample into a bounded
+//    ring of preallocated slots and one worker thread per transmitter solves.
+//    When a transmitter falls behind, its oldest queued revolution is dropped
+//    and counted (HealthRegistry::OnDropped) rather than queued without
+//    bound. Transmitters are solved in parallel; the hand-off costs a thread
+//    wake-up per revolution.
+//  - INLINE: Submit solves in the calling (DDS listener) thread. No hand-off
+//    and no queue (nothing is dropped: a slow solve delays the reception of
+//    the next samples instead, and DDS history absorbs them), and every
+//    transmitter is solved on the DDS receive thread(s), so one core at most.
+//    For few transmitters and the lowest latency.
+//
 // A pipeline swapped in with SetPipeline is used from the next revolution on.
 #pragma once
 
@@ -16,13 +26,19 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <thread>
 
 namespace lps::node {
 
+enum class DispatchMode { WORKER, INLINE };
+const char* DispatchModeName(DispatchMode m);
+bool ParseDispatchMode(const std::string& s, DispatchMode* m);
+
 class Dispatcher {
  public:
-  Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits);
+  Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits,
+             DispatchMode mode = DispatchMode::WORKER);
   ~Dispatcher();
   Dispatcher(const Dispatcher&) = delete;
   Dispatcher& operator=(const Dispatcher&) = delete;
@@ -36,8 +52,9 @@ class Dispatcher {
   // Chain of the pipeline the next revolution of `id` will use ("" if none).
   std::string ChainOf(int transmitter_id) const;
 
-  // Listener thread: queues a copy of the sample; never blocks on a solve.
-  // False when the transmitter has no worker.
+  // Listener thread. WORKER: queues a copy of the sample; never blocks on a
+  // solve. INLINE: solves and publishes before returning. False when the
+  // transmitter has no pipeline.
   bool Submit(const TimingSample& s);
 
   // Waits until every queue is empty and no worker is busy (tests, shutdown).
@@ -48,10 +65,13 @@ class Dispatcher {
  private:
   struct Worker;
   void Run(Worker* w);
+  void Process(Worker* w, const TimingSample& s);
+  bool SubmitInline(const TimingSample& s);
 
   PoseSink* sink_;
   HealthRegistry* health_;
   int depth_, max_hits_;
+  DispatchMode mode_;
   mutable std::mutex m_;  // guards workers_ (the map, not the workers' queues)
   std::map<int, std::unique_ptr<Worker>> workers_;
 };

@@ -6,7 +6,10 @@
 //     domain_id: 0
 //     topic_prefix: "lps/"           # topics <prefix>timing, pose, health, truth
 //     qos_file: lps_qos.xml          # Fast DDS XML profiles, relative to the YAML file
-//     queue_depth: 2                 # revolutions queued per transmitter before the oldest is dropped
+//     dispatch: worker               # worker: a solver thread per transmitter (parallel, a wake-up per
+//                                    #   revolution); inline: solve on the DDS receive thread (lowest
+//                                    #   latency, one core, no queue). See lps_node/dispatcher.h.
+//     queue_depth: 2                 # worker mode: revolutions queued per transmitter before the oldest is dropped
 //     max_hits: 64                   # more hits in one sample => rejected (TOO_MANY_HITS)
 //     max_strobe_spread_ns: 1000     # hits of one sample must share the strobe t0 within this
 //     health_period_s: 1.0
@@ -39,6 +42,7 @@ struct NodeOptions {
   std::string topic_prefix = "lps/";
   std::string qos_file;  // absolute or relative to the working directory after parsing; "" = none
   QosProfiles profiles;
+  std::string dispatch = "worker";  // worker | inline (lps::node::DispatchMode)
   int queue_depth = 2;
   int max_hits = 64;
   int64_t max_strobe_spread_ns = 1000;
