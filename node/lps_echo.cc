@@ -243,6 +243,7 @@ int main(int argc, char** argv) {
     j["deadline_missed_offered"] = h.offered_deadline_missed();
     j["rejected"] = h.rejected();
     j["dropped_stale"] = h.dropped_stale();
+    j["sweeps_missed"] = h.sweeps_missed();
   }
   for (const auto& [id, st] : store.by_tx_status) {
     nlohmann::json t;
@@ -266,11 +267,13 @@ int main(int argc, char** argv) {
   std::printf("  latency          median %.3f ms, p99 %.3f ms (timing publish -> pose received)\n",
               j["latency_median_ms"].get<double>(), j["latency_p99_ms"].get<double>());
   if (store.have_health)
-    std::printf("  deadline misses  %llu requested (timing in), %llu offered (pose out); rejected %llu, dropped %llu\n",
+    std::printf("  deadline misses  %llu requested (timing in), %llu offered (pose out); rejected %llu, dropped %llu, "
+                "sweeps missing %llu\n",
                 static_cast<unsigned long long>(store.health.requested_deadline_missed()),
                 static_cast<unsigned long long>(store.health.offered_deadline_missed()),
                 static_cast<unsigned long long>(store.health.rejected()),
-                static_cast<unsigned long long>(store.health.dropped_stale()));
+                static_cast<unsigned long long>(store.health.dropped_stale()),
+                static_cast<unsigned long long>(store.health.sweeps_missed()));
   else
     std::printf("  deadline misses  (no health sample received)\n");
   std::printf("  echo reader deadline misses %llu\n", static_cast<unsigned long long>(store.own_deadline_missed));

@@ -98,8 +98,9 @@ int main(int argc, char** argv) {
   core.Stop();       // workers joined (they publish through dds)
   dds->PublishHealth();
   const auto h = core.health().Snapshot();
-  spdlog::info("served {} samples: {} poses, {} rejected, {} dropped stale, deadline misses {} requested / {} offered",
-               h.samples_in, h.poses_out, h.rejected, h.dropped_stale, h.requested_deadline_missed,
+  spdlog::info("served {} samples: {} poses, {} rejected, {} dropped stale, {} sweeps missing, deadline misses {} "
+               "requested / {} offered",
+               h.samples_in, h.poses_out, h.rejected, h.dropped_stale, h.sweeps_missed, h.requested_deadline_missed,
                h.offered_deadline_missed);
   dds.reset();
   return 0;

@@ -205,10 +205,11 @@ TEST(Health, CountsAndPercentiles) {
   h.SetTransmitter(1, "a");
   h.SetTransmitter(2, "b");
   for (int i = 1; i <= 100; ++i) {
-    h.OnSample(1);
+    EXPECT_EQ(h.OnSample(1, i + (i > 50 ? 2 : 0)), i == 51 ? 2u : 0u);  // sweeps 51, 52 never arrive
     h.OnPose(1, SolveStatus::OK, i * 1000, true);
   }
-  h.OnSample(2);
+  h.OnSample(2, 7);
+  h.OnSample(2, 3);  // restarted transmitter: no gap counted
   h.OnReject(2, RejectReason::DUPLICATE_RECEIVER, "dup");
   h.OnPose(2, SolveStatus::INVALID_INPUT, 0, false);
   h.OnReject(7, RejectReason::UNKNOWN_TRANSMITTER, "who");
@@ -216,7 +217,8 @@ TEST(Health, CountsAndPercentiles) {
   h.OnRequestedDeadlineMissed(2, 4);
   h.OnOfferedDeadlineMissed(2, 1);
   const HealthSnapshot s = h.Snapshot();
-  EXPECT_EQ(s.samples_in, 101u);
+  EXPECT_EQ(s.samples_in, 102u);
+  EXPECT_EQ(s.sweeps_missed, 2u);
   EXPECT_EQ(s.rejected, 2u);
   EXPECT_EQ(s.rejected_unknown_transmitter, 1u);
   const auto* t1 = s.Find(1);
@@ -224,6 +226,8 @@ TEST(Health, CountsAndPercentiles) {
   ASSERT_TRUE(t1 && t2);
   EXPECT_EQ(t1->poses(SolveStatus::OK), 100u);
   EXPECT_EQ(t1->dropped_stale, 3u);
+  EXPECT_EQ(t1->sweeps_missed, 2u);
+  EXPECT_EQ(t2->sweeps_missed, 0u);
   EXPECT_EQ(t1->solve_ns_max, 100000);
   EXPECT_NEAR(t1->solve_ns_p50, 50000, 1000);
   EXPECT_NEAR(t1->solve_ns_p99, 99000, 1000);

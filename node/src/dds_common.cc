@@ -177,6 +177,7 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
   m->rejected(h.rejected);
   m->rejected_unknown_transmitter(h.rejected_unknown_transmitter);
   m->dropped_stale(h.dropped_stale);
+  m->sweeps_missed(h.sweeps_missed);
   m->requested_deadline_missed(h.requested_deadline_missed);
   m->offered_deadline_missed(h.offered_deadline_missed);
   m->liveliness_lost(h.liveliness_lost);
@@ -208,6 +209,7 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
     o.rejected_bad_timestamp(t.rejected_for(RejectReason::BAD_TIMESTAMP));
     o.rejected_too_many_hits(t.rejected_for(RejectReason::TOO_MANY_HITS));
     o.dropped_stale(t.dropped_stale);
+    o.sweeps_missed(t.sweeps_missed);
     o.requested_deadline_missed(t.requested_deadline_missed);
     o.offered_deadline_missed(t.offered_deadline_missed);
     o.solve_ns_p50(t.solve_ns_p50);

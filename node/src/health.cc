@@ -36,10 +36,19 @@ void HealthRegistry::RemoveTransmitter(int id) {
   tx_.erase(id);
 }
 
-void HealthRegistry::OnSample(int id) {
+uint64_t HealthRegistry::OnSample(int id, int64_t sweep, uint64_t* total) {
   std::lock_guard<std::mutex> l(m_);
   ++node_.samples_in;
-  if (Tx* t = FindLocked(id)) ++t->c.samples_in;
+  Tx* t = FindLocked(id);
+  if (!t) return 0;
+  ++t->c.samples_in;
+  uint64_t gap = 0;
+  if (t->c.last_sweep >= 0 && sweep > t->c.last_sweep + 1) gap = static_cast<uint64_t>(sweep - t->c.last_sweep - 1);
+  t->c.last_sweep = sweep;
+  t->c.sweeps_missed += gap;
+  node_.sweeps_missed += gap;
+  if (total) *total = t->c.sweeps_missed;
+  return gap;
 }
 
 uint64_t HealthRegistry::OnReject(int id, RejectReason r, const std::string& why) {

@@ -167,7 +167,12 @@ std::shared_ptr<const SampleValidator> NodeCore::validator() const {
 
 void NodeCore::OnTiming(const TimingSample& s) {
   if (!started_) return;
-  health_.OnSample(s.transmitter_id);
+  uint64_t total = 0;
+  if (const uint64_t gap = health_.OnSample(s.transmitter_id, s.sweep, &total)) {
+    if (total <= 10 * gap || total % 100 < gap)
+      spdlog::warn("transmitter {}: {} sweep(s) missing before sweep {} ({} so far): lost before the node",
+                   s.transmitter_id, gap, s.sweep, total);
+  }
   const auto v = validator();
   const RejectReason r = v->Check(s, &reject_.message);
   if (r == RejectReason::NONE && dispatcher_->Submit(s)) return;

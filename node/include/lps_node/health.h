@@ -24,6 +24,12 @@ struct TransmitterHealthSnapshot {
   uint64_t rejected = 0;
   std::array<uint64_t, static_cast<size_t>(RejectReason::kCount)> rejected_by{};  // index = RejectReason
   uint64_t dropped_stale = 0;
+  // Sweep numbers skipped between consecutive received samples: revolutions
+  // lost before the node (transmitter hub, network, or the DDS reader history
+  // overwritten while the node was busy). A sweep at or below the last one
+  // (transmitter restart) restarts the count without adding to it.
+  uint64_t sweeps_missed = 0;
+  int64_t last_sweep = -1;
   uint64_t requested_deadline_missed = 0;
   uint64_t offered_deadline_missed = 0;
   int64_t solve_ns_p50 = 0, solve_ns_p90 = 0, solve_ns_p99 = 0, solve_ns_max = 0;
@@ -37,6 +43,7 @@ struct HealthSnapshot {
   std::string node_name;
   int64_t uptime_ns = 0;
   uint64_t samples_in = 0, poses_out = 0, rejected = 0, rejected_unknown_transmitter = 0, dropped_stale = 0;
+  uint64_t sweeps_missed = 0;
   uint64_t requested_deadline_missed = 0, offered_deadline_missed = 0;
   uint64_t liveliness_lost = 0, liveliness_changes = 0;
   int alive_timing_writers = 0;
@@ -62,7 +69,9 @@ class HealthRegistry {
   void RemoveTransmitter(int id);
 
   // Return the count after the update (for rate-limited logging).
-  void OnSample(int id);
+  // OnSample returns the sweeps missed just before this one (0 normally) and,
+  // in *total, the transmitter's count so far.
+  uint64_t OnSample(int id, int64_t sweep, uint64_t* total = nullptr);
   uint64_t OnReject(int id, RejectReason r, const std::string& why);  // unknown id: node level only
   void OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved);  // solved: solve_ns is a real solve
   uint64_t OnDropped(int id, uint64_t n = 1);
