@@ -42,7 +42,11 @@ node:
   domain_id: 0
   topic_prefix: "lps/"
   qos_file: lps_qos.xml
-  queue_depth: 2                  # revolutions queued per transmitter; older ones are dropped and counted
+  # inline: solve on the DDS receive thread (lowest latency; one core for all
+  # transmitters; bench/README.md). worker: one solver thread per transmitter
+  # with a bounded queue (parallel; a thread wake-up per revolution).
+  dispatch: inline
+  queue_depth: 2                  # worker dispatch: revolutions queued per transmitter; older ones are dropped and counted
   max_hits: 64                    # more hits in one timing sample => INVALID_INPUT
   max_strobe_spread_ns: 1000      # the hits of one sample must share the strobe t0
   health_period_s: 1.0

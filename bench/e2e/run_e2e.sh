@@ -22,6 +22,11 @@ if [[ "$what" == main || "$what" == all ]]; then
     --case echo:100:30:10 --case node:100:30:10 \
     --search echo:4 --search node:4 \
     --out "$out/main.json" --md "$out/main.md" || true
+  # The same node cases with the other dispatch mode (config/lps.yaml ships inline).
+  e2e --qos "$prof/baseline.xml" --label main_worker --dispatch worker \
+    --case echo:1:30:10 --case node:1:30:10 --case echo:10:30:10 --case node:10:30:10 \
+    --case echo:100:30:10 --case node:100:30:10 \
+    --out "$out/main_worker.json" --md "$out/main_worker.md" || true
 fi
 if [[ "$what" == variants || "$what" == all ]]; then
   # One Fast DDS setting at a time, 1 transmitter at 30 Hz, echo and node.
@@ -45,7 +50,7 @@ fi
   echo "CPU % = target process (node or echo) over the measured window, from /proc/<pid>/stat (100 % = one core)."
   echo
   if [[ -f "$out/main.md" ]]; then
-    echo "## Issue 6 runs (profiles/baseline.xml = the node's QoS semantics)"
+    echo "## Issue 6 runs (profiles/baseline.xml = the node's QoS semantics; node.dispatch as configured: inline)"
     echo
     cat "$out/main.md"
     echo
@@ -61,6 +66,12 @@ for t in ("echo", "node"):
         print(f"- {t}: highest 1-transmitter rate with no lost pose and <= 1 % late: {max(good) if good else 0:g} Hz; "
               f"with no lost pose at all (latency unbounded): {max(nolost) if nolost else 0:g} Hz")
 PY
+    echo
+  fi
+  if [[ -f "$out/main_worker.md" ]]; then
+    echo "## The same with node.dispatch: worker (one solver thread per transmitter)"
+    echo
+    cat "$out/main_worker.md"
     echo
   fi
   shopt -s nullglob
