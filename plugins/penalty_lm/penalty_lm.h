@@ -83,7 +83,11 @@ class PenaltyLm final : public Solver {
     // Gauss-Newton (4 + 3 iterations from the seed; the radius shrinks on
     // any rejected step as usual).
     double initial_trust_region_radius = 1e12;
-    std::string linear_solver = "dense_qr";  // or dense_normal_cholesky
+    // dense_normal_cholesky solves J^T J (6-12 unknowns) by Cholesky: 218 ->
+    // 128 us per solve at 6 receivers (bench/README.md), the same poses to
+    // 1e-7 of the error and the same iterations; dense_qr factors J itself
+    // and is the choice if a much larger penalty M made J^T J ill-conditioned.
+    std::string linear_solver = "dense_normal_cholesky";  // or dense_qr
     // Initial value (wmps_seed.h) and the final residual check.
     double collinear_sine = 0.02;
     int max_triples = 3;
