@@ -8,6 +8,7 @@ PKGS=(
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools
   libyaml-cpp-dev libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  libcairo2-dev
 )
 missing=()
 for p in "${PKGS[@]}"; do

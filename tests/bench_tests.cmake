@@ -10,10 +10,18 @@ if(LPS_BUILD_BENCH)
     # (own DDS domains so that concurrent tests do not cross-talk).
     add_test(NAME bench_e2e_echo_smoke
              COMMAND $<TARGET_FILE:lps_bench_e2e> --case echo:1:30:2 --warmup 0.5 --domain 171
-                     --logdir ${CMAKE_CURRENT_BINARY_DIR})
+                     --logdir ${CMAKE_CURRENT_BINARY_DIR} --out ${CMAKE_CURRENT_BINARY_DIR}/e2e_echo_smoke.json)
     add_test(NAME bench_e2e_node_smoke
              COMMAND $<TARGET_FILE:lps_bench_e2e> --case node:1:30:2 --warmup 0.5 --domain 172
                      --logdir ${CMAKE_CURRENT_BINARY_DIR})
     set_tests_properties(bench_e2e_echo_smoke bench_e2e_node_smoke PROPERTIES TIMEOUT 120 LABELS bench)
+    set_tests_properties(bench_e2e_echo_smoke PROPERTIES FIXTURES_SETUP e2e_json)
+    if(TARGET lps_bench_plot)
+      # The plot of that run: a PNG is written (its content is not checked).
+      add_test(NAME bench_plot_smoke
+               COMMAND $<TARGET_FILE:lps_bench_plot> --out ${CMAKE_CURRENT_BINARY_DIR}/e2e_echo_smoke.png
+                       ${CMAKE_CURRENT_BINARY_DIR}/e2e_echo_smoke.json)
+      set_tests_properties(bench_plot_smoke PROPERTIES TIMEOUT 60 LABELS bench FIXTURES_REQUIRED e2e_json)
+    endif()
   endif()
 endif()

@@ -90,6 +90,10 @@ struct Result {
   // (DDS in + the target's work), out = target publishes -> pose received;
   // solve = the node's Pose::solve_ns (0 for the echo). Medians and p99, µs.
   double in_p50 = 0, in_p99 = 0, out_p50 = 0, out_p99 = 0, solve_p50 = 0, solve_p99 = 0;
+  // The latency distribution for plots (lps_bench_plot): sorted latencies in
+  // µs, every sample of the slowest 1 %, the rest thinned evenly by rank to
+  // at most ~1000 points; each with its rank fraction (0..1].
+  std::vector<std::pair<double, double>> dist;
 };
 
 // ---- process control
@@ -438,6 +442,13 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   split(rx.in_leg, &res.in_p50, &res.in_p99);
   split(rx.out_leg, &res.out_p50, &res.out_p99);
   split(rx.solve, &res.solve_p50, &res.solve_p99);
+  if (!lat.empty()) {
+    const size_t n = lat.size(), tail = n - std::min(n, std::max<size_t>(1, n / 100));
+    const size_t step = std::max<size_t>(1, tail / 1000);
+    for (size_t i = 0; i < n; i += (i < tail ? step : 1))
+      res.dist.emplace_back(static_cast<double>(lat[i]) * 1e-3, static_cast<double>(i + 1) / static_cast<double>(n));
+    if (res.dist.back().second < 1.0) res.dist.emplace_back(static_cast<double>(lat.back()) * 1e-3, 1.0);
+  }
   res.received = lat.size();
   res.lost = res.published > res.received ? res.published - res.received : 0;
   for (int64_t v : lat) res.late += v > static_cast<int64_t>(period_ns);
@@ -470,7 +481,8 @@ json ToJson(const Result& r) {
                           {"mean", r.mean}}},
           {"split_us", {{"in_p50", r.in_p50}, {"in_p99", r.in_p99}, {"out_p50", r.out_p50}, {"out_p99", r.out_p99},
                         {"solve_p50", r.solve_p50}, {"solve_p99", r.solve_p99}}},
-          {"target_cpu_pct", r.cpu_pct}};
+          {"target_cpu_pct", r.cpu_pct},
+          {"latency_distribution_us", r.dist}};
 }
 
 std::string Markdown(const Options& o, const std::vector<Result>& rs) {

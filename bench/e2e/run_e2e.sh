@@ -41,6 +41,21 @@ if [[ "$what" == variants || "$what" == all ]]; then
     --case echo:1:30:10 --case node:1:30:10 --out "$out/v_waitset.json" --md "$out/v_waitset.md" || true
 fi
 
+# Plots of the latency distributions (lps_bench_plot, when built with Cairo).
+plots=()
+if [[ -x "$bin/lps_bench_plot" ]]; then
+  shopt -s nullglob
+  mains=("$out"/main.json "$out"/main_worker.json)
+  [[ -f "$out/main.json" ]] && "$bin/lps_bench_plot" --out "$out/latency_1tx.png" --filter "1tx@30Hz" \
+      --title "1 transmitter x 30 Hz: node (inline / worker dispatch) and echo baseline" "${mains[@]}" && plots+=(latency_1tx.png)
+  [[ -f "$out/main.json" ]] && "$bin/lps_bench_plot" --out "$out/latency_many.png" --filter "0tx@30Hz" \
+      --title "10 and 100 transmitters x 30 Hz" "${mains[@]}" && plots+=(latency_many.png)
+  vs=("$out"/v_*.json)
+  (( ${#vs[@]} )) && "$bin/lps_bench_plot" --out "$out/latency_variants.png" --filter "node" \
+      --title "Fast DDS settings, node 1 tx x 30 Hz" "${vs[@]}" && plots+=(latency_variants.png)
+  shopt -u nullglob
+fi
+
 {
   echo "# End-to-end latency report"
   echo
@@ -99,4 +114,5 @@ PY
     echo "Latencies in µs."
   fi
 } > "$out/REPORT.md"
+for p in "${plots[@]}"; do echo "![${p%.png}]($p)" >> "$out/REPORT.md"; done
 echo "wrote $out/REPORT.md"

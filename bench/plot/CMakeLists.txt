@@ -1,0 +1,10 @@
+# lps_bench_plot: PNG of lps_bench_e2e latency distributions (Cairo).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CAIRO IMPORTED_TARGET cairo>=1.16)
+if(NOT CAIRO_FOUND)
+  message(STATUS "bench/plot: cairo not found (scripts/setup.sh installs libcairo2-dev), skipping lps_bench_plot")
+  return()
+endif()
+find_package(nlohmann_json REQUIRED)
+add_executable(lps_bench_plot lps_bench_plot.cc)
+target_link_libraries(lps_bench_plot PRIVATE lps::warnings CLI11::CLI11 nlohmann_json::nlohmann_json PkgConfig::CAIRO)
