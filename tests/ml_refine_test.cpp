@@ -9,8 +9,27 @@
 
 #include <Eigen/Cholesky>
 
+#include <algorithm>
+#include <atomic>
 #include <cstdio>
+#include <cstdlib>
+#include <new>
 #include <random>
+
+// Counts every operator new of the process (the dlopen'ed plugins resolve to
+// this definition too), for MlRefineBackends.NativeSolveDoesNotAllocate.
+namespace {
+std::atomic<long> g_news{0};
+}  // namespace
+// Not inlined: GCC would otherwise pair the inlined free() with the
+// operator new at each call site (-Wmismatched-new-delete).
+__attribute__((noinline)) void* operator new(std::size_t n) {
+  g_news.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+__attribute__((noinline)) void operator delete(void* p) noexcept { std::free(p); }
+__attribute__((noinline)) void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace lps {
 namespace {
@@ -18,12 +37,30 @@ namespace {
 using test::RefCal;
 using test::RefMap;
 
-SolverOptions MlOptions(const std::string& motion, const std::string& deriv = "auto") {
+SolverOptions MlOptions(const std::string& backend, const std::string& motion, const std::string& deriv = "auto") {
   SolverOptions o("ml_refine");
+  o.Set("backend", backend);
   o.Set("motion", motion);
   o.Set("derivatives", deriv);
   return o;
 }
+
+// The default options, but for the backend.
+SolverOptions MlDefaults(const std::string& backend) {
+  SolverOptions o("ml_refine");
+  o.Set("backend", backend);
+  return o;
+}
+
+// Every behavioural test runs on both backends (native: the plugin's own
+// Levenberg-Marquardt; ceres: ceres::Solve).
+class MlRefine : public ::testing::TestWithParam<std::string> {
+ protected:
+  const std::string& backend() const { return GetParam(); }
+  SolverOptions Ml(const std::string& motion, const std::string& deriv = "auto") const {
+    return MlOptions(backend(), motion, deriv);
+  }
+};
 
 // The frozen-pose three-point solve sees residuals of ~1e-3 rad on a moving
 // transmitter (6.7 mm per revolution at 5 m); its default acceptance gate
@@ -99,10 +136,10 @@ double JointPositionBound(const TransmitterCalibration& cal, const Pose& pose, c
   return cov.topLeftCorner<3, 3>().trace();
 }
 
-TEST(MlRefine, NoiseFreeAfterClosedForm1000Poses) {
+TEST_P(MlRefine, NoiseFreeAfterClosedForm1000Poses) {
   auto cf = test::MakeSolver("closed_form_3pt");
   for (const char* deriv : {"auto", "analytic"}) {
-    auto solver = test::MakeSolver("ml_refine", MlOptions("history", deriv));
+    auto solver = test::MakeSolver("ml_refine", Ml("history", deriv));
     ASSERT_TRUE(solver);
     std::mt19937_64 rng(11);
     double worst_t = 0, worst_r = 0;
@@ -128,11 +165,11 @@ TEST(MlRefine, NoiseFreeAfterClosedForm1000Poses) {
   }
 }
 
-TEST(MlRefine, NoiseFreeFromPerturbedTruthNeverWrong) {
+TEST_P(MlRefine, NoiseFreeFromPerturbedTruthNeverWrong) {
   // From truth + 2 cm / 1 degree: a start that puts a receiver at the edge of
   // a fan's reach out of it may fail, but only with NOT_CONVERGED, never as a
   // wrong pose.
-  auto solver = test::MakeSolver("ml_refine", MlOptions("none"));
+  auto solver = test::MakeSolver("ml_refine", Ml("none"));
   std::mt19937_64 rng(12);
   int ok = 0, failed = 0;
   for (int k = 0; k < 1000; ++k) {
@@ -156,10 +193,10 @@ TEST(MlRefine, NoiseFreeFromPerturbedTruthNeverWrong) {
   EXPECT_GE(ok, 990);
 }
 
-TEST(MlRefine, AnalyticAndAutomaticDerivativesAgree) {
+TEST_P(MlRefine, AnalyticAndAutomaticDerivativesAgree) {
   // Same optimum on noisy, moving data with the yaw rate estimated jointly.
-  auto a = test::MakeSolver("ml_refine", MlOptions("joint", "auto"));
-  auto b = test::MakeSolver("ml_refine", MlOptions("joint", "analytic"));
+  auto a = test::MakeSolver("ml_refine", Ml("joint", "auto"));
+  auto b = test::MakeSolver("ml_refine", Ml("joint", "analytic"));
   std::mt19937_64 rng(3);
   std::normal_distribution<double> g(0, 1);
   for (int k = 0; k < 100; ++k) {
@@ -184,7 +221,7 @@ TEST(MlRefine, AnalyticAndAutomaticDerivativesAgree) {
   }
 }
 
-TEST(MlRefine, GoldenStaticRevolutionsAfterClosedForm) {
+TEST_P(MlRefine, GoldenStaticRevolutionsAfterClosedForm) {
   std::vector<TimedRevolution> revs;
   CsvReadStats st;
   std::string err;
@@ -193,7 +230,7 @@ TEST(MlRefine, GoldenStaticRevolutionsAfterClosedForm) {
   ASSERT_TRUE(ReadTruthCsv(test::VectorsDir() + "/static/truth.csv", &truth, &st, nullptr, &err)) << err;
   ASSERT_EQ(revs.size(), 20u);
   auto cf = test::MakeSolver("closed_form_3pt");
-  auto ml = test::MakeSolver("ml_refine", MlOptions("none"));
+  auto ml = test::MakeSolver("ml_refine", Ml("none"));
   double worst_cf = 0, worst_ml = 0, worst_r = 0;
   for (const auto& rev : revs) {
     const auto obs = ToObservations(rev.hits, RefCal().omega);
@@ -221,10 +258,10 @@ TEST(MlRefine, GoldenStaticRevolutionsAfterClosedForm) {
   EXPECT_LT(worst_ml, worst_cf);
 }
 
-TEST(MlRefine, StaticStatisticsReachCramerRaoBound) {
+TEST_P(MlRefine, StaticStatisticsReachCramerRaoBound) {
   // sigma = 2", 2000 random poses, chain closed_form_3pt -> ml_refine.
   auto cf = test::MakeSolver("closed_form_3pt");
-  auto ml = test::MakeSolver("ml_refine", MlOptions("none"));
+  auto ml = test::MakeSolver("ml_refine", Ml("none"));
   const TransmitterCalibration& cal = RefCal();
   ASSERT_NEAR(cal.sigma, 2 * kArcsec, 1e-15);
   std::mt19937_64 rng(2026);
@@ -262,11 +299,11 @@ TEST(MlRefine, StaticStatisticsReachCramerRaoBound) {
   EXPECT_LT(std::fabs(ratio_rot - 1.0), 0.05);
 }
 
-TEST(MlRefine, DefaultOptionsOnIndependentStaticRevolutionsStayAtBound) {
+TEST_P(MlRefine, DefaultOptionsOnIndependentStaticRevolutionsStayAtBound) {
   // Default motion (history) with no twist given: a static revolution fits,
   // so the start-up bootstrap (velocity + yaw rate) must not kick in.
   auto cf = test::MakeSolver("closed_form_3pt");
-  auto ml = test::MakeSolver("ml_refine");
+  auto ml = test::MakeSolver("ml_refine", MlDefaults(backend()));
   const TransmitterCalibration& cal = RefCal();
   std::mt19937_64 rng(99);
   std::normal_distribution<double> g(0, 1);
@@ -299,11 +336,12 @@ struct MovingRun {
 
 // Pipeline closed_form_3pt -> ml_refine with tracking over a simulated
 // trajectory; statistics after `warmup` revolutions.
-MovingRun RunMoving(const std::string& motion, const CircleWeave& path, int revs, int warmup, uint64_t seed) {
+MovingRun RunMoving(const std::string& backend, const std::string& motion, const CircleWeave& path, int revs, int warmup,
+                    uint64_t seed) {
   Config cfg = test::ReferenceConfig();
   TransmitterConfig& tx = cfg.transmitters.at(0);
   tx.chain = {"closed_form_3pt", "ml_refine"};
-  tx.solver_options["ml_refine"] = MlOptions(motion);
+  tx.solver_options["ml_refine"] = MlOptions(backend, motion);
   tx.solver_options["closed_form_3pt"] = ClosedFormForMotion();
   std::string err;
   auto pipe = Pipeline::Create(test::Plugins(), tx, cfg, &err);
@@ -353,13 +391,13 @@ MovingRun RunMoving(const std::string& motion, const CircleWeave& path, int revs
   return out;
 }
 
-TEST(MlRefine, MovingTransmitterReachesJointBound) {
+TEST_P(MlRefine, MovingTransmitterReachesJointBound) {
   // 0.2 m/s on a 1.5 m circle with a +-12 deg weave of period 6 s: yaw rate
   // 0.133 + 0.22 = up to 0.35 rad/s (20 deg/s), sigma = 2".
   CircleWeave path;
   path.weave = 12 * kDeg;
-  const MovingRun joint = RunMoving("joint", path, 310, 10, 77);
-  const MovingRun frozen = RunMoving("none", path, 310, 10, 77);
+  const MovingRun joint = RunMoving(backend(), "joint", path, 310, 10, 77);
+  const MovingRun frozen = RunMoving(backend(), "none", path, 310, 10, 77);
   std::printf(
       "moving 0.2 m/s: joint RMSE %.4f mm (joint CRB %.4f mm, ratio %.3f; static-model CRB %.4f mm), worst %.3f mm; "
       "frozen RMSE %.3f mm (x%.1f static CRB), worst %.3f mm\n",
@@ -373,7 +411,7 @@ TEST(MlRefine, MovingTransmitterReachesJointBound) {
   EXPECT_GT(frozen.rmse, 5 * joint.rmse);
 }
 
-TEST(MlRefine, GoldenMovingVectors) {
+TEST_P(MlRefine, GoldenMovingVectors) {
   std::vector<TimedRevolution> revs;
   CsvReadStats st;
   std::string err;
@@ -386,7 +424,7 @@ TEST(MlRefine, GoldenMovingVectors) {
     Config cfg = test::ReferenceConfig();
     TransmitterConfig& tx = cfg.transmitters.at(0);
     tx.chain = {"closed_form_3pt", "ml_refine"};
-    tx.solver_options["ml_refine"] = MlOptions(motion);
+    tx.solver_options["ml_refine"] = Ml(motion);
     tx.solver_options["closed_form_3pt"] = ClosedFormForMotion();
     auto pipe = Pipeline::Create(test::Plugins(), tx, cfg, &err);
     ASSERT_TRUE(pipe) << err;
@@ -410,7 +448,7 @@ TEST(MlRefine, GoldenMovingVectors) {
     // The true twist at each strobe (central differences of the truth over
     // +-1 revolution), as a gyro and odometry would give it.
     for (const std::string motion : {"history", "joint"}) {
-    auto ml = test::MakeSolver("ml_refine", MlOptions(motion));
+    auto ml = test::MakeSolver("ml_refine", Ml(motion));
     double ss = 0;
     int n = 0;
     const std::string key = "true_twist_" + motion;
@@ -449,8 +487,8 @@ TEST(MlRefine, GoldenMovingVectors) {
   EXPECT_LT(worst["history"], 0.2 * worst["none"]);
 }
 
-TEST(MlRefine, Statuses) {
-  auto solver = test::MakeSolver("ml_refine");
+TEST_P(MlRefine, Statuses) {
+  auto solver = test::MakeSolver("ml_refine", MlDefaults(backend()));
   const Pose truth = Pose::FromQuaternion(Eigen::Quaterniond::Identity(), Vec3(2, 3, 1));
   auto obs = test::ObservationsAt(truth);
   ASSERT_EQ(obs.size(), 6u);
@@ -497,13 +535,13 @@ TEST(MlRefine, Statuses) {
   }
 }
 
-TEST(MlRefine, RobustLossRejectsABadReceiver) {
-  SolverOptions o("ml_refine");
+TEST_P(MlRefine, RobustLossRejectsABadReceiver) {
+  SolverOptions o = MlDefaults(backend());
   o.Set("motion", "none");
   o.Set("loss", "cauchy");
   o.Set("loss_scale", "3");
   auto robust = test::MakeSolver("ml_refine", o);
-  auto plain = test::MakeSolver("ml_refine", MlOptions("none"));
+  auto plain = test::MakeSolver("ml_refine", Ml("none"));
   std::mt19937_64 rng(9);
   int better = 0, trials = 0;
   for (int k = 0; k < 50; ++k) {
@@ -523,7 +561,7 @@ TEST(MlRefine, RobustLossRejectsABadReceiver) {
   EXPECT_GT(better, trials * 8 / 10);
 }
 
-TEST(MlRefine, OptionsAreChecked) {
+TEST(MlRefineOptions, AreChecked) {
   std::string e;
   SolverOptions o("ml_refine", "x.yaml:7");
   o.Set("motoin", "joint");
@@ -537,6 +575,310 @@ TEST(MlRefine, OptionsAreChecked) {
   o3.Set("loss_scale", "-1");
   EXPECT_FALSE(test::Plugins().Create("ml_refine", o3, &e));
   EXPECT_NE(e.find("loss_scale"), std::string::npos) << e;
+  SolverOptions o4("ml_refine");
+  o4.Set("backend", "cuda");
+  EXPECT_FALSE(test::Plugins().Create("ml_refine", o4, &e));
+  EXPECT_NE(e.find("backend"), std::string::npos) << e;
+  EXPECT_NE(e.find("cuda"), std::string::npos) << e;
+  for (const char* b : {"native", "ceres"}) {
+    for (const char* d : {"auto", "analytic"}) {
+      EXPECT_TRUE(test::Plugins().Create("ml_refine", MlOptions(b, "joint", d), &e)) << b << " " << d << ": " << e;
+    }
+  }
+}
+
+TEST_P(MlRefine, IterationLimitIsNotConverged) {
+  SolverOptions o = Ml("none", "analytic");
+  o.Set("max_iterations", "1");
+  auto solver = test::MakeSolver("ml_refine", o);
+  std::mt19937_64 rng(5);
+  const Pose truth = RandomPose(rng);
+  const auto obs = test::ObservationsAt(truth);
+  const Pose start = Perturb(truth, rng, 0.02, 1 * kDeg);
+  auto in = test::InputFor(obs);
+  in.prior = &start;
+  SolveResult r;
+  EXPECT_EQ(solver->Solve(in, &r), SolveStatus::NOT_CONVERGED);
+  EXPECT_NE(r.message.find("iteration limit"), std::string::npos) << r.message;
+  EXPECT_NE(r.message.find(backend() == "native" ? "native LM" : "Ceres"), std::string::npos) << r.message;
+  // Iteration 0 and the one allowed step, as Ceres counts them.
+  EXPECT_EQ(r.iterations, 2) << r.message;
+}
+
+INSTANTIATE_TEST_SUITE_P(Backends, MlRefine, ::testing::Values("native", "ceres"),
+                         [](const ::testing::TestParamInfo<std::string>& i) { return i.param; });
+
+// Exact hit angles of a transmitter moving with the constant twist `tw` from
+// `truth` at the strobe (each hit at its own instant theta / omega, the
+// plugin's motion model): theta = HitAngle(pose at theta / omega) solved by
+// fixed-point iteration (the motion within a revolution moves theta by ~1e-3).
+std::vector<Observation> ObservationsMoving(const Pose& truth, const Twist& tw, double omega) {
+  std::vector<Observation> obs = test::ObservationsAt(truth);
+  std::vector<Observation> out;
+  for (Observation o : obs) {
+    bool ok = true;
+    for (int m = 0; m < 2 && ok; ++m) {
+      for (int it = 0; it < 50; ++it) {
+        const Vec3 pb = Propagate(truth, tw, o.theta[m] / omega).ToBody(o.landmark);
+        const auto th = HitAngle(RefCal().planes[m], pb);
+        if (!th) {
+          ok = false;
+          break;
+        }
+        o.theta[m] = *th;
+      }
+    }
+    if (ok) out.push_back(o);
+  }
+  return out;
+}
+
+struct BackendPair {
+  std::unique_ptr<Solver> native, ceres;
+  explicit BackendPair(const std::string& motion, const std::string& deriv = "analytic",
+                       const std::string& loss = "none", const std::string& max_iterations = "50") {
+    SolverOptions a = MlOptions("native", motion, deriv), b = MlOptions("ceres", motion, deriv);
+    for (SolverOptions* o : {&a, &b}) {
+      o->Set("loss", loss);
+      o->Set("max_iterations", max_iterations);
+    }
+    native = test::MakeSolver("ml_refine", a);
+    ceres = test::MakeSolver("ml_refine", b);
+  }
+};
+
+TEST(MlRefineBackends, AgreeOnNoiseFreeRoundTrips) {
+  // Noise-free data, each motion model with its own exact data (frozen pose,
+  // the given twist, the yaw rate to be found, the start-up bootstrap of v
+  // and w_z): both backends must return the truth, and each other, to 1e-9.
+  struct Case {
+    const char* motion;
+    const char* deriv;
+    bool moving, give_twist;
+  };
+  const Case cases[] = {{"none", "analytic", false, false},  {"none", "auto", false, false},
+                        {"history", "analytic", true, true}, {"joint", "analytic", true, true},
+                        {"joint", "auto", true, true},       {"history", "analytic", true, false}};
+  for (const Case& c : cases) {
+    const bool bootstrap = c.moving && !c.give_twist;
+    const std::string label = std::string(c.motion) + "/" + c.deriv + (bootstrap ? " (bootstrap)" : "");
+    BackendPair bp(c.motion, c.deriv);
+    std::mt19937_64 rng(21);
+    std::normal_distribution<double> g(0, 1);
+    double worst_t = 0, worst_r = 0, worst_truth = 0, worst_wz = 0, worst_v = 0;
+    int solved = 0, failed = 0, bootstrapped = 0, local_minima = 0;
+    for (int k = 0; k < 300; ++k) {
+      const Pose truth = RandomPose(rng);
+      Twist tw;
+      if (c.moving) {
+        tw.v = Vec3(0.2 * g(rng), 0.2 * g(rng), 0.02 * g(rng));
+        // The bootstrap estimates v and w_z only (w_x, w_y as given: zero).
+        tw.w = Vec3(bootstrap ? 0.0 : 0.01 * g(rng), bootstrap ? 0.0 : 0.01 * g(rng), 0.3 * g(rng));
+      }
+      const auto obs = c.moving ? ObservationsMoving(truth, tw, RefCal().omega) : test::ObservationsAt(truth);
+      if (obs.size() < (bootstrap ? 6u : 5u)) continue;  // bootstrap_min_receivers, joint_min_receivers
+      // joint starts from the history twist with a wrong yaw rate.
+      Twist given = tw;
+      if (std::string(c.motion) == "joint") given.w.z() += 0.05;
+      const Pose start = Perturb(truth, rng, 0.01, 0.5 * kDeg);
+      auto in = test::InputFor(obs);
+      in.prior = &start;
+      in.twist = c.give_twist ? &given : nullptr;
+      SolveResult a, b;
+      // A start that puts a receiver beyond a fan's reach may fail (see
+      // NoiseFreeFromPerturbedTruthNeverWrong): then on both backends alike.
+      const SolveStatus sa = bp.native->Solve(in, &a), sb = bp.ceres->Solve(in, &b);
+      ASSERT_EQ(sa, sb) << label << " " << k << ": " << a.message << " | " << b.message;
+      if (sa != SolveStatus::OK) {
+        EXPECT_EQ(sa, SolveStatus::NOT_CONVERGED) << a.message;
+        ++failed;
+        continue;
+      }
+      ASSERT_EQ(a.has_twist, b.has_twist);
+      if (bootstrap && a.rms_residual_rad > 1e-9) {
+        // 10 unknowns from 12 angles: a few starts end in another local
+        // minimum (residual RMS 7 - 160 sigma, flagged HIGH_RESIDUAL by the
+        // pipeline); the same one on both backends.
+        ++local_minima;
+        EXPECT_GT(b.rms_residual_rad, 1e-9) << k;
+        EXPECT_LT((a.pose.T - b.pose.T).norm(), 1e-6) << k;
+        continue;
+      }
+      ++solved;
+      worst_t = std::max(worst_t, (a.pose.T - b.pose.T).norm());
+      worst_r = std::max(worst_r, RotationDistance(a.pose.C, b.pose.C));
+      worst_truth = std::max({worst_truth, (a.pose.T - truth.T).norm(), (b.pose.T - truth.T).norm(),
+                              RotationDistance(a.pose.C, truth.C), RotationDistance(b.pose.C, truth.C)});
+      if (a.has_twist) {
+        worst_wz = std::max({worst_wz, std::fabs(a.twist.w.z() - b.twist.w.z()), std::fabs(a.twist.w.z() - tw.w.z())});
+        if (bootstrap) {
+          ++bootstrapped;
+          worst_v = std::max({worst_v, (a.twist.v - tw.v).norm(), (a.twist.v - b.twist.v).norm()});
+        }
+      }
+      EXPECT_NEAR(a.rms_residual_rad, b.rms_residual_rad, 1e-12);
+    }
+    std::printf(
+        "noise-free %s: %d solves (NOT_CONVERGED on both %d, local minima on both %d), native vs ceres %.2g m %.2g "
+        "rad, vs truth %.2g m or rad, w_z %.2g rad/s, v %.2g m/s\n",
+        label.c_str(), solved, failed, local_minima, worst_t, worst_r, worst_truth, worst_wz, worst_v);
+    EXPECT_GT(solved, 200) << label;
+    EXPECT_LE(failed, solved / 50) << label;
+    EXPECT_LE(local_minima, solved / 50) << label;
+    EXPECT_LT(worst_t, 1e-9) << label;
+    EXPECT_LT(worst_r, 1e-9) << label;
+    EXPECT_LT(worst_truth, 1e-9) << label;
+    EXPECT_LT(worst_wz, 1e-9) << label;
+    EXPECT_LT(worst_v, 1e-9) << label;
+    if (bootstrap) {
+      EXPECT_GT(bootstrapped, 200) << label;
+    }
+  }
+}
+
+TEST(MlRefineBackends, AgreeOnNoisyInput) {
+  // sigma = 2" (and one 200" outlier with the Cauchy loss): the same optimum.
+  // Ceres stops anywhere within the cost's rounding noise (~1e-7 m, see
+  // NativeLm::Polish), far below the Cramer-Rao bound (~3e-4 m).
+  struct Case {
+    const char* motion;
+    const char* loss;
+    bool moving;
+  };
+  const Case cases[] = {{"none", "none", false}, {"none", "cauchy", false}, {"none", "huber", false},
+                        {"joint", "none", true}, {"history", "none", true}};
+  for (const Case& c : cases) {
+    // The robust fits are IRLS (linear convergence; with huber and a 200"
+    // outlier a third of the solves need more than the default 50 iterations
+    // on both backends): room to converge, so that the optima are compared.
+    BackendPair bp(c.motion, "analytic", c.loss, std::string(c.loss) == "none" ? "50" : "500");
+    std::mt19937_64 rng(31);
+    std::normal_distribution<double> g(0, 1);
+    double worst_t = 0, worst_r = 0, worst_cov = 0, worst_wz = 0, worst_rms = 0, se_a = 0, se_b = 0;
+    int n = 0, failed = 0, failed_native = 0, failed_ceres = 0;
+    for (int k = 0; k < 300; ++k) {
+      const Pose truth = RandomPose(rng);
+      Twist tw;
+      if (c.moving) {
+        tw.v = Vec3(0.2 * g(rng), 0.2 * g(rng), 0.02 * g(rng));
+        tw.w = Vec3(0.01 * g(rng), 0.01 * g(rng), 0.3 * g(rng));
+      }
+      auto obs = c.moving ? ObservationsMoving(truth, tw, RefCal().omega) : test::ObservationsAt(truth);
+      if (obs.size() < 5) continue;
+      for (auto& o : obs)
+        for (double& th : o.theta) th = WrapTwoPi(th + RefCal().sigma * g(rng));
+      if (std::string(c.loss) != "none") obs[1].theta[1] = WrapTwoPi(obs[1].theta[1] + 200 * kArcsec);
+      const Pose start = Perturb(truth, rng, 0.01, 0.5 * kDeg);
+      auto in = test::InputFor(obs);
+      in.prior = &start;
+      in.twist = c.moving ? &tw : nullptr;
+      SolveResult a, b;
+      const SolveStatus sa = bp.native->Solve(in, &a), sb = bp.ceres->Solve(in, &b);
+      if (sa != SolveStatus::OK || sb != SolveStatus::OK) {
+        // Only one way to fail here: the robust (IRLS) fits converge
+        // linearly, and a solve that wanders within the cost's rounding noise
+        // for its last iterations may hit max_iterations on one backend only.
+        EXPECT_TRUE(sa == SolveStatus::NOT_CONVERGED || sb == SolveStatus::NOT_CONVERGED);
+        for (const SolveResult* r : {&a, &b}) {
+          if (r->status != SolveStatus::OK) {
+            EXPECT_NE(r->message.find("iteration limit"), std::string::npos) << r->message;
+          }
+        }
+        failed_native += sa != SolveStatus::OK;
+        failed_ceres += sb != SolveStatus::OK;
+        ++failed;
+        continue;
+      }
+      ++n;
+      worst_t = std::max(worst_t, (a.pose.T - b.pose.T).norm());
+      worst_r = std::max(worst_r, RotationDistance(a.pose.C, b.pose.C));
+      worst_cov = std::max(worst_cov, (a.covariance - b.covariance).norm() / b.covariance.norm());
+      se_a += (a.pose.T - truth.T).squaredNorm();
+      se_b += (b.pose.T - truth.T).squaredNorm();
+      ASSERT_EQ(a.has_twist, b.has_twist);
+      if (a.has_twist) worst_wz = std::max(worst_wz, std::fabs(a.twist.w.z() - b.twist.w.z()));
+      worst_rms = std::max(worst_rms, std::fabs(a.rms_residual_rad / b.rms_residual_rad - 1));
+    }
+    const double rmse_a = std::sqrt(se_a / n), rmse_b = std::sqrt(se_b / n);
+    std::printf("noisy %s/%s: %d solves (NOT_CONVERGED: %d native, %d ceres), native vs ceres %.2g m %.2g rad, covariance "
+                "%.2g, w_z %.2g rad/s, rms residual %.2g; RMSE native %.6f mm ceres %.6f mm\n",
+                c.motion, c.loss, n, failed_native, failed_ceres, worst_t, worst_r, worst_cov, worst_wz, worst_rms, 1e3 * rmse_a,
+                1e3 * rmse_b);
+    EXPECT_GT(n, 250);
+    EXPECT_LE(failed, n / 50) << c.motion;
+    // Relative; the robust fits' rms is not stationary at their optimum.
+    EXPECT_LT(worst_rms, std::string(c.loss) == "none" ? 1e-9 : 3e-5) << c.motion << "/" << c.loss;
+    EXPECT_LT(worst_t, 3e-7) << c.motion << "/" << c.loss;
+    EXPECT_LT(worst_r, 3e-7) << c.motion << "/" << c.loss;
+    EXPECT_LT(worst_cov, 1e-5) << c.motion << "/" << c.loss;
+    EXPECT_LT(worst_wz, 1e-5) << c.motion << "/" << c.loss;
+    EXPECT_NEAR(rmse_a, rmse_b, 1e-4 * rmse_b);
+  }
+}
+
+TEST(MlRefineBackends, NativeSolveDoesNotAllocate) {
+  // After warm-up, a native solve makes no heap allocation (operator new;
+  // the native path has no dynamic Eigen matrices) in any mode: frozen, the
+  // given twist, the yaw rate, the start-up bootstrap (mode 2), with either
+  // derivatives. The Ceres backend does allocate: the counter sees the plugin.
+  std::mt19937_64 rng(41);
+  std::normal_distribution<double> g(0, 1);
+  struct Rev {
+    std::vector<Observation> obs;
+    Pose start;
+    Twist tw;
+  };
+  std::vector<Rev> revs;
+  while (revs.size() < 20) {
+    const Pose truth = RandomPose(rng);
+    Twist tw;
+    tw.v = Vec3(0.3, -0.2, 0.01);
+    tw.w = Vec3(0, 0, 0.4);
+    Rev r;
+    r.obs = ObservationsMoving(truth, tw, RefCal().omega);
+    if (r.obs.size() < 6) continue;
+    for (auto& o : r.obs)
+      for (double& th : o.theta) th = WrapTwoPi(th + RefCal().sigma * g(rng));
+    r.start = Perturb(truth, rng, 0.01, 0.5 * kDeg);
+    r.tw = tw;
+    revs.push_back(r);
+  }
+  for (const char* backend : {"native", "ceres"}) {
+    for (const char* motion : {"none", "history", "joint"}) {
+      for (const char* deriv : {"analytic", "auto"}) {
+        auto solver = test::MakeSolver("ml_refine", MlOptions(backend, motion, deriv));
+        ASSERT_TRUE(solver);
+        for (const bool give_twist : {true, false}) {
+          SolveResult r;
+          r.message.reserve(1024);
+          auto solve_all = [&](int* ok, int* boot) {
+            for (const Rev& rv : revs) {
+              auto in = test::InputFor(rv.obs);
+              in.prior = &rv.start;
+              in.twist = give_twist ? &rv.tw : nullptr;
+              *ok += solver->Solve(in, &r) == SolveStatus::OK;
+              *boot += r.has_twist && !give_twist;
+            }
+          };
+          int ok = 0, boot = 0;
+          solve_all(&ok, &boot);  // warm-up
+          const long before = g_news.load();
+          solve_all(&ok, &boot);
+          const long news = g_news.load() - before;
+          const std::string what = std::string(backend) + " " + motion + " " + deriv + (give_twist ? "" : " no twist");
+          EXPECT_EQ(ok, 2 * static_cast<int>(revs.size())) << what;
+          if (std::string(motion) != "none" && !give_twist) {
+            EXPECT_EQ(boot, ok) << what << ": the moving revolutions must take the bootstrap (mode 2)";
+          }
+          if (std::string(backend) == "native") {
+            EXPECT_EQ(news, 0) << what;
+          } else {
+            EXPECT_GT(news, 0) << what;
+          }
+        }
+      }
+    }
+  }
 }
 
 }  // namespace
