@@ -12,6 +12,7 @@ std::unique_ptr<Pipeline> Pipeline::Create(const PluginHost& host, const Transmi
   p->calib_ = tx.calib;
   p->landmarks_ = cfg.landmarks;
   p->tracking_ = cfg.tracking;
+  p->history_.SetCapacity(cfg.tracking.twist_window);
   p->residual_flag_factor_ = cfg.residual_flag_factor;
   for (const auto& name : tx.chain) {
     auto it = tx.solver_options.find(name);
@@ -151,8 +152,7 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
   // refined poses must seed it; a flagged pose from an earlier stage (whose
   // refinement failed) is not trusted.
   if (have && (out->status == SolveStatus::OK || (out->status == SolveStatus::HIGH_RESIDUAL && last_stage_ok))) {
-    history_.push_back({t, out->pose});
-    while (static_cast<int>(history_.size()) > tracking_.twist_window) history_.pop_front();
+    history_.push_back({t, out->pose});  // drops the oldest beyond twist_window
   }
   out->solve_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - start).count();
   return out->status;

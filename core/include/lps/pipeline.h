@@ -17,7 +17,6 @@
 #include <lps/plugin_host.h>
 #include <lps/solver.h>
 
-#include <deque>
 #include <memory>
 #include <string>
 #include <vector>
@@ -48,6 +47,30 @@ class Pipeline {
     double t;
     Pose pose;
   };
+  // The last `capacity` tracked poses, oldest first; a fixed ring, so that
+  // tracking allocates nothing after Create (a std::deque allocates and
+  // frees blocks as it slides).
+  class History {
+   public:
+    void SetCapacity(int n) { ring_.assign(static_cast<size_t>(n < 1 ? 1 : n), Tracked{}), head_ = count_ = 0; }
+    void push_back(const Tracked& x) {
+      const size_t cap = ring_.size();
+      ring_[(head_ + count_) % cap] = x;
+      if (count_ < cap)
+        ++count_;
+      else
+        head_ = (head_ + 1) % cap;
+    }
+    size_t size() const { return count_; }
+    bool empty() const { return count_ == 0; }
+    const Tracked& operator[](size_t i) const { return ring_[(head_ + i) % ring_.size()]; }
+    const Tracked& back() const { return (*this)[count_ - 1]; }
+    void clear() { head_ = count_ = 0; }
+
+   private:
+    std::vector<Tracked> ring_{1};
+    size_t head_ = 0, count_ = 0;
+  };
   bool TrackedPrior(double t, Pose* prior, Twist* twist) const;
 
   TransmitterCalibration calib_;
@@ -56,7 +79,7 @@ class Pipeline {
   double residual_flag_factor_ = 5.0;
   std::vector<std::string> names_;
   std::vector<std::unique_ptr<Solver>> stages_;
-  std::deque<Tracked> history_;
+  History history_;  // capacity tracking.twist_window
   SolveResult stage_result_;
 };
 
