@@ -46,7 +46,7 @@ plots=()
 if [[ -x "$bin/lps_bench_plot" ]]; then
   shopt -s nullglob
   mains=("$out"/main.json "$out"/main_worker.json)
-  [[ -f "$out/main.json" ]] && "$bin/lps_bench_plot" --out "$out/latency_1tx.png" --filter "1tx@30Hz" \
+  [[ -f "$out/main.json" ]] && "$bin/lps_bench_plot" --out "$out/latency_1tx.png" --filter "1tx@30Hz 30s" --filter "1tx@30Hz 10s" \
       --title "1 transmitter x 30 Hz: node (inline / worker dispatch) and echo baseline" "${mains[@]}" && plots+=(latency_1tx.png)
   [[ -f "$out/main.json" ]] && "$bin/lps_bench_plot" --out "$out/latency_many.png" --filter "0tx@30Hz" \
       --title "10 and 100 transmitters x 30 Hz" "${mains[@]}" && plots+=(latency_many.png)

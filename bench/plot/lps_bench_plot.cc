@@ -1,9 +1,9 @@
 // lps_bench_plot: the latency distributions of lps_bench_e2e runs as a PNG.
 //
-//   lps_bench_plot --out latency.png [--title TEXT] [--filter SUBSTRING] run1.json [run2.json ...]
+//   lps_bench_plot --out latency.png [--title TEXT] [--filter SUBSTRING ...] run1.json [run2.json ...]
 //
 // One curve per case (every case of every file, or those whose legend
-// contains --filter): the exceedance probability P(latency > x) against the
+// contains one of the --filter texts): the exceedance probability P(latency > x) against the
 // latency x, both on log axes, so the median (0.5), p99 (1e-2) and p99.9
 // (1e-3) read off the y axis and the tail stays visible. Input: the
 // "latency_distribution_us" arrays ([latency_us, rank fraction] pairs) that
@@ -35,12 +35,12 @@ const double kColors[10][3] = {{0.12, 0.47, 0.71}, {1.00, 0.50, 0.05}, {0.17, 0.
 
 int main(int argc, char** argv) {
   CLI::App app{"Plot lps_bench_e2e latency distributions (exceedance probability, log-log) as a PNG"};
-  std::string out = "latency.png", title = "LPS end-to-end latency", filter;
-  std::vector<std::string> files;
+  std::string out = "latency.png", title = "LPS end-to-end latency";
+  std::vector<std::string> files, filters;
   int width = 1100, height = 700;
   app.add_option("--out", out, "PNG file to write");
   app.add_option("--title", title, "plot title");
-  app.add_option("--filter", filter, "only cases whose legend contains this text");
+  app.add_option("--filter", filters, "only cases whose legend contains this text (repeatable: any of them)");
   app.add_option("--width", width, "pixels")->check(CLI::Range(300, 4000));
   app.add_option("--height", height, "pixels")->check(CLI::Range(200, 4000));
   app.add_option("files", files, "lps_bench_e2e JSON results")->required()->check(CLI::ExistingFile);
@@ -75,7 +75,9 @@ int main(int argc, char** argv) {
                     c.value("transmitters", 0), c.value("rate_hz", 0.0), c.value("duration_s", 0.0),
                     c["latency_us"].value("p50", 0.0));
       cv.label = buf;
-      if (!filter.empty() && cv.label.find(filter) == std::string::npos) continue;
+      bool keep = filters.empty();
+      for (const auto& f : filters) keep |= cv.label.find(f) != std::string::npos;
+      if (!keep) continue;
       for (const auto& p : *it) cv.pts.emplace_back(p[0].get<double>(), 1.0 - p[1].get<double>());
       curves.push_back(std::move(cv));
     }
@@ -153,7 +155,7 @@ int main(int argc, char** argv) {
   cairo_show_text(cr, "P(latency > x)  (0.5 = median)");
   cairo_restore(cr);
 
-  // Curves (step functions) and the legend.
+  // Curves (step functions), then the legend on a white box, bottom right.
   cairo_set_line_width(cr, 2);
   for (size_t k = 0; k < curves.size(); ++k) {
     const double* col = kColors[k % 10];
@@ -168,6 +170,14 @@ int main(int argc, char** argv) {
       if (y <= 0) break;
     }
     cairo_stroke(cr);
+  }
+  const double nc = static_cast<double>(curves.size());
+  cairo_set_source_rgba(cr, 1, 1, 1, 0.9);
+  cairo_rectangle(cr, R - 440, B - 18.0 * nc - 22, 436, 18.0 * nc + 18);
+  cairo_fill(cr);
+  for (size_t k = 0; k < curves.size(); ++k) {
+    const double* col = kColors[k % 10];
+    cairo_set_source_rgb(cr, col[0], col[1], col[2]);
     const double ly = B - 18.0 * static_cast<double>(curves.size() - k) - 8;
     cairo_move_to(cr, R - 430, ly);
     cairo_line_to(cr, R - 405, ly);

@@ -13,6 +13,14 @@ Fast DDS setting:
   datasharing_off.xml data-sharing delivery disabled
   async.xml           asynchronous publishing (writers' publishMode)
   best_effort.xml     BEST_EFFORT timing and pose (not ROS-2-default compatible)
+  no_deadline.xml     no deadline QoS on timing and pose (the node then cannot
+                      report missed revolutions: not the shipped semantics)
+  no_liveliness.xml   no liveliness QoS (Fast DDS default: AUTOMATIC, infinite lease)
+  be_readers.xml      RELIABLE writers, BEST_EFFORT timing and pose readers (the
+                      Fast DDS default pairing; a RELIABLE writer serves
+                      both kinds of reader, so every subscriber still matches)
+  no_limits.xml       no resource limits (Fast DDS default max_instances = 10:
+                      fine for one transmitter, loses the 11th)
 
 Run from this directory: python3 make_profiles.py
 """
@@ -32,6 +40,7 @@ MAX_INSTANCES = 256  # transmitters per keyed topic; Fast DDS's default of 10 lo
 
 
 def endpoint(kind, name, depth, rel, extra, durability="VOLATILE", keyed=True):
+    keyed = keyed and LIMITS
     rl = (f"<resourceLimitsQos><max_samples>{MAX_INSTANCES * depth}</max_samples>"
           f"<max_instances>{MAX_INSTANCES}</max_instances><max_samples_per_instance>{depth}"
           f"</max_samples_per_instance><allocated_samples>{min(MAX_INSTANCES * depth, 1024)}</allocated_samples>"
@@ -47,7 +56,15 @@ def endpoint(kind, name, depth, rel, extra, durability="VOLATILE", keyed=True):
 """
 
 
-def profile(transport=None, data_sharing=None, publish_mode=None, reliability="RELIABLE"):
+LIMITS = True
+
+
+def profile(transport=None, data_sharing=None, publish_mode=None, reliability="RELIABLE", deadline=True,
+            live=True, limits=True, reader_reliability=None):
+    global LIMITS
+    LIMITS = limits
+    dl50, dl100 = (DL50, DL100) if deadline else ("", "")
+    lv = liveliness if live else (lambda *a: "")
     tr_desc, part_tr = "", ""
     if transport == "udp":
         tr_desc = """    <transport_descriptors>
@@ -73,10 +90,11 @@ def profile(transport=None, data_sharing=None, publish_mode=None, reliability="R
       <rtps><name>lps</name>{part_tr}</rtps>
     </participant>
 """
-    out += endpoint("data_writer", "lps_timing_writer", 4, reliability, DL50 + liveliness(1, 250000000) + w)
-    out += endpoint("data_reader", "lps_timing_reader", 4, reliability, DL50 + liveliness(2) + r)
-    out += endpoint("data_writer", "lps_pose_writer", 1, reliability, DL50 + liveliness(1, 250000000) + w)
-    out += endpoint("data_reader", "lps_pose_reader", 16, reliability, DL100 + r)
+    out += endpoint("data_writer", "lps_timing_writer", 4, reliability, dl50 + lv(1, 250000000) + w)
+    rr = reader_reliability or reliability
+    out += endpoint("data_reader", "lps_timing_reader", 4, rr, dl50 + lv(2) + r)
+    out += endpoint("data_writer", "lps_pose_writer", 1, reliability, dl50 + lv(1, 250000000) + w)
+    out += endpoint("data_reader", "lps_pose_reader", 16, rr, dl100 + r)
     out += endpoint("data_writer", "lps_health_writer", 1, "RELIABLE", liveliness(5, 500000000) + pm, "TRANSIENT_LOCAL")
     out += endpoint("data_reader", "lps_health_reader", 4, "RELIABLE", "", "TRANSIENT_LOCAL")
     out += endpoint("data_writer", "lps_truth_writer", 64, "RELIABLE", pm)
@@ -92,6 +110,10 @@ VARIANTS = {
     "datasharing_off": {"data_sharing": "OFF"},
     "async": {"publish_mode": "ASYNCHRONOUS"},
     "best_effort": {"reliability": "BEST_EFFORT"},
+    "no_deadline": {"deadline": False},
+    "no_liveliness": {"live": False},
+    "no_limits": {"limits": False},
+    "be_readers": {"reader_reliability": "BEST_EFFORT"},
 }
 
 if __name__ == "__main__":
