@@ -419,43 +419,13 @@ void BM_Solve(benchmark::State& st, Solver* solver, const Scenario* sc) {
   st.counters["receivers"] = static_cast<double>(sc->revs[0].obs.size());
 }
 
-void BM_Pipeline(benchmark::State& st, Pipeline* pl, const Scenario* sc) {
-  if (sc->revs.empty()) {
-    st.SkipWithError("no revolution with enough visible receivers");
-    return;
-  }
-  SolveResult r;
-  r.message.reserve(1024);
-  std::string stages;
-  stages.reserve(256);
-  pl->ResetTracking();
-  for (const Rev& rv : sc->revs)
-    pl->Solve(rv.obs.data(), static_cast<int>(rv.obs.size()), sc->cal.omega, rv.t, &r, &stages);
-  Tally t;
-  size_t i = 0;
-  double t_off = 0;
-  const double span = sc->revs.back().t + sc->cal.PeriodSeconds();
-  pl->ResetTracking();
-  AllocWindow aw;
-  for (auto _ : st) {
-    const Rev& rv = sc->revs[i];
-    if (++i == sc->revs.size()) {
-      i = 0;
-      t_off += span + 1.0;  // the trajectory restarts: let tracking expire
-    }
-    pl->Solve(rv.obs.data(), static_cast<int>(rv.obs.size()), sc->cal.omega, rv.t + t_off, &r, &stages);
-    benchmark::DoNotOptimize(r.pose);
-    t.Add(r, rv.truth);
-  }
-  aw.Report(st, st.iterations());
-  ReportTally(st, t);
-}
-
-// The chain at the sweep rate: the thread sleeps one sweep period (1/rev_per_s)
-// between revolutions, as the node's worker does, so each solve starts with
-// whatever the idle period left in the caches, TLB and branch predictors.
-// Manual time: only the solve is timed. Compare with Pipeline/... (back-to-back).
-void BM_PipelineAtRate(benchmark::State& st, Pipeline* pl, const Scenario* sc) {
+// The chain through lps::Pipeline with its own tracking. Back to back
+// (Pipeline/...), or at the sweep rate (PipelineAtRate/...): the thread then
+// sleeps one sweep period (1/rev_per_s) before each revolution, as the node's
+// solving thread does, so each solve starts with whatever the idle period
+// left in the caches, TLB and branch predictors; manual time, only the solve
+// is timed.
+void BM_Pipeline(benchmark::State& st, Pipeline* pl, const Scenario* sc, bool at_rate) {
   if (sc->revs.empty()) {
     st.SkipWithError("no revolution with enough visible receivers");
     return;
@@ -472,27 +442,31 @@ void BM_PipelineAtRate(benchmark::State& st, Pipeline* pl, const Scenario* sc) {
   double t_off = 0;
   const double span = sc->revs.back().t + sc->cal.PeriodSeconds();
   const auto period = std::chrono::duration<double>(sc->cal.PeriodSeconds());
+  const bool spin = std::getenv("LPS_BENCH_SPIN") != nullptr;  // experiment: busy-wait instead of sleeping
   pl->ResetTracking();
+  AllocWindow aw;
   for (auto _ : st) {
     const Rev& rv = sc->revs[i];
     if (++i == sc->revs.size()) {
       i = 0;
-      t_off += span + 1.0;
+      t_off += span + 1.0;  // the trajectory restarts: let tracking expire
     }
-    if (std::getenv("LPS_BENCH_SPIN")) {  // experiment: busy-wait instead of sleeping
-      const auto until = std::chrono::steady_clock::now() + period;
-      while (std::chrono::steady_clock::now() < until) {
+    if (at_rate) {
+      if (spin) {
+        const auto until = std::chrono::steady_clock::now() + period;
+        while (std::chrono::steady_clock::now() < until) {
+        }
+      } else {
+        std::this_thread::sleep_for(period);
       }
-    } else {
-      std::this_thread::sleep_for(period);
     }
     const auto t0 = std::chrono::steady_clock::now();
     pl->Solve(rv.obs.data(), static_cast<int>(rv.obs.size()), sc->cal.omega, rv.t + t_off, &r, &stages);
-    const auto t1 = std::chrono::steady_clock::now();
+    if (at_rate) st.SetIterationTime(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     benchmark::DoNotOptimize(r.pose);
-    st.SetIterationTime(std::chrono::duration<double>(t1 - t0).count());
     t.Add(r, rv.truth);
   }
+  if (!at_rate) aw.Report(st, st.iterations());
   ReportTally(st, t);
 }
 
@@ -701,12 +675,13 @@ int Setup(int* argc, char** argv) {
       for (int n : kReceivers) {
         const Scenario* sc = GetScenario(kind, n);
         benchmark::RegisterBenchmark(
-            ("Pipeline/" + p->ChainString() + "/" + kind + "/" + std::to_string(n)).c_str(), BM_Pipeline, p, sc)
+            ("Pipeline/" + p->ChainString() + "/" + kind + "/" + std::to_string(n)).c_str(), BM_Pipeline, p, sc,
+            false)
             ->Unit(benchmark::kMicrosecond);
       }
     // At the sweep rate (sleeping a period between solves): 6 receivers, moving.
-    benchmark::RegisterBenchmark(("PipelineAtRate/" + p->ChainString() + "/moving/6").c_str(), BM_PipelineAtRate, p,
-                                 GetScenario("moving", 6))
+    benchmark::RegisterBenchmark(("PipelineAtRate/" + p->ChainString() + "/moving/6").c_str(), BM_Pipeline, p,
+                                 GetScenario("moving", 6), true)
         ->Unit(benchmark::kMicrosecond)
         ->UseManualTime()
         ->Iterations(90);
