@@ -10,6 +10,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <csignal>
@@ -98,6 +99,18 @@ int main(int argc, char** argv) {
     tw->get_publication_matched_status(ms);
     if (ms.current_count > 0) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  // A truth subscriber (lps_echo) discovered later than the node would miss
+  // the first truths (VOLATILE): give it up to one more second.
+  if (uw && ms.current_count > 0) {
+    const auto one_more = std::chrono::steady_clock::now() + std::chrono::duration<double>(1.0);
+    const auto truth_until = std::min(wait_until, one_more);
+    fdds::PublicationMatchedStatus ts;
+    while (!g_stop && std::chrono::steady_clock::now() < truth_until) {
+      uw->get_publication_matched_status(ts);
+      if (ts.current_count > 0) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
   }
   if (!quiet) {
     std::fprintf(stderr, "lps_sim_pub: domain %d, %zu transmitter(s) on %s", opt.domain_id, src->size(),
