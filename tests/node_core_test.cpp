@@ -115,7 +115,7 @@ TEST(NodeOptions, ParsesTheSection) {
                                                   "  qos_file: lps_qos.xml\n  queue_depth: 5\n  max_hits: 8\n"
                                                   "  dispatch: inline\n")));
   EXPECT_EQ(o.domain_id, 17);
-  EXPECT_EQ(o.dispatch, "inline");
+  EXPECT_STREQ(DispatchModeName(o.dispatch), "inline");
   EXPECT_EQ(o.HealthTopic(), "rt/lps/health");
   EXPECT_EQ(o.queue_depth, 5);
   EXPECT_EQ(o.max_hits, 8);
@@ -316,7 +316,7 @@ TEST_P(NodeCoreTest, SolvesRejectsAndIsolatesTransmitters) {
   NodeCore core(&sink);
   std::string e;
   ASSERT_TRUE(core.Start(Cfg(Y(kChainA, kChainB)), &e)) << e;
-  EXPECT_EQ(core.options().dispatch, GetParam());
+  EXPECT_EQ(DispatchModeName(core.options().dispatch), GetParam());
   SimSource src(Cfg(Yaml(kChainA, kChainB)), {}, Static());
   std::map<std::pair<int, int64_t>, SimRevolution> truth;
   int bad = 0;

@@ -54,13 +54,6 @@ struct Dispatcher::Worker {
   }
 };
 
-const char* DispatchModeName(DispatchMode m) { return m == DispatchMode::INLINE ? "inline" : "worker"; }
-bool ParseDispatchMode(const std::string& s, DispatchMode* m) {
-  if (s == "worker") return *m = DispatchMode::WORKER, true;
-  if (s == "inline") return *m = DispatchMode::INLINE, true;
-  return false;
-}
-
 Dispatcher::Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits, DispatchMode mode)
     : sink_(sink), health_(health), depth_(queue_depth < 1 ? 1 : queue_depth), max_hits_(max_hits), mode_(mode) {}
 

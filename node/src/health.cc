@@ -43,8 +43,8 @@ uint64_t HealthRegistry::OnSample(int id, int64_t sweep, uint64_t* total) {
   if (!t) return 0;
   ++t->c.samples_in;
   uint64_t gap = 0;
-  if (t->c.last_sweep >= 0 && sweep > t->c.last_sweep + 1) gap = static_cast<uint64_t>(sweep - t->c.last_sweep - 1);
-  t->c.last_sweep = sweep;
+  if (t->last_sweep >= 0 && sweep > t->last_sweep + 1) gap = static_cast<uint64_t>(sweep - t->last_sweep - 1);
+  t->last_sweep = sweep;
   t->c.sweeps_missed += gap;
   node_.sweeps_missed += gap;
   if (total) *total = t->c.sweeps_missed;

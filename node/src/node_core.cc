@@ -106,8 +106,7 @@ bool NodeCore::Start(const Config& cfg, std::string* error) {
   spdlog::info("plugins in {}: {}", host->directory(), host->AvailableList());
   for (const auto& e : host->errors()) spdlog::warn("plugin not loaded: {}", e);
   hosts_.push_back(host);
-  DispatchMode mode = DispatchMode::WORKER;
-  ParseDispatchMode(opts.dispatch, &mode);  // validated by ParseNodeOptions
+  const DispatchMode mode = opts.dispatch;
   dispatcher_ = std::make_unique<Dispatcher>(sink_, &health_, opts.queue_depth, opts.max_hits, mode);
   spdlog::info("dispatch: {} ({})", DispatchModeName(mode),
                mode == DispatchMode::INLINE ? "solving on the DDS receive thread"

@@ -65,6 +65,14 @@ void CheckKeys(const Config& cfg, const YAML::Node& map, const std::string& fiel
 
 }  // namespace
 
+const char* DispatchModeName(DispatchMode m) { return m == DispatchMode::INLINE ? "inline" : "worker"; }
+
+bool ParseDispatchMode(const std::string& s, DispatchMode* m) {
+  if (s == "worker") return *m = DispatchMode::WORKER, true;
+  if (s == "inline") return *m = DispatchMode::INLINE, true;
+  return false;
+}
+
 NodeOptions ParseNodeOptions(const Config& cfg) {
   NodeOptions o;
   const fs::path base = cfg.path.empty() || cfg.path[0] == '<' ? fs::path() : fs::path(cfg.path).parent_path();
@@ -115,9 +123,9 @@ NodeOptions ParseNodeOptions(const Config& cfg) {
       get("truth_reader", &o.profiles.truth_reader);
     }
     if (n["dispatch"]) {
-      o.dispatch = Str(cfg, n["dispatch"], "dispatch");
-      if (o.dispatch != "worker" && o.dispatch != "inline")
-        Fail(cfg, n["dispatch"], "dispatch", "unknown mode '" + o.dispatch + "' (worker, inline)");
+      const std::string d = Str(cfg, n["dispatch"], "dispatch");
+      if (!ParseDispatchMode(d, &o.dispatch))
+        Fail(cfg, n["dispatch"], "dispatch", "unknown mode '" + d + "' (worker, inline)");
     }
     if (n["queue_depth"]) o.queue_depth = static_cast<int>(Int(cfg, n["queue_depth"], "queue_depth", 1, 1024));
     if (n["max_hits"]) o.max_hits = static_cast<int>(Int(cfg, n["max_hits"], "max_hits", 1, 64));

@@ -103,8 +103,8 @@ inline double WrapTwoPi(double a) {
 inline double WrapPi(double a) {
   // The common cases, exact: within one turn of the principal range.
   if (a > -kPi && a <= kPi) return a;
-  if (a > kPi && a - kTwoPi > -kPi && a - kTwoPi <= kPi) return a - kTwoPi;
-  if (a <= -kPi && a + kTwoPi > -kPi && a + kTwoPi <= kPi) return a + kTwoPi;
+  if (a > kPi && a <= 3 * kPi) return a - kTwoPi;
+  if (a <= -kPi && a > -3 * kPi) return a + kTwoPi;
   double r = std::fmod(a + kPi, kTwoPi);
   if (r <= 0) r += kTwoPi;
   return r - kPi;

@@ -19,6 +19,7 @@
 
 #include <lps/pipeline.h>
 #include <lps_node/health.h>
+#include <lps_node/node_options.h>
 #include <lps_node/sample.h>
 
 #include <chrono>
@@ -30,10 +31,6 @@
 #include <thread>
 
 namespace lps::node {
-
-enum class DispatchMode { WORKER, INLINE };
-const char* DispatchModeName(DispatchMode m);
-bool ParseDispatchMode(const std::string& s, DispatchMode* m);
 
 class Dispatcher {
  public:

@@ -29,7 +29,6 @@ struct TransmitterHealthSnapshot {
   // overwritten while the node was busy). A sweep at or below the last one
   // (transmitter restart) restarts the count without adding to it.
   uint64_t sweeps_missed = 0;
-  int64_t last_sweep = -1;
   uint64_t requested_deadline_missed = 0;
   uint64_t offered_deadline_missed = 0;
   int64_t solve_ns_p50 = 0, solve_ns_p90 = 0, solve_ns_p99 = 0, solve_ns_max = 0;
@@ -88,6 +87,7 @@ class HealthRegistry {
     TransmitterHealthSnapshot c;
     std::vector<int64_t> window;  // ring of solve times, kWindow
     size_t next = 0, filled = 0;
+    int64_t last_sweep = -1;  // of the last sample received (sweeps_missed)
   };
   Tx* FindLocked(int id);
 

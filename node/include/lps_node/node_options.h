@@ -36,13 +36,18 @@ struct QosProfiles {
   std::string truth_reader = "lps_truth_reader";
 };
 
+// Where solving runs (node.dispatch; lps_node/dispatcher.h).
+enum class DispatchMode { WORKER, INLINE };
+const char* DispatchModeName(DispatchMode m);                    // "worker", "inline"
+bool ParseDispatchMode(const std::string& s, DispatchMode* m);  // false: unknown name
+
 struct NodeOptions {
   std::string name = "lps_node";
   int domain_id = 0;
   std::string topic_prefix = "lps/";
   std::string qos_file;  // absolute or relative to the working directory after parsing; "" = none
   QosProfiles profiles;
-  std::string dispatch = "worker";  // worker | inline (lps::node::DispatchMode)
+  DispatchMode dispatch = DispatchMode::WORKER;
   int queue_depth = 2;
   int max_hits = 64;
   int64_t max_strobe_spread_ns = 1000;
