@@ -56,22 +56,6 @@ bool BodyLineFromAnglesMoving(const TransmitterCalibration& cal, double theta1, 
   return LineFromPlanes(n1, -cal.planes[0].d + n1.dot(v_body) * t1, n2, -cal.planes[1].d + n2.dot(v_body) * t2, line);
 }
 
-Eigen::RowVector3d HitAngleGradient(const Plane& pl, const Vec3& p) {
-  const double a = pl.n.x(), b = pl.n.y(), c = pl.n.z();
-  const double A = a * p.x() + b * p.y();
-  const double B = a * p.y() - b * p.x();
-  const double rho2 = A * A + B * B;
-  const double rho = std::sqrt(rho2);
-  const double k = p.z() * c + pl.d;
-  const double w = -k / rho;
-  const Eigen::RowVector3d dA(a, b, 0), dB(-b, a, 0);
-  const Eigen::RowVector3d dpsi = (A * dB - B * dA) / rho2;
-  const Eigen::RowVector3d drho = (A * dA + B * dB) / rho;
-  const Eigen::RowVector3d dw = -Eigen::RowVector3d(0, 0, c) / rho + (k / rho2) * drho;
-  const double s = std::sqrt(std::max(1e-300, 1.0 - w * w));
-  return dpsi + dw / s;  // theta = psi - acos(w); d acos(w) = -dw / sqrt(1 - w^2)
-}
-
 Eigen::Matrix<double, 2, 6> HitAngleJacobian(const TransmitterCalibration& cal, const Pose& pose, const Vec3& L) {
   // P_b = C^T Exp(-[r]x) (L - T - dp)  =>  dP_b/ddp = -C^T, dP_b/dr = C^T [L - T]x
   const Vec3 r = L - pose.T;
@@ -92,16 +76,18 @@ bool PoseCovariance(const TransmitterCalibration& cal, const Pose& pose, const V
   // Rows of HitAngleJacobian without forming dP: with h = C g^T (the hit
   // angle's gradient g w.r.t. the body point, in navigation axes) and
   // r = L - T, the row is [-h^T, (h x r)^T], because g C^T [r]x = (h x r)^T.
-  Mat6 info = Mat6::Zero();
+  // Only the lower triangle of info = sum j j^T is accumulated (21 of 36).
+  double info[6][6] = {};
   const Mat3& C = pose.C;
   for (int i = 0; i < n; ++i) {
     const Vec3 r = landmarks[i] - pose.T;
     const Vec3 pb = C.transpose() * r;
     for (int m = 0; m < 2; ++m) {
       const Vec3 h = C * HitAngleGradient(cal.planes[m], pb).transpose();
-      Vec6 j;
-      j << -h, h.cross(r);
-      info.noalias() += j * j.transpose();
+      const Vec3 hr = h.cross(r);
+      const double j[6] = {-h.x(), -h.y(), -h.z(), hr.x(), hr.y(), hr.z()};
+      for (int a = 0; a < 6; ++a)
+        for (int b = 0; b <= a; ++b) info[a][b] += j[a] * j[b];
     }
   }
   // info = L D L^T without pivoting (info is symmetric positive
@@ -110,16 +96,16 @@ bool PoseCovariance(const TransmitterCalibration& cal, const Pose& pose, const V
   // Singular, or conditioned worse than 1e12: no covariance.
   double L[6][6] = {}, D[6];
   double dmax = 0;
-  for (int j = 0; j < 6; ++j) dmax = std::max(dmax, info(j, j));
+  for (int j = 0; j < 6; ++j) dmax = std::max(dmax, info[j][j]);
   if (!(dmax > 0) || !std::isfinite(dmax)) return false;
   for (int j = 0; j < 6; ++j) {
-    double d = info(j, j);
+    double d = info[j][j];
     for (int k = 0; k < j; ++k) d -= L[j][k] * L[j][k] * D[k];
     if (!(d > 1e-12 * dmax)) return false;
     D[j] = d;
     L[j][j] = 1.0;
     for (int i = j + 1; i < 6; ++i) {
-      double v = info(i, j);
+      double v = info[i][j];
       for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k] * D[k];
       L[i][j] = v / d;
     }

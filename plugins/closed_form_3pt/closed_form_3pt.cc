@@ -132,7 +132,7 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
     return out->status;
   }
 
-  p3p::Candidate cands[p3p::kMaxCandidates];
+  p3p::Candidate* const cands = cands_;
   int unconverged = 0, tried = 0;
   // Scoring stops early above `cutoff`: a candidate beyond it can be neither
   // the best, nor tied with it (best x tie_factor, or 3 sigma, for the prior

@@ -71,6 +71,9 @@ class ClosedForm3pt final : public Solver {
  private:
   Options opt_;
   p3p::RankingCache ranking_;  // the receivers seen last revolution, ranked
+  // Candidate scratch: a local array would default-construct kMaxCandidates
+  // poses (C = I, T = 0) per solve, ~0.5 us of stores (perf).
+  p3p::Candidate cands_[p3p::kMaxCandidates];
 };
 
 }  // namespace lps

@@ -89,7 +89,7 @@ SolveStatus LinearLsq::Solve(const SolveInput& in, SolveResult* out) {
   wmps::SeedOptions so;
   so.collinear_sine = opt_.collinear_sine;
   so.max_triples = opt_.max_triples;
-  wmps::Seed seed;
+  wmps::Seed& seed = seed_;
   if (!wmps::MakeSeed(in, n, so, "linear_lsq", &seed, out)) return out->status;
   out->candidates = seed.candidates;
 

@@ -42,6 +42,7 @@
 #pragma once
 
 #include <lps/solver.h>
+#include <lps/wmps_seed.h>
 
 #include <memory>
 #include <string>
@@ -78,6 +79,7 @@ class LinearLsq final : public Solver {
 
  private:
   Options opt_;
+  wmps::Seed seed_;  // scratch reused across solves (no per-solve initialisation)
 };
 
 }  // namespace lps

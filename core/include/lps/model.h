@@ -5,6 +5,7 @@
 #include <lps/calibration.h>
 #include <lps/types.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <optional>
@@ -79,7 +80,23 @@ bool BodyLineFromAnglesMoving(const TransmitterCalibration& cal, double theta1, 
                               double spin_rate, const Vec3& v_body, BodyLine* line);
 
 // Gradient of the (unwrapped) hit angle with respect to the body point.
-Eigen::RowVector3d HitAngleGradient(const Plane& pl, const Vec3& p_body);
+// With theta = psi - acos(w) (HitAngleT), psi the azimuth of p_body minus that
+// of n, w = -k / rho, k = n_z z + d, rho = |n_xy| |p_xy|:
+//   d psi      = (-y, x, 0) / |p_xy|^2            (the same for both planes)
+//   -d acos(w) = [(0, 0, -n_z) + k (x, y, 0) / |p_xy|^2] / sqrt(rho^2 - k^2)
+// using rho sqrt(1 - w^2) = sqrt(rho^2 - k^2): one square root and two
+// divisions. Out of reach (|w| >= 1) the root is clamped at 1e-150 rho, as
+// sqrt(max(1e-300, 1 - w^2)) would. On the spin axis (p_xy = 0) it is not finite.
+inline Eigen::RowVector3d HitAngleGradient(const Plane& pl, const Vec3& p_body) {
+  const double x = p_body.x(), y = p_body.y();
+  const double q2 = x * x + y * y;
+  const double k = pl.n.z() * p_body.z() + pl.d;
+  const double rho2 = (pl.n.x() * pl.n.x() + pl.n.y() * pl.n.y()) * q2;
+  const double f = 1.0 / std::sqrt(std::max(1e-300 * rho2, rho2 - k * k));
+  const double iq = 1.0 / q2;
+  const double kfq = k * f * iq;
+  return Eigen::RowVector3d(-y * iq + kfq * x, x * iq + kfq * y, -pl.n.z() * f);
+}
 
 // Jacobian (2 x 6) of a receiver's two hit angles at nav point `landmark`
 // with respect to the pose perturbation (dx, dy, dz, rx, ry, rz) of DESIGN.md

@@ -60,6 +60,11 @@ struct Seed {
   int candidates = 0;        // P3P candidates considered (0 with a prior)
   int triples = 0;           // P3P triples solved
   bool from_prior = false;
+  // MakeSeed's P3P candidates (scratch). Kept here so that a Seed reused
+  // across solves (a solver member) does not default-construct
+  // kMaxCandidates poses (C = I, T = 0) on every call: about 4 KB of stores,
+  // 0.5 us of a 3 us solve (perf, bench Solve/*/6).
+  p3p::Candidate cands[p3p::kMaxCandidates];
 };
 
 // Misfit of receiver i's line and its landmark mapped into the body frame by
@@ -162,7 +167,7 @@ inline bool MakeSeed(const SolveInput& in, int n, const SeedOptions& opt, const 
     return false;
   }
 
-  p3p::Candidate cands[p3p::kMaxCandidates];
+  p3p::Candidate* cands = s->cands;
   int unconverged = 0;
   const int nc = p3p::EnumerateCandidates(
       s->lines, landmarks, rank, n == 3, opt.max_misfit_rad,
