@@ -168,6 +168,7 @@ int SolveRanges(const Line L[3], const Vec3 X[3], Ranges out[4], int* unconverge
   const double D12 = (X[0] - X[1]).squaredNorm();
   const double D13 = (X[0] - X[2]).squaredNorm();
   const double D23 = (X[1] - X[2]).squaredNorm();
+  const double d_scale = std::max({D12, D13, D23});
   const double c12 = L[0].f.dot(L[1].f), c13 = L[0].f.dot(L[2].f), c23 = L[1].f.dot(L[2].f);
   const double K1 = D13 / D12, K2 = D23 / D12, dK = K1 - K2;
   // v = N(u) / M(u) from the difference of the two conics, then substitute
@@ -207,6 +208,7 @@ int SolveRanges(const Line L[3], const Vec3 X[3], Ranges out[4], int* unconverge
     Eigen::Vector3d l(s1, u * s1, v * s1);
     // Newton on the exact non-central system.
     bool ok = false;
+    double prev_step = 1e300, prev_g = 1e300;
     for (int it = 0; it < 12; ++it) {
       Vec3 P[3];
       for (int i = 0; i < 3; ++i) P[i] = L[i].p + l[i] * L[i].f;
@@ -220,15 +222,30 @@ int SolveRanges(const Line L[3], const Vec3 X[3], Ranges out[4], int* unconverge
       if (!(std::fabs(det) > 1e-300)) break;
       const Eigen::Vector3d gh = 0.5 * g;
       // Inverse of [[a,-b,0],[c,0,-e],[0,f,-h]] times gh, by its adjugate.
-      const Eigen::Vector3d step(((e * f) * gh[0] + (-b * h) * gh[1] + (b * e) * gh[2]) / det,
-                                 ((c * h) * gh[0] + (-a * h) * gh[1] + (a * e) * gh[2]) / det,
-                                 ((c * f) * gh[0] + (-a * f) * gh[1] + (b * c) * gh[2]) / det);
+      const double idet = 1.0 / det;
+      const Eigen::Vector3d step(((e * f) * gh[0] + (-b * h) * gh[1] + (b * e) * gh[2]) * idet,
+                                 ((c * h) * gh[0] + (-a * h) * gh[1] + (a * e) * gh[2]) * idet,
+                                 ((c * f) * gh[0] + (-a * f) * gh[1] + (b * c) * gh[2]) * idet);
       if (!step.allFinite()) break;
       l -= step;
-      if (step.lpNorm<Eigen::Infinity>() < 1e-12 * (1.0 + l.lpNorm<Eigen::Infinity>())) {
+      const double sn = step.lpNorm<Eigen::Infinity>(), scale = 1.0 + l.lpNorm<Eigen::Infinity>();
+      // Converged: the step is below 1e-12 (relative), or Newton is in its
+      // quadratic regime (the step shrank 1000x) and the error left after
+      // this step, ~ s^3 / s_prev^2, is below 1e-13: saves the confirming step.
+      const bool quadratic = it >= 1 && sn < 1e-3 * prev_step && sn * sn * sn < 1e-13 * scale * prev_step * prev_step;
+      if (sn < 1e-12 * scale || quadratic) {
         ok = true;
         break;
       }
+      // A seed from a complex pair far from any real root wanders: the
+      // residual stops falling. Near a double root Newton is linear but the
+      // residual still falls (~4x per step), so this keeps those seeds; and a
+      // residual already at rounding level (1e-9 of the squared distances) is
+      // never a reason to stop. Saves ~5 of 12 futile steps per such seed.
+      const double gn = g.lpNorm<Eigen::Infinity>();
+      if (it >= 2 && gn > 0.5 * prev_g && gn > 1e-9 * d_scale) break;
+      prev_step = sn;
+      prev_g = gn;
     }
     if (!ok || !(l.minCoeff() > 0)) {
       ++*unconverged;
