@@ -168,7 +168,6 @@ int SolveRanges(const Line L[3], const Vec3 X[3], Ranges out[4], int* unconverge
   const double D12 = (X[0] - X[1]).squaredNorm();
   const double D13 = (X[0] - X[2]).squaredNorm();
   const double D23 = (X[1] - X[2]).squaredNorm();
-  const double d_scale = std::max({D12, D13, D23});
   const double c12 = L[0].f.dot(L[1].f), c13 = L[0].f.dot(L[2].f), c23 = L[1].f.dot(L[2].f);
   const double K1 = D13 / D12, K2 = D23 / D12, dK = K1 - K2;
   // v = N(u) / M(u) from the difference of the two conics, then substitute
@@ -208,7 +207,7 @@ int SolveRanges(const Line L[3], const Vec3 X[3], Ranges out[4], int* unconverge
     Eigen::Vector3d l(s1, u * s1, v * s1);
     // Newton on the exact non-central system.
     bool ok = false;
-    double prev_step = 1e300, prev_g = 1e300;
+    double prev_step = 1e300;
     for (int it = 0; it < 12; ++it) {
       Vec3 P[3];
       for (int i = 0; i < 3; ++i) P[i] = L[i].p + l[i] * L[i].f;
@@ -237,15 +236,7 @@ int SolveRanges(const Line L[3], const Vec3 X[3], Ranges out[4], int* unconverge
         ok = true;
         break;
       }
-      // A seed from a complex pair far from any real root wanders: the
-      // residual stops falling. Near a double root Newton is linear but the
-      // residual still falls (~4x per step), so this keeps those seeds; and a
-      // residual already at rounding level (1e-9 of the squared distances) is
-      // never a reason to stop. Saves ~5 of 12 futile steps per such seed.
-      const double gn = g.lpNorm<Eigen::Infinity>();
-      if (it >= 2 && gn > 0.5 * prev_g && gn > 1e-9 * d_scale) break;
       prev_step = sn;
-      prev_g = gn;
     }
     if (!ok || !(l.minCoeff() > 0)) {
       ++*unconverged;
