@@ -45,8 +45,21 @@ bool HitResiduals(const TransmitterCalibration& cal, const Pose& pose, const Obs
   const Vec3 pb = pose.ToBody(o.landmark);
   bool ok = true;
   for (int m = 0; m < 2; ++m) {
+    // HitAngleT's theta = atan2(B, A) - acos(w) with one atan2: it is the
+    // argument of (A + iB)(w - i sqrt(1 - w^2)), here scaled by rho (w rho = -k).
+    const Plane& pl = cal.planes[m];
+    const double A = pl.n.x() * pb.x() + pl.n.y() * pb.y();
+    const double B = pl.n.x() * pb.y() - pl.n.y() * pb.x();
+    const double rho2 = A * A + B * B;
+    const double k = pl.n.z() * pb.z() + pl.d;
     double th;
-    ok &= HitAngleT(cal.planes[m], pb.x(), pb.y(), pb.z(), &th);
+    if (k * k < rho2) {
+      const double s = std::sqrt(rho2 - k * k);
+      th = std::atan2(-B * k - A * s, -A * k + B * s);
+    } else {  // out of reach (|w| >= 1), as HitAngleT
+      th = std::atan2(B, A);
+      ok = false;
+    }
     r[m] = WrapPi(o.theta[m] - th);
   }
   return ok;
