@@ -16,6 +16,15 @@ if(LPS_BUILD_BENCH)
                      --logdir ${CMAKE_CURRENT_BINARY_DIR})
     set_tests_properties(bench_e2e_echo_smoke bench_e2e_node_smoke PROPERTIES TIMEOUT 120 LABELS bench)
     set_tests_properties(bench_e2e_echo_smoke PROPERTIES FIXTURES_SETUP e2e_json)
+    if(TARGET lps_bench_pingpong)
+      # Data-sharing ping-pong (bench/e2e/pingpong): pong in the background,
+      # 1 s of ping with the unkeyed type over data-sharing ON (creation fails
+      # if data-sharing cannot be used).
+      add_test(NAME bench_pingpong_smoke
+               COMMAND bash -c "\"$0\" --role pong --type unkeyed --profile ds_on_rel --domain 173 --pong-timeout 30 & p=$!; \"$0\" --role ping --type unkeyed --profile ds_on_rel --domain 173 --seconds 1 --rate 100; r=$?; kill $p 2>/dev/null; wait $p; exit $r"
+                       $<TARGET_FILE:lps_bench_pingpong>)
+      set_tests_properties(bench_pingpong_smoke PROPERTIES TIMEOUT 60 LABELS bench)
+    endif()
     if(TARGET lps_bench_plot)
       # The plot of that run: a PNG is written (its content is not checked).
       add_test(NAME bench_plot_smoke
