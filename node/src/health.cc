@@ -118,25 +118,43 @@ void HealthRegistry::OnReload(bool ok, const std::string& what) {
 }
 
 HealthSnapshot HealthRegistry::Snapshot() const {
-  std::lock_guard<std::mutex> l(m_);
-  HealthSnapshot s = node_;
-  s.uptime_ns = HostNowNs() - start_ns_;
-  std::vector<int64_t> w;
-  for (const auto& [id, t] : tx_) {
-    TransmitterHealthSnapshot c = t.c;
-    if (t.filled > 0) {
-      w.assign(t.window.begin(), t.window.begin() + static_cast<long>(t.filled));
-      std::sort(w.begin(), w.end());
-      auto pct = [&](double p) {
-        const size_t i = std::min(w.size() - 1, static_cast<size_t>(p * static_cast<double>(w.size() - 1) + 0.5));
-        return w[i];
-      };
-      c.solve_ns_p50 = pct(0.5);
-      c.solve_ns_p90 = pct(0.9);
-      c.solve_ns_p99 = pct(0.99);
-      c.solve_ns_max = w.back();
+  // Copy under m_, sort outside it: with the inline dispatch every solve
+  // records into this registry on the DDS receive thread, and sorting kWindow
+  // solve times per transmitter under m_ blocked those threads for 0.6-1 ms
+  // once per health period at 100 transmitters; with only the copies under m_,
+  // a concurrent OnPose waited at most ~0.15-0.3 ms (measured, 100 x 1024).
+  std::lock_guard<std::mutex> sl(snap_m_);
+  HealthSnapshot s;
+  std::vector<size_t> filled;
+  {
+    std::lock_guard<std::mutex> l(m_);
+    s = node_;
+    s.transmitters.reserve(tx_.size());
+    filled.reserve(tx_.size());
+    snap_windows_.resize(tx_.size() * kWindow);
+    size_t i = 0;
+    for (const auto& [id, t] : tx_) {
+      s.transmitters.push_back(t.c);
+      filled.push_back(t.filled);
+      std::copy(t.window.begin(), t.window.begin() + static_cast<long>(t.filled),
+                snap_windows_.begin() + static_cast<long>(i * kWindow));
+      ++i;
     }
-    s.transmitters.push_back(std::move(c));
+  }
+  s.uptime_ns = HostNowNs() - start_ns_;
+  for (size_t i = 0; i < filled.size(); ++i) {
+    if (filled[i] == 0) continue;
+    const auto w = snap_windows_.begin() + static_cast<long>(i * kWindow);
+    const size_t n = filled[i];
+    std::sort(w, w + static_cast<long>(n));
+    auto pct = [&](double p) {
+      return w[static_cast<long>(std::min(n - 1, static_cast<size_t>(p * static_cast<double>(n - 1) + 0.5)))];
+    };
+    TransmitterHealthSnapshot& c = s.transmitters[i];
+    c.solve_ns_p50 = pct(0.5);
+    c.solve_ns_p90 = pct(0.9);
+    c.solve_ns_p99 = pct(0.99);
+    c.solve_ns_max = w[static_cast<long>(n - 1)];
   }
   return s;
 }

@@ -92,6 +92,10 @@ class HealthRegistry {
   Tx* FindLocked(int id);
 
   mutable std::mutex m_;
+  // Snapshot's copy of the solve-time windows, sorted outside m_ (kept and
+  // reused: fresh buffers per snapshot cost page faults). Guarded by snap_m_.
+  mutable std::mutex snap_m_;
+  mutable std::vector<int64_t> snap_windows_;
   HealthSnapshot node_;  // node-level counters (transmitters left empty)
   std::map<int, Tx> tx_;
   int64_t start_ns_;
