@@ -47,3 +47,23 @@ function(lps_add_tool name)
   target_link_libraries(${name} PRIVATE lps::core lps::warnings ${T_LIBS})
   install(TARGETS ${name} RUNTIME DESTINATION bin)
 endfunction()
+
+# lps_fastddsgen(<out_var> <idl>)
+# C++ type support generated from <idl> by fastddsgen at build time into
+# ${CMAKE_CURRENT_BINARY_DIR}/generated (build outputs, never committed).
+# Sets <out_var> to the two generated .cxx sources; the headers sit beside
+# them (add the directory as a SYSTEM include so their warnings stay out of
+# ours). Needs FASTDDSGEN (find_program) in the caller's scope.
+function(lps_fastddsgen out_var idl)
+  get_filename_component(stem ${idl} NAME_WE)
+  set(out ${CMAKE_CURRENT_BINARY_DIR}/generated)
+  set(gen ${out}/${stem}.h ${out}/${stem}.cxx ${out}/${stem}PubSubTypes.h ${out}/${stem}PubSubTypes.cxx)
+  add_custom_command(
+    OUTPUT ${gen}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${out}
+    COMMAND ${FASTDDSGEN} -cs -replace -d ${out} ${idl}
+    DEPENDS ${idl}
+    COMMENT "fastddsgen ${stem}.idl"
+    VERBATIM)
+  set(${out_var} ${out}/${stem}.cxx ${out}/${stem}PubSubTypes.cxx PARENT_SCOPE)
+endfunction()
