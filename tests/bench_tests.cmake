@@ -16,6 +16,12 @@ if(LPS_BUILD_BENCH)
                      --logdir ${CMAKE_CURRENT_BINARY_DIR})
     set_tests_properties(bench_e2e_echo_smoke bench_e2e_node_smoke PROPERTIES TIMEOUT 120 LABELS bench)
     set_tests_properties(bench_e2e_echo_smoke PROPERTIES FIXTURES_SETUP e2e_json)
+    # The paired runner (echo and node driven at the same time), one 2 s round.
+    add_test(NAME bench_e2e_paired_smoke
+             COMMAND ${PROJECT_SOURCE_DIR}/bench/e2e/run_paired.sh ${CMAKE_BINARY_DIR}
+                     ${CMAKE_CURRENT_BINARY_DIR}/e2e_paired_smoke 2 1 1)
+    set_tests_properties(bench_e2e_paired_smoke PROPERTIES TIMEOUT 120 LABELS bench
+                         ENVIRONMENT "LPS_BENCH_DOMAIN=175" PASS_REGULAR_EXPRESSION "\\| 1 \\| [0-9]+ \\| [0-9]+ \\|")
     if(TARGET lps_bench_pingpong)
       # Data-sharing ping-pong (bench/e2e/pingpong): pong in the background,
       # 1 s of ping with the unkeyed type over data-sharing ON (creation fails

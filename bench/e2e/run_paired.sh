@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Paired end-to-end runs (bench/README.md): the echo baseline and lps_node are
+# driven at the same time, each by its own lps_bench_e2e on its own DDS domain,
+# so both see the same host load and scheduling events (run_e2e.sh runs them
+# one after the other, minutes apart, and the p99 difference then swings by
+# milliseconds on a shared VM). Usage:
+#   bench/e2e/run_paired.sh [BUILD_DIR] [OUT_DIR] [SECONDS] [ROUNDS] [TRANSMITTERS]
+# Defaults: 30 s, 3 rounds, 1 transmitter, 30 Hz, profiles/baseline.xml.
+# Writes OUT_DIR/paired_<round>_{echo,node}.json and OUT_DIR/PAIRED.md.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+build="${1:-$here/../../build}"
+out="${2:-$build/e2e-paired}"
+secs="${3:-30}"
+rounds="${4:-3}"
+ntx="${5:-1}"
+bin="$build/bin"
+qos="${LPS_PAIRED_QOS:-$here/profiles/baseline.xml}"
+dom="${LPS_BENCH_DOMAIN:-81}"
+[[ -x "$bin/lps_bench_e2e" ]] || { echo "$0: $bin/lps_bench_e2e not found (build with LPS_BUILD_BENCH=ON)" >&2; exit 1; }
+mkdir -p "$out/logs_echo" "$out/logs_node"
+
+for r in $(seq 1 "$rounds"); do
+  echo "round $r/$rounds: echo and node, ${ntx} transmitter(s) x 30 Hz, ${secs} s, at the same time" >&2
+  "$bin/lps_bench_e2e" --domain "$dom" --logdir "$out/logs_echo" --qos "$qos" --label "paired_${r}_echo" \
+    --case "echo:${ntx}:30:${secs}" --out "$out/paired_${r}_echo.json" >/dev/null &
+  pe=$!
+  "$bin/lps_bench_e2e" --domain $((dom + 1)) --logdir "$out/logs_node" --qos "$qos" --label "paired_${r}_node" \
+    --case "node:${ntx}:30:${secs}" --out "$out/paired_${r}_node.json" >/dev/null &
+  pn=$!
+  rc=0
+  wait "$pe" || rc=$?
+  wait "$pn" || rc=$?
+  [[ $rc -eq 0 ]] || { echo "$0: round $r failed (see $out/logs_*)" >&2; exit "$rc"; }
+done
+
+python3 - "$out" "$rounds" "$secs" "$ntx" "$qos" > "$out/PAIRED.md" <<'PY'
+import json, os, sys
+out, rounds, secs, ntx, qos = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
+print(f"# Paired end-to-end runs: echo and node at the same time ({ntx} tx x 30 Hz, {secs} s per round, {os.path.basename(qos)})")
+print()
+print("| round | echo p50 | node p50 | Δp50 | echo p99 | node p99 | Δp99 | solve p50 | solve p99 | Δp50 ≤ solve p50 + 50 | Δp99 ≤ solve p99 + 50 | lost (echo/node) |")
+print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- | --- |")
+for r in range(1, rounds + 1):
+    e = json.load(open(f"{out}/paired_{r}_echo.json"))["cases"][0]
+    n = json.load(open(f"{out}/paired_{r}_node.json"))["cases"][0]
+    if not (e["ok"] and n["ok"]):
+        print(f"| {r} | failed: {e.get('error', '')} {n.get('error', '')} |")
+        continue
+    el, nl, sp = e["latency_us"], n["latency_us"], n["split_us"]
+    d50, d99 = nl["p50"] - el["p50"], nl["p99"] - el["p99"]
+    yes = lambda ok: "yes" if ok else "no"
+    print(f"| {r} | {el['p50']:.0f} | {nl['p50']:.0f} | {d50:.0f} | {el['p99']:.0f} | {nl['p99']:.0f} | {d99:.0f} | "
+          f"{sp['solve_p50']:.0f} | {sp['solve_p99']:.0f} | {yes(d50 <= sp['solve_p50'] + 50)} | "
+          f"{yes(d99 <= sp['solve_p99'] + 50)} | {e['lost']}/{n['lost']} |")
+PY
+cat "$out/PAIRED.md"
