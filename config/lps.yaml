@@ -9,6 +9,8 @@
 tracking:
   max_age_s: 0.2          # a previous pose younger than this seeds iterative solvers (wMPS eq. 30)
   twist_window: 3         # revolutions over which the velocity is fitted (least-squares line) for motion models
+  refine_only_when_tracked: false  # true: tracked revolutions run only the chain's last stage from the prediction
+                                   # (full chain on failure or flag); the chain at 30 Hz 78 -> 53 us (bench/README.md)
 
 residual_flag_factor: 5   # residual RMS above 5 sigma => status HIGH_RESIDUAL (pose kept, flagged)
 

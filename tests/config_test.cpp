@@ -104,6 +104,15 @@ TEST(Config, BadNumberAndSyntax) {
   EXPECT_NE(e.find("empty"), std::string::npos) << e;
 }
 
+TEST(Config, RefineOnlyWhenTrackedIsABoolean) {
+  EXPECT_FALSE(ParseConfig(kGood, "test.yaml").tracking.refine_only_when_tracked);
+  const Config cfg = ParseConfig(std::string(kGood) + "tracking: {refine_only_when_tracked: true}\n", "test.yaml");
+  EXPECT_TRUE(cfg.tracking.refine_only_when_tracked);
+  const std::string e = ErrorOf(std::string(kGood) + "tracking: {refine_only_when_tracked: maybe}\n");
+  EXPECT_NE(e.find("tracking.refine_only_when_tracked"), std::string::npos) << e;
+  EXPECT_NE(e.find("expected true or false, got 'maybe'"), std::string::npos) << e;
+}
+
 TEST(Config, SolverOptionsAreMergedAndLocated) {
   const std::string y = std::string(kGood) + "solver_options:\n  closed_form_3pt: {tie_factor: 4}\n";
   const Config cfg = ParseConfig(y, "test.yaml");

@@ -138,5 +138,52 @@ TEST(Pipeline, DefaultChainOnAMovingTransmitter) {
   EXPECT_LT(worst, 1e-2);
 }
 
+TEST(Pipeline, RefineOnlyWhenTrackedMatchesTheFullChain) {
+  // tracking.refine_only_when_tracked: on tracked revolutions only ml_refine
+  // runs, from the tracked prediction; the poses must match the full chain's
+  // (the same maximum-likelihood optimum), and the chain must still run where
+  // there is no twist yet (the first revolutions) or the refinement fails.
+  Config full = test::ReferenceConfig();
+  Config fast = full;
+  fast.tracking.refine_only_when_tracked = true;
+  std::string e;
+  auto pf = Pipeline::Create(test::Plugins(), full.transmitters[0], full, &e);
+  ASSERT_TRUE(pf) << e;
+  auto pr = Pipeline::Create(test::Plugins(), fast.transmitters[0], fast, &e);
+  ASSERT_TRUE(pr) << e;
+  SimOptions so;
+  so.seed = 11;
+  Simulator sim(test::RefCal(), test::RefMap(), so);
+  const auto revs = sim.Run(CircleWeave{}, 150);
+  int refine_only = 0, full_chain = 0, ok_full = 0, ok_fast = 0;
+  double worst_diff = 0;
+  for (const auto& rev : revs) {
+    const auto obs = ToObs(rev);
+    const double t = (rev.t0 - so.start_ns) * 1e-9;
+    SolveResult a, b;
+    std::string sa, sb;
+    const SolveStatus s1 = pf->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega, t, &a, &sa);
+    const SolveStatus s2 = pr->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega, t, &b, &sb);
+    ok_full += s1 == SolveStatus::OK;
+    ok_fast += s2 == SolveStatus::OK;
+    if (sb == "ml_refine") {
+      ++refine_only;
+      EXPECT_EQ(s2, SolveStatus::OK) << rev.sweep;  // only an OK refinement skips the chain
+    } else {
+      ++full_chain;
+      EXPECT_EQ(sb.rfind("closed_form_3pt", 0), 0u) << rev.sweep << ": " << sb;
+    }
+    if (rev.sweep < 2) {
+      EXPECT_NE(sb, "ml_refine") << "no twist before two tracked revolutions";
+    }
+    if (rev.sweep >= 10 && s1 == SolveStatus::OK && s2 == SolveStatus::OK)
+      worst_diff = std::max(worst_diff, (a.pose.T - b.pose.T).norm());
+  }
+  EXPECT_GT(refine_only, 120);
+  EXPECT_GE(full_chain, 2);
+  EXPECT_GE(ok_fast, ok_full - 2);
+  EXPECT_LT(worst_diff, 1e-4) << "metres between the two pipelines' poses";
+}
+
 }  // namespace
 }  // namespace lps

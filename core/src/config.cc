@@ -65,6 +65,15 @@ class Parser {
     }
   }
 
+  bool Bool(const YAML::Node& n, const std::string& field) const {
+    if (!n.IsScalar()) Fail(n, field, "expected true or false");
+    try {
+      return n.as<bool>();
+    } catch (const YAML::BadConversion&) {
+      Fail(n, field, "expected true or false, got '" + n.Scalar() + "'");
+    }
+  }
+
   std::string String(const YAML::Node& n, const std::string& field) const {
     if (!n.IsScalar()) Fail(n, field, "expected a string");
     return n.Scalar();
@@ -173,7 +182,9 @@ class Parser {
     }
     if (root["tracking"]) {
       const YAML::Node t = root["tracking"];
-      CheckKeys(t, "tracking", {"max_age_s", "twist_window"});
+      CheckKeys(t, "tracking", {"max_age_s", "twist_window", "refine_only_when_tracked"});
+      if (t["refine_only_when_tracked"])
+        cfg.tracking.refine_only_when_tracked = Bool(t["refine_only_when_tracked"], "tracking.refine_only_when_tracked");
       if (t["max_age_s"]) cfg.tracking.max_age_s = Double(t["max_age_s"], "tracking.max_age_s");
       if (t["twist_window"]) cfg.tracking.twist_window = Int(t["twist_window"], "tracking.twist_window");
       if (cfg.tracking.max_age_s < 0) Fail(t["max_age_s"], "tracking.max_age_s", "must be >= 0");

@@ -107,6 +107,25 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
   if (has_twist) in.twist = &twist;
 
   if (stages) stages->clear();
+  if (tracking_.refine_only_when_tracked && has_twist && stages_.size() > 1) {
+    // Only the refinement, from the tracked prediction; the whole chain below
+    // if it fails or would be flagged.
+    Solver& last = *stages_.back();
+    stage_result_.status = SolveStatus::INTERNAL_ERROR;
+    stage_result_.message.clear();
+    stage_result_.has_twist = false;
+    stage_result_.candidates = 0;
+    stage_result_.iterations = 0;
+    if (last.Solve(in, &stage_result_) == SolveStatus::OK &&
+        !(stage_result_.rms_residual_rad > residual_flag_factor_ * calib_.sigma)) {
+      *out = stage_result_;
+      if (stages) *stages = names_.back();
+      history_.push_back({t, out->pose});
+      out->solve_ns =
+          std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - start).count();
+      return out->status;
+    }
+  }
   bool have = false;
   bool last_stage_ok = false;
   Pose seed;

@@ -30,6 +30,11 @@ struct TrackingOptions {
   // Revolutions over which the twist (velocity) is fitted for motion models
   // (least-squares line; see Pipeline::TrackedPrior for the measured choice).
   int twist_window = 3;
+  // With a tracked prediction (previous revolution tracked, twist known) run
+  // only the chain's last stage (the refinement), seeded by the prediction;
+  // the whole chain runs when that stage fails or is flagged. Saves the seed
+  // stages' time on every tracked revolution. Off by default.
+  bool refine_only_when_tracked = false;
 };
 
 struct TransmitterConfig {

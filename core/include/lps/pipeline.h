@@ -11,6 +11,10 @@
 //   stages that model motion.
 // - A pose whose residual RMS exceeds residual_flag_factor * sigma gets status
 //   HIGH_RESIDUAL (pose kept, flagged).
+// - tracking.refine_only_when_tracked: when a tracked prediction with a twist
+//   exists, only the last stage runs, seeded by the prediction (`stages` is
+//   then that stage's name alone); an unflagged OK result ends there, anything
+//   else runs the whole chain as above.
 #pragma once
 
 #include <lps/config.h>
