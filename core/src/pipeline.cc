@@ -90,6 +90,15 @@ bool Pipeline::TrackedPrior(double t, Pose* prior, Twist* twist) const {
   return true;
 }
 
+SolveStatus Pipeline::RunStage(size_t i, const SolveInput& in) {
+  stage_result_.status = SolveStatus::INTERNAL_ERROR;
+  stage_result_.message.clear();
+  stage_result_.has_twist = false;
+  stage_result_.candidates = 0;
+  stage_result_.iterations = 0;
+  return stages_[i]->Solve(in, &stage_result_);
+}
+
 SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double t, SolveResult* out,
                             std::string* stages) {
   const auto start = std::chrono::steady_clock::now();
@@ -107,17 +116,11 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
   if (has_twist) in.twist = &twist;
 
   if (stages) stages->clear();
+  const double flag_rad = residual_flag_factor_ * calib_.sigma;
   if (tracking_.refine_only_when_tracked && has_twist && stages_.size() > 1) {
     // Only the refinement, from the tracked prediction; the whole chain below
     // if it fails or would be flagged.
-    Solver& last = *stages_.back();
-    stage_result_.status = SolveStatus::INTERNAL_ERROR;
-    stage_result_.message.clear();
-    stage_result_.has_twist = false;
-    stage_result_.candidates = 0;
-    stage_result_.iterations = 0;
-    if (last.Solve(in, &stage_result_) == SolveStatus::OK &&
-        !(stage_result_.rms_residual_rad > residual_flag_factor_ * calib_.sigma)) {
+    if (RunStage(stages_.size() - 1, in) == SolveStatus::OK && !(stage_result_.rms_residual_rad > flag_rad)) {
       *out = stage_result_;
       if (stages) *stages = names_.back();
       history_.push_back({t, out->pose});
@@ -133,12 +136,7 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
   out->message.clear();
   for (size_t i = 0; i < stages_.size(); ++i) {
     if (have) in.prior = &seed;
-    stage_result_.status = SolveStatus::INTERNAL_ERROR;
-    stage_result_.message.clear();
-    stage_result_.has_twist = false;
-    stage_result_.candidates = 0;
-    stage_result_.iterations = 0;
-    const SolveStatus s = stages_[i]->Solve(in, &stage_result_);
+    const SolveStatus s = RunStage(i, in);
     if (i + 1 == stages_.size()) last_stage_ok = HasPose(s);
     if (stages) {
       if (!stages->empty()) *stages += '>';
@@ -158,7 +156,7 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
       *out = stage_result_;  // keep the first failure's status and message unless a later stage succeeds
     }
   }
-  if (have && out->status == SolveStatus::OK && out->rms_residual_rad > residual_flag_factor_ * calib_.sigma) {
+  if (have && out->status == SolveStatus::OK && out->rms_residual_rad > flag_rad) {
     out->status = SolveStatus::HIGH_RESIDUAL;
     char buf[160];
     std::snprintf(buf, sizeof buf, "residual RMS %.3g rad is %.1f x sigma (flag above %.1f x)", out->rms_residual_rad,

@@ -76,6 +76,8 @@ class Pipeline {
     size_t head_ = 0, count_ = 0;
   };
   bool TrackedPrior(double t, Pose* prior, Twist* twist) const;
+  // Stage i on `in` into stage_result_ (reset first).
+  SolveStatus RunStage(size_t i, const SolveInput& in);
 
   TransmitterCalibration calib_;
   LandmarkMap landmarks_;
