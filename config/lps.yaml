@@ -52,4 +52,8 @@ node:
   max_hits: 64                    # more hits in one timing sample => INVALID_INPUT
   max_strobe_spread_ns: 1000      # the hits of one sample must share the strobe t0
   health_period_s: 1.0
+  # A transmitter that sends nothing for this long misses a timing deadline
+  # (Health requested_deadline_missed, logged); about 1.5 revolutions at
+  # 30 rev/s. Checked by the node, not by a DDS deadline (lps_qos.xml). 0 = off.
+  timing_deadline_s: 0.05
   log_level: info

@@ -3,16 +3,31 @@
   LPS QoS profiles (Fast DDS 2.9 XML). Loaded explicitly by lps_node,
   lps_sim_pub and lps_echo (node.qos_file in the YAML), never implicitly.
 
-  Deadlines: about 1.5 revolutions at 30 rev/s = 50 ms. A writer's deadline
-  must be <= the reader's or they do not match: timing writer 50 ms <= node's
-  timing reader 50 ms; node's pose writer 50 ms <= any reader (default
-  readers have an infinite deadline). For faster transmitters shorten the
-  writers' periods; for slower ones lengthen all of them.
+  Deadlines: only the pose writer offers one (50 ms, about 1.5 revolutions at
+  30 rev/s): the contract to subscribers, who may request any deadline >= it
+  (default readers request none). The node's timing deadline is its own
+  (node.timing_deadline_s, counted in Health as requested_deadline_missed),
+  not a DDS deadline: Fast DDS restarts a deadline timer on every sample,
+  waking its event thread on the latency path, about 50-120 us per round trip
+  with deadlines on the timing writer, timing reader and pose reader
+  (bench/README.md, variant dds_deadlines). A hub writer offering a deadline
+  still matches this reader. For faster transmitters shorten the pose
+  writer's period and node.timing_deadline_s; for slower ones lengthen them.
 
-  Reliability RELIABLE and history KEEP_LAST (per instance = per transmitter)
-  so that default-QoS subscribers of common robot stacks (ROS 2: reliable,
-  keep-last, volatile) match. Liveliness AUTOMATIC with a finite lease (1 s)
-  so a vanished node or hub is noticed.
+  Reliability: writers RELIABLE, LPS's own readers (timing, pose) BEST_EFFORT,
+  the pairing Fast DDS's defaults make. A RELIABLE writer serves readers of
+  either kind, so every subscriber matches: ROS 2 default (reliable) and
+  "sensor data" (best-effort) pose subscribers alike. A BEST_EFFORT timing
+  reader also matches best-effort hub writers, which a RELIABLE one would not.
+  A lost revolution is counted (Health sweeps_missed) instead of repaired: a
+  repair comes a NACK round trip (or a heartbeat period, 3 s by default)
+  later, when a newer revolution has already been solved, so it would not
+  improve the served pose. Measured: the RELIABLE readers cost about
+  150-250 us per round trip at 30 Hz here (bench/README.md, variant
+  reliable_readers). A deployment that logs every revolution should log the
+  timing topic with its own RELIABLE reader, or set this one to RELIABLE.
+  History KEEP_LAST (per instance = per transmitter). Liveliness AUTOMATIC with
+  a finite lease (1 s) so a vanished node or hub is noticed.
 
 Resource limits: up to 256 instances (transmitters) per keyed topic. Fast
 DDS's default of 10 instances lost 90 % of the poses with 100 transmitters
@@ -37,7 +52,6 @@ the fastest same-host variant, within run-to-run spread at the median.
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
-        <deadline><period><sec>0</sec><nanosec>50000000</nanosec></period></deadline>
         <liveliness>
           <kind>AUTOMATIC</kind>
           <lease_duration><sec>1</sec><nanosec>0</nanosec></lease_duration>
@@ -51,9 +65,8 @@ the fastest same-host variant, within run-to-run spread at the median.
           <resourceLimitsQos><max_samples>1024</max_samples><max_instances>256</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
-        <reliability><kind>RELIABLE</kind></reliability>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
-        <deadline><period><sec>0</sec><nanosec>50000000</nanosec></period></deadline>
         <liveliness>
           <kind>AUTOMATIC</kind>
           <lease_duration><sec>2</sec><nanosec>0</nanosec></lease_duration>
@@ -78,16 +91,15 @@ the fastest same-host variant, within run-to-run spread at the median.
         </liveliness>
       </qos>
     </data_writer>
-    <!-- lps_echo and tests: keep every pose, deadline looser than the writer's -->
+    <!-- lps_echo and tests: best-effort like the timing reader, deep history, no deadline (see above) -->
     <data_reader profile_name="lps_pose_reader">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos>
           <resourceLimitsQos><max_samples>16384</max_samples><max_instances>256</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
-        <reliability><kind>RELIABLE</kind></reliability>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
-        <deadline><period><sec>0</sec><nanosec>100000000</nanosec></period></deadline>
       </qos>
     </data_reader>
 

@@ -215,6 +215,7 @@ int main(int argc, char** argv) {
     if (duration > 0 && std::chrono::steady_clock::now() - t0 >= std::chrono::duration<double>(duration)) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
+  const bool own_deadline = !(pr->get_qos().deadline().period == eprosima::fastrtps::c_TimeInfinite);
   // Stop the listeners before reading the store.
   part->Delete(pr);
   part->Delete(ur);
@@ -276,6 +277,9 @@ int main(int argc, char** argv) {
                 static_cast<unsigned long long>(store.health.sweeps_missed()));
   else
     std::printf("  deadline misses  (no health sample received)\n");
-  std::printf("  echo reader deadline misses %llu\n", static_cast<unsigned long long>(store.own_deadline_missed));
+  if (!own_deadline)
+    std::printf("  echo reader deadline misses: none requested (profile %s)\n", opt.profiles.pose_reader.c_str());
+  else
+    std::printf("  echo reader deadline misses %llu\n", static_cast<unsigned long long>(store.own_deadline_missed));
   return 0;
 }

@@ -100,6 +100,10 @@ int main(int argc, char** argv) {
     if (ms.current_count > 0) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
+  // This writer has matched, but the node's BEST_EFFORT timing reader
+  // (config/lps_qos.xml) drops what arrives before it has matched this
+  // writer in turn, which discovery does a moment later: let it settle.
+  if (ms.current_count > 0) std::this_thread::sleep_for(std::chrono::milliseconds(100));
   // A truth subscriber (lps_echo) discovered later than the node would miss
   // the first truths (VOLATILE): give it up to one more second.
   if (uw && ms.current_count > 0) {

@@ -106,6 +106,7 @@ TEST(NodeOptions, DefaultsAndQosFileBesideTheYaml) {
   EXPECT_EQ(o.TimingTopic(), "lps/timing");
   EXPECT_EQ(o.PoseTopic(), "lps/pose");
   EXPECT_EQ(o.queue_depth, 2);
+  EXPECT_DOUBLE_EQ(o.timing_deadline_s, 0.05);
   EXPECT_EQ(o.qos_file, std::string(LPS_SOURCE_DIR) + "/config/lps_qos.xml");
 }
 
@@ -113,12 +114,13 @@ TEST(NodeOptions, ParsesTheSection) {
   const NodeOptions o = ParseNodeOptions(Cfg(Yaml(kChainA, kChainB,
                                                   "node:\n  domain_id: 17\n  topic_prefix: rt/lps/\n"
                                                   "  qos_file: lps_qos.xml\n  queue_depth: 5\n  max_hits: 8\n"
-                                                  "  dispatch: inline\n")));
+                                                  "  dispatch: inline\n  timing_deadline_s: 0\n")));
   EXPECT_EQ(o.domain_id, 17);
   EXPECT_STREQ(DispatchModeName(o.dispatch), "inline");
   EXPECT_EQ(o.HealthTopic(), "rt/lps/health");
   EXPECT_EQ(o.queue_depth, 5);
   EXPECT_EQ(o.max_hits, 8);
+  EXPECT_DOUBLE_EQ(o.timing_deadline_s, 0);
 }
 
 TEST(NodeOptions, ErrorsNameFileLineAndField) {
@@ -137,6 +139,12 @@ TEST(NodeOptions, ErrorsNameFileLineAndField) {
                ConfigError);
   EXPECT_THROW(ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  log_level: loud\n"))),
                ConfigError);
+  try {
+    ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  timing_deadline_s: -1\n")));
+    FAIL() << "accepted a negative timing deadline";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("node.timing_deadline_s"), std::string::npos) << e.what();
+  }
   try {
     ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  dispatch: threads\n")));
     FAIL() << "accepted an unknown dispatch mode";
@@ -240,6 +248,42 @@ TEST(Health, CountsAndPercentiles) {
 }
 
 // ---------------------------------------------------------------- dispatcher
+// The node's own timing deadline (node.timing_deadline_s): one miss per whole
+// period without a sample, counted once, restarted by every sample; the next
+// check time is the earliest deadline that could pass.
+TEST(Health, TimingDeadlinesCountWholeSilentPeriodsOnce) {
+  HealthRegistry h;
+  h.SetTransmitter(1, "a");
+  h.SetTransmitter(2, "b");
+  constexpr int64_t ms = 1'000'000, P = 50 * ms;
+  std::vector<std::pair<int, uint64_t>> missed;
+  EXPECT_EQ(h.CheckTimingDeadlines(0, P, &missed), -1);  // nothing received yet: nothing to miss
+  h.OnSample(1, 0, nullptr, 1000 * ms);
+  h.OnSample(2, 0, nullptr, 1010 * ms);
+  h.OnSample(9, 0, nullptr, 1010 * ms);  // not configured: not watched
+  EXPECT_EQ(h.CheckTimingDeadlines(1049 * ms, P, &missed), 1050 * ms);
+  EXPECT_TRUE(missed.empty());
+  // 1: 2 whole periods silent (1000 -> 1120 ms); 2: 2 as well (1010 -> 1120).
+  EXPECT_EQ(h.CheckTimingDeadlines(1120 * ms, P, &missed), 1150 * ms);
+  EXPECT_EQ(missed, (std::vector<std::pair<int, uint64_t>>{{1, 2}, {2, 2}}));
+  missed.clear();
+  EXPECT_EQ(h.CheckTimingDeadlines(1125 * ms, P, &missed), 1150 * ms);  // already counted
+  EXPECT_TRUE(missed.empty());
+  h.OnSample(1, 1, nullptr, 1130 * ms);  // restarts 1's deadline
+  EXPECT_EQ(h.CheckTimingDeadlines(1161 * ms, P, &missed), 1180 * ms);
+  EXPECT_EQ(missed, (std::vector<std::pair<int, uint64_t>>{{2, 3}}));
+  missed.clear();
+  h.OnSample(2, 1, nullptr, 1170 * ms);
+  h.OnSample(1, 2, nullptr);  // no arrival time: the deadline is not restarted
+  EXPECT_EQ(h.CheckTimingDeadlines(1185 * ms, P, &missed), 1220 * ms);
+  EXPECT_EQ(missed, (std::vector<std::pair<int, uint64_t>>{{1, 3}}));
+  const HealthSnapshot s = h.Snapshot();
+  EXPECT_EQ(s.Find(1)->requested_deadline_missed, 3u);
+  EXPECT_EQ(s.Find(2)->requested_deadline_missed, 3u);
+  EXPECT_EQ(s.requested_deadline_missed, 6u);
+  EXPECT_EQ(h.CheckTimingDeadlines(1185 * ms, 0, &missed), -1);  // period 0: off
+}
+
 TEST(Dispatcher, DropsStaleRevolutionsWhenBehindAndKeepsOrder) {
   const Config cfg = Cfg(Yaml(kChainA, kChainB));
   Collector sink;

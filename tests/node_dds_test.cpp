@@ -160,14 +160,24 @@ class Peer {
     part_->Delete(pose_reader_);
     part_->Delete(health_reader_);
   }
-  // Waits until the node's reader and writer are matched with ours.
-  bool WaitMatched() {
+  // Waits until the node's reader and writer are matched with ours. Our side
+  // matching is not enough: the timing and pose readers are BEST_EFFORT
+  // (config/lps_qos.xml), so a sample written before the other side has
+  // matched too is dropped, not repaired. With the node in this process
+  // (node != nullptr) its side is checked as well.
+  bool WaitMatched(DdsNode* node = nullptr) {
     for (int i = 0; i < 500; ++i) {
-      dds::PublicationMatchedStatus pm;
-      dds::SubscriptionMatchedStatus sm;
+      dds::PublicationMatchedStatus pm, node_pm;
+      dds::SubscriptionMatchedStatus sm, node_sm;
       writer->get_publication_matched_status(pm);
       pose_reader_->get_subscription_matched_status(sm);
-      if (pm.current_count > 0 && sm.current_count > 0) return true;
+      if (node) {
+        node->pose_writer()->get_publication_matched_status(node_pm);
+        node->timing_reader()->get_subscription_matched_status(node_sm);
+      }
+      if (pm.current_count > 0 && sm.current_count > 0 &&
+          (!node || (node_pm.current_count > 0 && node_sm.current_count > 0)))
+        return true;
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
     return false;
@@ -218,6 +228,7 @@ class InProcessNode {
     if (core) core->Stop();
     dds_.reset();
   }
+  DdsNode* dds() { return dds_.get(); }
   NodeOptions opt;
   std::unique_ptr<NodeCore> core;
 
@@ -276,7 +287,7 @@ TEST(NodeDds, EndToEndTwoTransmittersTwoChainsMatchOffline) {
   InProcessNode node(cfg);
   ASSERT_TRUE(node.core);
   Peer peer(node.opt);
-  ASSERT_TRUE(peer.WaitMatched());
+  ASSERT_TRUE(peer.WaitMatched(node.dds()));
 
   constexpr int kRevs = 320;
   SimSourceOptions so;
@@ -358,7 +369,7 @@ TEST(NodeDds, BadSamplesGiveInvalidInputPosesAndHealthWhileTheOtherTransmitterWo
   InProcessNode node(cfg);
   ASSERT_TRUE(node.core);
   Peer peer(node.opt);
-  ASSERT_TRUE(peer.WaitMatched());
+  ASSERT_TRUE(peer.WaitMatched(node.dds()));
   // Transmitter 2's sweeps 3, 6, 9, ... are broken, one kind after the other.
   const std::vector<std::pair<std::string, std::function<void(TimingSample&)>>> kinds = {
       {"UNKNOWN_RECEIVER", [](TimingSample& s) { s.hits[0].receiver_id = 77; }},
@@ -423,7 +434,7 @@ TEST(NodeDds, PausingThePublisherCountsDeadlineMissesAndResumingRestoresPoses) {
   InProcessNode node(cfg);
   ASSERT_TRUE(node.core);
   Peer peer(node.opt);
-  ASSERT_TRUE(peer.WaitMatched());
+  ASSERT_TRUE(peer.WaitMatched(node.dds()));
   SimSource src(cfg, {}, Static());
   PublishRealTime(peer, src, 15);
   ASSERT_TRUE(peer.WaitPose(2, 14));
@@ -458,7 +469,7 @@ TEST(NodeDds, RuntimeChainSwapTakesEffectOnTheNextRevolutionAndBadConfigKeepsThe
   InProcessNode node(cfg);
   ASSERT_TRUE(node.core);
   Peer peer(node.opt);
-  ASSERT_TRUE(peer.WaitMatched());
+  ASSERT_TRUE(peer.WaitMatched(node.dds()));
   SimSource src(cfg, {}, Static());
   auto phase = [&](int n) {
     const auto revs = PublishRealTime(peer, src, n);
@@ -510,7 +521,7 @@ TEST(NodeDds, LpsNodeProcessReloadsOnSighupAndExitsOnSigterm) {
     }
   } reaper{pid};
   Peer peer(ParseNodeOptions(cfg));
-  ASSERT_TRUE(peer.WaitMatched());
+  ASSERT_TRUE(peer.WaitMatched());  // our side only: the node's first revolutions may be dropped (see WaitMatched)
   SimSource src(cfg, {}, Static());
   auto phase = [&](int n) {
     const auto revs = PublishRealTime(peer, src, n);
@@ -529,7 +540,9 @@ TEST(NodeDds, LpsNodeProcessReloadsOnSighupAndExitsOnSigterm) {
   const int64_t last2 = phase(5);
   {
     std::lock_guard<std::mutex> l(peer.rx.m);
-    EXPECT_EQ((peer.rx.poses[{2, 0}].chain().to_string()), ChainString(kChainB));
+    const auto first = peer.rx.poses.lower_bound({2, 0});  // the earliest pose of transmitter 2, before the reload
+    ASSERT_TRUE(first != peer.rx.poses.end() && first->first.first == 2 && first->first.second < 5);
+    EXPECT_EQ(first->second.chain().to_string(), ChainString(kChainB));
     EXPECT_EQ((peer.rx.poses[{2, last}].chain().to_string()), ChainString(second));
     EXPECT_EQ((peer.rx.poses[{2, last2}].chain().to_string()), ChainString(second));
     EXPECT_EQ((peer.rx.poses[{2, last2}].status()), msg::OK);

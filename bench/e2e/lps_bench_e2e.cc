@@ -18,8 +18,11 @@
 // replicated as ids 1..N with rev_per_s = rate (optionally --chain), and
 // node.qos_file / domain_id / log_level set.
 //
-// Per case: published, received, lost, late (latency > one period), reader
-// deadline misses (on_requested_deadline_missed, from the QoS profile),
+// Per case: published, received, lost, late (latency > one period), deadline
+// misses (each whole 100 ms, kPoseDeadlineNs, between two consecutive poses
+// of a transmitter received here, or before its first; counted by the driver,
+// as a DDS reader requesting a 100 ms deadline would, without the DDS timer
+// that costs latency on every sample: bench/README.md),
 // latency p50/p90/p99/p99.9/max (us), and the target's CPU% from
 // /proc/<pid>/stat over the measured window.
 //
@@ -238,8 +241,12 @@ std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& 
 }
 
 // ---- pose reception
+constexpr int64_t kPoseDeadlineNs = 100'000'000;
+
 struct Rx : public fdds::DataReaderListener {
   static constexpr int kRing = 256;
+  std::vector<int64_t> last_rx;  // per transmitter: receive time of its last pose (Drain's thread only)
+  int64_t measure_start_ns = 0;  // written before first_measured is set
   int ntx = 1;
   std::vector<std::atomic<int64_t>> sweep_of, written_at;  // [tx * kRing + sweep % kRing]
   std::atomic<int64_t> first_measured{INT64_MAX};
@@ -251,7 +258,7 @@ struct Rx : public fdds::DataReaderListener {
   lps::msg::Pose p;
 
   explicit Rx(int n, size_t cap)
-      : ntx(n), sweep_of(n * kRing), written_at(n * kRing), lat(cap), in_leg(cap), out_leg(cap), solve(cap) {
+      : last_rx(n, 0), ntx(n), sweep_of(n * kRing), written_at(n * kRing), lat(cap), in_leg(cap), out_leg(cap), solve(cap) {
     for (auto& s : sweep_of) s = -1;
   }
   void Written(int tx, int64_t sweep, int64_t t) {
@@ -277,7 +284,11 @@ struct Rx : public fdds::DataReaderListener {
         continue;
       }
       const int64_t w = written_at[k].exchange(0, std::memory_order_relaxed);
-      if (w == 0 || sw < first_measured.load(std::memory_order_relaxed)) continue;
+      if (w == 0 || sw < first_measured.load(std::memory_order_acquire)) continue;
+      int64_t& last = last_rx[static_cast<size_t>(tx - 1)];
+      const int64_t from = last > 0 ? last : measure_start_ns;
+      if (now > from) deadline_missed += static_cast<uint64_t>((now - from) / kPoseDeadlineNs);
+      last = now;
       const size_t i = nlat.fetch_add(1);
       if (i < lat.size()) {
         lat[i] = now - w;
@@ -296,9 +307,6 @@ struct Rx : public fdds::DataReaderListener {
     }
   }
   void on_data_available(fdds::DataReader* r) override { Drain(r); }
-  void on_requested_deadline_missed(fdds::DataReader*, const fdds::RequestedDeadlineMissedStatus& s) override {
-    if (first_measured.load() != INT64_MAX) deadline_missed += s.total_count_change;
-  }
 };
 
 double Pct(std::vector<int64_t>& v, double q) {
@@ -324,8 +332,7 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   Rx rx(s.ntx, cap);
   fdds::DataWriter* w = d.Writer(d.timing, "lps_timing_writer");
   const bool waitset = o.recv == "waitset";
-  fdds::DataReader* r = waitset ? d.Reader(d.pose, "lps_pose_reader", &rx,
-                                          fdds::StatusMask::requested_deadline_missed())
+  fdds::DataReader* r = waitset ? d.Reader(d.pose, "lps_pose_reader", &rx, fdds::StatusMask::none())
                                : d.Reader(d.pose, "lps_pose_reader", &rx);
   if (!w || !r) {
     res.error = "cannot create timing writer / pose reader";
@@ -389,7 +396,8 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   int64_t wall0 = 0;
   for (int64_t k = 0; k < total_revs; ++k) {
     if (k == warm_revs) {
-      rx.first_measured = k;
+      rx.measure_start_ns = MonoNs();
+      rx.first_measured.store(k, std::memory_order_release);
       cpu0 = CpuSeconds(pid);
       wall0 = MonoNs();
     }

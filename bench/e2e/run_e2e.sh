@@ -33,7 +33,7 @@ if [[ "$what" == variants || "$what" == all ]]; then
   # lps_node requires its named profiles, so pure Fast DDS defaults are measured on the echo only.
   e2e --qos none --label fastdds_defaults --case echo:1:30:10 \
     --out "$out/v_fastdds_defaults.json" --md "$out/v_fastdds_defaults.md" || true
-  for v in baseline udp shm datasharing_off async best_effort; do
+  for v in baseline reliable_readers dds_deadlines udp shm datasharing_off async best_effort; do
     e2e --qos "$prof/$v.xml" --label "$v" --case echo:1:30:10 --case node:1:30:10 \
       --out "$out/v_$v.json" --md "$out/v_$v.md" || true
   done

@@ -6,7 +6,10 @@
 # milliseconds on a shared VM). Usage:
 #   bench/e2e/run_paired.sh [BUILD_DIR] [OUT_DIR] [SECONDS] [ROUNDS] [TRANSMITTERS]
 # Defaults: 30 s, 3 rounds, 1 transmitter, 30 Hz, profiles/baseline.xml.
-# Writes OUT_DIR/paired_<round>_{echo,node}.json and OUT_DIR/PAIRED.md.
+# LPS_PAIRED_DEFAULT_ECHO=1 adds a third driver at the same time: the echo with
+# Fast DDS's default QoS (no XML), the issue's "faster than the default-QoS
+# echo" reference.
+# Writes OUT_DIR/paired_<round>_{echo,node[,defecho]}.json and OUT_DIR/PAIRED.md.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 build="${1:-$here/../../build}"
@@ -28,9 +31,17 @@ for r in $(seq 1 "$rounds"); do
   "$bin/lps_bench_e2e" --domain $((dom + 1)) --logdir "$out/logs_node" --qos "$qos" --label "paired_${r}_node" \
     --case "node:${ntx}:30:${secs}" --out "$out/paired_${r}_node.json" >/dev/null &
   pn=$!
+  pd=
+  if [[ "${LPS_PAIRED_DEFAULT_ECHO:-0}" == 1 ]]; then
+    mkdir -p "$out/logs_defecho"
+    "$bin/lps_bench_e2e" --domain $((dom + 2)) --logdir "$out/logs_defecho" --qos none --label "paired_${r}_defecho" \
+      --case "echo:${ntx}:30:${secs}" --out "$out/paired_${r}_defecho.json" >/dev/null &
+    pd=$!
+  fi
   rc=0
   wait "$pe" || rc=$?
   wait "$pn" || rc=$?
+  [[ -z "$pd" ]] || wait "$pd" || rc=$?
   [[ $rc -eq 0 ]] || { echo "$0: round $r failed (see $out/logs_*)" >&2; exit "$rc"; }
 done
 
@@ -53,5 +64,24 @@ for r in range(1, rounds + 1):
     print(f"| {r} | {el['p50']:.0f} | {nl['p50']:.0f} | {d50:.0f} | {el['p99']:.0f} | {nl['p99']:.0f} | {d99:.0f} | "
           f"{sp['solve_p50']:.0f} | {sp['solve_p99']:.0f} | {yes(d50 <= sp['solve_p50'] + 50)} | "
           f"{yes(d99 <= sp['solve_p99'] + 50)} | {e['lost']}/{n['lost']} |")
+defs = [json.load(open(f"{out}/paired_{r}_defecho.json"))["cases"][0] if os.path.exists(f"{out}/paired_{r}_defecho.json")
+        else None for r in range(1, rounds + 1)]
+if any(defs):
+    print()
+    print("Against the echo with Fast DDS's default QoS (no XML), driven at the same time:")
+    print()
+    print("| round | default echo p50 | node p50 | node faster at p50 | default echo p99 | node p99 | node faster at p99 | lost (default echo) |")
+    print("| --- | ---: | ---: | --- | ---: | ---: | --- | ---: |")
+    for r, d in enumerate(defs, 1):
+        if d is None:
+            continue
+        n = json.load(open(f"{out}/paired_{r}_node.json"))["cases"][0]
+        if not (d["ok"] and n["ok"]):
+            print(f"| {r} | failed: {d.get('error', '')} {n.get('error', '')} |")
+            continue
+        dl, nl = d["latency_us"], n["latency_us"]
+        yes = lambda ok: "yes" if ok else "no"
+        print(f"| {r} | {dl['p50']:.0f} | {nl['p50']:.0f} | {yes(nl['p50'] < dl['p50'])} | {dl['p99']:.0f} | "
+              f"{nl['p99']:.0f} | {yes(nl['p99'] < dl['p99'])} | {d['lost']} |")
 PY
 cat "$out/PAIRED.md"

@@ -124,7 +124,14 @@ bool DdsNode::StartInput(NodeCore* core, std::string* error) {
                                        dds::StatusMask::all(), error);
   if (!timing_reader_) return false;
   const auto& dl = timing_reader_->get_qos().deadline().period;
-  spdlog::info("subscribed to {}; timing deadline {} ms", opt_.TimingTopic(), dl.seconds * 1e3 + dl.nanosec * 1e-6);
+  if (dl == eprosima::fastrtps::c_TimeInfinite)
+    spdlog::info("subscribed to {}; timing deadline checked by the node (node.timing_deadline_s), none in DDS",
+                 opt_.TimingTopic());
+  else
+    spdlog::warn("subscribed to {}; the timing reader's profile sets a DDS deadline of {} ms: its misses add to "
+                 "node.timing_deadline_s's, and Fast DDS restarts that timer on every sample, on the latency path "
+                 "(bench/README.md); set node.timing_deadline_s: 0 to count only the DDS one",
+                 opt_.TimingTopic(), dl.seconds * 1e3 + dl.nanosec * 1e-6);
   stop_health_ = false;
   health_thread_ = std::thread([this] { HealthLoop(); });
   return true;

@@ -36,12 +36,16 @@ void HealthRegistry::RemoveTransmitter(int id) {
   tx_.erase(id);
 }
 
-uint64_t HealthRegistry::OnSample(int id, int64_t sweep, uint64_t* total) {
+uint64_t HealthRegistry::OnSample(int id, int64_t sweep, uint64_t* total, int64_t arrival_ns) {
   std::lock_guard<std::mutex> l(m_);
   ++node_.samples_in;
   Tx* t = FindLocked(id);
   if (!t) return 0;
   ++t->c.samples_in;
+  if (arrival_ns >= 0) {
+    t->last_arrival_ns = arrival_ns;
+    t->deadline_periods_counted = 0;
+  }
   uint64_t gap = 0;
   if (t->last_sweep >= 0 && sweep > t->last_sweep + 1) gap = static_cast<uint64_t>(sweep - t->last_sweep - 1);
   t->last_sweep = sweep;
@@ -91,6 +95,28 @@ uint64_t HealthRegistry::OnRequestedDeadlineMissed(int id, uint64_t n) {
   node_.requested_deadline_missed += n;
   Tx* t = FindLocked(id);
   return t ? (t->c.requested_deadline_missed += n) : node_.requested_deadline_missed;
+}
+
+int64_t HealthRegistry::CheckTimingDeadlines(int64_t now_ns, int64_t period_ns,
+                                             std::vector<std::pair<int, uint64_t>>* missed) {
+  if (period_ns <= 0) return -1;
+  std::lock_guard<std::mutex> l(m_);
+  int64_t next = -1;
+  for (auto& [id, t] : tx_) {
+    if (t.last_arrival_ns < 0) continue;
+    const int64_t since = now_ns - t.last_arrival_ns;
+    const uint64_t periods = since > 0 ? static_cast<uint64_t>(since / period_ns) : 0;
+    if (periods > t.deadline_periods_counted) {
+      const uint64_t n = periods - t.deadline_periods_counted;
+      t.deadline_periods_counted = periods;
+      t.c.requested_deadline_missed += n;
+      node_.requested_deadline_missed += n;
+      if (missed) missed->emplace_back(id, t.c.requested_deadline_missed);
+    }
+    const int64_t due = t.last_arrival_ns + static_cast<int64_t>(t.deadline_periods_counted + 1) * period_ns;
+    if (next < 0 || due < next) next = due;
+  }
+  return next;
 }
 
 uint64_t HealthRegistry::OnOfferedDeadlineMissed(int id, uint64_t n) {

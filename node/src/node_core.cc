@@ -2,9 +2,18 @@
 
 #include <spdlog/spdlog.h>
 
+#include <chrono>
 #include <set>
 
 namespace lps::node {
+
+namespace {
+int64_t SteadyNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+int64_t DeadlineNs(const NodeOptions& o) { return static_cast<int64_t>(o.timing_deadline_s * 1e9 + 0.5); }
+}  // namespace
 
 bool SetLogLevel(const std::string& name) {
   const auto lvl = spdlog::level::from_str(name);
@@ -114,8 +123,34 @@ bool NodeCore::Start(const Config& cfg, std::string* error) {
                                                   std::to_string(opts.queue_depth));
   health_.SetNodeName(opts.name);
   Apply(cfg, std::move(pipelines), opts);
+  deadline_ns_ = DeadlineNs(opts);
+  if (opts.timing_deadline_s > 0)
+    spdlog::info("timing deadline: {} ms per transmitter (node.timing_deadline_s)", opts.timing_deadline_s * 1e3);
+  dl_stop_ = false;
+  dl_thread_ = std::thread([this] { DeadlineLoop(); });
   started_ = true;
   return true;
+}
+
+void NodeCore::DeadlineLoop() {
+  std::vector<std::pair<int, uint64_t>> missed;
+  missed.reserve(256);
+  std::unique_lock<std::mutex> l(dl_m_);
+  while (!dl_stop_) {
+    const int64_t period = deadline_ns_.load();
+    int64_t next = -1;
+    if (period > 0) {
+      missed.clear();
+      next = health_.CheckTimingDeadlines(SteadyNowNs(), period, &missed);
+      for (const auto& [id, n] : missed)
+        if (n <= 3 || n % 100 == 0)
+          spdlog::warn("timing deadline missed: transmitter {} sent no revolution in time ({} misses for it)", id, n);
+    }
+    // Samples restart deadlines without waking this thread: it wakes at the
+    // earliest deadline that could have passed, and re-checks.
+    const int64_t wait_ns = next < 0 ? (period > 0 ? period : 100'000'000) : std::max<int64_t>(next - SteadyNowNs(), 0);
+    dl_cv_.wait_for(l, std::chrono::nanoseconds(wait_ns + 1'000'000), [this] { return dl_stop_; });
+  }
 }
 
 bool NodeCore::Reload(const std::string& path, std::string* error) {
@@ -151,6 +186,8 @@ bool NodeCore::Reload(const Config& cfg, std::string* error) {
   }
   options_.max_strobe_spread_ns = opts.max_strobe_spread_ns;
   options_.health_period_s = opts.health_period_s;
+  options_.timing_deadline_s = opts.timing_deadline_s;
+  deadline_ns_ = DeadlineNs(opts);
   opts.max_hits = options_.max_hits;
   hosts_.push_back(host);
   spdlog::info("reload: plugins available: {}", host->AvailableList());
@@ -167,7 +204,7 @@ std::shared_ptr<const SampleValidator> NodeCore::validator() const {
 void NodeCore::OnTiming(const TimingSample& s) {
   if (!started_) return;
   uint64_t total = 0;
-  if (const uint64_t gap = health_.OnSample(s.transmitter_id, s.sweep, &total)) {
+  if (const uint64_t gap = health_.OnSample(s.transmitter_id, s.sweep, &total, SteadyNowNs())) {
     if (total <= 10 * gap || total % 100 < gap)
       spdlog::warn("transmitter {}: {} sweep(s) missing before sweep {} ({} so far): lost before the node",
                    s.transmitter_id, gap, s.sweep, total);
@@ -197,6 +234,12 @@ void NodeCore::OnTiming(const TimingSample& s) {
 }
 
 void NodeCore::Stop() {
+  {
+    std::lock_guard<std::mutex> l(dl_m_);
+    dl_stop_ = true;
+  }
+  dl_cv_.notify_all();
+  if (dl_thread_.joinable()) dl_thread_.join();
   if (dispatcher_) dispatcher_->Stop();
 }
 

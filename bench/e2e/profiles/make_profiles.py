@@ -6,19 +6,27 @@ liveliness, plus resource limits for up to 256 transmitters (instances) per
 keyed topic (Fast DDS defaults to max_instances = 10); each variant changes one
 Fast DDS setting:
 
-  baseline.xml        node semantics, Fast DDS defaults otherwise (SHM + UDPv4
-                      transports, data-sharing AUTO, synchronous publishing)
+  baseline.xml        node semantics (config/lps_qos.xml: RELIABLE writers,
+                      BEST_EFFORT timing and pose readers, a deadline offered
+                      by the pose writer only), Fast DDS defaults
+                      otherwise (SHM + UDPv4 transports, data-sharing AUTO,
+                      synchronous publishing)
   udp.xml             UDPv4 transport only (no shared memory)
   shm.xml             shared-memory transport only
   datasharing_off.xml data-sharing delivery disabled
   async.xml           asynchronous publishing (writers' publishMode)
-  best_effort.xml     BEST_EFFORT timing and pose (not ROS-2-default compatible)
-  no_deadline.xml     no deadline QoS on timing and pose (the node then cannot
-                      report missed revolutions: not the shipped semantics)
+  best_effort.xml     BEST_EFFORT timing and pose writers too (a BEST_EFFORT
+                      writer does not match RELIABLE, ROS-2-default, readers)
+  no_deadline.xml     no deadline QoS at all, not even the pose writer's offered
+                      one (subscribers requesting a deadline do not match: not
+                      the shipped semantics)
+  dds_deadlines.xml   DDS deadlines on the timing writer and reader and the pose
+                      reader as well (LPS's shipped profile until 2026-12-14;
+                      the node now checks the timing deadline itself)
   no_liveliness.xml   no liveliness QoS (Fast DDS default: AUTOMATIC, infinite lease)
-  be_readers.xml      RELIABLE writers, BEST_EFFORT timing and pose readers (the
-                      Fast DDS default pairing; a RELIABLE writer serves
-                      both kinds of reader, so every subscriber still matches)
+  reliable_readers.xml RELIABLE timing and pose readers (LPS's shipped profile
+                      until 2026-12-14; be_readers.xml in older results is
+                      today's baseline)
   no_limits.xml       no resource limits (Fast DDS default max_instances = 10:
                       fine for one transmitter, loses the 11th)
 
@@ -59,11 +67,14 @@ def endpoint(kind, name, depth, rel, extra, durability="VOLATILE", keyed=True):
 LIMITS = True
 
 
-def profile(transport=None, data_sharing=None, publish_mode=None, reliability="RELIABLE", deadline=True,
-            live=True, limits=True, reader_reliability=None):
+def profile(transport=None, data_sharing=None, publish_mode=None, reliability="RELIABLE",
+            live=True, limits=True, reader_reliability="BEST_EFFORT", deadline_where="pose_writer"):
     global LIMITS
     LIMITS = limits
-    dl50, dl100 = (DL50, DL100) if deadline else ("", "")
+    # deadline_where: "pose_writer" (shipped), "all" (DDS deadlines on the timing
+    # writer and reader and the pose reader too), "none"
+    dl50, dl100 = (DL50, DL100) if deadline_where == "all" else ("", "")
+    dl_pose_writer = DL50 if deadline_where in ("all", "pose_writer") else ""
     lv = liveliness if live else (lambda *a: "")
     tr_desc, part_tr = "", ""
     if transport == "udp":
@@ -91,9 +102,9 @@ def profile(transport=None, data_sharing=None, publish_mode=None, reliability="R
     </participant>
 """
     out += endpoint("data_writer", "lps_timing_writer", 4, reliability, dl50 + lv(1, 250000000) + w)
-    rr = reader_reliability or reliability
+    rr = "BEST_EFFORT" if reliability == "BEST_EFFORT" else reader_reliability
     out += endpoint("data_reader", "lps_timing_reader", 4, rr, dl50 + lv(2) + r)
-    out += endpoint("data_writer", "lps_pose_writer", 1, reliability, dl50 + lv(1, 250000000) + w)
+    out += endpoint("data_writer", "lps_pose_writer", 1, reliability, dl_pose_writer + lv(1, 250000000) + w)
     out += endpoint("data_reader", "lps_pose_reader", 16, rr, dl100 + r)
     out += endpoint("data_writer", "lps_health_writer", 1, "RELIABLE", liveliness(5, 500000000) + pm, "TRANSIENT_LOCAL")
     out += endpoint("data_reader", "lps_health_reader", 4, "RELIABLE", "", "TRANSIENT_LOCAL")
@@ -110,10 +121,11 @@ VARIANTS = {
     "datasharing_off": {"data_sharing": "OFF"},
     "async": {"publish_mode": "ASYNCHRONOUS"},
     "best_effort": {"reliability": "BEST_EFFORT"},
-    "no_deadline": {"deadline": False},
+    "no_deadline": {"deadline_where": "none"},
+    "dds_deadlines": {"deadline_where": "all"},
     "no_liveliness": {"live": False},
     "no_limits": {"limits": False},
-    "be_readers": {"reader_reliability": "BEST_EFFORT"},
+    "reliable_readers": {"reader_reliability": "RELIABLE"},
 }
 
 if __name__ == "__main__":

@@ -70,7 +70,9 @@ class HealthRegistry {
   // Return the count after the update (for rate-limited logging).
   // OnSample returns the sweeps missed just before this one (0 normally) and,
   // in *total, the transmitter's count so far.
-  uint64_t OnSample(int id, int64_t sweep, uint64_t* total = nullptr);
+  // arrival_ns (steady clock, >= 0) also restarts the transmitter's timing
+  // deadline (CheckTimingDeadlines); -1 leaves it alone.
+  uint64_t OnSample(int id, int64_t sweep, uint64_t* total = nullptr, int64_t arrival_ns = -1);
   uint64_t OnReject(int id, RejectReason r, const std::string& why);  // unknown id: node level only
   void OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved);  // solved: solve_ns is a real solve
   uint64_t OnDropped(int id, uint64_t n = 1);
@@ -80,6 +82,17 @@ class HealthRegistry {
   void OnLivelinessChanged(int alive_count, uint64_t changes);
   void OnReload(bool ok, const std::string& what);
 
+  // The node's own timing deadline, in place of a DDS deadline on the timing
+  // reader (whose timer Fast DDS restarts on every sample, waking its event
+  // thread on the latency path: bench/README.md). A configured transmitter
+  // whose last sample arrived at L (OnSample's arrival_ns) misses one
+  // deadline for every whole period_ns elapsed since L, counted once, as
+  // requested_deadline_missed, exactly as DDS counts them. Appends
+  // (id, that transmitter's total) for every transmitter that missed one now
+  // to *missed (not cleared), and returns the earliest steady time at which
+  // one could next be missed (-1: no transmitter has sent a sample yet).
+  int64_t CheckTimingDeadlines(int64_t now_ns, int64_t period_ns, std::vector<std::pair<int, uint64_t>>* missed);
+
   HealthSnapshot Snapshot() const;
 
  private:
@@ -88,6 +101,8 @@ class HealthRegistry {
     std::vector<int64_t> window;  // ring of solve times, kWindow
     size_t next = 0, filled = 0;
     int64_t last_sweep = -1;  // of the last sample received (sweeps_missed)
+    int64_t last_arrival_ns = -1;  // steady clock, of the last sample (timing deadline)
+    uint64_t deadline_periods_counted = 0;  // whole periods since last_arrival_ns already counted
   };
   Tx* FindLocked(int id);
 

@@ -11,9 +11,12 @@
 #include <lps_node/node_options.h>
 #include <lps_node/validator.h>
 
+#include <atomic>
+#include <condition_variable>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace lps::node {
@@ -36,6 +39,8 @@ class NodeCore {
   bool Reload(const Config& cfg, std::string* error);
 
   // DDS listener thread: validate, count, reject (INVALID_INPUT pose) or queue.
+  // Also restarts the transmitter's timing deadline (node.timing_deadline_s),
+  // which a thread of this class checks without a wake-up per sample.
   void OnTiming(const TimingSample& s);
 
   void Stop();
@@ -51,6 +56,7 @@ class NodeCore {
              std::shared_ptr<PluginHost>* host, std::string* error);
   void Apply(const Config& cfg, std::vector<std::unique_ptr<Pipeline>> pipelines, const NodeOptions& opts);
   std::shared_ptr<const SampleValidator> validator() const;
+  void DeadlineLoop();
 
   PoseSink* sink_;
   HealthRegistry health_;
@@ -61,6 +67,13 @@ class NodeCore {
   std::shared_ptr<const SampleValidator> validator_;
   bool started_ = false;
   PoseOut reject_;  // rejection pose, listener thread only
+
+  // Timing deadline checker (HealthRegistry::CheckTimingDeadlines).
+  std::atomic<int64_t> deadline_ns_{0};  // 0 = off
+  std::mutex dl_m_;
+  std::condition_variable dl_cv_;
+  bool dl_stop_ = false;
+  std::thread dl_thread_;
 };
 
 // spdlog level from a name (trace, debug, info, warn, error); false if unknown.

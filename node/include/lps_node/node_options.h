@@ -13,6 +13,7 @@
 //     max_hits: 64                   # more hits in one sample => rejected (TOO_MANY_HITS)
 //     max_strobe_spread_ns: 1000     # hits of one sample must share the strobe t0 within this
 //     health_period_s: 1.0
+//     timing_deadline_s: 0.05        # a transmitter silent this long misses a deadline (health); 0 = off
 //     log_level: info                # trace, debug, info, warn, error
 //     profiles: {participant: lps_participant, timing_reader: lps_timing_reader, ...}
 #pragma once
@@ -52,6 +53,10 @@ struct NodeOptions {
   int max_hits = 64;
   int64_t max_strobe_spread_ns = 1000;
   double health_period_s = 1.0;
+  // The node's own timing deadline (HealthRegistry::CheckTimingDeadlines):
+  // about 1.5 revolutions at 30 rev/s. It replaces a DDS deadline on the
+  // timing reader, which costs latency on every sample (bench/README.md).
+  double timing_deadline_s = 0.05;
   std::string log_level = "info";
 
   std::string TimingTopic() const { return topic_prefix + "timing"; }
