@@ -56,4 +56,11 @@ node:
   # (Health requested_deadline_missed, logged); about 1.5 revolutions at
   # 30 rev/s. Checked by the node, not by a DDS deadline (lps_qos.xml). 0 = off.
   timing_deadline_s: 0.05
+  # Pre-warming: this long before a transmitter's next revolution is due, a
+  # twin of its chain solves the previous revolution, so that the real solve
+  # finds the caches warm (1 transmitter x 30 Hz: chain 76-81 -> 30-39 us at
+  # the median; bench/README.md). Skipped when other solves keep the caches
+  # warm anyway (many transmitters) and for chains slower than half the lead.
+  # 0 = off.
+  prewarm_lead_s: 0.001
   log_level: info

@@ -107,6 +107,7 @@ TEST(NodeOptions, DefaultsAndQosFileBesideTheYaml) {
   EXPECT_EQ(o.PoseTopic(), "lps/pose");
   EXPECT_EQ(o.queue_depth, 2);
   EXPECT_DOUBLE_EQ(o.timing_deadline_s, 0.05);
+  EXPECT_DOUBLE_EQ(o.prewarm_lead_s, 0.001);
   EXPECT_EQ(o.qos_file, std::string(LPS_SOURCE_DIR) + "/config/lps_qos.xml");
 }
 
@@ -310,6 +311,56 @@ TEST(Dispatcher, DropsStaleRevolutionsWhenBehindAndKeepsOrder) {
   EXPECT_EQ(poses[2].sweep, 5);
   for (const auto& q : poses) EXPECT_EQ(q.status, SolveStatus::OK) << q.message;
   EXPECT_FALSE(d.Submit([] { TimingSample s; s.transmitter_id = 3; return s; }()));
+}
+
+// node.prewarm_lead_s: the warmer runs the twin pipeline between revolutions
+// (counted), and the published poses are exactly those of a dispatcher
+// without pre-warming fed the same samples.
+TEST(Dispatcher, PrewarmRunsTheTwinBetweenRevolutionsAndChangesNoPose) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB));
+  Collector warm_sink, cold_sink;
+  HealthRegistry health;
+  health.SetTransmitter(1, "closed_form_3pt>ml_refine");
+  Dispatcher warm(&warm_sink, &health, 2, 64, DispatchMode::INLINE, 0.005);
+  Dispatcher cold(&cold_sink, &health, 2, 64, DispatchMode::INLINE);
+  EXPECT_TRUE(warm.prewarming());
+  EXPECT_FALSE(cold.prewarming());
+  std::string e;
+  auto p1 = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  auto twin = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  auto p2 = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  ASSERT_TRUE(p1 && twin && p2) << e;
+  warm.SetPipeline(std::move(p1), std::move(twin));
+  cold.SetPipeline(std::move(p2));
+  SimSourceOptions so;  // moving: the twin's tracking follows the real pipeline's
+  so.seed = 11;
+  SimSource src(cfg, {1}, so);
+  constexpr int kRevs = 12;
+  const auto period = std::chrono::duration<double>(1.0 / 30);
+  const auto start = std::chrono::steady_clock::now();
+  for (int k = 0; k < kRevs; ++k) {
+    std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(k * period));
+    const TimingSample s = ToSample(src.Next(0));
+    ASSERT_TRUE(warm.Submit(s));
+    ASSERT_TRUE(cold.Submit(s));
+  }
+  // One warm-up is due 5 ms before each of revolutions 1..11. The warmer,
+  // polling every 100 ms before the first sample, may find the first ~3
+  // overdue, and a loaded machine may make it late for a few more (skipped).
+  EXPECT_GE(warm.prewarm_solves(), 5u);
+  EXPECT_LE(warm.prewarm_solves(), static_cast<uint64_t>(kRevs - 1));
+  const auto a = warm_sink.poses(), b = cold_sink.poses();
+  ASSERT_EQ(a.size(), static_cast<size_t>(kRevs));
+  ASSERT_EQ(b.size(), a.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_TRUE(HasPose(a[i].status)) << a[i].message;  // OK, or HIGH_RESIDUAL on a few moving revolutions
+    EXPECT_EQ(a[i].status, b[i].status);
+    EXPECT_EQ(a[i].pose.T, b[i].pose.T) << i;
+    EXPECT_EQ(a[i].pose.C, b[i].pose.C) << i;
+    EXPECT_EQ(a[i].chain, b[i].chain) << i;
+  }
+  warm.Remove(1);  // with the warmer running
+  EXPECT_FALSE(warm.Submit(ToSample(src.Next(0))));
 }
 
 TEST(Dispatcher, InlineSolvesBeforeSubmitReturnsAndSerialisesConcurrentCallers) {

@@ -61,6 +61,7 @@ struct Options {
   std::vector<std::string> cases, searches;
   std::string qos, recv = "listener", config, chain, out, md, logdir = ".", node_exe, echo_exe, prefix = "lps/";
   std::string dispatch;  // node.dispatch override ("" = the configuration's)
+  double prewarm = -1;   // node.prewarm_lead_s override (< 0 = the configuration's)
   std::string label;
   int domain = 77;
   bool moving = true, echo_waitset = false;
@@ -231,6 +232,7 @@ std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& 
   node["domain_id"] = o.domain;
   node["log_level"] = "warn";
   if (!o.dispatch.empty()) node["dispatch"] = o.dispatch;
+  if (o.prewarm >= 0) node["prewarm_lead_s"] = o.prewarm;
   node["topic_prefix"] = o.prefix;
   root["node"] = node;
   YAML::Emitter e;
@@ -574,6 +576,7 @@ int main(int argc, char** argv) {
   app.add_option("--recv", o.recv, "pose reception in the driver: listener | waitset")->check(CLI::IsMember({"listener", "waitset"}));
   app.add_flag("--echo-waitset", o.echo_waitset, "echo takes timing samples on a WaitSet thread");
   app.add_option("--config", o.config, "base configuration (default: " + o.config + ")");
+  app.add_option("--prewarm", o.prewarm, "node.prewarm_lead_s override in seconds, 0 = off (default: the configuration's)");
   app.add_option("--dispatch", o.dispatch, "node.dispatch override: worker | inline (default: the configuration's)")
       ->check(CLI::IsMember({"worker", "inline"}));
   app.add_option("--chain", o.chain, "node chain override, comma-separated (default: the configuration's)");
@@ -674,7 +677,7 @@ int main(int argc, char** argv) {
   }
 
   json j = {{"cpu", CpuModel()}, {"qos", o.qos.empty() ? "(Fast DDS defaults)" : o.qos}, {"recv", o.recv},
-            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"dispatch", o.dispatch}, {"cases", json::array()},
+            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"dispatch", o.dispatch}, {"prewarm", o.prewarm}, {"cases", json::array()},
             {"searches", searches}};
   for (const auto& r : results) j["cases"].push_back(ToJson(r));
   if (!o.out.empty()) std::ofstream(o.out) << j.dump(2) << "\n";

@@ -8,7 +8,8 @@
 # Defaults: 30 s, 3 rounds, 1 transmitter, 30 Hz, profiles/baseline.xml.
 # LPS_PAIRED_DEFAULT_ECHO=1 adds a third driver at the same time: the echo with
 # Fast DDS's default QoS (no XML), the issue's "faster than the default-QoS
-# echo" reference.
+# echo" reference. LPS_PAIRED_NODE_ARGS adds lps_bench_e2e options to the node
+# driver (e.g. "--prewarm 0").
 # Writes OUT_DIR/paired_<round>_{echo,node[,defecho]}.json and OUT_DIR/PAIRED.md.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -29,7 +30,7 @@ for r in $(seq 1 "$rounds"); do
     --case "echo:${ntx}:30:${secs}" --out "$out/paired_${r}_echo.json" >/dev/null &
   pe=$!
   "$bin/lps_bench_e2e" --domain $((dom + 1)) --logdir "$out/logs_node" --qos "$qos" --label "paired_${r}_node" \
-    --case "node:${ntx}:30:${secs}" --out "$out/paired_${r}_node.json" >/dev/null &
+    --case "node:${ntx}:30:${secs}" --out "$out/paired_${r}_node.json" ${LPS_PAIRED_NODE_ARGS:-} >/dev/null &
   pn=$!
   pd=
   if [[ "${LPS_PAIRED_DEFAULT_ECHO:-0}" == 1 ]]; then

@@ -424,8 +424,11 @@ void BM_Solve(benchmark::State& st, Solver* solver, const Scenario* sc) {
 // sleeps one sweep period (1/rev_per_s) before each revolution, as the node's
 // solving thread does, so each solve starts with whatever the idle period
 // left in the caches, TLB and branch predictors; manual time, only the solve
-// is timed.
-void BM_Pipeline(benchmark::State& st, Pipeline* pl, const Scenario* sc, bool at_rate) {
+// is timed. With `warm` (PipelineAtRate/.../prewarmed_1ms), 1 ms before each
+// revolution a second pipeline of the same chain solves the previous
+// revolution: how much of the at-rate cost is cold code and data (the node
+// does not do this; bench/README.md).
+void BM_Pipeline(benchmark::State& st, Pipeline* pl, const Scenario* sc, bool at_rate, Pipeline* warm = nullptr) {
   if (sc->revs.empty()) {
     st.SkipWithError("no revolution with enough visible receivers");
     return;
@@ -443,6 +446,12 @@ void BM_Pipeline(benchmark::State& st, Pipeline* pl, const Scenario* sc, bool at
   const double span = sc->revs.back().t + sc->cal.PeriodSeconds();
   const auto period = std::chrono::duration<double>(sc->cal.PeriodSeconds());
   const bool spin = std::getenv("LPS_BENCH_SPIN") != nullptr;  // experiment: busy-wait instead of sleeping
+  constexpr auto kWarmLead = std::chrono::milliseconds(1);
+  SolveResult wr;
+  wr.message.reserve(1024);
+  std::string wstages;
+  wstages.reserve(256);
+  size_t prev = sc->revs.size() - 1;
   pl->ResetTracking();
   AllocWindow aw;
   for (auto _ : st) {
@@ -456,10 +465,17 @@ void BM_Pipeline(benchmark::State& st, Pipeline* pl, const Scenario* sc, bool at
         const auto until = std::chrono::steady_clock::now() + period;
         while (std::chrono::steady_clock::now() < until) {
         }
+      } else if (warm) {
+        std::this_thread::sleep_for(period - kWarmLead);
+        const Rev& pv = sc->revs[prev];
+        warm->ResetTracking();
+        warm->Solve(pv.obs.data(), static_cast<int>(pv.obs.size()), sc->cal.omega, pv.t, &wr, &wstages);
+        std::this_thread::sleep_for(kWarmLead);
       } else {
         std::this_thread::sleep_for(period);
       }
     }
+    prev = static_cast<size_t>(&rv - sc->revs.data());
     const auto t0 = std::chrono::steady_clock::now();
     pl->Solve(rv.obs.data(), static_cast<int>(rv.obs.size()), sc->cal.omega, rv.t + t_off, &r, &stages);
     if (at_rate) st.SetIterationTime(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
@@ -676,15 +692,25 @@ int Setup(int* argc, char** argv) {
         const Scenario* sc = GetScenario(kind, n);
         benchmark::RegisterBenchmark(
             ("Pipeline/" + p->ChainString() + "/" + kind + "/" + std::to_string(n)).c_str(), BM_Pipeline, p, sc,
-            false)
+            false, nullptr)
             ->Unit(benchmark::kMicrosecond);
       }
     // At the sweep rate (sleeping a period between solves): 6 receivers, moving.
     benchmark::RegisterBenchmark(("PipelineAtRate/" + p->ChainString() + "/moving/6").c_str(), BM_Pipeline, p,
-                                 GetScenario("moving", 6), true)
+                                 GetScenario("moving", 6), true, nullptr)
         ->Unit(benchmark::kMicrosecond)
         ->UseManualTime()
         ->Iterations(90);
+    // The same with a warm-up solve 1 ms before each revolution (by a twin pipeline).
+    if (auto twin = Pipeline::Create(G->host, tx, cfg, &err)) {
+      Pipeline* t = twin.get();
+      G->pipelines.push_back(std::move(twin));
+      benchmark::RegisterBenchmark(("PipelineAtRate/" + p->ChainString() + "/moving/6/prewarmed_1ms").c_str(),
+                                   BM_Pipeline, p, GetScenario("moving", 6), true, t)
+          ->Unit(benchmark::kMicrosecond)
+          ->UseManualTime()
+          ->Iterations(90);
+    }
   }
   return 0;
 }

@@ -2,9 +2,20 @@
 
 #include <spdlog/spdlog.h>
 
+#include <pthread.h>
+#include <sched.h>
+
+#include <algorithm>
 #include <vector>
 
 namespace lps::node {
+
+namespace {
+int64_t SteadyNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+}  // namespace
 
 struct Dispatcher::Worker {
   int id = 0;
@@ -32,7 +43,25 @@ struct Dispatcher::Worker {
   bool have_origin = false;
   int64_t origin_ns = 0;
 
+  // Pre-warming (dispatcher.h). `warm_m` guards the twin and its input; the
+  // processing thread only try_locks it, so a warm-up never delays a solve.
+  std::mutex warm_m;
+  std::unique_ptr<Pipeline> twin;
+  std::vector<Observation> warm_obs;
+  double warm_omega = 0, warm_t = 0;
+  bool have_warm = false;
+  SolveResult warm_result;
+  std::string warm_stages;
+  int64_t period_ns = 0;                     // of the transmitter (calibration); under the dispatcher's m_
+  std::atomic<int64_t> last_arrival_ns{-1};  // steady clock, when Process started the last revolution
+  std::atomic<int64_t> last_solve_ns{0};     // that revolution's chain time
+  std::atomic<int> last_cpu{-1};             // the CPU that solved it
+  int64_t warmed_for = -1;                   // warmer thread (under m_): the arrival it has warmed after
+
   void Reserve(int max_hits) {
+    warm_obs.reserve(static_cast<size_t>(max_hits));
+    warm_result.message.reserve(256);
+    warm_stages.reserve(256);
     work.hits.reserve(static_cast<size_t>(max_hits));
     obs.reserve(static_cast<size_t>(max_hits));
     out.message.reserve(256);
@@ -54,28 +83,49 @@ struct Dispatcher::Worker {
   }
 };
 
-Dispatcher::Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits, DispatchMode mode)
-    : sink_(sink), health_(health), depth_(queue_depth < 1 ? 1 : queue_depth), max_hits_(max_hits), mode_(mode) {}
+Dispatcher::Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits, DispatchMode mode,
+                       double prewarm_lead_s)
+    : sink_(sink),
+      health_(health),
+      depth_(queue_depth < 1 ? 1 : queue_depth),
+      max_hits_(max_hits),
+      mode_(mode),
+      lead_ns_(prewarm_lead_s > 0 ? static_cast<int64_t>(prewarm_lead_s * 1e9 + 0.5) : 0) {
+  if (lead_ns_ > 0) warm_thread_ = std::thread([this] { WarmLoop(); });
+}
 
 Dispatcher::~Dispatcher() { Stop(); }
 
-void Dispatcher::SetPipeline(std::unique_ptr<Pipeline> p) {
+void Dispatcher::SetPipeline(std::unique_ptr<Pipeline> p, std::unique_ptr<Pipeline> twin) {
   const int id = p->calib().id;
   const std::string chain = p->ChainString();
+  const double omega = p->calib().omega;
+  const int64_t period_ns = omega > 0 ? static_cast<int64_t>(kTwoPi / omega * 1e9) : 0;
+  if (lead_ns_ == 0) twin.reset();
+  std::unique_ptr<Pipeline> old_twin;
   std::lock_guard<std::mutex> l(m_);
   auto it = workers_.find(id);
   if (it != workers_.end()) {
     Worker* w = it->second.get();
-    std::lock_guard<std::mutex> wl(w->m);
-    w->pending = std::move(p);
-    w->chain = chain;
-    w->cv.notify_one();
-    return;
+    {
+      std::lock_guard<std::mutex> wl(w->m);
+      w->pending = std::move(p);
+      w->chain = chain;
+      w->cv.notify_one();
+    }
+    std::lock_guard<std::mutex> g(w->warm_m);
+    old_twin = std::move(w->twin);
+    w->twin = std::move(twin);
+    w->have_warm = false;
+    w->period_ns = period_ns;
+    return;  // old_twin is destroyed after the locks
   }
   auto w = std::make_unique<Worker>();
   w->id = id;
   w->Reserve(max_hits_);
   w->pending = std::move(p);
+  w->twin = std::move(twin);
+  w->period_ns = period_ns;
   w->chain = chain;
   Worker* raw = w.get();
   workers_[id] = std::move(w);
@@ -102,6 +152,7 @@ void Dispatcher::Remove(int id) {
     w->idle_cv.wait(wl, [&] { return w->inline_calls == 0; });
   }
   if (w->thread.joinable()) w->thread.join();
+  std::lock_guard<std::mutex> g(w->warm_m);  // a warm-up of w in flight ends first
 }
 
 bool Dispatcher::Has(int id) const {
@@ -199,6 +250,12 @@ bool Dispatcher::WaitIdle(std::chrono::milliseconds timeout) const {
 }
 
 void Dispatcher::Stop() {
+  {
+    std::lock_guard<std::mutex> l(warm_cv_m_);
+    warm_stop_ = true;
+  }
+  warm_cv_.notify_all();
+  if (warm_thread_.joinable()) warm_thread_.join();
   std::map<int, std::unique_ptr<Worker>> ws;
   {
     std::lock_guard<std::mutex> l(m_);
@@ -240,6 +297,7 @@ void Dispatcher::Run(Worker* w) {
 }
 
 void Dispatcher::Process(Worker* w, const TimingSample& work) {
+  const int64_t t_in = lead_ns_ > 0 ? SteadyNs() : 0;
   Pipeline& p = *w->pipeline;
   PoseOut& out = w->out;
   SolveResult& result = w->result;
@@ -303,6 +361,81 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
   out.solve_ns = result.solve_ns;
   sink_->Publish(out);
   health_->OnPose(work.transmitter_id, st, result.solve_ns, true);
+  if (lead_ns_ > 0) {
+    // The input of the next warm-up (the twin follows this revolution).
+    w->last_solve_ns.store(result.solve_ns, std::memory_order_relaxed);
+    w->last_cpu.store(sched_getcpu(), std::memory_order_relaxed);
+    if (w->warm_m.try_lock()) {
+      w->warm_obs.assign(obs.begin(), obs.end());
+      w->warm_omega = om;
+      w->warm_t = t_s;
+      w->have_warm = true;
+      w->warm_m.unlock();
+    }
+    w->last_arrival_ns.store(t_in, std::memory_order_release);
+    last_solve_end_ns_.store(SteadyNs(), std::memory_order_relaxed);
+  }
+}
+
+void Dispatcher::WarmLoop() {
+  int pinned = -1;
+  std::unique_lock<std::mutex> cl(warm_cv_m_);
+  while (!warm_stop_) {
+    cl.unlock();
+    const int64_t now = SteadyNs();
+    int64_t next = now + 100'000'000;  // nothing due: look again in 100 ms (new transmitters, reloads)
+    Worker* pick = nullptr;
+    std::unique_lock<std::mutex> wl;
+    {
+      std::lock_guard<std::mutex> l(m_);
+      for (auto& [id, w] : workers_) {
+        const int64_t a = w->last_arrival_ns.load(std::memory_order_acquire);
+        const int64_t p = w->period_ns;
+        if (a < 0 || p <= 0) continue;
+        // Samples do not wake this thread: after the warm-up for the
+        // revolution after `a`, look again when the one after that would be
+        // due if the next sample comes on time (a + 2p - lead).
+        int64_t when = a + 2 * p - lead_ns_;
+        if (a != w->warmed_for) {
+          const int64_t due = a + p - lead_ns_;
+          if (due <= now) {
+            w->warmed_for = a;  // once per revolution, whether it runs or is skipped
+            if (!pick && now <= a + p) {  // one at a time; a transmitter late or silent is skipped
+              pick = w.get();
+              wl = std::unique_lock<std::mutex>(w->warm_m);  // held while warming: Remove/Stop wait for it
+            }
+          } else {
+            when = due;
+          }
+        }
+        if (when <= now) when = now + p;  // late or silent: look again a period later
+        next = std::min(next, when);
+      }
+    }
+    if (pick) {
+      const bool busy = now - last_solve_end_ns_.load(std::memory_order_relaxed) < 2 * lead_ns_;
+      const bool slow = pick->last_solve_ns.load(std::memory_order_relaxed) > lead_ns_ / 2;
+      if (!busy && !slow && pick->have_warm && pick->twin) {
+        const int cpu = pick->last_cpu.load(std::memory_order_relaxed);
+        if (cpu >= 0 && cpu != pinned) {
+          cpu_set_t set;
+          CPU_ZERO(&set);
+          CPU_SET(cpu, &set);
+          pinned = pthread_setaffinity_np(pthread_self(), sizeof(set), &set) == 0 ? cpu : -1;
+        }
+        pick->warm_stages.clear();
+        pick->twin->Solve(pick->warm_obs.data(), static_cast<int>(pick->warm_obs.size()), pick->warm_omega,
+                          pick->warm_t, &pick->warm_result, &pick->warm_stages);
+        warm_solves_.fetch_add(1, std::memory_order_relaxed);
+      }
+      wl.unlock();
+      cl.lock();
+      continue;  // more may be due
+    }
+    cl.lock();
+    if (warm_stop_) break;
+    warm_cv_.wait_for(cl, std::chrono::nanoseconds(std::max<int64_t>(next - SteadyNs(), 0)));
+  }
 }
 
 }  // namespace lps::node

@@ -78,7 +78,16 @@ void NodeCore::Apply(const Config& cfg, std::vector<std::unique_ptr<Pipeline>> p
       spdlog::info("transmitter {}: chain {} -> {} from the next revolution", id, old, chain);
     else
       spdlog::info("transmitter {}: chain {} (calibration reloaded)", id, chain);
-    dispatcher_->SetPipeline(std::move(p));
+    std::unique_ptr<Pipeline> twin;  // node.prewarm_lead_s: the same chain again, for the warmer
+    if (dispatcher_->prewarming() && !hosts_.empty())
+      for (const auto& t : cfg.transmitters)
+        if (t.calib.id == id) {
+          std::string e;
+          twin = Pipeline::Create(*hosts_.back(), t, cfg, &e);
+          if (!twin) spdlog::warn("transmitter {}: not pre-warmed: {}", id, e);
+          break;
+        }
+    dispatcher_->SetPipeline(std::move(p), std::move(twin));
   }
   {
     std::lock_guard<std::mutex> l(vm_);
@@ -116,7 +125,11 @@ bool NodeCore::Start(const Config& cfg, std::string* error) {
   for (const auto& e : host->errors()) spdlog::warn("plugin not loaded: {}", e);
   hosts_.push_back(host);
   const DispatchMode mode = opts.dispatch;
-  dispatcher_ = std::make_unique<Dispatcher>(sink_, &health_, opts.queue_depth, opts.max_hits, mode);
+  dispatcher_ = std::make_unique<Dispatcher>(sink_, &health_, opts.queue_depth, opts.max_hits, mode,
+                                             opts.prewarm_lead_s);
+  if (opts.prewarm_lead_s > 0)
+    spdlog::info("pre-warming: each transmitter's chain runs on its previous revolution {} ms before the next "
+                 "(node.prewarm_lead_s)", opts.prewarm_lead_s * 1e3);
   spdlog::info("dispatch: {} ({})", DispatchModeName(mode),
                mode == DispatchMode::INLINE ? "solving on the DDS receive thread"
                                             : "one solver thread per transmitter, queue depth " +
@@ -176,9 +189,10 @@ bool NodeCore::Reload(const Config& cfg, std::string* error) {
   }
   if (opts.domain_id != options_.domain_id || opts.topic_prefix != options_.topic_prefix ||
       opts.qos_file != options_.qos_file || opts.queue_depth != options_.queue_depth ||
-      opts.max_hits != options_.max_hits || opts.name != options_.name || opts.dispatch != options_.dispatch)
+      opts.max_hits != options_.max_hits || opts.name != options_.name || opts.dispatch != options_.dispatch ||
+      opts.prewarm_lead_s != options_.prewarm_lead_s)
     spdlog::warn("reload: changes to node.{{name, domain_id, topic_prefix, qos_file, dispatch, queue_depth, "
-                 "max_hits}} "
+                 "max_hits, prewarm_lead_s}} "
                  "need a restart; keeping the running values");
   if (opts.log_level != options_.log_level) {
     SetLogLevel(opts.log_level);

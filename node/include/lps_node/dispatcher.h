@@ -15,6 +15,17 @@
 //    For few transmitters and the lowest latency.
 //
 // A pipeline swapped in with SetPipeline is used from the next revolution on.
+//
+// Pre-warming (node.prewarm_lead_s > 0): at 30 Hz every revolution finds the
+// solver's code and data evicted from the caches, and the cold solve takes
+// ~3x the back-to-back time (bench/README.md, PipelineAtRate). A warmer thread
+// then runs each transmitter's twin pipeline (same chain, its own state) on
+// the transmitter's previous revolution `lead` before the next one is due,
+// on the CPU that solved last. The twin sees every revolution once, in order,
+// so its tracking follows the real one. A warm-up is skipped when another
+// solve ran within 2 x lead (the caches are warm anyway: many transmitters),
+// when the chain's last solve took longer than lead / 2, or when the
+// transmitter is silent. The twins never publish and never touch health.
 #pragma once
 
 #include <lps/pipeline.h>
@@ -22,6 +33,7 @@
 #include <lps_node/node_options.h>
 #include <lps_node/sample.h>
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <map>
@@ -35,15 +47,20 @@ namespace lps::node {
 class Dispatcher {
  public:
   Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits,
-             DispatchMode mode = DispatchMode::WORKER);
+             DispatchMode mode = DispatchMode::WORKER, double prewarm_lead_s = 0);
   ~Dispatcher();
   Dispatcher(const Dispatcher&) = delete;
   Dispatcher& operator=(const Dispatcher&) = delete;
 
   // Set-up (start or reload): installs the pipeline of its transmitter,
   // starting a worker for a new transmitter. Tracking restarts with the new
-  // pipeline; the swap happens between two revolutions.
-  void SetPipeline(std::unique_ptr<Pipeline> p);
+  // pipeline; the swap happens between two revolutions. `twin` (the same
+  // chain built again) is what the warmer runs; without it (or with
+  // prewarm_lead_s = 0) the transmitter is not pre-warmed.
+  void SetPipeline(std::unique_ptr<Pipeline> p, std::unique_ptr<Pipeline> twin = nullptr);
+  bool prewarming() const { return lead_ns_ > 0; }
+  // Warm-up solves run so far (all transmitters).
+  uint64_t prewarm_solves() const { return warm_solves_.load(); }
   void Remove(int transmitter_id);
   bool Has(int transmitter_id) const;
   // Chain of the pipeline the next revolution of `id` will use ("" if none).
@@ -64,6 +81,7 @@ class Dispatcher {
   void Run(Worker* w);
   void Process(Worker* w, const TimingSample& s);
   bool SubmitInline(const TimingSample& s);
+  void WarmLoop();
 
   PoseSink* sink_;
   HealthRegistry* health_;
@@ -71,6 +89,14 @@ class Dispatcher {
   DispatchMode mode_;
   mutable std::mutex m_;  // guards workers_ (the map, not the workers' queues)
   std::map<int, std::unique_ptr<Worker>> workers_;
+
+  const int64_t lead_ns_;
+  std::atomic<int64_t> last_solve_end_ns_{0};
+  std::atomic<uint64_t> warm_solves_{0};
+  std::mutex warm_cv_m_;
+  std::condition_variable warm_cv_;
+  bool warm_stop_ = false;
+  std::thread warm_thread_;
 };
 
 }  // namespace lps::node

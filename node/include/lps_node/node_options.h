@@ -14,6 +14,7 @@
 //     max_strobe_spread_ns: 1000     # hits of one sample must share the strobe t0 within this
 //     health_period_s: 1.0
 //     timing_deadline_s: 0.05        # a transmitter silent this long misses a deadline (health); 0 = off
+//     prewarm_lead_s: 0.001          # warm each chain this long before its next revolution; 0 = off
 //     log_level: info                # trace, debug, info, warn, error
 //     profiles: {participant: lps_participant, timing_reader: lps_timing_reader, ...}
 #pragma once
@@ -57,6 +58,10 @@ struct NodeOptions {
   // about 1.5 revolutions at 30 rev/s. It replaces a DDS deadline on the
   // timing reader, which costs latency on every sample (bench/README.md).
   double timing_deadline_s = 0.05;
+  // Pre-warming (lps_node/dispatcher.h): each transmitter's chain runs, on a
+  // twin pipeline, on its previous revolution this long before the next one
+  // is due, so the real solve finds warm caches. 0 = off.
+  double prewarm_lead_s = 0.001;
   std::string log_level = "info";
 
   std::string TimingTopic() const { return topic_prefix + "timing"; }
