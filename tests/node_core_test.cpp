@@ -313,16 +313,20 @@ TEST(Dispatcher, DropsStaleRevolutionsWhenBehindAndKeepsOrder) {
   EXPECT_FALSE(d.Submit([] { TimingSample s; s.transmitter_id = 3; return s; }()));
 }
 
-// node.prewarm_lead_s: the warmer runs the twin pipeline between revolutions
-// (counted), and the published poses are exactly those of a dispatcher
-// without pre-warming fed the same samples.
-TEST(Dispatcher, PrewarmRunsTheTwinBetweenRevolutionsAndChangesNoPose) {
+// node.prewarm_lead_s: the twin pipeline runs between revolutions (counted:
+// the warmer thread inline, the worker itself in worker mode), and the
+// published poses are exactly those of a dispatcher without pre-warming fed
+// the same samples.
+class PrewarmTest : public ::testing::TestWithParam<DispatchMode> {};
+
+TEST_P(PrewarmTest, RunsTheTwinBetweenRevolutionsAndChangesNoPose) {
+  const DispatchMode mode = GetParam();
   const Config cfg = Cfg(Yaml(kChainA, kChainB));
   Collector warm_sink, cold_sink;
   HealthRegistry health;
   health.SetTransmitter(1, "closed_form_3pt>ml_refine");
-  Dispatcher warm(&warm_sink, &health, 2, 64, DispatchMode::INLINE, 0.005);
-  Dispatcher cold(&cold_sink, &health, 2, 64, DispatchMode::INLINE);
+  Dispatcher warm(&warm_sink, &health, 2, 64, mode, 0.005);
+  Dispatcher cold(&cold_sink, &health, 2, 64, mode);
   EXPECT_TRUE(warm.prewarming());
   EXPECT_FALSE(cold.prewarming());
   std::string e;
@@ -344,9 +348,11 @@ TEST(Dispatcher, PrewarmRunsTheTwinBetweenRevolutionsAndChangesNoPose) {
     ASSERT_TRUE(warm.Submit(s));
     ASSERT_TRUE(cold.Submit(s));
   }
-  // One warm-up is due 5 ms before each of revolutions 1..11. The warmer,
-  // polling every 100 ms before the first sample, may find the first ~3
-  // overdue, and a loaded machine may make it late for a few more (skipped).
+  ASSERT_TRUE(warm.WaitIdle(std::chrono::seconds(10)));
+  ASSERT_TRUE(cold.WaitIdle(std::chrono::seconds(10)));
+  // One warm-up is due 5 ms before each of revolutions 1..11. Inline, the
+  // warmer polls every 100 ms before the first sample and may find the first
+  // ~3 overdue; a loaded machine may make it late for a few more (skipped).
   EXPECT_GE(warm.prewarm_solves(), 5u);
   EXPECT_LE(warm.prewarm_solves(), static_cast<uint64_t>(kRevs - 1));
   const auto a = warm_sink.poses(), b = cold_sink.poses();
@@ -354,14 +360,20 @@ TEST(Dispatcher, PrewarmRunsTheTwinBetweenRevolutionsAndChangesNoPose) {
   ASSERT_EQ(b.size(), a.size());
   for (size_t i = 0; i < a.size(); ++i) {
     EXPECT_TRUE(HasPose(a[i].status)) << a[i].message;  // OK, or HIGH_RESIDUAL on a few moving revolutions
+    EXPECT_EQ(a[i].sweep, b[i].sweep);
     EXPECT_EQ(a[i].status, b[i].status);
     EXPECT_EQ(a[i].pose.T, b[i].pose.T) << i;
     EXPECT_EQ(a[i].pose.C, b[i].pose.C) << i;
     EXPECT_EQ(a[i].chain, b[i].chain) << i;
   }
-  warm.Remove(1);  // with the warmer running
+  warm.Remove(1);  // while warming up may be running
   EXPECT_FALSE(warm.Submit(ToSample(src.Next(0))));
 }
+
+INSTANTIATE_TEST_SUITE_P(Dispatch, PrewarmTest, ::testing::Values(DispatchMode::INLINE, DispatchMode::WORKER),
+                         [](const ::testing::TestParamInfo<DispatchMode>& i) {
+                           return std::string(DispatchModeName(i.param));
+                         });
 
 TEST(Dispatcher, InlineSolvesBeforeSubmitReturnsAndSerialisesConcurrentCallers) {
   const Config cfg = Cfg(Yaml(kChainA, kChainB));

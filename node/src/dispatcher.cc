@@ -52,11 +52,12 @@ struct Dispatcher::Worker {
   bool have_warm = false;
   SolveResult warm_result;
   std::string warm_stages;
-  int64_t period_ns = 0;                     // of the transmitter (calibration); under the dispatcher's m_
+  std::atomic<int64_t> period_ns{0};         // of the transmitter (calibration)
   std::atomic<int64_t> last_arrival_ns{-1};  // steady clock, when Process started the last revolution
   std::atomic<int64_t> last_solve_ns{0};     // that revolution's chain time
   std::atomic<int> last_cpu{-1};             // the CPU that solved it
   int64_t warmed_for = -1;                   // warmer thread (under m_): the arrival it has warmed after
+  int64_t self_warmed_for = -1;              // worker mode, worker thread: the same
 
   void Reserve(int max_hits) {
     warm_obs.reserve(static_cast<size_t>(max_hits));
@@ -91,7 +92,9 @@ Dispatcher::Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, 
       max_hits_(max_hits),
       mode_(mode),
       lead_ns_(prewarm_lead_s > 0 ? static_cast<int64_t>(prewarm_lead_s * 1e9 + 0.5) : 0) {
-  if (lead_ns_ > 0) warm_thread_ = std::thread([this] { WarmLoop(); });
+  // Inline: a warmer thread. Worker mode: each worker warms up itself while
+  // it waits for its next revolution (same thread, most likely same CPU).
+  if (lead_ns_ > 0 && mode_ == DispatchMode::INLINE) warm_thread_ = std::thread([this] { WarmLoop(); });
 }
 
 Dispatcher::~Dispatcher() { Stop(); }
@@ -117,7 +120,7 @@ void Dispatcher::SetPipeline(std::unique_ptr<Pipeline> p, std::unique_ptr<Pipeli
     old_twin = std::move(w->twin);
     w->twin = std::move(twin);
     w->have_warm = false;
-    w->period_ns = period_ns;
+    w->period_ns.store(period_ns);
     return;  // old_twin is destroyed after the locks
   }
   auto w = std::make_unique<Worker>();
@@ -125,7 +128,7 @@ void Dispatcher::SetPipeline(std::unique_ptr<Pipeline> p, std::unique_ptr<Pipeli
   w->Reserve(max_hits_);
   w->pending = std::move(p);
   w->twin = std::move(twin);
-  w->period_ns = period_ns;
+  w->period_ns.store(period_ns);
   w->chain = chain;
   Worker* raw = w.get();
   workers_[id] = std::move(w);
@@ -278,7 +281,25 @@ void Dispatcher::Run(Worker* w) {
       std::unique_lock<std::mutex> l(w->m);
       w->busy = false;
       w->idle_cv.notify_all();
-      w->cv.wait(l, [w] { return w->stop || w->count > 0 || w->pending; });
+      const auto ready = [w] { return w->stop || w->count > 0 || w->pending; };
+      const int64_t a = w->last_arrival_ns.load(std::memory_order_acquire);
+      const int64_t p = w->period_ns.load(std::memory_order_relaxed);
+      if (lead_ns_ > 0 && a >= 0 && p > 0 && a != w->self_warmed_for && !ready()) {
+        // Pre-warming: sleep until `lead` before the next revolution is due;
+        // if it has not come by then, warm up, then wait for it.
+        const std::chrono::steady_clock::time_point due{std::chrono::nanoseconds(a + p - lead_ns_)};
+        if (!w->cv.wait_until(l, due, ready)) {
+          w->self_warmed_for = a;
+          l.unlock();
+          {
+            std::lock_guard<std::mutex> g(w->warm_m);
+            const int64_t now = SteadyNs();
+            if (now <= a + p) WarmUp(w, now);
+          }
+          continue;
+        }
+      }
+      w->cv.wait(l, ready);
       if (w->stop) break;
       retired = w->InstallPending();  // chain swap between two revolutions
       if (w->count == 0) continue;
@@ -377,6 +398,17 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
   }
 }
 
+bool Dispatcher::WarmUp(Worker* w, int64_t now) {
+  const bool busy = now - last_solve_end_ns_.load(std::memory_order_relaxed) < 2 * lead_ns_;
+  const bool slow = w->last_solve_ns.load(std::memory_order_relaxed) > lead_ns_ / 2;
+  if (busy || slow || !w->have_warm || !w->twin) return false;
+  w->warm_stages.clear();
+  w->twin->Solve(w->warm_obs.data(), static_cast<int>(w->warm_obs.size()), w->warm_omega, w->warm_t,
+                 &w->warm_result, &w->warm_stages);
+  warm_solves_.fetch_add(1, std::memory_order_relaxed);
+  return true;
+}
+
 void Dispatcher::WarmLoop() {
   int pinned = -1;
   std::unique_lock<std::mutex> cl(warm_cv_m_);
@@ -390,7 +422,7 @@ void Dispatcher::WarmLoop() {
       std::lock_guard<std::mutex> l(m_);
       for (auto& [id, w] : workers_) {
         const int64_t a = w->last_arrival_ns.load(std::memory_order_acquire);
-        const int64_t p = w->period_ns;
+        const int64_t p = w->period_ns.load(std::memory_order_relaxed);
         if (a < 0 || p <= 0) continue;
         // Samples do not wake this thread: after the warm-up for the
         // revolution after `a`, look again when the one after that would be
@@ -413,21 +445,14 @@ void Dispatcher::WarmLoop() {
       }
     }
     if (pick) {
-      const bool busy = now - last_solve_end_ns_.load(std::memory_order_relaxed) < 2 * lead_ns_;
-      const bool slow = pick->last_solve_ns.load(std::memory_order_relaxed) > lead_ns_ / 2;
-      if (!busy && !slow && pick->have_warm && pick->twin) {
-        const int cpu = pick->last_cpu.load(std::memory_order_relaxed);
-        if (cpu >= 0 && cpu != pinned) {
-          cpu_set_t set;
-          CPU_ZERO(&set);
-          CPU_SET(cpu, &set);
-          pinned = pthread_setaffinity_np(pthread_self(), sizeof(set), &set) == 0 ? cpu : -1;
-        }
-        pick->warm_stages.clear();
-        pick->twin->Solve(pick->warm_obs.data(), static_cast<int>(pick->warm_obs.size()), pick->warm_omega,
-                          pick->warm_t, &pick->warm_result, &pick->warm_stages);
-        warm_solves_.fetch_add(1, std::memory_order_relaxed);
+      const int cpu = pick->last_cpu.load(std::memory_order_relaxed);
+      if (cpu >= 0 && cpu != pinned) {  // warm the caches of the CPU that will likely solve next
+        cpu_set_t set;
+        CPU_ZERO(&set);
+        CPU_SET(cpu, &set);
+        pinned = pthread_setaffinity_np(pthread_self(), sizeof(set), &set) == 0 ? cpu : -1;
       }
+      WarmUp(pick, now);
       wl.unlock();
       cl.lock();
       continue;  // more may be due

@@ -21,7 +21,8 @@
 // ~3x the back-to-back time (bench/README.md, PipelineAtRate). A warmer thread
 // then runs each transmitter's twin pipeline (same chain, its own state) on
 // the transmitter's previous revolution `lead` before the next one is due,
-// on the CPU that solved last. The twin sees every revolution once, in order,
+// on the CPU that solved last (inline mode; in worker mode each worker warms
+// up itself while it waits). The twin sees every revolution once, in order,
 // so its tracking follows the real one. A warm-up is skipped when another
 // solve ran within 2 x lead (the caches are warm anyway: many transmitters),
 // when the chain's last solve took longer than lead / 2, or when the
@@ -82,6 +83,9 @@ class Dispatcher {
   void Process(Worker* w, const TimingSample& s);
   bool SubmitInline(const TimingSample& s);
   void WarmLoop();
+  // Runs w's twin on its last revolution unless skipped (dispatcher.h);
+  // the caller holds w->warm_m. True if it ran.
+  bool WarmUp(Worker* w, int64_t now_ns);
 
   PoseSink* sink_;
   HealthRegistry* health_;
