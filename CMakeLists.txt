@@ -27,6 +27,13 @@ find_package(Ceres 2.1 REQUIRED)
 find_package(Threads REQUIRED)
 set(CMAKE_INSTALL_RPATH "$ORIGIN/../lib")
 
+# Math functions need not set errno (nothing here reads it): sqrt becomes one
+# instruction instead of an instruction plus a branch to libm for negative
+# arguments. Results are bit-identical (3000 offline poses compared).
+# closed_form_3pt at 6 receivers: 2.00-2.04 -> 1.93-1.96 us in 3 of 4
+# alternating runs; a few per cent, near this VM's noise (bench/README.md).
+add_compile_options(-fno-math-errno)
+
 add_library(lps_warnings INTERFACE)
 target_compile_options(lps_warnings INTERFACE -Wall -Wextra -Wpedantic)
 add_library(lps::warnings ALIAS lps_warnings)
