@@ -10,12 +10,6 @@
 
 namespace lps::node {
 
-namespace {
-int64_t SteadyNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-}  // namespace
 
 struct Dispatcher::Worker {
   int id = 0;
@@ -293,7 +287,7 @@ void Dispatcher::Run(Worker* w) {
           l.unlock();
           {
             std::lock_guard<std::mutex> g(w->warm_m);
-            const int64_t now = SteadyNs();
+            const int64_t now = SteadyNowNs();
             if (now <= a + p) WarmUp(w, now);
           }
           continue;
@@ -318,7 +312,7 @@ void Dispatcher::Run(Worker* w) {
 }
 
 void Dispatcher::Process(Worker* w, const TimingSample& work) {
-  const int64_t t_in = lead_ns_ > 0 ? SteadyNs() : 0;
+  const int64_t t_in = lead_ns_ > 0 ? SteadyNowNs() : 0;
   Pipeline& p = *w->pipeline;
   PoseOut& out = w->out;
   SolveResult& result = w->result;
@@ -394,7 +388,7 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
       w->warm_m.unlock();
     }
     w->last_arrival_ns.store(t_in, std::memory_order_release);
-    last_solve_end_ns_.store(SteadyNs(), std::memory_order_relaxed);
+    last_solve_end_ns_.store(SteadyNowNs(), std::memory_order_relaxed);
   }
 }
 
@@ -414,7 +408,7 @@ void Dispatcher::WarmLoop() {
   std::unique_lock<std::mutex> cl(warm_cv_m_);
   while (!warm_stop_) {
     cl.unlock();
-    const int64_t now = SteadyNs();
+    const int64_t now = SteadyNowNs();
     int64_t next = now + 100'000'000;  // nothing due: look again in 100 ms (new transmitters, reloads)
     Worker* pick = nullptr;
     std::unique_lock<std::mutex> wl;
@@ -459,7 +453,7 @@ void Dispatcher::WarmLoop() {
     }
     cl.lock();
     if (warm_stop_) break;
-    warm_cv_.wait_for(cl, std::chrono::nanoseconds(std::max<int64_t>(next - SteadyNs(), 0)));
+    warm_cv_.wait_for(cl, std::chrono::nanoseconds(std::max<int64_t>(next - SteadyNowNs(), 0)));
   }
 }
 

@@ -11,6 +11,11 @@ int64_t HostNowNs() {
       .count();
 }
 
+int64_t SteadyNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
 HealthRegistry::HealthRegistry(std::string node_name) : start_ns_(HostNowNs()) { node_.node_name = std::move(node_name); }
 
 HealthRegistry::Tx* HealthRegistry::FindLocked(int id) {

@@ -8,10 +8,6 @@
 namespace lps::node {
 
 namespace {
-int64_t SteadyNowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
 int64_t DeadlineNs(const NodeOptions& o) { return static_cast<int64_t>(o.timing_deadline_s * 1e9 + 0.5); }
 }  // namespace
 

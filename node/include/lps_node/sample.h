@@ -45,5 +45,7 @@ class PoseSink {
 
 // Host wall clock (CLOCK_REALTIME), ns since the epoch: the *_stamp_ns fields.
 int64_t HostNowNs();
+// Steady (monotonic) clock, ns: arrivals, deadlines and pre-warm times inside the node.
+int64_t SteadyNowNs();
 
 }  // namespace lps::node
