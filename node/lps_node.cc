@@ -102,6 +102,7 @@ int main(int argc, char** argv) {
                "requested / {} offered",
                h.samples_in, h.poses_out, h.rejected, h.dropped_stale, h.sweeps_missed, h.requested_deadline_missed,
                h.offered_deadline_missed);
+  if (const std::string lat = dds->LatencySummary(); !lat.empty()) spdlog::info("{}", lat);
   dds.reset();
   return 0;
 }

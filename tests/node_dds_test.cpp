@@ -362,6 +362,15 @@ TEST(NodeDds, EndToEndTwoTransmittersTwoChainsMatchOffline) {
   EXPECT_EQ(h.rejected, 0u);
   EXPECT_EQ(h.Find(2)->chain, ChainString(chain2));
   EXPECT_GT(h.Find(1)->solve_ns_p50, 0);
+
+  // The node's own latency split (logged by lps_node at exit): every pose
+  // (all were solved: nothing rejected), with the hop into the node (the peer
+  // stamps source_stamp_ns on this host's clock).
+  const std::string lat = node.dds()->LatencySummary();
+  EXPECT_NE(lat.find("latency of the last " + std::to_string(h.poses_out) + " solved poses: inside the node"),
+            std::string::npos)
+      << lat;
+  EXPECT_NE(lat.find("; source stamp -> taken (same-host clocks only) p50 "), std::string::npos) << lat;
 }
 
 TEST(NodeDds, BadSamplesGiveInvalidInputPosesAndHealthWhileTheOtherTransmitterWorks) {
@@ -370,6 +379,7 @@ TEST(NodeDds, BadSamplesGiveInvalidInputPosesAndHealthWhileTheOtherTransmitterWo
   ASSERT_TRUE(node.core);
   Peer peer(node.opt);
   ASSERT_TRUE(peer.WaitMatched(node.dds()));
+  EXPECT_EQ(node.dds()->LatencySummary(), "");  // no pose solved yet
   // Transmitter 2's sweeps 3, 6, 9, ... are broken, one kind after the other.
   const std::vector<std::pair<std::string, std::function<void(TimingSample&)>>> kinds = {
       {"UNKNOWN_RECEIVER", [](TimingSample& s) { s.hits[0].receiver_id = 77; }},

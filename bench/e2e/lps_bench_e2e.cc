@@ -47,6 +47,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <regex>
 #include <memory>
 #include <sstream>
 #include <thread>
@@ -94,6 +95,12 @@ struct Result {
   // (DDS in + the target's work), out = target publishes -> pose received;
   // solve = the node's Pose::solve_ns (0 for the echo). Medians and p99, µs.
   double in_p50 = 0, in_p99 = 0, out_p50 = 0, out_p99 = 0, solve_p50 = 0, solve_p99 = 0;
+  // lps_node's own split, from the line it logs at exit
+  // (DdsNode::LatencySummary, over its last <= 4096 solved poses, warm-up
+  // included): inside = timing taken from DDS -> pose stamped; before = the
+  // timing's source stamp -> taken (the hop into the node). -1 = not logged
+  // (the echo, or an older node).
+  double inside_p50 = -1, inside_p99 = -1, before_p50 = -1, before_p99 = -1;
   // The latency distribution for plots (lps_bench_plot): sorted latencies in
   // µs, every sample of the slowest 1 %, the rest thinned evenly by rank to
   // at most ~1000 points; each with its rank fraction (0..1].
@@ -101,6 +108,26 @@ struct Result {
 };
 
 // ---- process control
+// The latency line lps_node logs at exit (DdsNode::LatencySummary):
+// "... inside the node (timing taken -> pose written) p50 A p90 B p99 C max D us;
+// source stamp -> taken (same-host clocks only) p50 E p90 F p99 G max H us".
+void ParseNodeLatency(const std::string& log, Result* r) {
+  std::ifstream f(log);
+  std::string line;
+  const std::regex re(R"(inside the node \(timing taken -> pose written\) p50 ([0-9.]+) p90 [0-9.]+ p99 ([0-9.]+))"
+                      R"((?:.*source stamp -> taken \(same-host clocks only\) p50 ([0-9.]+) p90 [0-9.]+ p99 ([0-9.]+))?)");
+  std::smatch m;
+  while (std::getline(f, line)) {
+    if (!std::regex_search(line, m, re)) continue;
+    r->inside_p50 = std::stod(m[1]);
+    r->inside_p99 = std::stod(m[2]);
+    if (m[3].matched) {
+      r->before_p50 = std::stod(m[3]);
+      r->before_p99 = std::stod(m[4]);
+    }
+  }
+}
+
 pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
   pid_t pid = fork();
   if (pid == 0) {
@@ -362,7 +389,8 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
     if (o.echo_waitset) args.push_back("--waitset");
   } else {
     const std::string yaml = WriteNodeConfig(o, s, o.logdir + "/" + tag + ".yaml");
-    args = {o.node_exe, "--config", yaml, "--domain", std::to_string(o.domain), "--log-level", "warn"};
+    // info: for the latency line lps_node logs at exit (nothing per sample)
+    args = {o.node_exe, "--config", yaml, "--domain", std::to_string(o.domain), "--log-level", "info"};
   }
   const pid_t pid = Spawn(args, log);
   auto fail = [&](const std::string& e) {
@@ -439,6 +467,7 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   d.sub->delete_datareader(r);
   Stop(pid);
   if (!alive) res.error = "target died during the run (log " + log + ")";
+  ParseNodeLatency(log, &res);
 
   const size_t nrx = std::min(rx.nlat.load(), rx.lat.size());
   std::vector<int64_t> lat(rx.lat.begin(), rx.lat.begin() + nrx);
@@ -491,6 +520,8 @@ json ToJson(const Result& r) {
                           {"mean", r.mean}}},
           {"split_us", {{"in_p50", r.in_p50}, {"in_p99", r.in_p99}, {"out_p50", r.out_p50}, {"out_p99", r.out_p99},
                         {"solve_p50", r.solve_p50}, {"solve_p99", r.solve_p99}}},
+          {"node_split_us", {{"inside_p50", r.inside_p50}, {"inside_p99", r.inside_p99},
+                             {"before_p50", r.before_p50}, {"before_p99", r.before_p99}}},
           {"target_cpu_pct", r.cpu_pct},
           {"latency_distribution_us", r.dist}};
 }
@@ -642,6 +673,9 @@ int main(int argc, char** argv) {
                  r.ok ? "ok" : r.error.c_str(), (unsigned long long)r.published, (unsigned long long)r.received,
                  (unsigned long long)r.lost, (unsigned long long)r.late, (unsigned long long)r.deadline_missed, r.p50,
                  r.p90, r.p99, r.p999, r.max, r.cpu_pct, r.chain.c_str());
+    if (r.inside_p50 >= 0)
+      std::fprintf(stderr, "  node's own split: source stamp -> taken p50 %.0f p99 %.0f us, inside the node p50 %.0f p99 %.0f us\n",
+                   r.before_p50, r.before_p99, r.inside_p50, r.inside_p99);
     results.push_back(r);
     return r;
   };

@@ -51,20 +51,21 @@ import json, os, sys
 out, rounds, secs, ntx, qos = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
 print(f"# Paired end-to-end runs: echo and node at the same time ({ntx} tx x 30 Hz, {secs} s per round, {os.path.basename(qos)})")
 print()
-print("| round | echo p50 | node p50 | Δp50 | echo p99 | node p99 | Δp99 | solve p50 | solve p99 | Δp50 ≤ solve p50 + 50 | Δp99 ≤ solve p99 + 50 | lost (echo/node) |")
-print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- | --- |")
+print("| round | echo p50 | node p50 | Δp50 | echo p99 | node p99 | Δp99 | solve p50 | solve p99 | Δp50 ≤ solve p50 + 50 | Δp99 ≤ solve p99 + 50 | lost (echo/node) | echo in p50 | node: hop in p50 | node: inside p50 |")
+print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- | --- | ---: | ---: | ---: |")
 for r in range(1, rounds + 1):
     e = json.load(open(f"{out}/paired_{r}_echo.json"))["cases"][0]
     n = json.load(open(f"{out}/paired_{r}_node.json"))["cases"][0]
     if not (e["ok"] and n["ok"]):
         print(f"| {r} | failed: {e.get('error', '')} {n.get('error', '')} |")
         continue
-    el, nl, sp = e["latency_us"], n["latency_us"], n["split_us"]
+    el, nl, sp, ns = e["latency_us"], n["latency_us"], n["split_us"], n.get("node_split_us", {})
     d50, d99 = nl["p50"] - el["p50"], nl["p99"] - el["p99"]
     yes = lambda ok: "yes" if ok else "no"
     print(f"| {r} | {el['p50']:.0f} | {nl['p50']:.0f} | {d50:.0f} | {el['p99']:.0f} | {nl['p99']:.0f} | {d99:.0f} | "
           f"{sp['solve_p50']:.0f} | {sp['solve_p99']:.0f} | {yes(d50 <= sp['solve_p50'] + 50)} | "
-          f"{yes(d99 <= sp['solve_p99'] + 50)} | {e['lost']}/{n['lost']} |")
+          f"{yes(d99 <= sp['solve_p99'] + 50)} | {e['lost']}/{n['lost']} | {e['split_us']['in_p50']:.0f} | "
+          f"{ns.get('before_p50', -1):.0f} | {ns.get('inside_p50', -1):.0f} |")
 defs = [json.load(open(f"{out}/paired_{r}_defecho.json"))["cases"][0] if os.path.exists(f"{out}/paired_{r}_defecho.json")
         else None for r in range(1, rounds + 1)]
 if any(defs):
@@ -84,5 +85,8 @@ if any(defs):
         yes = lambda ok: "yes" if ok else "no"
         print(f"| {r} | {dl['p50']:.0f} | {nl['p50']:.0f} | {yes(nl['p50'] < dl['p50'])} | {dl['p99']:.0f} | "
               f"{nl['p99']:.0f} | {yes(nl['p99'] < dl['p99'])} | {d['lost']} |")
+print()
+print("echo in = timing written -> echo publishes; node: hop in = the timing's source stamp -> the node takes it, "
+      "inside = taken -> pose stamped (lps_node's own split, logged at exit, warm-up included); -1 = not logged.")
 PY
 cat "$out/PAIRED.md"

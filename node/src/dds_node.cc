@@ -1,6 +1,9 @@
 #include <lps_node/dds_node.h>
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
+
+#include <algorithm>
 
 namespace lps::node {
 
@@ -23,6 +26,7 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
     while (r->take_next_sample(&msg_, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
       FromMsg(msg_, &sample_);
+      sample_.taken_ns = HostNowNs();
       {
         std::lock_guard<std::mutex> l(m_);
         if (FindInstance(instances_, info.instance_handle) < 0)
@@ -96,6 +100,8 @@ class DdsNode::WriterListener : public dds::DataWriterListener {
 std::unique_ptr<DdsNode> DdsNode::Create(const NodeOptions& opt, std::string* error) {
   std::unique_ptr<DdsNode> n(new DdsNode());
   n->opt_ = opt;
+  n->lat_inside_.resize(kLatencyWindow);
+  n->lat_before_.resize(kLatencyWindow);
   n->part_ = LpsParticipant::Create(opt, opt.name, error);
   if (!n->part_) return nullptr;
   n->writer_listener_ = std::make_unique<WriterListener>(n.get());
@@ -150,6 +156,26 @@ void DdsNode::StopInput() {
   if (health_thread_.joinable()) health_thread_.join();
 }
 
+std::string DdsNode::LatencySummary() const {
+  std::vector<int64_t> in, be;
+  {
+    std::lock_guard<std::mutex> l(lat_m_);
+    in.assign(lat_inside_.begin(), lat_inside_.begin() + static_cast<long>(lat_filled_));
+    for (size_t i = 0; i < lat_filled_; ++i)
+      if (lat_before_[i] >= 0) be.push_back(lat_before_[i]);
+  }
+  if (in.empty()) return {};
+  const auto pct = [](std::vector<int64_t>* v) {
+    std::sort(v->begin(), v->end());
+    const auto at = [v](double q) { return 1e-3 * static_cast<double>((*v)[static_cast<size_t>(q * (v->size() - 1))]); };
+    return fmt::format("p50 {:.1f} p90 {:.1f} p99 {:.1f} max {:.1f} us", at(0.5), at(0.9), at(0.99), at(1.0));
+  };
+  std::string s = fmt::format("latency of the last {} solved poses: inside the node (timing taken -> pose written) {}",
+                              in.size(), pct(&in));
+  if (!be.empty()) s += "; source stamp -> taken (same-host clocks only) " + pct(&be);
+  return s;
+}
+
 int DdsNode::PoseInstance(const dds::InstanceHandle_t& h) {
   std::lock_guard<std::mutex> l(inst_m_);
   return FindInstance(pose_instances_, h);
@@ -157,7 +183,15 @@ int DdsNode::PoseInstance(const dds::InstanceHandle_t& h) {
 
 void DdsNode::Publish(const PoseOut& p) {
   msg::Pose m;
-  ToMsg(p, HostNowNs(), &m);
+  const int64_t stamp = HostNowNs();
+  if (p.taken_ns > 0 && p.solve_ns > 0) {
+    std::lock_guard<std::mutex> l(lat_m_);
+    lat_inside_[lat_next_] = stamp - p.taken_ns;
+    lat_before_[lat_next_] = p.source_stamp_ns > 0 ? p.taken_ns - p.source_stamp_ns : -1;
+    lat_next_ = (lat_next_ + 1) % kLatencyWindow;
+    lat_filled_ = std::min(lat_filled_ + 1, kLatencyWindow);
+  }
+  ToMsg(p, stamp, &m);
   {
     std::lock_guard<std::mutex> l(inst_m_);
     bool known = false;

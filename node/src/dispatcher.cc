@@ -185,6 +185,7 @@ bool Dispatcher::Submit(const TimingSample& s) {
     slot.transmitter_id = s.transmitter_id;
     slot.sweep = s.sweep;
     slot.source_stamp_ns = s.source_stamp_ns;
+    slot.taken_ns = s.taken_ns;
     slot.hits.assign(s.hits.begin(), s.hits.end());
     ++w->count;
     w->cv.notify_one();
@@ -301,6 +302,7 @@ void Dispatcher::Run(Worker* w) {
       w->work.transmitter_id = slot.transmitter_id;
       w->work.sweep = slot.sweep;
       w->work.source_stamp_ns = slot.source_stamp_ns;
+      w->work.taken_ns = slot.taken_ns;
       w->work.hits.assign(slot.hits.begin(), slot.hits.end());
       w->head = (w->head + 1) % w->ring.size();
       --w->count;
@@ -321,6 +323,7 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
   out.transmitter_id = work.transmitter_id;
   out.sweep = work.sweep;
   out.source_stamp_ns = work.source_stamp_ns;
+  out.taken_ns = work.taken_ns;
   out.t0_ns = work.hits.empty() ? 0 : work.hits[0].t0;
   out.covariance.setZero();
   out.pose = Pose();

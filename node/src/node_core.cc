@@ -231,6 +231,7 @@ void NodeCore::OnTiming(const TimingSample& s) {
   reject_.transmitter_id = s.transmitter_id;
   reject_.sweep = s.sweep;
   reject_.source_stamp_ns = s.source_stamp_ns;
+  reject_.taken_ns = s.taken_ns;
   reject_.t0_ns = s.hits.empty() ? 0 : s.hits[0].t0;
   reject_.status = SolveStatus::INVALID_INPUT;
   reject_.chain = ChainOf(s.transmitter_id);

@@ -15,6 +15,7 @@
 #include <condition_variable>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -30,6 +31,15 @@ class DdsNode : public PoseSink {
 
   void Publish(const PoseOut& pose) override;
   void PublishHealth();
+
+  // The node's own share of the end-to-end latency, over the last
+  // kLatencyWindow solved poses: "inside" = timing sample taken from DDS ->
+  // pose stamped for writing (conversion, validation, angles, the chain);
+  // "before" = the timing's source_stamp_ns -> taken (the hop into the node,
+  // meaningful only when the publisher shares this host's clock). One line
+  // for the log ("" before the first solved pose); lps_node logs it at exit.
+  static constexpr size_t kLatencyWindow = 4096;
+  std::string LatencySummary() const;
 
   dds::DataWriter* pose_writer() { return pose_writer_; }
   dds::DataReader* timing_reader() { return timing_reader_; }
@@ -52,6 +62,10 @@ class DdsNode : public PoseSink {
 
   std::mutex inst_m_;
   std::vector<std::pair<dds::InstanceHandle_t, int>> pose_instances_;
+
+  mutable std::mutex lat_m_;  // guards the two rings (Publish runs on several threads in worker mode)
+  std::vector<int64_t> lat_inside_, lat_before_;
+  size_t lat_next_ = 0, lat_filled_ = 0;
 
   std::mutex health_m_;
   std::condition_variable health_cv_;

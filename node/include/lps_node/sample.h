@@ -16,6 +16,7 @@ struct TimingSample {
   int transmitter_id = 0;
   int64_t sweep = 0;
   int64_t source_stamp_ns = 0;  // host time the sample was published (0 = unknown)
+  int64_t taken_ns = 0;         // host time the node took it from DDS (0 = not through DDS)
   std::vector<TimingHit> hits;
 };
 
@@ -24,6 +25,7 @@ struct PoseOut {
   int transmitter_id = 0;
   int64_t sweep = 0;
   int64_t source_stamp_ns = 0;
+  int64_t taken_ns = 0;  // the TimingSample's taken_ns (the node's own latency: publish stamp - taken_ns)
   int64_t t0_ns = 0;
   SolveStatus status = SolveStatus::INTERNAL_ERROR;
   std::string message;
