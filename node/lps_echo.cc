@@ -44,6 +44,13 @@ struct Store {
   int64_t first_ns = 0, last_ns = 0;
   bool have_health = false;
   msg::Health health;
+  // The newest health sample that arrived before some pose: its counters
+  // cannot include the silence after the publisher stopped (a timing
+  // deadline is missed only 50 ms after the last sample, and that sample's
+  // pose came later), so the summary can tell misses while poses flowed from
+  // those of the shutdown tail.
+  bool health_fresh = false, have_live_health = false;
+  msg::Health live_health;
   uint64_t own_deadline_missed = 0;
 
   void Match(const Pose& p, const Pose& t) {
@@ -62,6 +69,11 @@ class PoseListener : public fdds::DataReaderListener {
       const int64_t now = HostNowNs();
       std::lock_guard<std::mutex> l(s_->m);
       ++s_->poses;
+      if (s_->health_fresh) {
+        s_->live_health = s_->health;
+        s_->have_live_health = true;
+        s_->health_fresh = false;
+      }
       if (!s_->first_ns) s_->first_ns = now;
       s_->last_ns = now;
       const std::string st = StatusName(m_.status());
@@ -147,6 +159,7 @@ class HealthListener : public fdds::DataReaderListener {
       std::lock_guard<std::mutex> l(s_->m);
       s_->health = m_;
       s_->have_health = true;
+      s_->health_fresh = true;
     }
   }
 
@@ -242,6 +255,10 @@ int main(int argc, char** argv) {
     const auto& h = store.health;
     j["deadline_missed_requested"] = h.requested_deadline_missed();
     j["deadline_missed_offered"] = h.offered_deadline_missed();
+    if (store.have_live_health) {
+      j["deadline_missed_requested_while_poses_arrived"] = store.live_health.requested_deadline_missed();
+      j["deadline_missed_offered_while_poses_arrived"] = store.live_health.offered_deadline_missed();
+    }
     j["rejected"] = h.rejected();
     j["dropped_stale"] = h.dropped_stale();
     j["sweeps_missed"] = h.sweeps_missed();
@@ -267,11 +284,19 @@ int main(int argc, char** argv) {
               j["ang_err_max_arcsec"].get<double>());
   std::printf("  latency          median %.3f ms, p99 %.3f ms (timing publish -> pose received)\n",
               j["latency_median_ms"].get<double>(), j["latency_p99_ms"].get<double>());
-  if (store.have_health)
-    std::printf("  deadline misses  %llu requested (timing in), %llu offered (pose out); rejected %llu, dropped %llu, "
-                "sweeps missing %llu\n",
+  if (store.have_health && store.have_live_health)
+    std::printf("  deadline misses  %llu requested (timing in), %llu offered (pose out) while poses arrived "
+                "(node health before the last pose); %llu / %llu by the end, the difference after the last pose\n",
+                static_cast<unsigned long long>(store.live_health.requested_deadline_missed()),
+                static_cast<unsigned long long>(store.live_health.offered_deadline_missed()),
                 static_cast<unsigned long long>(store.health.requested_deadline_missed()),
-                static_cast<unsigned long long>(store.health.offered_deadline_missed()),
+                static_cast<unsigned long long>(store.health.offered_deadline_missed()));
+  else if (store.have_health)
+    std::printf("  deadline misses  %llu requested (timing in), %llu offered (pose out) by the end\n",
+                static_cast<unsigned long long>(store.health.requested_deadline_missed()),
+                static_cast<unsigned long long>(store.health.offered_deadline_missed()));
+  if (store.have_health)
+    std::printf("  node health      rejected %llu, dropped %llu, sweeps missing %llu\n",
                 static_cast<unsigned long long>(store.health.rejected()),
                 static_cast<unsigned long long>(store.health.dropped_stale()),
                 static_cast<unsigned long long>(store.health.sweeps_missed()));
