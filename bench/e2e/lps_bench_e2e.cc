@@ -47,8 +47,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <memory>
+#include <regex>
 #include <sstream>
 #include <thread>
 #include <vector>

@@ -33,8 +33,10 @@ class DdsNode : public PoseSink {
   void PublishHealth();
 
   // The node's own share of the end-to-end latency, over the last
-  // kLatencyWindow solved poses: "inside" = timing sample taken from DDS ->
-  // pose stamped for writing (conversion, validation, angles, the chain);
+  // kLatencyWindow solved poses: "inside" = timing sample taken from DDS and
+  // converted from the IDL type (TimingSample::taken_ns, stamped right after
+  // FromMsg) -> pose stamped for writing (validation, dispatch, angles, the
+  // chain, pose assembly);
   // "before" = the timing's source_stamp_ns -> taken (the hop into the node,
   // meaningful only when the publisher shares this host's clock). One line
   // for the log ("" before the first solved pose); lps_node logs it at exit.

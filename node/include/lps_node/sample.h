@@ -16,7 +16,7 @@ struct TimingSample {
   int transmitter_id = 0;
   int64_t sweep = 0;
   int64_t source_stamp_ns = 0;  // host time the sample was published (0 = unknown)
-  int64_t taken_ns = 0;         // host time the node took it from DDS (0 = not through DDS)
+  int64_t taken_ns = 0;         // host time the DDS listener had taken and converted it (0 = not through DDS)
   std::vector<TimingHit> hits;
 };
 
