@@ -27,7 +27,7 @@ function(lps_add_test name)
   target_link_libraries(${name} PRIVATE lps::core lps::warnings GTest::gtest GTest::gmock GTest::gtest_main ${T_LIBS})
   target_compile_definitions(${name} PRIVATE
     LPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    LPS_VECTORS_DIR="${PROJECT_SOURCE_DIR}/../shared/vectors"
+    LPS_VECTORS_DIR="${PROJECT_SOURCE_DIR}/tests/data/vectors"
     LPS_PLUGIN_DIR="${LPS_PLUGIN_OUTPUT_DIR}")
   get_property(plugins GLOBAL PROPERTY LPS_PLUGIN_TARGETS)
   if(plugins)

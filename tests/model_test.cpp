@@ -126,7 +126,8 @@ TEST(Model, JacobianMatchesFiniteDifferences) {
 }
 
 TEST(GoldenVectors, HitAnglesMatchIndependentImplementation) {
-  const auto csv = test::ReadCsv(test::VectorsDir() + "/hit_angles.csv");
+  test::Csv csv;
+  ASSERT_NO_FATAL_FAILURE(test::ReadCsv(test::VectorsDir() + "/hit_angles.csv", &csv));
   ASSERT_EQ(csv.rows.size(), 300u);
   double worst = 0;
   for (size_t r = 0; r < csv.rows.size(); ++r) {

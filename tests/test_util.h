@@ -84,10 +84,12 @@ struct Csv {
   double d(size_t r, const std::string& name) const { return std::stod(rows[r][col(name)]); }
   long long i(size_t r, const std::string& name) const { return std::stoll(rows[r][col(name)]); }
 };
-inline Csv ReadCsv(const std::string& path) {
-  Csv c;
+// Reads `path` into *c. A missing or empty file is a fatal failure naming the
+// file, so the caller stops at once (wrap the call in ASSERT_NO_FATAL_FAILURE).
+inline void ReadCsv(const std::string& path, Csv* c) {
+  *c = Csv{};
   std::ifstream f(path);
-  EXPECT_TRUE(f.good()) << "cannot open " << path;
+  ASSERT_TRUE(f.good()) << "cannot open data file " << path;
   std::string line;
   auto split = [](const std::string& s) {
     std::vector<std::string> v;
@@ -96,10 +98,11 @@ inline Csv ReadCsv(const std::string& path) {
     while (std::getline(ss, x, ',')) v.push_back(x);
     return v;
   };
-  if (std::getline(f, line)) c.header = split(line);
+  ASSERT_TRUE(static_cast<bool>(std::getline(f, line))) << "data file " << path << " is empty";
+  c->header = split(line);
   while (std::getline(f, line))
-    if (!line.empty()) c.rows.push_back(split(line));
-  return c;
+    if (!line.empty()) c->rows.push_back(split(line));
+  ASSERT_FALSE(c->rows.empty()) << "data file " << path << " has a header but no rows";
 }
 
 }  // namespace lps::test

@@ -47,7 +47,8 @@ TEST_F(Tools, SimulateAndSolveWithTruth) {
   ASSERT_EQ(st, 0) << out;
   EXPECT_NE(out.find("40 revolutions"), std::string::npos) << out;
   EXPECT_NE(out.find("OK=40"), std::string::npos) << out;
-  const auto csv = test::ReadCsv(P("p.csv"));
+  test::Csv csv;
+  ASSERT_NO_FATAL_FAILURE(test::ReadCsv(P("p.csv"), &csv));
   ASSERT_EQ(csv.rows.size(), 40u);
   EXPECT_EQ(csv.header.size(), 17u + 36u);
   EXPECT_EQ(csv.header[4], "x");
@@ -60,7 +61,9 @@ TEST_F(Tools, MalformedRowsAreReportedAndSkipped) {
     std::ofstream f(P("bad.csv"));
     f << "transmitter_id,sweep,receiver_id,t0_ns,t1_ns,t2_ns\n";
     // A good revolution from the golden static vectors (sweep 0).
-    const auto g = test::ReadCsv(test::VectorsDir() + "/static/timing.csv");
+    test::Csv g;
+    ASSERT_NO_FATAL_FAILURE(test::ReadCsv(test::VectorsDir() + "/static/timing.csv", &g));
+    ASSERT_GE(g.rows.size(), 6u);
     for (int r = 0; r < 6; ++r) {
       for (size_t c = 0; c < g.rows[r].size(); ++c) f << (c ? "," : "") << g.rows[r][c];
       f << "\n";
@@ -79,7 +82,8 @@ TEST_F(Tools, MalformedRowsAreReportedAndSkipped) {
   EXPECT_NE(out.find("receiver 77: unknown receiver id"), std::string::npos) << out;
   EXPECT_NE(out.find("skipped: 2 malformed rows, 2 hits, 1 revolutions"), std::string::npos) << out;
   // The good revolution was still solved, the one without valid hits reported.
-  const auto csv = test::ReadCsv(P("p.csv"));
+  test::Csv csv;
+  ASSERT_NO_FATAL_FAILURE(test::ReadCsv(P("p.csv"), &csv));
   ASSERT_GE(csv.rows.size(), 1u);
   EXPECT_EQ(csv.rows[0][2], "OK");
 }

@@ -11,7 +11,7 @@
 #include <iostream>
 
 int main(int argc, char** argv) {
-  CLI::App app{"lps_sim: simulate receiver-hub timings (DESIGN.md §1)"};
+  CLI::App app{"lps_sim: simulate receiver-hub timings (docs/model.md)"};
   std::string config, poses_path, timing_path, truth_path, trajectory = "circle";
   int tx_id = -1, revolutions = 300;
   double sigma_arcsec = -1, dropout = 0, speed = 0.2, spacing = 0;

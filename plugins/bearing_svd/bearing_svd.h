@@ -6,7 +6,7 @@
 // system in W = (cos theta, sin theta, T_x, T_y) with the variants `initial`,
 // `bounded`, `scaled`, `weighted` (default), solved as the smallest
 // eigenvector of the 4x4 normal matrix. The algebra is bearing_svd_core.h;
-// this class feeds it from the LPS sensor model (DESIGN.md §1-2).
+// this class feeds it from the LPS sensor model (docs/model.md, docs/solvers.md).
 //
 // Azimuths. Each receiver's body-frame line comes from its two hit angles
 // (lps::BodyLineFromAngles, wMPS eq. 26, exact with the plane offsets d_m).

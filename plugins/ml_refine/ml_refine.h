@@ -1,12 +1,12 @@
 // ml_refine: maximum-likelihood refinement of a pose directly on the hit angles.
 //
-// Beyond the papers (DESIGN.md §2): minimises sum_m (WrapPi(theta_m - theta_hat_m) / sigma)^2
+// Beyond the papers (docs/solvers.md): minimises sum_m (WrapPi(theta_m - theta_hat_m) / sigma)^2
 // over SO(3) x R^3 (rotation as a unit quaternion with a left-perturbation
 // update, as ceres::EigenQuaternionManifold; translation in R^3), so with
 // Gaussian hit-angle noise it is the maximum-likelihood estimate and reaches
-// the Cramér–Rao bound (DESIGN.md §1 "Covariance").
+// the Cramér–Rao bound (docs/model.md "Covariance").
 //
-// Motion within a revolution (DESIGN.md §1 "Motion", issue 3): hit m happens at
+// Motion within a revolution (docs/model.md "Motion", issue 3): hit m happens at
 // t_m = theta_m / omega after the strobe; under a constant twist (lps::Twist)
 // the receiver's body point is C(t_m)^T (L - T(t_m)), T(t) = T0 + v t,
 // C(t) = Exp([w t]x) C0. The reported pose is (C0, T0), the pose at the strobe.

@@ -12,7 +12,7 @@ namespace lps {
 // A laser plane at the initial rotor position (the strobe instant):
 // n . P_b + d = 0, |n| = 1. After the rotor turns by theta it is
 // (Rz(theta) n) . P_b + d = 0. The fan is the half-plane (Rz(theta) h) . P_b > 0
-// with h = e_z x n (DESIGN.md §1).
+// with h = e_z x n (docs/model.md).
 struct Plane {
   Vec3 n = Vec3::UnitX();
   double d = 0.0;

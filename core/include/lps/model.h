@@ -1,4 +1,4 @@
-// The exact measurement model of DESIGN.md §1, shared by the simulator and
+// The exact measurement model of docs/model.md, shared by the simulator and
 // every solver.
 #pragma once
 
@@ -99,8 +99,8 @@ inline Eigen::RowVector3d HitAngleGradient(const Plane& pl, const Vec3& p_body) 
 }
 
 // Jacobian (2 x 6) of a receiver's two hit angles at nav point `landmark`
-// with respect to the pose perturbation (dx, dy, dz, rx, ry, rz) of DESIGN.md
-// §1: T' = T + dp, C' = Exp([r]x) C.
+// with respect to the pose perturbation (dx, dy, dz, rx, ry, rz) of docs/model.md
+// ("Covariance"): T' = T + dp, C' = Exp([r]x) C.
 Eigen::Matrix<double, 2, 6> HitAngleJacobian(const TransmitterCalibration& cal, const Pose& pose, const Vec3& landmark);
 
 // A priori covariance (J^T J)^-1 sigma^2 over the given landmarks at `pose`

@@ -1,5 +1,5 @@
 // Per-transmitter solve pipeline: a chain of solver stages, tracking, and the
-// residual flag (DESIGN.md §2 "Beyond the papers").
+// residual flag (docs/solvers.md "Beyond the papers").
 //
 // - Each stage is seeded by the previous successful stage's pose; the first
 //   stage is seeded by the tracked pose when one is younger than

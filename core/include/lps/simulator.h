@@ -1,5 +1,5 @@
 // Simulator: from truth poses (single poses or a trajectory) and a seed,
-// produces the timing samples a receiver hub would emit (DESIGN.md §1).
+// produces the timing samples a receiver hub would emit (docs/model.md).
 //
 // On a trajectory every hit is found at the pose of its own instant (the
 // transmitter moves while the rotor turns); the truth of a revolution is the

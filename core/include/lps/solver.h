@@ -1,7 +1,7 @@
 // The typed solver interface every plugin implements.
 //
 // A solver turns one revolution's observations of one transmitter into a
-// pose, a status, a residual and a covariance (DESIGN.md §2). It never emits a
+// pose, a status, a residual and a covariance (docs/solvers.md). It never emits a
 // wrong pose silently: when it cannot do its job it returns a non-OK status
 // with a message.
 //
@@ -41,7 +41,7 @@ struct SolveResult {
   SolveStatus status = SolveStatus::INTERNAL_ERROR;
   std::string message;               // why, when status != OK
   Pose pose;                         // at the strobe instant; meaningful only when HasPose(status)
-  Mat6 covariance = Mat6::Zero();    // DESIGN.md §1 convention, a priori from sigma
+  Mat6 covariance = Mat6::Zero();    // docs/model.md convention, a priori from sigma
   bool has_covariance = false;
   double rms_residual_rad = 0;       // RMS of the wrapped hit-angle residuals over the receivers used
   int receivers_used = 0;

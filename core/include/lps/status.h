@@ -1,4 +1,4 @@
-// Solver status: never a silent wrong pose (DESIGN.md §2).
+// Solver status: never a silent wrong pose (docs/solvers.md).
 #pragma once
 
 #include <string>

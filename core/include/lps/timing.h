@@ -1,5 +1,5 @@
 // Timings (integer nanoseconds of the receiver hub's clock) to hit angles,
-// DESIGN.md §1 "Timing to angle".
+// docs/model.md "Timing to angle".
 #pragma once
 
 #include <cstdint>

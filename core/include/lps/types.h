@@ -1,6 +1,6 @@
 // Basic geometric types shared by every part of LPS.
 //
-// Conventions (DESIGN.md §1):
+// Conventions (docs/model.md):
 //  - Pose: P_n = C * P_b + T. C in SO(3) rotates body to navigation
 //    coordinates; T is the body origin in N (metres).
 //  - Canonical orientation: the unit quaternion of C (Hamilton, w x y z).
