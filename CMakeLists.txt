@@ -12,6 +12,19 @@ endif()
 option(LPS_BUILD_NODE "Build the DDS node and tools (needs Fast DDS)" ON)
 option(LPS_BUILD_TESTS "Build the test suites" ON)
 option(LPS_BUILD_BENCH "Build the benchmarks" ON)
+option(LPS_WERROR "Treat compiler warnings in LPS's own code as errors" ON)
+# Sanitizers for everything LPS compiles (the Debian libraries it links are not
+# instrumented): "" (off), "address,undefined" or "thread". .ci/run builds
+# the suite once with each (build-asan/, build-tsan/).
+set(LPS_SANITIZE "" CACHE STRING "Sanitizers: '', 'address,undefined' or 'thread'")
+if(LPS_SANITIZE)
+  add_compile_options(-fsanitize=${LPS_SANITIZE} -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=${LPS_SANITIZE})
+  if(LPS_SANITIZE MATCHES undefined)
+    # A UBSan finding fails the test that hits it instead of only printing.
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+endif()
 
 # Build-tree layout mirrors the install layout so that tools find their plugins
 # without flags: <prefix>/bin/<tool> and <prefix>/lib/lps/plugins/<plugin>.so
@@ -35,7 +48,7 @@ set(CMAKE_INSTALL_RPATH "$ORIGIN/../lib")
 add_compile_options(-fno-math-errno)
 
 add_library(lps_warnings INTERFACE)
-target_compile_options(lps_warnings INTERFACE -Wall -Wextra -Wpedantic)
+target_compile_options(lps_warnings INTERFACE -Wall -Wextra -Wpedantic $<$<BOOL:${LPS_WERROR}>:-Werror>)
 add_library(lps::warnings ALIAS lps_warnings)
 
 include(cmake/LpsHelpers.cmake)

@@ -1,10 +1,15 @@
 # Benchmark smoke tests (issue 6): each benchmark binary runs briefly and must
 # exit cleanly. No wall-clock thresholds: the numbers are not checked here.
-if(LPS_BUILD_BENCH)
+# bench_micro_smoke is left out under AddressSanitizer: lps_bench_micro
+# interposes malloc itself to count allocations per solve, and that cannot
+# coexist with ASan's allocator.
+if(LPS_BUILD_BENCH AND NOT LPS_SANITIZE MATCHES address)
   add_test(NAME bench_micro_smoke
            COMMAND $<TARGET_FILE:lps_bench_micro> --benchmark_min_time=0.01
                    "--benchmark_filter=^(HitAngles|TimingToAngles|FinalizeResult)/6$|^Solve/.*/6$|^Pipeline/.*/frozen/6$")
   set_tests_properties(bench_micro_smoke PROPERTIES TIMEOUT 120 LABELS bench)
+endif()
+if(LPS_BUILD_BENCH)
   if(LPS_BUILD_NODE)
     # Driver against the echo baseline and against lps_node, ~2 s of 30 Hz each
     # (own DDS domains so that concurrent tests do not cross-talk).
