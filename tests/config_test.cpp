@@ -1,6 +1,8 @@
 // Configuration loading and validation: every error names file, line and field.
 #include "test_util.h"
 
+#include <typeinfo>
+
 namespace lps {
 namespace {
 
@@ -128,6 +130,76 @@ TEST(Config, MissingFileIsNamed) {
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/lps.yaml"), std::string::npos);
   }
+}
+
+// Issue 14: no configuration, however malformed, escapes as anything but a
+// ConfigError naming the file (and the line and field where known). Each row
+// crashed a node before (an uncaught YAML::TypedBadConversion, bad_alloc).
+TEST(Config, MalformedConfigurationsAreConfigErrorsNeverOtherExceptions) {
+  const std::string g = kGood;
+  struct Row {
+    const char* what;
+    std::string yaml;
+    const char* field;  // expected in the message ("" = just the file)
+  };
+  const std::vector<Row> rows = {
+      {"map as a top-level key", "{a: 1}: 2\n" + g, "(top level)"},
+      {"sequence as a key", Replace(g, "landmarks:", "[x, y]: 1\nlandmarks:"), "(top level)"},
+      {"null key", Replace(g, "landmarks:", "~: 1\nlandmarks:"), ""},
+      {"map key in a transmitter", Replace(g, "    rev_per_s: 30", "    rev_per_s: 30\n    {k: v}: 1"),
+       "transmitters[0]"},
+      {"map key in a landmark", Replace(g, "{id: 2, x", "{[1]: 2, id: 2, x"), "landmarks[1]"},
+      {"map key in solver options", "solver_options:\n  {a: b}: {x: 1}\n" + g, "solver_options"},
+      {"map key in a solver's options", "solver_options:\n  ml_refine: {[1, 2]: 3}\n" + g,
+       "solver_options.ml_refine"},
+      {"huge twist_window", "tracking: {twist_window: 2000000000}\n" + g, "tracking.twist_window"},
+      {"twist_window beyond int", "tracking: {twist_window: 99999999999999}\n" + g, "tracking.twist_window"},
+      {"twist_window a map", "tracking: {twist_window: {a: 1}}\n" + g, "tracking.twist_window"},
+      {"tracking a scalar", "tracking: 5\n" + g, "tracking"},
+      {"id a list", Replace(g, "id: 7", "id: [7]"), "transmitters[0].id"},
+      {"id beyond int", Replace(g, "id: 7", "id: 99999999999"), "transmitters[0].id"},
+      {"planes a map", Replace(g, "    planes:\n", "    planes: {a: 1}\n    xplanes:\n"), ""},
+      {"landmarks a scalar", "landmarks: 5\ntransmitters: 5\n", "landmarks"},
+      {"root a scalar", "5\n", "(top level)"},
+      {"root a list", "[1, 2]\n", "(top level)"},
+      {"plugin_dir a map", "plugin_dir: {a: 1}\n" + g, "plugin_dir"},
+      {"node a scalar (kept verbatim for the node)", "node: 5\n" + g, "!ok"},
+      {"chain of maps", Replace(g, "chain: [closed_form_3pt]", "chain: [{a: 1}]"), "transmitters[0].chain[0]"},
+      {"deep nesting", std::string(5000, '[') + std::string(5000, ']') + "\n", ""},
+      {"anchors and merge keys", "a: &x {b: 1}\n<<: *x\n" + g, ""},
+      {"binary junk", std::string("\x01\x02\xff\xfe: \x80\n", 9) + g, ""},
+      {"tab indentation", "transmitters:\n\t- id: 1\n", ""},
+  };
+  for (const auto& r : rows) {
+    std::string what;
+    try {
+      ParseConfig(r.yaml, "bad.yaml");
+      what = "!ok";
+    } catch (const ConfigError& e) {
+      what = e.what();
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << r.what << ": escaped as " << typeid(e).name() << ": " << e.what();
+      continue;
+    }
+    if (std::string(r.field) == "!ok") {
+      EXPECT_EQ(what, "!ok") << r.what;
+      continue;
+    }
+    EXPECT_NE(what, "!ok") << r.what << ": accepted";
+    EXPECT_EQ(what.rfind("bad.yaml", 0), 0u) << r.what << ": " << what;
+    EXPECT_NE(what.find(r.field), std::string::npos) << r.what << ": " << what;
+  }
+}
+
+TEST(Config, TwistWindowIsBounded) {
+  const std::string g = kGood;
+  EXPECT_EQ(ParseConfig("tracking: {twist_window: " + std::to_string(kMaxTwistWindow) + "}\n" + g, "t.yaml")
+                .tracking.twist_window,
+            kMaxTwistWindow);
+  const std::string e = ErrorOf("tracking: {twist_window: " + std::to_string(kMaxTwistWindow + 1) + "}\n" + g);
+  EXPECT_NE(e.find("test.yaml:1: tracking.twist_window: must be in [2, " + std::to_string(kMaxTwistWindow) + "]"),
+            std::string::npos)
+      << e;
 }
 
 TEST(PluginHost, UnknownSolverListsAvailable) {

@@ -4,6 +4,8 @@
 #include <lps/model.h>
 #include <lps/timing.h>
 
+#include <limits>
+
 namespace lps {
 namespace {
 
@@ -80,6 +82,40 @@ TEST(Timing, SimulatorTimingsRoundTripToAngles) {
       EXPECT_LE(std::fabs(WrapPi(a - exact[0])), 0.5e-9 * test::RefCal().omega + 1e-12);
       EXPECT_LE(std::fabs(WrapPi(b - exact[1])), 0.5e-9 * test::RefCal().omega + 1e-12);
     }
+  }
+}
+
+// Issue 14: arbitrary int64 times (offline CSV has no validator before this)
+// and rotor speeds that the solvers would divide by.
+TEST(Timing, DifferencesThatOverflowInt64AreOutOfRangeNotWrapped) {
+  constexpr int64_t kMax = std::numeric_limits<int64_t>::max(), kMin = std::numeric_limits<int64_t>::min();
+  double a = -1, b = -1;
+  std::string e;
+  // t1 - t0 = (kMin + 10) - kMax: wraps to +11 in two's complement, a "valid" quarter-nanosecond angle.
+  EXPECT_FALSE(TimingToAngles({5, kMax, kMin + 10, kMax}, kOmega, &a, &b, &e));
+  EXPECT_NE(e.find("receiver 5"), std::string::npos) << e;
+  EXPECT_NE(e.find("overflow"), std::string::npos) << e;
+  EXPECT_FALSE(TimingToAngles({5, kMin, kMin, kMax}, kOmega, &a, &b, &e));
+  EXPECT_NE(e.find("t2"), std::string::npos) << e;
+  EXPECT_EQ(a, -1.0);  // untouched on failure
+  // Extreme but representable: fine.
+  EXPECT_TRUE(TimingToAngles({5, kMax - 10, kMax - 5, kMax}, kOmega, &a, &b, &e)) << e;
+  // The estimator sees strobes that far apart as a new run, never a speed.
+  OmegaEstimator est(kOmega, 0.01);
+  EXPECT_EQ(est.Update(kMin + 1), kOmega);
+  EXPECT_EQ(est.Update(kMax), kOmega);
+  EXPECT_FALSE(est.measured());
+}
+
+TEST(Timing, RotorSpeedMustBeFiniteAndPositive) {
+  const int64_t t0 = 1700000000000000000LL;
+  for (double w : {0.0, -kOmega, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+                   -0.0}) {
+    double a = -1, b = -1;
+    std::string e;
+    EXPECT_FALSE(TimingToAngles({2, t0, t0 + 100, t0 + 200}, w, &a, &b, &e)) << w;
+    EXPECT_NE(e.find("rotor speed"), std::string::npos) << e;
+    EXPECT_EQ(a, -1.0);
   }
 }
 

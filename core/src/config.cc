@@ -27,10 +27,17 @@ class Parser {
     throw ConfigError(os.str());
   }
 
+  // A mapping key as a string: keys must be plain scalars (a map, list or
+  // null as a key is an error naming where, not a YAML exception).
+  std::string Key(const YAML::Node& k, const std::string& field) const {
+    if (!k.IsScalar()) Fail(k, field.empty() ? std::string("(top level)") : field, "keys must be plain strings");
+    return k.Scalar();
+  }
+
   void CheckKeys(const YAML::Node& map, const std::string& field, const std::set<std::string>& allowed) const {
-    if (!map.IsMap()) Fail(map, field, "expected a mapping");
+    if (!map.IsMap()) Fail(map, field.empty() ? std::string("(top level)") : field, "expected a mapping");
     for (const auto& kv : map) {
-      const std::string k = kv.first.as<std::string>();
+      const std::string k = Key(kv.first, field);
       if (!allowed.count(k)) {
         std::string list;
         for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
@@ -102,7 +109,7 @@ class Parser {
   void ParseOptions(const YAML::Node& n, const std::string& field, std::map<std::string, SolverOptions>* out) const {
     if (!n.IsMap()) Fail(n, field, "expected a mapping of solver name to options");
     for (const auto& kv : n) {
-      const std::string solver = kv.first.as<std::string>();
+      const std::string solver = Key(kv.first, field);
       const std::string f = field + "." + solver;
       if (!kv.second.IsMap() && !kv.second.IsNull()) Fail(kv.second, f, "expected a mapping of option to value");
       SolverOptions& so = (*out)[solver];
@@ -110,8 +117,9 @@ class Parser {
       so.set_where(file_ + ":" + std::to_string(kv.first.Mark().line + 1));
       if (kv.second.IsNull()) continue;
       for (const auto& o : kv.second) {
-        if (!o.second.IsScalar()) Fail(o.second, f + "." + o.first.as<std::string>(), "expected a scalar value");
-        so.Set(o.first.as<std::string>(), o.second.Scalar());
+        const std::string key = Key(o.first, f);
+        if (!o.second.IsScalar()) Fail(o.second, f + "." + key, "expected a scalar value");
+        so.Set(key, o.second.Scalar());
       }
     }
   }
@@ -188,7 +196,8 @@ class Parser {
       if (t["max_age_s"]) cfg.tracking.max_age_s = Double(t["max_age_s"], "tracking.max_age_s");
       if (t["twist_window"]) cfg.tracking.twist_window = Int(t["twist_window"], "tracking.twist_window");
       if (cfg.tracking.max_age_s < 0) Fail(t["max_age_s"], "tracking.max_age_s", "must be >= 0");
-      if (cfg.tracking.twist_window < 2) Fail(t["twist_window"], "tracking.twist_window", "must be >= 2");
+      if (cfg.tracking.twist_window < 2 || cfg.tracking.twist_window > kMaxTwistWindow)
+        Fail(t["twist_window"], "tracking.twist_window", "must be in [2, " + std::to_string(kMaxTwistWindow) + "]");
     }
     if (root["residual_flag_factor"]) {
       cfg.residual_flag_factor = Double(root["residual_flag_factor"], "residual_flag_factor");
@@ -236,7 +245,20 @@ Config ParseConfig(const std::string& text, const std::string& name) {
   } catch (const YAML::Exception& e) {
     throw ConfigError(name + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
   }
-  return Parser(name).Parse(root);
+  // Every field is checked before it is converted, so nothing below should
+  // throw anything but ConfigError; should yaml-cpp still throw (a conversion
+  // or a subscript on an unexpected node kind), it becomes a ConfigError with
+  // the position yaml-cpp knows, never an exception that aborts the node.
+  try {
+    return Parser(name).Parse(root);
+  } catch (const ConfigError&) {
+    throw;
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(name + (e.mark.is_null() ? std::string() : ":" + std::to_string(e.mark.line + 1)) +
+                      ": malformed configuration: " + e.msg);
+  } catch (const std::exception& e) {
+    throw ConfigError(name + ": malformed configuration: " + e.what());
+  }
 }
 
 Config LoadConfig(const std::string& path) {

@@ -23,12 +23,17 @@ class ConfigError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// Upper bound of TrackingOptions::twist_window (revolutions; 8.5 s at
+// 30 rev/s): the pipeline sizes buffers by it.
+constexpr int kMaxTwistWindow = 256;
+
 struct TrackingOptions {
   // A previous pose of the same transmitter younger than this seeds the
   // iterative solvers (wMPS eq. 30). 0 disables tracking.
   double max_age_s = 0.2;
   // Revolutions over which the twist (velocity) is fitted for motion models
   // (least-squares line; see Pipeline::TrackedPrior for the measured choice).
+  // At most kMaxTwistWindow.
   int twist_window = 3;
   // With a tracked prediction (previous revolution tracked, twist known) run
   // only the chain's last stage (the refinement), seeded by the prediction;
