@@ -29,7 +29,12 @@
   History KEEP_LAST (per instance = per transmitter). Liveliness AUTOMATIC with
   a finite lease (1 s) so a vanished node or hub is noticed.
 
-Resource limits: up to 256 instances (transmitters) per keyed topic. Fast
+Resource limits: up to 256 instances (transmitters) per keyed topic (the
+node's limit, lps_node/node_options.h kMaxTransmitters, and the Health
+sample's bound, idl/lps.idl MAX_TRANSMITTERS). Health samples (up to ~200 kB
+with 256 transmitters) use DYNAMIC_REUSABLE payloads sized by the data, not
+preallocated at the bound. More keys than this on the timing topic are
+rejected by the node's reader (counted: Health samples_rejected_in_dds). Fast
 DDS's default of 10 instances lost 90 % of the poses with 100 transmitters
 (bench/README.md). Transports: Fast DDS defaults (SHM + UDPv4), so that
 subscribers on other hosts match; bench/e2e/profiles/shm.xml (SHM only) was
@@ -106,8 +111,9 @@ the fastest same-host variant, within run-to-run spread at the median.
     <data_writer profile_name="lps_health_writer">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos>
-          <resourceLimitsQos><max_samples>256</max_samples><max_instances>256</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>256</max_samples><max_instances>256</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>1</allocated_samples></resourceLimitsQos>
       </topic>
+      <historyMemoryPolicy>DYNAMIC_REUSABLE</historyMemoryPolicy>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
@@ -121,8 +127,9 @@ the fastest same-host variant, within run-to-run spread at the median.
     <data_reader profile_name="lps_health_reader">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos>
-          <resourceLimitsQos><max_samples>1024</max_samples><max_instances>256</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>1024</max_samples><max_instances>256</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>4</allocated_samples></resourceLimitsQos>
       </topic>
+      <historyMemoryPolicy>DYNAMIC_REUSABLE</historyMemoryPolicy>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>

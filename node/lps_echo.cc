@@ -200,7 +200,7 @@ int main(int argc, char** argv) {
   try {
     cfg = LoadConfig(config);
     opt = ParseNodeOptions(cfg);
-  } catch (const ConfigError& e) {
+  } catch (const std::exception& e) {
     std::fprintf(stderr, "%s\n", e.what());
     return 2;
   }

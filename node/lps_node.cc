@@ -19,6 +19,10 @@ int main(int argc, char** argv) {
   std::string config = lps::DefaultConfigPath();
   int domain = -1;
   std::string level;
+  bool allow_plugin_dir = false;
+  app.add_flag("--allow-plugin-dir", allow_plugin_dir,
+               "load plugins from the configuration's plugin_dir (default: only from the build or install plugin "
+               "directory; loading a library runs its code)");
   app.add_option("-c,--config", config, "configuration YAML (default: " + config + ")");
   app.add_option("-d,--domain", domain, "DDS domain id (overrides node.domain_id)");
   app.add_option("--log-level", level, "trace, debug, info, warn, error (overrides node.log_level)");
@@ -34,22 +38,23 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
 
   spdlog::set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");
+  // The command line's overrides, into the `node:` section (a section that
+  // is not a mapping is left alone: ParseNodeOptions rejects it).
+  const auto overrides = [&](lps::Config* c) {
+    if (!c->node.IsDefined() || c->node.IsNull()) c->node = YAML::Node(YAML::NodeType::Map);
+    if (!c->node.IsMap()) return;
+    if (domain >= 0) c->node["domain_id"] = domain;
+    if (!level.empty()) c->node["log_level"] = level;
+  };
   lps::Config cfg;
   lps::node::NodeOptions opt;
   try {
     cfg = lps::LoadConfig(config);
+    overrides(&cfg);
     opt = lps::node::ParseNodeOptions(cfg);
-  } catch (const lps::ConfigError& e) {
+  } catch (const std::exception& e) {  // ConfigError, or anything else a malformed file raises
     spdlog::critical("{}", e.what());
     return 2;
-  }
-  if (domain >= 0) {
-    opt.domain_id = domain;
-    cfg.node["domain_id"] = domain;
-  }
-  if (!level.empty()) {
-    cfg.node["log_level"] = level;
-    opt.log_level = level;
   }
   if (!lps::node::SetLogLevel(opt.log_level)) {
     spdlog::critical("unknown log level '{}'", opt.log_level);
@@ -64,6 +69,7 @@ int main(int argc, char** argv) {
     return 1;
   }
   lps::node::NodeCore core(dds.get());
+  core.AllowConfiguredPluginDir(allow_plugin_dir);
   if (!core.Start(cfg, &err)) {
     spdlog::critical("{}", err);
     return 2;
@@ -81,10 +87,9 @@ int main(int argc, char** argv) {
       spdlog::info("SIGHUP: reloading {}", config);
       try {
         lps::Config next = lps::LoadConfig(config);
-        if (domain >= 0) next.node["domain_id"] = domain;
-        if (!level.empty()) next.node["log_level"] = level;
+        overrides(&next);
         if (core.Reload(next, &err)) spdlog::info("reload applied");
-      } catch (const lps::ConfigError& e) {
+      } catch (const std::exception& e) {  // whatever the file holds, the running chains stay
         err = e.what();
         core.health().OnReload(false, err);
         spdlog::error("reload rejected, keeping the running chains: {}", err);

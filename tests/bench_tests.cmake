@@ -7,12 +7,14 @@ if(LPS_BUILD_BENCH)
   set_tests_properties(bench_micro_smoke PROPERTIES TIMEOUT 120 LABELS bench)
   if(LPS_BUILD_NODE)
     # Driver against the echo baseline and against lps_node, ~2 s of 30 Hz each
-    # (own DDS domains so that concurrent tests do not cross-talk).
+    # (own DDS domains so that concurrent tests do not cross-talk: ctest uses
+    # 150-159 here and in node_tests.cmake, 160-169 in node_dds_test, all below
+    # scripts/live_demo.sh's default 170 + PID % 60).
     add_test(NAME bench_e2e_echo_smoke
-             COMMAND $<TARGET_FILE:lps_bench_e2e> --case echo:1:30:2 --warmup 0.5 --domain 171
+             COMMAND $<TARGET_FILE:lps_bench_e2e> --case echo:1:30:2 --warmup 0.5 --domain 150
                      --logdir ${CMAKE_CURRENT_BINARY_DIR} --out ${CMAKE_CURRENT_BINARY_DIR}/e2e_echo_smoke.json)
     add_test(NAME bench_e2e_node_smoke
-             COMMAND $<TARGET_FILE:lps_bench_e2e> --case node:1:30:2 --warmup 0.5 --domain 172
+             COMMAND $<TARGET_FILE:lps_bench_e2e> --case node:1:30:2 --warmup 0.5 --domain 151
                      --logdir ${CMAKE_CURRENT_BINARY_DIR})
     set_tests_properties(bench_e2e_echo_smoke bench_e2e_node_smoke PROPERTIES TIMEOUT 120 LABELS bench)
     set_tests_properties(bench_e2e_echo_smoke PROPERTIES FIXTURES_SETUP e2e_json)
@@ -21,13 +23,13 @@ if(LPS_BUILD_BENCH)
              COMMAND ${PROJECT_SOURCE_DIR}/bench/e2e/run_paired.sh ${CMAKE_BINARY_DIR}
                      ${CMAKE_CURRENT_BINARY_DIR}/e2e_paired_smoke 2 1 1)
     set_tests_properties(bench_e2e_paired_smoke PROPERTIES TIMEOUT 120 LABELS bench
-                         ENVIRONMENT "LPS_BENCH_DOMAIN=175" PASS_REGULAR_EXPRESSION "\\| 1 \\| [0-9]+ \\| [0-9]+ \\|")
+                         ENVIRONMENT "LPS_BENCH_DOMAIN=153" PASS_REGULAR_EXPRESSION "\\| 1 \\| [0-9]+ \\| [0-9]+ \\|")
     if(TARGET lps_bench_pingpong)
       # Data-sharing ping-pong (bench/e2e/pingpong): pong in the background,
       # 1 s of ping with the unkeyed type over data-sharing ON (creation fails
       # if data-sharing cannot be used).
       add_test(NAME bench_pingpong_smoke
-               COMMAND bash -c "\"$0\" --role pong --type unkeyed --profile ds_on_rel --domain 173 --pong-timeout 30 & p=$!; \"$0\" --role ping --type unkeyed --profile ds_on_rel --domain 173 --seconds 1 --rate 100; r=$?; kill $p 2>/dev/null; wait $p; exit $r"
+               COMMAND bash -c "\"$0\" --role pong --type unkeyed --profile ds_on_rel --domain 152 --pong-timeout 30 & p=$!; \"$0\" --role ping --type unkeyed --profile ds_on_rel --domain 152 --seconds 1 --rate 100; r=$?; kill $p 2>/dev/null; wait $p; exit $r"
                        $<TARGET_FILE:lps_bench_pingpong>)
       set_tests_properties(bench_pingpong_smoke PROPERTIES TIMEOUT 60 LABELS bench)
     endif()

@@ -9,7 +9,10 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <condition_variable>
+#include <filesystem>
+#include <limits>
 #include <fstream>
 #include <map>
 #include <mutex>
@@ -507,6 +510,221 @@ TEST_P(NodeCoreTest, ChainSwapTakesEffectOnTheNextRevolutionAndBadReloadsKeepThe
   EXPECT_EQ(h.reloads_ok, 1u);
   EXPECT_EQ(h.reloads_failed, 2u);
   EXPECT_EQ(h.Find(2)->chain, want);
+}
+
+// ---------------------------------------------------------------- issue 14
+// Sweep numbers come from the wire: repeated, backwards and jumping sweeps
+// are counted apart, over the whole int64 range, without overflow (UBSan
+// found INT64_MAX overflowing here) and without adding a jump to sweeps_missed.
+TEST(Health, SweepNumbersAreValidatedWithoutOverflow) {
+  constexpr int64_t kMax = std::numeric_limits<int64_t>::max(), kMin = std::numeric_limits<int64_t>::min();
+  HealthRegistry h;
+  h.SetTransmitter(1, "a");
+  EXPECT_EQ(h.OnSample(1, 10), 0u);
+  EXPECT_EQ(h.OnSample(1, 13), 2u);    // 11, 12 lost
+  EXPECT_EQ(h.OnSample(1, 13), 0u);    // repeated
+  EXPECT_EQ(h.OnSample(1, 5), 0u);     // backwards (restart)
+  EXPECT_EQ(h.OnSample(1, 1000000), 0u);  // a jump of ~1e6: not 999 994 lost revolutions
+  EXPECT_EQ(h.OnSample(1, kMax), 0u);  // jump to INT64_MAX
+  EXPECT_EQ(h.OnSample(1, kMax), 0u);  // repeated at INT64_MAX
+  EXPECT_EQ(h.OnSample(1, kMin), 0u);  // backwards to INT64_MIN
+  EXPECT_EQ(h.OnSample(1, kMax), 0u);  // INT64_MIN -> INT64_MAX: 2^64 - 1 apart, exact
+  EXPECT_EQ(h.OnSample(1, -5), 0u);
+  EXPECT_EQ(h.OnSample(1, -2), 2u);    // negative sweeps are numbers like any other
+  EXPECT_EQ(h.OnSample(1, -2 + 1 + static_cast<int64_t>(HealthRegistry::kMaxSweepGap)),
+            HealthRegistry::kMaxSweepGap);  // the largest gap still counted as lost
+  const auto s = h.Snapshot();
+  const auto* t = s.Find(1);
+  ASSERT_TRUE(t);
+  EXPECT_EQ(t->sweeps_missed, 4u + HealthRegistry::kMaxSweepGap);
+  EXPECT_EQ(s.sweeps_missed, t->sweeps_missed);
+  EXPECT_EQ(t->sweeps_repeated, 2u);
+  EXPECT_EQ(t->sweeps_backwards, 3u);
+  EXPECT_EQ(t->sweep_jumps, 3u);
+  EXPECT_EQ(t->samples_in, 12u);
+}
+
+// An unconfigured transmitter id gets no pose (a pose would take a pose
+// writer instance per id: a storm of ids used all 256); it is counted, with
+// the last id, and the configured transmitters are unaffected.
+TEST_P(NodeCoreTest, UnknownTransmittersAreCountedNotAnswered) {
+  Collector sink;
+  NodeCore core(&sink);
+  std::string e;
+  ASSERT_TRUE(core.Start(Cfg(Y(kChainA, kChainB)), &e)) << e;
+  EXPECT_TRUE(core.KnowsTransmitter(1));
+  EXPECT_FALSE(core.KnowsTransmitter(3));
+  SimSource src(Cfg(Yaml(kChainA, kChainB)), {1}, Static());
+  for (int k = 0; k < 20; ++k) {
+    TimingSample s = ToSample(src.Next(0));
+    core.OnTiming(s);
+    for (int j = 0; j < 50; ++j) {  // 1000 distinct unknown ids in all
+      s.transmitter_id = 1000 + 50 * k + j;
+      core.OnTiming(s);
+    }
+    ASSERT_TRUE(core.WaitIdle(std::chrono::seconds(10)));
+  }
+  const auto poses = sink.poses();
+  ASSERT_EQ(poses.size(), 20u);
+  for (const auto& p : poses) {
+    EXPECT_EQ(p.transmitter_id, 1);
+    EXPECT_EQ(p.status, SolveStatus::OK) << p.message;
+  }
+  const auto h = core.health().Snapshot();
+  EXPECT_EQ(h.rejected_unknown_transmitter, 1000u);
+  EXPECT_EQ(h.last_unknown_transmitter, 1000 + 50 * 19 + 49);
+  EXPECT_EQ(h.transmitters.size(), 2u);  // no health entry per unknown id either
+  EXPECT_EQ(h.Find(1)->poses(SolveStatus::OK), 20u);
+}
+
+// SIGHUP with any malformed file: Reload returns false with a message naming
+// the file (never throws: it aborted lps_node), the running chains stay and
+// keep solving.
+TEST_P(NodeCoreTest, MalformedReloadsAreRejectedAndKeepTheRunningChains) {
+  Collector sink;
+  NodeCore core(&sink);
+  std::string e;
+  ASSERT_TRUE(core.Start(Cfg(Y(kChainA, kChainB)), &e)) << e;
+  const std::string good = Y(kChainA, kChainC);
+  const std::vector<std::pair<const char*, std::string>> bad = {
+      {"node: 5", Yaml(kChainA, kChainC, "node: 5\n")},
+      {"node a list", Yaml(kChainA, kChainC, "node: [1, 2]\n")},
+      {"map key in node", Yaml(kChainA, kChainC, "node:\n  {a: 1}: 2\n")},
+      {"list key in node.profiles", Yaml(kChainA, kChainC, "node:\n  profiles: {[x]: y}\n")},
+      {"map key at the top", "{k: v}: 1\n" + good},
+      {"huge twist_window", "tracking: {twist_window: 2000000000}\n" + good},
+      {"domain_id a map", Yaml(kChainA, kChainC, "node:\n  domain_id: {a: 1}\n")},
+      {"health_period_s junk", Yaml(kChainA, kChainC, "node:\n  health_period_s: fast\n")},
+      {"queue_depth beyond int64", Yaml(kChainA, kChainC, "node:\n  queue_depth: 99999999999999999999999\n")},
+      {"plugin_dir elsewhere", "plugin_dir: /tmp\n" + good.substr(good.find('\n') + 1)},
+  };
+  const std::string path = ::testing::TempDir() + "/node_core_malformed.yaml";
+  SimSource src(Cfg(Yaml(kChainA, kChainB)), {}, Static());
+  uint64_t failed = 0;
+  for (const auto& [what, yaml] : bad) {
+    std::ofstream(path) << yaml;
+    bool ok = true;
+    try {
+      ok = core.Reload(path, &e);
+    } catch (const std::exception& x) {
+      ADD_FAILURE() << what << ": Reload threw " << x.what();
+      continue;
+    }
+    EXPECT_FALSE(ok) << what;
+    EXPECT_NE(e.find("node_core_malformed.yaml"), std::string::npos) << what << ": " << e;
+    ++failed;
+    EXPECT_EQ(core.ChainOf(2), "linear_lsq>ml_refine") << what;
+    for (size_t i = 0; i < 2; ++i) core.OnTiming(ToSample(src.Next(i)));
+    ASSERT_TRUE(core.WaitIdle(std::chrono::seconds(10)));
+  }
+  const auto h = core.health().Snapshot();
+  EXPECT_EQ(h.reloads_failed, failed);
+  EXPECT_EQ(h.reloads_ok, 0u);
+  for (const auto& p : sink.poses()) EXPECT_EQ(p.status, SolveStatus::OK) << p.message;
+  EXPECT_EQ(sink.poses().size(), 2 * failed);
+}
+
+// node.health_period_s changes on reload are seen through the atomic the
+// health thread reads (the reload used to write the option the health thread
+// read without synchronisation; TSan is the test of the race itself).
+TEST(NodeCore, HealthPeriodIsPublishedToOtherThreadsOnReload) {
+  Collector sink;
+  NodeCore core(&sink);
+  std::string e;
+  ASSERT_TRUE(core.Start(Cfg(Yaml(kChainA, kChainB, "node:\n  health_period_s: 0.5\n")), &e)) << e;
+  EXPECT_DOUBLE_EQ(core.health_period_s(), 0.5);
+  std::atomic<bool> stop{false};
+  std::atomic<int> seen_new{0};
+  std::thread reader([&] {
+    while (!stop) {
+      if (core.health_period_s() == 0.25) seen_new = 1;
+      (void)core.options().health_period_s;
+    }
+  });
+  ASSERT_TRUE(core.Reload(Cfg(Yaml(kChainA, kChainB, "node:\n  health_period_s: 0.25\n")), &e)) << e;
+  for (int i = 0; i < 1000 && !seen_new; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  stop = true;
+  reader.join();
+  EXPECT_EQ(seen_new.load(), 1);
+  EXPECT_DOUBLE_EQ(core.options().health_period_s, 0.25);
+}
+
+// Plugins load only from the plugin directory of the build (or install)
+// unless the operator allows the configured one (lps_node --allow-plugin-dir).
+TEST(NodeCore, PluginDirOutsideTheInstallNeedsTheFlag) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(::testing::TempDir()) / "lps_other_plugins";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  for (const auto& de : fs::directory_iterator(LPS_PLUGIN_DIR))
+    if (de.path().extension() == ".so") fs::create_symlink(de.path(), dir / de.path().filename());
+  std::string y = Yaml(kChainA, kChainB);
+  y = "plugin_dir: " + dir.string() + y.substr(y.find('\n'));
+  {
+    Collector sink;
+    NodeCore core(&sink);
+    std::string e;
+    EXPECT_FALSE(core.Start(Cfg(y), &e));
+    EXPECT_NE(e.find("plugin_dir: " + dir.string()), std::string::npos) << e;
+    EXPECT_NE(e.find("--allow-plugin-dir"), std::string::npos) << e;
+  }
+  {
+    Collector sink;
+    NodeCore core(&sink);
+    core.AllowConfiguredPluginDir(true);
+    std::string e;
+    EXPECT_TRUE(core.Start(Cfg(y), &e)) << e;
+  }
+  {  // the build's own directory, spelled differently, is the plugin directory
+    Collector sink;
+    NodeCore core(&sink);
+    std::string e;
+    std::string y2 = Yaml(kChainA, kChainB);
+    y2 = "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "/../plugins/" + y2.substr(y2.find('\n'));
+    EXPECT_TRUE(core.Start(Cfg(y2), &e)) << e;
+  }
+  fs::remove_all(dir);
+}
+
+TEST(NodeCore, MoreTransmittersThanTheInstanceLimitAreAConfigurationError) {
+  std::string y = "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntransmitters:\n";
+  for (int id = 1; id <= kMaxTransmitters + 1; ++id)
+    y += "  - id: " + std::to_string(id) + "\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + kChainA + "\n";
+  y += "landmarks:\n  - {id: 1, x: 6.610839, y: 0.129120, z: 0.952740}\n";
+  Collector sink;
+  NodeCore core(&sink);
+  std::string e;
+  EXPECT_FALSE(core.Start(Cfg(y), &e));
+  EXPECT_NE(e.find("257 configured, at most 256"), std::string::npos) << e;
+}
+
+// A receiver missing from the transmitter's landmark map at solve time (the
+// validator is bypassed here) is UNKNOWN_RECEIVER, not TIME_OUT_OF_RANGE.
+TEST(Dispatcher, UnknownReceiverIsCountedAsItsOwnReason) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB));
+  Collector sink;
+  HealthRegistry health;
+  health.SetTransmitter(1, "x");
+  Dispatcher d(&sink, &health, 2, 64);
+  std::string e;
+  auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  ASSERT_TRUE(p) << e;
+  d.SetPipeline(std::move(p));
+  SimSource src(cfg, {1}, Static());
+  TimingSample s = ToSample(src.Next(0));
+  s.hits[1].receiver_id = 42;
+  ASSERT_TRUE(d.Submit(s));
+  TimingSample s2 = ToSample(src.Next(0));
+  s2.hits[0].t1 = s2.hits[0].t0 - 1;
+  ASSERT_TRUE(d.Submit(s2));
+  ASSERT_TRUE(d.WaitIdle(std::chrono::seconds(10)));
+  const auto* t = health.Snapshot().Find(1);
+  ASSERT_TRUE(t);
+  EXPECT_EQ(t->rejected_for(RejectReason::UNKNOWN_RECEIVER), 1u);
+  EXPECT_EQ(t->rejected_for(RejectReason::TIME_OUT_OF_RANGE), 1u);
+  const auto poses = sink.poses();
+  ASSERT_EQ(poses.size(), 2u);
+  EXPECT_NE(poses[0].message.find("UNKNOWN_RECEIVER: receiver 42"), std::string::npos) << poses[0].message;
 }
 
 }  // namespace

@@ -6,6 +6,8 @@
 #include <lps_node/node_core.h>
 #include <lps_node/sim_source.h>
 
+#include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
+
 #include "test_util.h"
 
 #include <gtest/gtest.h>
@@ -14,7 +16,11 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <condition_variable>
+#include <cstdio>
+#include <cstdlib>
+#include <set>
 #include <fstream>
 #include <map>
 #include <mutex>
@@ -389,6 +395,10 @@ TEST(NodeDds, BadSamplesGiveInvalidInputPosesAndHealthWhileTheOtherTransmitterWo
       {"BAD_TIMESTAMP", [](TimingSample& s) { s.hits[0].t0 = 0; }},
       {"BAD_TIMESTAMP", [](TimingSample& s) { s.hits[0].t1 = 9000000000000000000LL; }},
       {"TOO_MANY_HITS", [](TimingSample& s) { s.hits.resize(9, s.hits[0]); }},  // node.max_hits: 8
+      // More hits than any solver takes (64): these reach the validator (the
+      // wire bound is 256) instead of being dropped inside Fast DDS.
+      {"TOO_MANY_HITS", [](TimingSample& s) { s.hits.resize(65, s.hits[0]); }},
+      {"TOO_MANY_HITS", [](TimingSample& s) { s.hits.resize(256, s.hits[0]); }},
       {"UNKNOWN_TRANSMITTER", [](TimingSample& s) { s.transmitter_id = 9; }},
   };
   std::map<int64_t, std::string> broken;
@@ -410,7 +420,13 @@ TEST(NodeDds, BadSamplesGiveInvalidInputPosesAndHealthWhileTheOtherTransmitterWo
     ASSERT_TRUE(peer.rx.poses.count({1, k})) << "tx 1 sweep " << k;
     EXPECT_EQ((peer.rx.poses[{1, k}].status()), msg::OK) << "tx 1 sweep " << k;
     auto b = broken.find(k);
-    const int tx = b != broken.end() && b->second == "UNKNOWN_TRANSMITTER" ? 9 : 2;
+    if (b != broken.end() && b->second == "UNKNOWN_TRANSMITTER") {
+      // Counted only: no pose (and so no pose instance) for an unconfigured id.
+      EXPECT_FALSE(peer.rx.poses.count({9, k}));
+      EXPECT_FALSE(peer.rx.poses.count({2, k}));
+      continue;
+    }
+    const int tx = 2;
     ASSERT_TRUE(peer.rx.poses.count({tx, k})) << "tx " << tx << " sweep " << k;
     const msg::Pose& p = peer.rx.poses[{tx, k}];
     if (b == broken.end()) {
@@ -424,6 +440,7 @@ TEST(NodeDds, BadSamplesGiveInvalidInputPosesAndHealthWhileTheOtherTransmitterWo
   EXPECT_EQ(h.node_name().to_string(), "test_node");
   EXPECT_EQ(h.rejected(), kinds.size());
   EXPECT_EQ(h.rejected_unknown_transmitter(), 1u);
+  EXPECT_EQ(h.last_unknown_transmitter(), 9);
   const msg::TransmitterHealth* t2 = nullptr;
   const msg::TransmitterHealth* t1 = nullptr;
   for (const auto& t : h.transmitters()) (t.transmitter_id() == 2 ? t2 : t1) = &t;
@@ -434,7 +451,7 @@ TEST(NodeDds, BadSamplesGiveInvalidInputPosesAndHealthWhileTheOtherTransmitterWo
   EXPECT_EQ(t2->rejected_duplicate_receiver(), 1u);
   EXPECT_EQ(t2->rejected_time_out_of_range(), 2u);
   EXPECT_EQ(t2->rejected_bad_timestamp(), 2u);
-  EXPECT_EQ(t2->rejected_too_many_hits(), 1u);
+  EXPECT_EQ(t2->rejected_too_many_hits(), 3u);
   EXPECT_EQ(t2->poses_invalid_input(), kinds.size() - 1);
   EXPECT_NE(t2->last_reject().to_string().find("TOO_MANY_HITS"), std::string::npos);
 }
@@ -547,6 +564,22 @@ TEST(NodeDds, LpsNodeProcessReloadsOnSighupAndExitsOnSigterm) {
   std::ofstream(path) << "transmitters: [ {id: 1\n";  // broken YAML
   ASSERT_EQ(kill(pid, SIGHUP), 0);
   ASSERT_TRUE(peer.WaitHealth([](const msg::Health& h) { return h.reloads_failed() >= 1; }));
+  // Files that aborted lps_node on SIGHUP (issue 14): each is rejected, counted, and the node runs on.
+  const std::string good = Yaml(kChainA, second, domain);
+  const std::vector<std::string> malformed = {
+      good.substr(0, good.find("node:")) + "node: 5\n",
+      "{k: v}: 1\n" + good,
+      "tracking: {twist_window: 2000000000}\n" + good,
+      good.substr(0, good.find("node:")) + "node:\n  {a: 1}: 2\n",
+  };
+  for (size_t i = 0; i < malformed.size(); ++i) {
+    std::ofstream(path) << malformed[i];
+    ASSERT_EQ(kill(pid, SIGHUP), 0);
+    const uint64_t want = 2 + i;
+    ASSERT_TRUE(peer.WaitHealth([&](const msg::Health& h) { return h.reloads_failed() >= want; }))
+        << "malformed file " << i << " not counted (node dead?)";
+    ASSERT_EQ(waitpid(pid, nullptr, WNOHANG), 0) << "lps_node died on malformed file " << i;
+  }
   const int64_t last2 = phase(5);
   {
     std::lock_guard<std::mutex> l(peer.rx.m);
@@ -568,6 +601,260 @@ TEST(NodeDds, LpsNodeProcessReloadsOnSighupAndExitsOnSigterm) {
   reaper.pid = 0;
   EXPECT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 0);
+}
+
+// ------------------------------------------------------------------------ issue 14
+// Kills the process if a test hangs (a deadlock would otherwise hold ctest
+// until its timeout and leave nothing to read).
+class Watchdog {
+ public:
+  Watchdog(double seconds, const char* what) : what_(what) {
+    t_ = std::thread([this, seconds] {
+      std::unique_lock<std::mutex> l(m_);
+      if (!cv_.wait_for(l, std::chrono::duration<double>(seconds), [this] { return done_; })) {
+        std::fprintf(stderr, "WATCHDOG: %s did not finish within %.0f s (deadlock?)\n", what_, seconds);
+        std::fflush(stderr);
+        std::_Exit(98);
+      }
+    });
+  }
+  ~Watchdog() {
+    {
+      std::lock_guard<std::mutex> l(m_);
+      done_ = true;
+    }
+    cv_.notify_all();
+    t_.join();
+  }
+
+ private:
+  const char* what_;
+  std::mutex m_;
+  std::condition_variable cv_;
+  bool done_ = false;
+  std::thread t_;
+};
+
+// A second participant writing timings with its own writer (another
+// publication handle): a hostile or duplicate source. Its writer takes any
+// number of instances (best effort, keep last 1), so a storm of ids reaches
+// the node's reader.
+class ExtraWriter {
+ public:
+  ExtraWriter(const NodeOptions& opt, int max_instances) {
+    std::string e;
+    part_ = LpsParticipant::Create(opt, "test_extra_writer", &e);
+    EXPECT_TRUE(part_) << e;
+    if (!part_) return;
+    pub_ = part_->participant()->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+    dds::DataWriterQos q;
+    EXPECT_EQ(pub_->get_datawriter_qos_from_profile(opt.profiles.timing_writer, q), ReturnCode_t::RETCODE_OK);
+    q.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
+    q.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+    q.history().depth = 1;
+    q.resource_limits().max_instances = max_instances;
+    q.resource_limits().max_samples = max_instances;
+    q.resource_limits().max_samples_per_instance = 1;
+    q.resource_limits().allocated_samples = 64;
+    q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE;
+    writer = pub_->create_datawriter(part_->timing(), q);
+    EXPECT_TRUE(writer);
+  }
+  ~ExtraWriter() {
+    if (writer) pub_->delete_datawriter(writer);
+    if (pub_) part_->participant()->delete_publisher(pub_);
+  }
+  bool WaitMatched() {
+    for (int i = 0; i < 500; ++i) {
+      dds::PublicationMatchedStatus pm;
+      writer->get_publication_matched_status(pm);
+      if (pm.current_count > 0) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  }
+  bool Write(const TimingSample& s) {
+    ToMsg(s, &m_);
+    return writer->write(&m_);
+  }
+  dds::DataWriter* writer = nullptr;
+
+ private:
+  std::unique_ptr<LpsParticipant> part_;
+  dds::Publisher* pub_ = nullptr;
+  msg::Timing m_;
+};
+
+// The deadlock (issue 14): 1000 distinct transmitter ids at ~2 kHz for 3 s
+// while transmitter 1 runs at 30 rev/s. Before the fix the node deadlocked
+// within about a second (lock-order inversion between Publish's
+// register_instance and the writer's deadline callback) or lost transmitter
+// 1's poses to the exhausted pose instances. Now: transmitter 1 keeps >= 99 %
+// of its poses during and after the storm, transmitter 2 starting after the
+// storm is served, the unknown ids are counted, and the node stops in time.
+TEST(NodeDds, StormOfUnknownIdsNeitherDeadlocksNorStarvesTheConfiguredTransmitters) {
+  Watchdog dog(90, "StormOfUnknownIds");
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, kDomainBase + 5));
+  auto node = std::make_unique<InProcessNode>(cfg);
+  ASSERT_TRUE(node->core);
+  Peer peer(node->opt);
+  ASSERT_TRUE(peer.WaitMatched(node->dds()));
+  ExtraWriter storm(node->opt, 2000);
+  ASSERT_TRUE(storm.WaitMatched());
+
+  SimSource src1(cfg, {1}, Static());
+  std::atomic<bool> stop{false};
+  std::atomic<uint64_t> storm_written{0}, storm_failed{0};
+  SimSource proto(cfg, {1}, Static());
+  const TimingSample tmpl = ToSample(proto.Next(0));
+  std::thread storm_thread([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));  // transmitter 1 first
+    TimingSample s = tmpl;
+    const auto start = std::chrono::steady_clock::now();
+    for (uint64_t k = 0; !stop && std::chrono::steady_clock::now() - start < std::chrono::seconds(3); ++k) {
+      s.transmitter_id = 1000 + static_cast<int>(k % 1000);
+      s.sweep = static_cast<int64_t>(k / 1000);
+      (storm.Write(s) ? storm_written : storm_failed)++;
+      std::this_thread::sleep_until(start + std::chrono::microseconds(500 * (k + 1)));
+    }
+  });
+  // 4 s of transmitter 1: before, during (3 s) and after the storm.
+  const auto during = PublishRealTime(peer, src1, 120);
+  stop = true;
+  storm_thread.join();
+  // After the storm: transmitter 1 goes on, transmitter 2 starts (a new
+  // instance in the node's reader after the storm's keys).
+  SimSource src2(cfg, {2}, Static());
+  for (int k = 0; k < 120; ++k) src2.Next(0);  // same hub time as transmitter 1
+  const auto after1 = PublishRealTime(peer, src1, 30);
+  const auto after2 = PublishRealTime(peer, src2, 30);
+  ASSERT_TRUE(peer.WaitPose(2, after2.back().sweep));
+  ASSERT_TRUE(peer.WaitHealth([](const msg::Health& h) { return h.rejected_unknown_transmitter() > 0; }));
+
+  int ok_during = 0, ok_after = 0, ok2 = 0;
+  {
+    std::lock_guard<std::mutex> l(peer.rx.m);
+    for (const auto& r : during) {
+      auto it = peer.rx.poses.find({1, r.sweep});
+      ok_during += it != peer.rx.poses.end() && it->second.status() == msg::OK;
+    }
+    for (const auto& r : after1) {
+      auto it = peer.rx.poses.find({1, r.sweep});
+      ok_after += it != peer.rx.poses.end() && it->second.status() == msg::OK;
+    }
+    for (const auto& r : after2) {
+      auto it = peer.rx.poses.find({2, r.sweep});
+      ok2 += it != peer.rx.poses.end() && it->second.status() == msg::OK;
+    }
+    for (const auto& p : peer.rx.all) EXPECT_LT(p.transmitter_id(), 1000) << "a pose for an unconfigured id";
+  }
+  const auto h = node->core->health().Snapshot();
+  std::printf("storm: %llu samples of 1000 ids written (%llu writes failed); node counted %llu unknown, %llu "
+              "rejected in DDS, %llu lost in DDS; tx 1 OK %d/120 during, %d/30 after; tx 2 OK %d/30\n",
+              static_cast<unsigned long long>(storm_written.load()), static_cast<unsigned long long>(storm_failed.load()),
+              static_cast<unsigned long long>(h.rejected_unknown_transmitter),
+              static_cast<unsigned long long>(h.samples_rejected_in_dds),
+              static_cast<unsigned long long>(h.samples_lost_in_dds), ok_during, ok_after, ok2);
+  RecordProperty("storm_written", static_cast<int>(storm_written.load()));
+  RecordProperty("unknown_counted", static_cast<int>(h.rejected_unknown_transmitter));
+  EXPECT_GE(storm_written.load(), 3000u);
+  EXPECT_GE(ok_during, 120 * 99 / 100);
+  EXPECT_GE(ok_after, 30 * 99 / 100);
+  EXPECT_GE(ok2, 30 * 99 / 100);
+  EXPECT_GT(h.rejected_unknown_transmitter, 0u);
+  EXPECT_EQ(h.transmitters.size(), 2u);
+  // Stops cleanly (the watchdog bounds it).
+  const auto t0 = std::chrono::steady_clock::now();
+  node.reset();
+  RecordProperty("stop_ms", static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(
+                                                 std::chrono::steady_clock::now() - t0)
+                                                 .count()));
+}
+
+// A second writer replaying plausible transmitter-1 samples (transmitter 2's
+// revolutions relabelled): detected and reported in health and the log
+// within 1 s, its samples ignored, transmitter 1's poses as accurate as
+// without it. Before: 28 936 foreign poses were published as transmitter 1.
+TEST(NodeDds, ASecondSourceForATransmitterIsReportedAndIgnored) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, kDomainBase + 6));
+  InProcessNode node(cfg);
+  ASSERT_TRUE(node.core);
+  Peer peer(node.opt);
+  ASSERT_TRUE(peer.WaitMatched(node.dds()));
+  ExtraWriter dup(node.opt, 16);
+  ASSERT_TRUE(dup.WaitMatched());
+  SimSource legit(cfg, {1}, Static());
+  SimSource foreign(cfg, {2}, Static());
+  PublishRealTime(peer, legit, 10);  // the legitimate source is first
+  std::atomic<bool> stop{false};
+  std::atomic<int64_t> first_dup_ns{0};
+  std::thread dup_thread([&] {
+    first_dup_ns = SteadyNowNs();
+    for (int k = 0; !stop && k < 200; ++k) {
+      SimRevolution r = foreign.Next(0);
+      TimingSample s = ToSample(r);
+      s.transmitter_id = 1;
+      s.sweep = 10 + k;  // the same sweep numbers as the real one
+      dup.Write(s);
+      std::this_thread::sleep_for(std::chrono::microseconds(33333));
+    }
+  });
+  // Reported within 1 s.
+  const bool reported = peer.WaitHealth(
+      [](const msg::Health& h) {
+        for (const auto& t : h.transmitters())
+          if (t.transmitter_id() == 1 && t.duplicate_sources() >= 1) return true;
+        return false;
+      },
+      1.0 + node.opt.health_period_s);
+  const double report_s = 1e-9 * static_cast<double>(SteadyNowNs() - first_dup_ns.load());
+  const auto revs = PublishRealTime(peer, legit, 90);
+  stop = true;
+  dup_thread.join();
+  ASSERT_TRUE(peer.WaitPose(1, revs.back().sweep));
+  EXPECT_TRUE(reported);
+  EXPECT_LE(report_s, 1.0 + node.opt.health_period_s);
+  std::printf("duplicate source reported in health after %.3f s\n", report_s);
+  std::lock_guard<std::mutex> l(peer.rx.m);
+  std::map<int64_t, Pose> truth;
+  for (const auto& r : revs) truth[r.sweep] = r.truth;
+  int ok = 0;
+  double worst = 0;
+  for (const auto& p : peer.rx.all) {
+    if (p.transmitter_id() != 1 || p.status() != msg::OK || !truth.count(p.sweep())) continue;
+    worst = std::max(worst, (PoseOf(p).T - truth[p.sweep()].T).norm());
+    ++ok;
+  }
+  EXPECT_GE(ok, 90 * 99 / 100);
+  EXPECT_LE(ok, 90);  // no foreign pose published as transmitter 1
+  EXPECT_LT(worst, 0.005) << "a foreign pose got through";
+  const auto h = node.core->health().Snapshot();
+  EXPECT_GE(h.Find(1)->duplicate_sources, 1u);
+  EXPECT_GE(h.Find(1)->duplicate_source_samples, 20u);
+  EXPECT_EQ(h.Find(2)->duplicate_sources, 0u);
+  RecordProperty("duplicate_samples_ignored", static_cast<int>(h.Find(1)->duplicate_source_samples));
+}
+
+// Health carries every configured transmitter (the IDL bound was 64).
+TEST(NodeDds, HealthCoversMoreThan64Transmitters) {
+  std::string y = Yaml(kChainA, kChainB, kDomainBase + 7);
+  std::string more;
+  for (int id = 3; id <= 100; ++id)
+    more += "  - id: " + std::to_string(id) + "\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + kChainA + "\n";
+  y.insert(y.find("landmarks:"), more);
+  const Config cfg = Cfg(y);
+  ASSERT_EQ(cfg.transmitters.size(), 100u);
+  InProcessNode node(cfg);
+  ASSERT_TRUE(node.core);
+  Peer peer(node.opt);
+  ASSERT_TRUE(peer.WaitMatched(node.dds()));
+  ASSERT_TRUE(peer.WaitHealth([](const msg::Health& h) { return h.transmitters().size() >= 100; }))
+      << "health carries " << peer.rx.health.transmitters().size() << " transmitters";
+  std::lock_guard<std::mutex> l(peer.rx.m);
+  std::set<int> ids;
+  for (const auto& t : peer.rx.health.transmitters()) ids.insert(t.transmitter_id());
+  EXPECT_EQ(ids.size(), 100u);
+  EXPECT_EQ(*ids.rbegin(), 100);
 }
 
 }  // namespace

@@ -16,6 +16,12 @@ std::string PluginHost::DefaultPluginDir() {
   return (fs::path(ExecutableDir()) / ".." / "lib" / "lps" / "plugins").lexically_normal().string();
 }
 
+std::vector<std::string> PluginHost::LoadedPaths() const {
+  std::vector<std::string> v;
+  for (const auto& e : plugins_) v.push_back(std::string(e.plugin->name) + " (" + e.path + ")");
+  return v;
+}
+
 bool PluginHost::LoadFile(const std::string& path, std::string* error) {
   void* h = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
   if (!h) {

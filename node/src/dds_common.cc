@@ -9,6 +9,11 @@
 
 namespace lps::node {
 
+static_assert(kMaxTransmitters == static_cast<int>(msg::MAX_TRANSMITTERS),
+              "the node's transmitter limit is the Health sample's bound (idl/lps.idl)");
+static_assert(kMaxHitsLimit <= static_cast<int>(msg::MAX_HITS),
+              "the wire bound must let every sample the validator judges reach it");
+
 using eprosima::fastrtps::types::ReturnCode_t;
 
 bool LoadQosProfiles(const std::string& file, std::string* error) {
@@ -87,7 +92,7 @@ dds::DataWriter* LpsParticipant::CreateWriter(dds::Topic* topic, const std::stri
   return w;
 }
 
-dds::DataReader* LpsParticipant::CreateReader(dds::Topic* topic, const std::string& profile,
+dds::DataReader* LpsParticipant::CreateReader(dds::TopicDescription* topic, const std::string& profile,
                                               dds::DataReaderListener* l, const dds::StatusMask& mask,
                                               std::string* error) {
   dds::DataReaderQos q;
@@ -176,6 +181,10 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
   m->poses_out(h.poses_out);
   m->rejected(h.rejected);
   m->rejected_unknown_transmitter(h.rejected_unknown_transmitter);
+  m->last_unknown_transmitter(h.last_unknown_transmitter);
+  m->duplicate_source_samples(h.duplicate_source_samples);
+  m->samples_lost_in_dds(h.samples_lost_in_dds);
+  m->samples_rejected_in_dds(h.samples_rejected_in_dds);
   m->dropped_stale(h.dropped_stale);
   m->sweeps_missed(h.sweeps_missed);
   m->requested_deadline_missed(h.requested_deadline_missed);
@@ -210,6 +219,11 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
     o.rejected_too_many_hits(t.rejected_for(RejectReason::TOO_MANY_HITS));
     o.dropped_stale(t.dropped_stale);
     o.sweeps_missed(t.sweeps_missed);
+    o.sweeps_repeated(t.sweeps_repeated);
+    o.sweeps_backwards(t.sweeps_backwards);
+    o.sweep_jumps(t.sweep_jumps);
+    o.duplicate_source_samples(t.duplicate_source_samples);
+    o.duplicate_sources(t.duplicate_sources);
     o.requested_deadline_missed(t.requested_deadline_missed);
     o.offered_deadline_missed(t.offered_deadline_missed);
     o.solve_ns_p50(t.solve_ns_p50);

@@ -4,6 +4,8 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cstring>
+#include <map>
 
 namespace lps::node {
 
@@ -15,8 +17,19 @@ int FindInstance(const std::vector<std::pair<dds::InstanceHandle_t, int>>& v, co
     if (k == h) return id;
   return -1;
 }
+
+std::string HandleString(const dds::InstanceHandle_t& h) {
+  std::string s;
+  for (size_t i = 0; i < 16; ++i) s += fmt::format("{:02x}", h.value[i]);
+  return s;
+}
 }  // namespace
 
+// Lock rule (issue 14): no mutex of this file is held while calling into
+// DDS. Fast DDS calls the listeners with its own entity locks held (the
+// event thread holds the writer's while it runs on_offered_deadline_missed),
+// so a DDS call made under a lock that a listener also takes is a
+// lock-order inversion: it deadlocked the node under a storm of ids.
 class DdsNode::ReaderListener : public dds::DataReaderListener {
  public:
   explicit ReaderListener(NodeCore* core) : core_(core) { sample_.hits.reserve(msg::MAX_HITS); }
@@ -27,20 +40,17 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
       if (!info.valid_data) continue;
       FromMsg(msg_, &sample_);
       sample_.taken_ns = HostNowNs();
-      {
-        std::lock_guard<std::mutex> l(m_);
-        if (FindInstance(instances_, info.instance_handle) < 0)
-          instances_.emplace_back(info.instance_handle, sample_.transmitter_id);
-      }
+      if (!AcceptSource(sample_.transmitter_id, info.publication_handle, info.instance_handle)) continue;
       core_->OnTiming(sample_);  // validates and queues; never solves here
     }
   }
 
   void on_requested_deadline_missed(dds::DataReader*, const dds::RequestedDeadlineMissedStatus& st) override {
-    int id;
+    int id = -1;
     {
       std::lock_guard<std::mutex> l(m_);
-      id = FindInstance(instances_, st.last_instance_handle);
+      for (const auto& [tx, src] : sources_)
+        if (src.instance == st.last_instance_handle) id = tx;
     }
     const uint64_t n = core_->health().OnRequestedDeadlineMissed(id, static_cast<uint64_t>(st.total_count_change));
     if (n <= 3 || n % 100 == 0)
@@ -51,10 +61,12 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
   void on_liveliness_changed(dds::DataReader*, const dds::LivelinessChangedStatus& st) override {
     core_->health().OnLivelinessChanged(st.alive_count, static_cast<uint64_t>(std::abs(st.alive_count_change) +
                                                                               std::abs(st.not_alive_count_change)));
+    if (st.not_alive_count_change > 0) Gone(st.last_publication_handle);
     spdlog::info("timing writers alive: {} (not alive: {})", st.alive_count, st.not_alive_count);
   }
 
   void on_subscription_matched(dds::DataReader*, const dds::SubscriptionMatchedStatus& st) override {
+    if (st.current_count_change < 0) Gone(st.last_publication_handle);
     spdlog::info("timing reader: {} writer(s) matched", st.current_count);
   }
 
@@ -63,12 +75,128 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
                  st.last_policy_id);
   }
 
+  // Samples DDS dropped before they reached us: counted in health, logged.
+  void on_sample_lost(dds::DataReader*, const dds::SampleLostStatus& st) override {
+    const uint64_t n = core_->health().OnDdsSampleLost(static_cast<uint64_t>(st.total_count_change));
+    if (lost_log_.Allow(SteadyNowNs()))
+      spdlog::warn("timing reader: {} sample(s) lost inside DDS ({} so far)", st.total_count_change, n);
+  }
+  void on_sample_rejected(dds::DataReader*, const dds::SampleRejectedStatus& st) override {
+    const uint64_t n = core_->health().OnDdsSampleRejected(static_cast<uint64_t>(st.total_count_change));
+    if (rejected_log_.Allow(SteadyNowNs()))
+      spdlog::warn("timing reader: {} sample(s) rejected by DDS resource limits (reason {}; {} so far): more "
+                   "transmitter keys or samples than config/lps_qos.xml allows",
+                   st.total_count_change, static_cast<int>(st.last_reason), n);
+  }
+
  private:
+  // Duplicate sources (issue 14): the first writer (publication handle) to
+  // deliver a configured transmitter id is its source; samples of that id
+  // from any other writer are counted and dropped while the source is alive.
+  // It stops being the source when DDS reports it gone (unmatched or not
+  // alive) or after kSourceTimeoutNs without a sample from it; the next
+  // writer to deliver the id takes over (a restarted hub).
+  static constexpr int64_t kSourceTimeoutNs = 500'000'000;
+  struct Source {
+    dds::InstanceHandle_t writer;    // current source's publication handle
+    dds::InstanceHandle_t instance;  // the id's instance handle (deadline statuses)
+    int64_t last_ns = 0;             // steady clock, its last sample
+    bool have = false;
+    std::vector<dds::InstanceHandle_t> foreign;  // other writers seen while it was current (a few)
+  };
+
+  bool AcceptSource(int id, const dds::InstanceHandle_t& writer, const dds::InstanceHandle_t& instance) {
+    if (!core_->KnowsTransmitter(id)) return true;  // OnTiming counts it; no state kept for unknown ids
+    const int64_t now = SteadyNowNs();
+    bool duplicate = false, new_foreign = false, takeover = false;
+    dds::InstanceHandle_t previous;
+    {
+      std::lock_guard<std::mutex> l(m_);
+      Source& s = sources_[id];  // configured ids only: bounded by kMaxTransmitters
+      s.instance = instance;
+      if (!s.have || s.writer == writer || now - s.last_ns > kSourceTimeoutNs) {
+        takeover = s.have && s.writer != writer;
+        previous = s.writer;
+        if (takeover) s.foreign.clear();
+        s.writer = writer;
+        s.have = true;
+        s.last_ns = now;
+      } else {
+        duplicate = true;
+        if (std::find(s.foreign.begin(), s.foreign.end(), writer) == s.foreign.end()) {
+          new_foreign = true;
+          if (s.foreign.size() < 16) s.foreign.push_back(writer);
+        }
+      }
+    }
+    if (takeover)
+      spdlog::warn("transmitter {}: source changed to writer {} (writer {} silent for more than {} ms or gone)", id,
+                   HandleString(writer), HandleString(previous), kSourceTimeoutNs / 1000000);
+    if (!duplicate) return true;
+    const uint64_t n = core_->health().OnDuplicateSource(id, new_foreign);
+    if (new_foreign || dup_log_.Allow(now))
+      spdlog::error("transmitter {}: a second source: writer {} publishes this id while writer {} is its source; its "
+                    "samples are ignored ({} ignored so far)",
+                    id, HandleString(writer), HandleString(CurrentSource(id)), n);
+    return false;
+  }
+
+  dds::InstanceHandle_t CurrentSource(int id) {
+    std::lock_guard<std::mutex> l(m_);
+    auto it = sources_.find(id);
+    return it == sources_.end() ? dds::InstanceHandle_t() : it->second.writer;
+  }
+
+  void Gone(const dds::InstanceHandle_t& writer) {
+    std::lock_guard<std::mutex> l(m_);
+    for (auto& [id, s] : sources_) {
+      if (s.have && s.writer == writer) s.have = false;
+      s.foreign.erase(std::remove(s.foreign.begin(), s.foreign.end(), writer), s.foreign.end());
+    }
+  }
+
   NodeCore* core_;
   msg::Timing msg_;
   TimingSample sample_;
-  std::mutex m_;
-  std::vector<std::pair<dds::InstanceHandle_t, int>> instances_;
+  std::mutex m_;  // guards sources_; never held across a DDS call
+  std::map<int, Source> sources_;
+  LogRateLimit lost_log_, rejected_log_, dup_log_;
+};
+
+// The timing reader reads a content-filtered topic whose filter (this class)
+// passes only configured transmitter ids. It runs inside Fast DDS before a
+// sample enters the reader's history, so an unconfigured id never creates a
+// reader instance: a storm of ids can no longer fill the reader's 256
+// instances and lock out a configured transmitter that starts later (Fast
+// DDS frees an instance only once it is not alive). The samples it drops are
+// counted as unknown transmitters (NodeCore::OnUnknownTransmitter).
+class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilterFactory {
+ public:
+  static constexpr const char* kClass = "LPS_CONFIGURED_TRANSMITTERS";
+  explicit IdFilter(NodeCore* core) : core_(core) {}
+
+  bool evaluate(const SerializedPayload& p, const FilterSampleInfo&, const GUID_t&) const override {
+    // CDR: a 4-byte encapsulation header (byte 1 bit 0: little endian), then
+    // Timing's first member, the key transmitter_id (int32). Anything shorter
+    // goes on to the normal path (and its deserialisation).
+    if (!p.data || p.length < 8) return true;
+    uint32_t u;
+    std::memcpy(&u, p.data + 4, 4);
+    if (!(p.data[1] & 1)) u = __builtin_bswap32(u);
+    const int id = static_cast<int>(u);
+    if (core_->KnowsTransmitter(id)) return true;
+    core_->OnUnknownTransmitter(id, -1);
+    return false;
+  }
+  ReturnCode_t create_content_filter(const char*, const char*, const eprosima::fastdds::dds::TopicDataType*,
+                                     const char*, const ParameterSeq&, IContentFilter*& instance) override {
+    instance = this;
+    return ReturnCode_t::RETCODE_OK;
+  }
+  ReturnCode_t delete_content_filter(const char*, IContentFilter*) override { return ReturnCode_t::RETCODE_OK; }
+
+ private:
+  NodeCore* core_;
 };
 
 class DdsNode::WriterListener : public dds::DataWriterListener {
@@ -126,7 +254,19 @@ DdsNode::~DdsNode() {
 bool DdsNode::StartInput(NodeCore* core, std::string* error) {
   core_ = core;
   reader_listener_ = std::make_unique<ReaderListener>(core);
-  timing_reader_ = part_->CreateReader(part_->timing(), opt_.profiles.timing_reader, reader_listener_.get(),
+  id_filter_ = std::make_unique<IdFilter>(core);
+  auto* dp = part_->participant();
+  if (dp->register_content_filter_factory(IdFilter::kClass, id_filter_.get()) != ReturnCode_t::RETCODE_OK) {
+    *error = "cannot register the transmitter id filter";
+    return false;
+  }
+  timing_filtered_ = dp->create_contentfilteredtopic(opt_.TimingTopic() + "_configured", part_->timing(),
+                                                     "transmitter_id configured", {}, IdFilter::kClass);
+  if (!timing_filtered_) {
+    *error = "cannot create the content-filtered timing topic";
+    return false;
+  }
+  timing_reader_ = part_->CreateReader(timing_filtered_, opt_.profiles.timing_reader, reader_listener_.get(),
                                        dds::StatusMask::all(), error);
   if (!timing_reader_) return false;
   const auto& dl = timing_reader_->get_qos().deadline().period;
@@ -147,6 +287,11 @@ void DdsNode::StopInput() {
   if (timing_reader_) {
     part_->Delete(timing_reader_);  // waits for a running listener callback
     timing_reader_ = nullptr;
+  }
+  if (timing_filtered_) {
+    part_->participant()->delete_contentfilteredtopic(timing_filtered_);
+    part_->participant()->unregister_content_filter_factory(IdFilter::kClass);
+    timing_filtered_ = nullptr;
   }
   {
     std::lock_guard<std::mutex> l(health_m_);
@@ -181,6 +326,24 @@ int DdsNode::PoseInstance(const dds::InstanceHandle_t& h) {
   return FindInstance(pose_instances_, h);
 }
 
+dds::InstanceHandle_t DdsNode::PoseHandle(int id, msg::Pose* m) {
+  {
+    std::lock_guard<std::mutex> l(inst_m_);
+    for (const auto& [h, i] : pose_instances_)
+      if (i == id) return h;
+    if (pose_instances_.size() >= static_cast<size_t>(kMaxTransmitters)) return dds::HANDLE_NIL;
+  }
+  // Outside inst_m_ (the lock rule above): the writer's event thread holds
+  // the writer's lock while it waits for inst_m_ in PoseInstance.
+  const dds::InstanceHandle_t h = pose_writer_->register_instance(m);
+  if (h == dds::HANDLE_NIL) return h;
+  std::lock_guard<std::mutex> l(inst_m_);
+  for (const auto& [k, i] : pose_instances_)
+    if (i == id) return k;  // registered meanwhile by another worker: the same key gives the same handle
+  if (pose_instances_.size() < static_cast<size_t>(kMaxTransmitters)) pose_instances_.emplace_back(h, id);
+  return h;
+}
+
 void DdsNode::Publish(const PoseOut& p) {
   msg::Pose m;
   const int64_t stamp = HostNowNs();
@@ -192,13 +355,8 @@ void DdsNode::Publish(const PoseOut& p) {
     lat_filled_ = std::min(lat_filled_ + 1, kLatencyWindow);
   }
   ToMsg(p, stamp, &m);
-  {
-    std::lock_guard<std::mutex> l(inst_m_);
-    bool known = false;
-    for (const auto& [h, id] : pose_instances_) known |= (id == p.transmitter_id);
-    if (!known) pose_instances_.emplace_back(pose_writer_->register_instance(&m), p.transmitter_id);
-  }
-  if (!pose_writer_->write(&m))
+  const dds::InstanceHandle_t h = PoseHandle(p.transmitter_id, &m);
+  if (pose_writer_->write(&m, h) != ReturnCode_t::RETCODE_OK && write_fail_log_.Allow(SteadyNowNs()))
     spdlog::warn("transmitter {} sweep {}: pose write failed", p.transmitter_id, p.sweep);
 }
 
@@ -217,7 +375,7 @@ void DdsNode::PublishHealth() {
 void DdsNode::HealthLoop() {
   std::unique_lock<std::mutex> l(health_m_);
   while (!stop_health_) {
-    const auto period = std::chrono::duration<double>(core_->options().health_period_s);
+    const auto period = std::chrono::duration<double>(core_->health_period_s());
     if (health_cv_.wait_for(l, period, [this] { return stop_health_; })) break;
     l.unlock();
     PublishHealth();

@@ -6,6 +6,7 @@
 #include <sched.h>
 
 #include <algorithm>
+#include <cmath>
 #include <vector>
 
 namespace lps::node {
@@ -334,29 +335,38 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
 
   const double om = work.hits.empty() ? p.calib().omega : w->omega->Update(work.hits[0].t0);
   obs.clear();
-  bool bad = false;
-  for (const TimingHit& h : work.hits) {
+  RejectReason bad = RejectReason::NONE;
+  // The solvers divide by omega: it must be finite, > 0 and within the
+  // calibration's tolerance of nominal (OmegaEstimator guarantees it from a
+  // valid calibration; checked here so that no solver ever sees another).
+  const double nominal = p.calib().omega;
+  if (!(std::isfinite(om) && om > 0 && std::fabs(om / nominal - 1.0) <= p.calib().omega_tolerance + 1e-12)) {
+    why = "rotor speed " + std::to_string(om) + " rad/s is not finite, not > 0 or outside the tolerance of nominal";
+    bad = RejectReason::BAD_TIMESTAMP;
+  }
+  for (size_t i = 0; bad == RejectReason::NONE && i < work.hits.size(); ++i) {
+    const TimingHit& h = work.hits[i];
     Observation o;
     o.receiver_id = h.receiver_id;
     const Landmark* lm = p.landmarks().Find(h.receiver_id);
     if (!lm) {
-      why = "receiver " + std::to_string(h.receiver_id) + " is not in the landmark map";
-      bad = true;
+      why = "UNKNOWN_RECEIVER: receiver " + std::to_string(h.receiver_id) + " is not in the landmark map";
+      bad = RejectReason::UNKNOWN_RECEIVER;
       break;
     }
     o.landmark = lm->p;
     if (!TimingToAngles(h, om, &o.theta[0], &o.theta[1], &why)) {
-      bad = true;
+      bad = RejectReason::TIME_OUT_OF_RANGE;
       break;
     }
     obs.push_back(o);
   }
-  if (bad) {
+  if (bad != RejectReason::NONE) {
     out.status = SolveStatus::INVALID_INPUT;
     out.message = why;
     out.chain = p.ChainString();
     sink_->Publish(out);
-    health_->OnReject(work.transmitter_id, RejectReason::TIME_OUT_OF_RANGE, why);
+    health_->OnReject(work.transmitter_id, bad, why);
     health_->OnPose(work.transmitter_id, out.status, 0, false);
     return;
   }

@@ -52,8 +52,22 @@ uint64_t HealthRegistry::OnSample(int id, int64_t sweep, uint64_t* total, int64_
     t->deadline_periods_counted = 0;
   }
   uint64_t gap = 0;
-  if (t->last_sweep >= 0 && sweep > t->last_sweep + 1) gap = static_cast<uint64_t>(sweep - t->last_sweep - 1);
+  if (t->have_sweep) {
+    if (sweep == t->last_sweep) {
+      ++t->c.sweeps_repeated;
+    } else if (sweep < t->last_sweep) {
+      ++t->c.sweeps_backwards;
+    } else {
+      // sweep > last: the difference is in [1, 2^64 - 1], exact in uint64.
+      const uint64_t step = static_cast<uint64_t>(sweep) - static_cast<uint64_t>(t->last_sweep);
+      if (step - 1 > kMaxSweepGap)
+        ++t->c.sweep_jumps;
+      else
+        gap = step - 1;
+    }
+  }
   t->last_sweep = sweep;
+  t->have_sweep = true;
   t->c.sweeps_missed += gap;
   node_.sweeps_missed += gap;
   if (total) *total = t->c.sweeps_missed;
@@ -64,6 +78,7 @@ uint64_t HealthRegistry::OnReject(int id, RejectReason r, const std::string& why
   std::lock_guard<std::mutex> l(m_);
   ++node_.rejected;
   if (r == RejectReason::UNKNOWN_TRANSMITTER) {
+    node_.last_unknown_transmitter = id;
     return ++node_.rejected_unknown_transmitter;
   }
   Tx* t = FindLocked(id);
@@ -71,6 +86,25 @@ uint64_t HealthRegistry::OnReject(int id, RejectReason r, const std::string& why
   ++t->c.rejected_by[static_cast<size_t>(r)];
   t->c.last_reject = why;
   return ++t->c.rejected;
+}
+
+uint64_t HealthRegistry::OnDuplicateSource(int id, bool new_source) {
+  std::lock_guard<std::mutex> l(m_);
+  ++node_.duplicate_source_samples;
+  Tx* t = FindLocked(id);
+  if (!t) return node_.duplicate_source_samples;
+  if (new_source) ++t->c.duplicate_sources;
+  return ++t->c.duplicate_source_samples;
+}
+
+uint64_t HealthRegistry::OnDdsSampleLost(uint64_t n) {
+  std::lock_guard<std::mutex> l(m_);
+  return node_.samples_lost_in_dds += n;
+}
+
+uint64_t HealthRegistry::OnDdsSampleRejected(uint64_t n) {
+  std::lock_guard<std::mutex> l(m_);
+  return node_.samples_rejected_in_dds += n;
 }
 
 void HealthRegistry::OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved) {

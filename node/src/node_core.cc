@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <chrono>
+#include <filesystem>
 #include <set>
 
 namespace lps::node {
@@ -28,14 +29,37 @@ std::vector<std::string> NodeCore::AvailablePlugins() const {
 
 bool NodeCore::Build(const Config& cfg, std::vector<std::unique_ptr<Pipeline>>* pipelines, NodeOptions* opts,
                      std::shared_ptr<PluginHost>* host, std::string* error) {
+  const std::string where = cfg.path.empty() ? std::string("<config>") : cfg.path;
   try {
     *opts = ParseNodeOptions(cfg);
-  } catch (const ConfigError& e) {
+  } catch (const std::exception& e) {  // ConfigError, and anything a malformed node: section could raise
     *error = e.what();
     return false;
   }
+  if (cfg.transmitters.size() > static_cast<size_t>(kMaxTransmitters)) {
+    *error = where + ": transmitters: " + std::to_string(cfg.transmitters.size()) + " configured, at most " +
+             std::to_string(kMaxTransmitters) + " per node (the QoS instance limit)";
+    return false;
+  }
   auto h = std::make_shared<PluginHost>();
-  const std::string dir = cfg.plugin_dir.empty() ? PluginHost::DefaultPluginDir() : cfg.plugin_dir;
+  const std::string dflt = PluginHost::DefaultPluginDir();
+  std::string dir = dflt;
+  if (!cfg.plugin_dir.empty()) {
+    // Loading a library is running its code: only the build or install
+    // plugin directory, unless the operator allows the configured one.
+    namespace fs = std::filesystem;
+    std::error_code ec1, ec2;
+    const fs::path a = fs::weakly_canonical(cfg.plugin_dir, ec1), b = fs::weakly_canonical(dflt, ec2);
+    if (!ec1 && !ec2 && a == b) {
+      dir = dflt;
+    } else if (allow_plugin_dir_) {
+      dir = cfg.plugin_dir;
+    } else {
+      *error = where + ": plugin_dir: " + cfg.plugin_dir + " is not the plugin directory " + dflt +
+               "; plugins load only from there unless lps_node runs with --allow-plugin-dir";
+      return false;
+    }
+  }
   std::string e;
   if (!h->LoadDirectory(dir, &e)) {
     if (h->Available().empty()) {
@@ -45,15 +69,31 @@ bool NodeCore::Build(const Config& cfg, std::vector<std::unique_ptr<Pipeline>>* 
     spdlog::warn("plugins: {}", e);
   }
   for (const auto& t : cfg.transmitters) {
-    auto p = Pipeline::Create(*h, t, cfg, &e);
+    std::unique_ptr<Pipeline> p;
+    try {
+      p = Pipeline::Create(*h, t, cfg, &e);
+    } catch (const std::exception& x) {  // set-up code: nothing may escape a reload
+      e = std::string("cannot build the pipeline: ") + x.what();
+    }
     if (!p) {
       *error = (cfg.path.empty() ? std::string() : cfg.path + ":" + std::to_string(t.line) + ": ") + e;
       return false;
     }
     pipelines->push_back(std::move(p));
   }
+  for (const auto& l : h->LoadedPaths()) spdlog::info("plugin loaded: {}", l);
   *host = std::move(h);
   return true;
+}
+
+NodeOptions NodeCore::options() const {
+  std::lock_guard<std::mutex> l(opt_m_);
+  return options_;
+}
+
+bool NodeCore::KnowsTransmitter(int id) const {
+  const auto v = validator();
+  return v && v->KnowsTransmitter(id);
 }
 
 void NodeCore::Apply(const Config& cfg, std::vector<std::unique_ptr<Pipeline>> pipelines, const NodeOptions& opts) {
@@ -104,7 +144,7 @@ void NodeCore::Apply(const Config& cfg, std::vector<std::unique_ptr<Pipeline>> p
 bool NodeCore::Start(const std::string& path, std::string* error) {
   try {
     return Start(LoadConfig(path), error);
-  } catch (const ConfigError& e) {
+  } catch (const std::exception& e) {
     *error = e.what();
     return false;
   }
@@ -115,7 +155,11 @@ bool NodeCore::Start(const Config& cfg, std::string* error) {
   NodeOptions opts;
   std::shared_ptr<PluginHost> host;
   if (!Build(cfg, &pipelines, &opts, &host, error)) return false;
-  options_ = opts;
+  {
+    std::lock_guard<std::mutex> l(opt_m_);
+    options_ = opts;
+  }
+  health_period_s_ = opts.health_period_s;
   SetLogLevel(opts.log_level);
   spdlog::info("plugins in {}: {}", host->directory(), host->AvailableList());
   for (const auto& e : host->errors()) spdlog::warn("plugin not loaded: {}", e);
@@ -165,7 +209,7 @@ void NodeCore::DeadlineLoop() {
 bool NodeCore::Reload(const std::string& path, std::string* error) {
   try {
     return Reload(LoadConfig(path), error);
-  } catch (const ConfigError& e) {
+  } catch (const std::exception& e) {
     *error = e.what();
     health_.OnReload(false, *error);
     spdlog::error("reload rejected, keeping the running chains: {}", *error);
@@ -190,13 +234,17 @@ bool NodeCore::Reload(const Config& cfg, std::string* error) {
     spdlog::warn("reload: changes to node.{{name, domain_id, topic_prefix, qos_file, dispatch, queue_depth, "
                  "max_hits, prewarm_lead_s}} "
                  "need a restart; keeping the running values");
-  if (opts.log_level != options_.log_level) {
-    SetLogLevel(opts.log_level);
-    options_.log_level = opts.log_level;
+  {
+    std::lock_guard<std::mutex> l(opt_m_);
+    if (opts.log_level != options_.log_level) {
+      SetLogLevel(opts.log_level);
+      options_.log_level = opts.log_level;
+    }
+    options_.max_strobe_spread_ns = opts.max_strobe_spread_ns;
+    options_.health_period_s = opts.health_period_s;
+    options_.timing_deadline_s = opts.timing_deadline_s;
   }
-  options_.max_strobe_spread_ns = opts.max_strobe_spread_ns;
-  options_.health_period_s = opts.health_period_s;
-  options_.timing_deadline_s = opts.timing_deadline_s;
+  health_period_s_ = opts.health_period_s;
   deadline_ns_ = DeadlineNs(opts);
   opts.max_hits = options_.max_hits;
   hosts_.push_back(host);
@@ -222,10 +270,11 @@ void NodeCore::OnTiming(const TimingSample& s) {
   const auto v = validator();
   const RejectReason r = v->Check(s, &reject_.message);
   if (r == RejectReason::NONE && dispatcher_->Submit(s)) return;
-  if (r == RejectReason::NONE) reject_.message = "UNKNOWN_TRANSMITTER: transmitter " +
-                                                 std::to_string(s.transmitter_id) + " has no pipeline";
-  const RejectReason reason = r == RejectReason::NONE ? RejectReason::UNKNOWN_TRANSMITTER : r;
-  const uint64_t n = health_.OnReject(s.transmitter_id, reason, reject_.message);
+  if (r == RejectReason::UNKNOWN_TRANSMITTER || r == RejectReason::NONE) {
+    OnUnknownTransmitter(s.transmitter_id, s.sweep);
+    return;
+  }
+  const uint64_t n = health_.OnReject(s.transmitter_id, r, reject_.message);
   if (n <= 10 || n % 100 == 0)
     spdlog::warn("transmitter {} sweep {}: rejected ({} so far): {}", s.transmitter_id, s.sweep, n, reject_.message);
   reject_.transmitter_id = s.transmitter_id;
@@ -242,6 +291,18 @@ void NodeCore::OnTiming(const TimingSample& s) {
   reject_.solve_ns = 0;
   sink_->Publish(reject_);
   health_.OnPose(s.transmitter_id, SolveStatus::INVALID_INPUT, 0, false);
+}
+
+void NodeCore::OnUnknownTransmitter(int id, int64_t sweep) {
+  // Not ours: counted and logged at most once a second, but no pose: a pose
+  // would register a pose-writer instance per id, and a storm of ids would
+  // use them all up (issue 14).
+  static const std::string kNone;
+  const uint64_t n = health_.OnReject(id, RejectReason::UNKNOWN_TRANSMITTER, kNone);
+  if (unknown_log_.Allow(SteadyNowNs()))
+    spdlog::warn("transmitter {} sweep {}: not configured, ignored ({} samples of unconfigured transmitters so far; "
+                 "this line at most once a second)",
+                 id, sweep, n);
 }
 
 void NodeCore::Stop() {

@@ -14,7 +14,7 @@ namespace fs = std::filesystem;
   std::ostringstream os;
   os << (cfg.path.empty() ? std::string("<config>") : cfg.path);
   if (n.IsDefined() && n.Mark().line >= 0) os << ":" << n.Mark().line + 1;
-  os << ": node." << field << ": " << what;
+  os << ": node" << (field.empty() ? "" : ".") << field << ": " << what;
   throw ConfigError(os.str());
 }
 
@@ -54,7 +54,8 @@ double Double(const Config& cfg, const YAML::Node& n, const std::string& f, doub
 void CheckKeys(const Config& cfg, const YAML::Node& map, const std::string& field, const std::set<std::string>& ok) {
   if (!map.IsMap()) Fail(cfg, map, field, "expected a mapping");
   for (const auto& kv : map) {
-    const std::string k = kv.first.as<std::string>();
+    if (!kv.first.IsScalar()) Fail(cfg, kv.first, field, "keys must be plain strings");
+    const std::string k = kv.first.Scalar();
     if (!ok.count(k)) {
       std::string list;
       for (const auto& a : ok) list += (list.empty() ? "" : ", ") + a;
@@ -73,7 +74,26 @@ bool ParseDispatchMode(const std::string& s, DispatchMode* m) {
   return false;
 }
 
+static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg);
+
 NodeOptions ParseNodeOptions(const Config& cfg) {
+  // Only ConfigError leaves: anything else yaml-cpp might still throw on a
+  // malformed section is turned into one (a reload must never abort).
+  try {
+    return ParseNodeOptionsUnchecked(cfg);
+  } catch (const ConfigError&) {
+    throw;
+  } catch (const YAML::Exception& e) {
+    throw ConfigError((cfg.path.empty() ? std::string("<config>") : cfg.path) +
+                      (e.mark.is_null() ? std::string() : ":" + std::to_string(e.mark.line + 1)) +
+                      ": node: malformed section: " + e.msg);
+  } catch (const std::exception& e) {
+    throw ConfigError((cfg.path.empty() ? std::string("<config>") : cfg.path) + ": node: malformed section: " +
+                      e.what());
+  }
+}
+
+static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
   NodeOptions o;
   const fs::path base = cfg.path.empty() || cfg.path[0] == '<' ? fs::path() : fs::path(cfg.path).parent_path();
   const YAML::Node n = cfg.node;
@@ -81,7 +101,8 @@ NodeOptions ParseNodeOptions(const Config& cfg) {
   if (n.IsDefined() && !n.IsNull()) {
     if (!n.IsMap()) {
       std::ostringstream os;
-      os << cfg.path << ":" << n.Mark().line + 1 << ": node: expected a mapping";
+      os << (cfg.path.empty() ? std::string("<config>") : cfg.path) << ":" << n.Mark().line + 1
+         << ": node: expected a mapping";
       throw ConfigError(os.str());
     }
     CheckKeys(cfg, n, "",
@@ -128,7 +149,7 @@ NodeOptions ParseNodeOptions(const Config& cfg) {
         Fail(cfg, n["dispatch"], "dispatch", "unknown mode '" + d + "' (worker, inline)");
     }
     if (n["queue_depth"]) o.queue_depth = static_cast<int>(Int(cfg, n["queue_depth"], "queue_depth", 1, 1024));
-    if (n["max_hits"]) o.max_hits = static_cast<int>(Int(cfg, n["max_hits"], "max_hits", 1, 64));
+    if (n["max_hits"]) o.max_hits = static_cast<int>(Int(cfg, n["max_hits"], "max_hits", 1, kMaxHitsLimit));
     if (n["max_strobe_spread_ns"])
       o.max_strobe_spread_ns = Int(cfg, n["max_strobe_spread_ns"], "max_strobe_spread_ns", 0, 1000000000);
     if (n["health_period_s"]) o.health_period_s = Double(cfg, n["health_period_s"], "health_period_s", 0.01, 3600);

@@ -31,6 +31,8 @@ class PluginHost {
   std::string AvailableList() const;           // "a, b, c" or "(none)"
   const SolverPluginV1* Find(const std::string& name) const;
   const std::vector<std::string>& errors() const { return errors_; }
+  // "name (path)" of every plugin loaded, for the log.
+  std::vector<std::string> LoadedPaths() const;
   const std::string& directory() const { return dir_; }
 
   // Unknown name: nullptr and an error listing the available solvers.

@@ -18,6 +18,9 @@
 #include <fastdds/dds/subscriber/DataReaderListener.hpp>
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/ContentFilteredTopic.hpp>
+#include <fastdds/dds/topic/IContentFilter.hpp>
+#include <fastdds/dds/topic/IContentFilterFactory.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
@@ -44,7 +47,7 @@ class LpsParticipant {
 
   dds::DataWriter* CreateWriter(dds::Topic* topic, const std::string& profile, dds::DataWriterListener* l,
                                 const dds::StatusMask& mask, std::string* error);
-  dds::DataReader* CreateReader(dds::Topic* topic, const std::string& profile, dds::DataReaderListener* l,
+  dds::DataReader* CreateReader(dds::TopicDescription* topic, const std::string& profile, dds::DataReaderListener* l,
                                 const dds::StatusMask& mask, std::string* error);
   // Deletes one entity early (listeners stop before the caller's state goes).
   void Delete(dds::DataReader* r);

@@ -49,21 +49,28 @@ class DdsNode : public PoseSink {
  private:
   class ReaderListener;
   class WriterListener;
+  class IdFilter;
   DdsNode() = default;
   int PoseInstance(const dds::InstanceHandle_t& h);
+  // The pose instance of a transmitter, registered on its first pose (never
+  // under inst_m_); HANDLE_NIL beyond kMaxTransmitters instances.
+  dds::InstanceHandle_t PoseHandle(int id, msg::Pose* m);
   void HealthLoop();
 
   NodeOptions opt_;
   std::unique_ptr<LpsParticipant> part_;
   std::unique_ptr<ReaderListener> reader_listener_;
   std::unique_ptr<WriterListener> writer_listener_;
+  std::unique_ptr<IdFilter> id_filter_;
+  dds::ContentFilteredTopic* timing_filtered_ = nullptr;
   dds::DataReader* timing_reader_ = nullptr;
   dds::DataWriter* pose_writer_ = nullptr;
   dds::DataWriter* health_writer_ = nullptr;
   NodeCore* core_ = nullptr;
 
-  std::mutex inst_m_;
+  std::mutex inst_m_;  // guards pose_instances_; never held across a DDS call
   std::vector<std::pair<dds::InstanceHandle_t, int>> pose_instances_;
+  LogRateLimit write_fail_log_;
 
   mutable std::mutex lat_m_;  // guards the two rings (Publish runs on several threads in worker mode)
   std::vector<int64_t> lat_inside_, lat_before_;

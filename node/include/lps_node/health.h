@@ -7,6 +7,7 @@
 #include <lps_node/validator.h>
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <map>
 #include <mutex>
@@ -14,6 +15,25 @@
 #include <vector>
 
 namespace lps::node {
+
+// Rate limit for log lines on paths a peer can drive (unknown ids, duplicate
+// sources, rejected samples): the first `burst` calls pass, then at most one
+// per `period_ns`. Thread-safe, lock-free, allocation-free.
+class LogRateLimit {
+ public:
+  explicit LogRateLimit(int64_t period_ns = 1'000'000'000, int burst = 5) : period_ns_(period_ns), burst_(burst) {}
+  bool Allow(int64_t now_ns) {
+    if (calls_.fetch_add(1, std::memory_order_relaxed) < static_cast<uint64_t>(burst_)) return true;
+    int64_t next = next_ns_.load(std::memory_order_relaxed);
+    return now_ns >= next && next_ns_.compare_exchange_strong(next, now_ns + period_ns_, std::memory_order_relaxed);
+  }
+
+ private:
+  const int64_t period_ns_;
+  const int burst_;
+  std::atomic<uint64_t> calls_{0};
+  std::atomic<int64_t> next_ns_{0};
+};
 
 struct TransmitterHealthSnapshot {
   int transmitter_id = 0;
@@ -26,9 +46,18 @@ struct TransmitterHealthSnapshot {
   uint64_t dropped_stale = 0;
   // Sweep numbers skipped between consecutive received samples: revolutions
   // lost before the node (transmitter hub, network, or the DDS reader history
-  // overwritten while the node was busy). A sweep at or below the last one
-  // (transmitter restart) restarts the count without adding to it.
+  // overwritten while the node was busy). Sweep numbers come from the wire
+  // and are not trusted: a sweep equal to the last one counts in
+  // sweeps_repeated, one below it (transmitter restart) in sweeps_backwards,
+  // and a forward jump of more than HealthRegistry::kMaxSweepGap in
+  // sweep_jumps; none of these adds to sweeps_missed, and every value of the
+  // int64 range is handled without overflow.
   uint64_t sweeps_missed = 0;
+  uint64_t sweeps_repeated = 0, sweeps_backwards = 0, sweep_jumps = 0;
+  // Samples of this id from a second DDS writer while the first is alive
+  // (dropped: only the current source is used), and how many times a second
+  // writer appeared (HealthRegistry::OnDuplicateSource).
+  uint64_t duplicate_source_samples = 0, duplicate_sources = 0;
   uint64_t requested_deadline_missed = 0;
   uint64_t offered_deadline_missed = 0;
   int64_t solve_ns_p50 = 0, solve_ns_p90 = 0, solve_ns_p99 = 0, solve_ns_max = 0;
@@ -42,6 +71,9 @@ struct HealthSnapshot {
   std::string node_name;
   int64_t uptime_ns = 0;
   uint64_t samples_in = 0, poses_out = 0, rejected = 0, rejected_unknown_transmitter = 0, dropped_stale = 0;
+  int last_unknown_transmitter = -1;  // id of the last sample of an unconfigured transmitter
+  uint64_t duplicate_source_samples = 0;
+  uint64_t samples_lost_in_dds = 0, samples_rejected_in_dds = 0;  // timing reader's DDS statuses
   uint64_t sweeps_missed = 0;
   uint64_t requested_deadline_missed = 0, offered_deadline_missed = 0;
   uint64_t liveliness_lost = 0, liveliness_changes = 0;
@@ -60,6 +92,9 @@ struct HealthSnapshot {
 class HealthRegistry {
  public:
   static constexpr size_t kWindow = 1024;
+  // Largest forward sweep step counted as lost revolutions (34 s at 30 rev/s);
+  // a larger one is a discontinuity (sweep_jumps), not ~1e18 missed sweeps.
+  static constexpr uint64_t kMaxSweepGap = 1024;
   explicit HealthRegistry(std::string node_name = "lps_node");
 
   void SetNodeName(const std::string& name);
@@ -74,6 +109,12 @@ class HealthRegistry {
   // deadline (CheckTimingDeadlines); -1 leaves it alone.
   uint64_t OnSample(int id, int64_t sweep, uint64_t* total = nullptr, int64_t arrival_ns = -1);
   uint64_t OnReject(int id, RejectReason r, const std::string& why);  // unknown id: node level only
+  // A sample of configured transmitter `id` from a writer other than its
+  // current source: counted (and dropped by the caller). new_source: the
+  // first sample of that writer for this id. Returns the id's sample count.
+  uint64_t OnDuplicateSource(int id, bool new_source);
+  uint64_t OnDdsSampleLost(uint64_t n);
+  uint64_t OnDdsSampleRejected(uint64_t n);
   void OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved);  // solved: solve_ns is a real solve
   uint64_t OnDropped(int id, uint64_t n = 1);
   uint64_t OnRequestedDeadlineMissed(int id, uint64_t n);  // id < 0: instance unknown
@@ -100,7 +141,8 @@ class HealthRegistry {
     TransmitterHealthSnapshot c;
     std::vector<int64_t> window;  // ring of solve times, kWindow
     size_t next = 0, filled = 0;
-    int64_t last_sweep = -1;  // of the last sample received (sweeps_missed)
+    int64_t last_sweep = 0;  // of the last sample received (sweeps_missed), valid when have_sweep
+    bool have_sweep = false;
     int64_t last_arrival_ns = -1;  // steady clock, of the last sample (timing deadline)
     uint64_t deadline_periods_counted = 0;  // whole periods since last_arrival_ns already counted
   };

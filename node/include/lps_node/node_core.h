@@ -42,12 +42,27 @@ class NodeCore {
   // Also restarts the transmitter's timing deadline (node.timing_deadline_s),
   // which a thread of this class checks without a wake-up per sample.
   void OnTiming(const TimingSample& s);
+  // A sample of an unconfigured transmitter: counted in health
+  // (rejected_unknown_transmitter, last_unknown_transmitter) and logged at
+  // most once a second; no pose. Any thread; allocation-free.
+  void OnUnknownTransmitter(int id, int64_t sweep);
 
   void Stop();
   bool WaitIdle(std::chrono::milliseconds t) const { return !dispatcher_ || dispatcher_->WaitIdle(t); }
 
   HealthRegistry& health() { return health_; }
-  const NodeOptions& options() const { return options_; }
+  // A copy: Reload (the signal thread) updates the options while the DDS
+  // threads run.
+  NodeOptions options() const;
+  // node.health_period_s as now configured (read by the health thread while
+  // a reload may write it).
+  double health_period_s() const { return health_period_s_.load(std::memory_order_relaxed); }
+  // Whether `id` is a configured transmitter (any thread).
+  bool KnowsTransmitter(int id) const;
+  // Plugins load only from PluginHost::DefaultPluginDir() (the build or
+  // install plugin directory); a configuration's plugin_dir elsewhere is
+  // refused unless allowed here (lps_node --allow-plugin-dir). Before Start.
+  void AllowConfiguredPluginDir(bool allow) { allow_plugin_dir_ = allow; }
   std::string ChainOf(int id) const { return dispatcher_ ? dispatcher_->ChainOf(id) : std::string(); }
   std::vector<std::string> AvailablePlugins() const;
 
@@ -61,7 +76,11 @@ class NodeCore {
   PoseSink* sink_;
   HealthRegistry health_;
   std::unique_ptr<Dispatcher> dispatcher_;  // created by Start (queue depth from the options)
+  mutable std::mutex opt_m_;  // guards options_ (written by Start/Reload)
   NodeOptions options_;
+  std::atomic<double> health_period_s_{1.0};
+  bool allow_plugin_dir_ = false;
+  LogRateLimit unknown_log_{1'000'000'000, 5};
   std::vector<std::shared_ptr<PluginHost>> hosts_;  // kept alive: solvers' code lives there
   mutable std::mutex vm_;
   std::shared_ptr<const SampleValidator> validator_;

@@ -26,6 +26,15 @@
 
 namespace lps::node {
 
+// Most transmitters one node serves: the QoS instance limit of the keyed
+// topics (config/lps_qos.xml max_instances) and the Health sample's bound
+// (idl/lps.idl MAX_TRANSMITTERS). A configuration with more is rejected.
+constexpr int kMaxTransmitters = 256;
+// Most hits (receivers) of one revolution any solver gets: node.max_hits is
+// at most this, and the validator rejects larger samples as TOO_MANY_HITS
+// (the wire bound MAX_HITS is larger, so they reach the validator).
+constexpr int kMaxHitsLimit = 64;
+
 struct QosProfiles {
   std::string participant = "lps_participant";
   std::string timing_reader = "lps_timing_reader";
