@@ -12,6 +12,19 @@ bool ValidateInput(const SolveInput& in, SolveResult* out) {
     out->Fail(SolveStatus::INVALID_INPUT, "solver input without calibration or observations");
     return false;
   }
+  if (in.num_obs > kMaxReceivers) {
+    char buf[120];
+    std::snprintf(buf, sizeof buf, "%d receivers in one revolution; at most %d are supported", in.num_obs,
+                  kMaxReceivers);
+    out->Fail(SolveStatus::INVALID_INPUT, buf);
+    return false;
+  }
+  if (!std::isfinite(in.omega) || !(in.omega > 0)) {
+    char buf[120];
+    std::snprintf(buf, sizeof buf, "rotor speed omega %g rad/s is not finite and positive", in.omega);
+    out->Fail(SolveStatus::INVALID_INPUT, buf);
+    return false;
+  }
   for (int i = 0; i < in.num_obs; ++i) {
     const Observation& o = in.obs[i];
     for (int m = 0; m < 2; ++m) {

@@ -39,6 +39,7 @@ std::unique_ptr<BearingSvd> BearingSvd::Create(const SolverOptions& so, std::str
 namespace {
 
 constexpr int kMax = bearing::kMaxBearings;
+static_assert(kMax >= kMaxReceivers, "ValidateInput admits kMaxReceivers observations");
 
 // Azimuth of receiver i and its sigma. With `z_b` finite the line is
 // intersected with the plane z = z_b (exact); otherwise (or when that fails)

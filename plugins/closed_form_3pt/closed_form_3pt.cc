@@ -37,7 +37,7 @@ std::unique_ptr<ClosedForm3pt> ClosedForm3pt::Create(const SolverOptions& so, st
 
 namespace {
 
-constexpr int kMaxObs = 64;
+constexpr int kMaxObs = kMaxReceivers;  // ValidateInput refuses more
 
 // RMS hit-angle residual of a candidate. Stops early once the RMS must exceed
 // `cutoff` and returns the partial value, a lower bound above the cutoff.

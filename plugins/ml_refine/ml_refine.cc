@@ -19,7 +19,7 @@ namespace lps {
 
 namespace {
 
-constexpr int kMaxObs = 64;
+constexpr int kMaxObs = kMaxReceivers;  // ValidateInput refuses more
 
 template <typename T>
 double ScalarPart(const T& x) {

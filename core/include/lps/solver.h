@@ -65,7 +65,15 @@ class Solver {
   virtual SolveStatus Solve(const SolveInput& in, SolveResult* out) = 0;
 };
 
-// Checks the inputs every solver needs (calibration present, finite angles in
+// The one rule for large revolutions: a revolution of more than this many
+// receivers is INVALID_INPUT for every solver (the fixed-capacity solvers
+// hold kMaxReceivers observations; none silently uses a subset). The node's
+// wire bound is larger, so such a sample reaches the validator and is
+// answered TOO_MANY_HITS there (node.max_hits <= kMaxReceivers).
+inline constexpr int kMaxReceivers = 64;
+
+// Checks the inputs every solver needs (calibration present, at most
+// kMaxReceivers observations, a finite positive rotor speed, finite angles in
 // [0, 2pi), unique receiver ids). Returns false and fills out with INVALID_INPUT.
 bool ValidateInput(const SolveInput& in, SolveResult* out);
 

@@ -38,8 +38,8 @@
 
 namespace lps::wmps {
 
-// Receivers beyond this count in one revolution are ignored (the first kMaxObs are used).
-inline constexpr int kMaxObs = 64;
+// Capacity of the fixed-size arrays: ValidateInput refuses larger revolutions.
+inline constexpr int kMaxObs = kMaxReceivers;
 
 struct SeedOptions {
   double collinear_sine = 0.02;    // a landmark triangle with a smaller smallest-angle sine is collinear
