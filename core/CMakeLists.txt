@@ -3,6 +3,7 @@ add_library(lps_core SHARED
   src/csv.cc
   src/alignment.cc
   src/model.cc
+  src/motion_scenarios.cc
   src/p3p.cc
   src/pipeline.cc
   src/plugin_host.cc
@@ -11,6 +12,7 @@ add_library(lps_core SHARED
   src/solver_options.cc
   src/status.cc
   src/timing.cc
+  src/track_eval.cc
 )
 add_library(lps::core ALIAS lps_core)
 target_include_directories(lps_core PUBLIC

@@ -8,3 +8,14 @@ lps_add_test(pipeline_test SOURCES pipeline_test.cpp)
 lps_add_test(tools_test SOURCES tools_test.cpp)
 target_compile_definitions(tools_test PRIVATE LPS_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
 add_dependencies(tools_test lps_sim lps_solve)
+lps_add_test(motion_scenarios_test SOURCES motion_scenarios_test.cpp)
+# Tracking evaluation (issue 13). The harness tests run by default; the
+# "Must hold" acceptance tests (TrackingAcceptance.*, which fail against the
+# single-revolution chain) only with -DLPS_TRACKING_ACCEPTANCE=ON.
+option(LPS_TRACKING_ACCEPTANCE "Register issue 13's tracking acceptance tests with ctest" OFF)
+lps_add_test(track_eval_test SOURCES track_eval_test.cpp TIMEOUT 120)
+set_tests_properties(track_eval_test PROPERTIES ENVIRONMENT "GTEST_FILTER=-TrackingAcceptance.*")
+if(LPS_TRACKING_ACCEPTANCE)
+  add_test(NAME tracking_acceptance COMMAND track_eval_test --gtest_filter=TrackingAcceptance.*)
+  set_tests_properties(tracking_acceptance PROPERTIES TIMEOUT 300 LABELS tracking_acceptance)
+endif()

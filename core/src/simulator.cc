@@ -1,12 +1,55 @@
 #include <lps/model.h>
 #include <lps/simulator.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace lps {
 
 Simulator::Simulator(const TransmitterCalibration& cal, const LandmarkMap& map, const SimOptions& opt)
     : cal_(cal), map_(map), opt_(opt), rng_(opt.seed) {}
+
+namespace {
+
+// Hits of plane `pl` on nav point `L` with instants in [0, period) after the
+// strobe, for a pose moving as pose_at(t): the fixed points of
+// theta = hit(pose(theta / omega)), seeded by the frozen hit angle at the
+// previous, this and the next strobe (minus/plus one turn), so that a hit that
+// motion carries across a strobe is found in the revolution it belongs to.
+// Returns the number of hits (0, 1 or 2) in th[], in increasing order.
+int MovingHits(const TransmitterCalibration& cal, const Plane& pl, const Vec3& L,
+               const std::function<Pose(double)>& pose_at, const Pose& at_strobe, double th[2]) {
+  const double period = kTwoPi / cal.omega;
+  int n = 0;
+  for (int k = -1; k <= 1; ++k) {
+    const Pose p0 = k == 0 ? at_strobe : pose_at(k * period);
+    auto h0 = HitAngle(pl, p0.ToBody(L));
+    if (!h0) continue;
+    double t = *h0 + k * kTwoPi;
+    bool converged = false;
+    for (int it = 0; it < 30; ++it) {
+      auto h = HitAngle(pl, pose_at(t / cal.omega).ToBody(L));
+      if (!h) break;
+      // The branch closest to the current value (the hit angle is defined modulo one turn).
+      const double next = t + WrapPi(*h - t);
+      const double change = std::fabs(next - t);
+      t = next;
+      if (change < 1e-13) {
+        converged = true;
+        break;
+      }
+    }
+    if (!converged || !(t >= 0 && t < kTwoPi)) continue;
+    bool dup = false;
+    for (int i = 0; i < n; ++i) dup |= std::fabs(th[i] - t) < 1e-9;
+    if (dup) continue;
+    if (n < 2) th[n++] = t;
+  }
+  if (n == 2 && th[1] < th[0]) std::swap(th[0], th[1]);
+  return n;
+}
+
+}  // namespace
 
 SimRevolution Simulator::Revolution(int64_t sweep, int64_t t0, const std::function<Pose(double)>& pose_at) {
   SimRevolution rev;
@@ -22,39 +65,48 @@ SimRevolution Simulator::Revolution(int64_t sweep, int64_t t0, const std::functi
     // visibility of one receiver never shift another's noise.
     const double n1 = noise(rng_), n2 = noise(rng_);
     const bool occluded = uni(rng_) < opt_.dropout;
-    auto a = HitAngles(cal_, rev.truth.ToBody(lm.p));
-    if (!a || occluded) continue;
-    double th[2] = {(*a)[0], (*a)[1]};
-    if (!opt_.freeze_pose) {
-      // Each hit at the pose of its own instant: fixed point theta = hit(pose(theta / omega)).
+    double out_off[2] = {0, 0};
+    if (opt_.outlier_probability > 0) {
       for (int m = 0; m < 2; ++m) {
-        for (int it = 0; it < 6; ++it) {
-          const Pose pm = pose_at(th[m] / cal_.omega);
-          auto h = HitAngle(cal_.planes[m], pm.ToBody(lm.p));
-          if (!h) break;
-          double next = *h;
-          // Stay on the same branch near the wrap: prefer the value closest to the current one.
-          if (next - th[m] > kPi) next -= kTwoPi;
-          if (th[m] - next > kPi) next += kTwoPi;
-          const double change = std::fabs(next - th[m]);
-          th[m] = next;
-          if (change < 1e-15) break;
-        }
+        const bool is_out = uni(rng_) < opt_.outlier_probability;
+        const double sign = uni(rng_) < 0.5 ? -1.0 : 1.0;
+        if (is_out) out_off[m] = sign * opt_.outlier_magnitude;
       }
     }
-    TimingHit hit;
-    hit.receiver_id = lm.id;
-    hit.t0 = t0;
-    int64_t* tm[2] = {&hit.t1, &hit.t2};
-    const double nz[2] = {n1, n2};
-    for (int m = 0; m < 2; ++m) {
-      const double theta = WrapTwoPi(th[m] + opt_.sigma * nz[m]);
-      int64_t dt = static_cast<int64_t>(std::llround(theta / cal_.omega * 1e9));
-      if (static_cast<double>(dt) >= period_ns) dt = static_cast<int64_t>(std::floor(period_ns));
-      if (static_cast<double>(dt) >= period_ns) dt -= 1;
-      *tm[m] = t0 + dt;
+    auto a = HitAngles(cal_, rev.truth.ToBody(lm.p));
+    if (!a || occluded) continue;
+    double th[2][2] = {{(*a)[0], 0}, {(*a)[1], 0}};
+    int count[2] = {1, 1};
+    if (!opt_.freeze_pose) {
+      // Each hit at the pose of its own instant.
+      for (int m = 0; m < 2; ++m) count[m] = MovingHits(cal_, cal_.planes[m], lm.p, pose_at, rev.truth, th[m]);
+      if (count[0] == 0 || count[1] == 0) {
+        ++rev.crossing_missing;
+        continue;
+      }
+      if (count[0] == 2 || count[1] == 2) ++rev.crossing_double;
     }
-    rev.hits.push_back(hit);
+    const double nz[2] = {n1, n2};
+    int64_t times[2][2] = {{0, 0}, {0, 0}};
+    for (int m = 0; m < 2; ++m) {
+      if (out_off[m] != 0) ++rev.outliers;
+      for (int j = 0; j < count[m]; ++j) {
+        const double theta = WrapTwoPi(th[m][j] + opt_.sigma * nz[m] + out_off[m]);
+        int64_t dt = static_cast<int64_t>(std::llround(theta / cal_.omega * 1e9));
+        if (static_cast<double>(dt) >= period_ns) dt = static_cast<int64_t>(std::floor(period_ns));
+        if (static_cast<double>(dt) >= period_ns) dt -= 1;
+        times[m][j] = t0 + dt;
+      }
+    }
+    const int rows = std::max(count[0], count[1]);
+    for (int j = 0; j < rows; ++j) {
+      TimingHit hit;
+      hit.receiver_id = lm.id;
+      hit.t0 = t0;
+      hit.t1 = times[0][std::min(j, count[0] - 1)];
+      hit.t2 = times[1][std::min(j, count[1] - 1)];
+      rev.hits.push_back(hit);
+    }
   }
   return rev;
 }

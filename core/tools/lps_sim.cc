@@ -3,6 +3,7 @@
 #include "tool_util.h"
 
 #include <lps/csv.h>
+#include <lps/motion_scenarios.h>
 #include <lps/simulator.h>
 
 #include <CLI/CLI.hpp>
@@ -16,9 +17,14 @@ int main(int argc, char** argv) {
   int tx_id = -1, revolutions = 300;
   double sigma_arcsec = -1, dropout = 0, speed = 0.2, spacing = 0;
   uint64_t seed = 1;
-  bool freeze = false;
+  bool freeze = false, list_scenarios = false;
+  std::string scenario_name;
   app.add_option("--config", config, "configuration YAML (default: the reference configuration)");
   app.add_option("--transmitter", tx_id, "transmitter id (default: the first in the configuration)");
+  app.add_option("--scenario", scenario_name,
+                 "a motion scenario of issue 13 (see --list-scenarios): its trajectory, duration, noise, dropout, "
+                 "outliers, seed and gaps; --sigma-arcsec, --dropout, --seed, --freeze and -n override them when given");
+  app.add_flag("--list-scenarios", list_scenarios, "print the motion scenarios and exit");
   app.add_option("--poses", poses_path, "truth-format CSV of poses, one revolution each (overrides --trajectory)");
   app.add_option("--trajectory", trajectory, "circle (moving, CircleWeave) or random (independent static poses)")
       ->check(CLI::IsMember({"circle", "random"}));
@@ -29,9 +35,21 @@ int main(int argc, char** argv) {
   app.add_option("--spacing-s", spacing, "time between revolutions (default: one period; random poses: 10 s)");
   app.add_option("--seed", seed, "random seed");
   app.add_flag("--freeze", freeze, "freeze the pose over each revolution (no motion within a revolution)");
-  app.add_option("--timing", timing_path, "output timing CSV")->required();
+  auto* timing_opt = app.add_option("--timing", timing_path, "output timing CSV");
   app.add_option("--truth", truth_path, "output truth CSV");
   CLI11_PARSE(app, argc, argv);
+  if (list_scenarios) {
+    for (const auto& n : lps::MotionScenarioNames()) {
+      lps::MotionScenario sc;
+      lps::MakeMotionScenario(n, &sc, nullptr);
+      std::cout << n << "\t" << sc.description << " (" << sc.duration_s << " s)\n";
+    }
+    return 0;
+  }
+  if (timing_opt->count() == 0) {
+    std::cerr << "error: --timing is required\n";
+    return 2;
+  }
 
   lps::Config cfg;
   if (!lps::tools::LoadConfigOrReport(config, &cfg)) return 2;
@@ -47,7 +65,22 @@ int main(int argc, char** argv) {
   so.seed = seed;
   so.revolution_spacing_s = spacing;
   std::vector<lps::SimRevolution> revs;
-  if (!poses_path.empty() || trajectory == "random") {
+  if (!scenario_name.empty()) {
+    lps::MotionScenario sc;
+    std::string err;
+    if (!lps::MakeMotionScenario(scenario_name, &sc, &err)) {
+      std::cerr << "error: --scenario: " << err << "\n";
+      return 2;
+    }
+    lps::SimOptions sso = sc.sim;
+    if (app.count("--sigma-arcsec")) sso.sigma = so.sigma;
+    if (app.count("--dropout")) sso.dropout = dropout;
+    if (app.count("--seed")) sso.seed = seed;
+    sso.freeze_pose = freeze;
+    so = sso;
+    revs = lps::SimulateScenario(sc, tx->calib, cfg.landmarks, &sso, app.count("--revolutions") ? revolutions : 0);
+    seed = sso.seed;
+  } else if (!poses_path.empty() || trajectory == "random") {
     std::vector<lps::Pose> poses;
     if (!poses_path.empty()) {
       std::map<std::pair<int, int64_t>, lps::Pose> truth;
@@ -94,7 +127,8 @@ int main(int argc, char** argv) {
     for (const auto& r : revs) lps::WriteTruthRow(gf, r.transmitter_id, r.sweep, r.truth);
   }
   std::cerr << "lps_sim: " << revs.size() << " revolutions, " << hits << " receiver hits, sigma "
-            << so.sigma / lps::kArcsec << " arcsec, seed " << seed << (freeze ? ", frozen pose" : "") << " -> "
+            << so.sigma / lps::kArcsec << " arcsec, seed " << seed << (freeze ? ", frozen pose" : "")
+            << (scenario_name.empty() ? "" : ", scenario " + scenario_name) << " -> "
             << timing_path << "\n";
   return 0;
 }

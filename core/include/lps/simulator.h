@@ -23,6 +23,12 @@ using Trajectory = std::function<Pose(double t)>;
 struct SimOptions {
   double sigma = 2 * kArcsec;   // Gaussian hit-angle noise, rad (0 = exact)
   double dropout = 0.0;         // probability that a receiver is occluded in a revolution
+  // Outliers: each hit time (plane 1 and plane 2 independently) is, with this
+  // probability, off by +-outlier_magnitude (rad of rotor angle, random sign)
+  // on top of the noise. 0 = none (and no random numbers drawn for it, so the
+  // streams of runs without outliers are unchanged).
+  double outlier_probability = 0.0;
+  double outlier_magnitude = 60 * kArcsec;  // 1 arc-minute
   bool freeze_pose = false;     // one pose per revolution (the strobe's)
   uint64_t seed = 1;
   int64_t start_ns = 1700000000000000000LL;  // hub clock at the first strobe
@@ -37,6 +43,15 @@ struct SimRevolution {
   int64_t t0 = 0;
   std::vector<TimingHit> hits;  // one per visible, non-occluded receiver, ordered by receiver id
   Pose truth;                   // pose at the strobe instant
+  int outliers = 0;             // hit times made outliers (SimOptions::outlier_probability)
+  // Hits across the strobe (moving, not frozen): a hit belongs to the latest
+  // strobe at or before it, so motion can carry a receiver's hit of one plane
+  // into the neighbouring revolution. A receiver with no hit of a plane in
+  // this revolution is left out (counted in crossing_missing); one with two
+  // hits of a plane is reported twice, one TimingHit per hit in time order,
+  // the other plane's time repeated (counted in crossing_double).
+  int crossing_missing = 0;
+  int crossing_double = 0;
 };
 
 class Simulator {

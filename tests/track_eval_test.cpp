@@ -1,0 +1,145 @@
+// Tracking evaluation (issue 13).
+//
+// TrackEval.*: the harness itself (exact error convention, NEES, event
+// indices), against today's default chain; run by default.
+// TrackingAcceptance.*: issue 13's "Must hold" numbers per class, CI-sized,
+// fixed seeds, against whatever estimator the default configuration's
+// Pipeline runs. They fail against the single-revolution chain; ctest runs
+// them only when configured with -DLPS_TRACKING_ACCEPTANCE=ON (label
+// tracking_acceptance). Run by hand:
+//   build/bin/track_eval_test --gtest_filter='TrackingAcceptance.*'
+#include "test_util.h"
+
+#include <lps/model.h>
+#include <lps/motion_scenarios.h>
+#include <lps/track_eval.h>
+
+namespace lps {
+namespace {
+
+MotionScenario Get(const std::string& name) {
+  MotionScenario sc;
+  std::string e;
+  EXPECT_TRUE(MakeMotionScenario(name, &sc, &e)) << e;
+  return sc;
+}
+
+TrackEvalResult Eval(const std::string& name, int revolutions, bool noise_free = true, bool records = false) {
+  TrackEvalOptions o;
+  o.revolutions = revolutions;
+  o.noise_free_pass = noise_free;
+  o.keep_records = records;
+  TrackEvalResult r;
+  std::string e;
+  EXPECT_TRUE(EvaluateTracking(test::Plugins(), test::ReferenceConfig(), Get(name), o, &r, &e)) << e;
+  return r;
+}
+
+TEST(TrackEval, PoseErrorIsTheRotationAboutTheFixedNavigationAxes) {
+  // C_est = Exp([r]x) C_true (lps/types.h): the error's rotation part is r exactly.
+  Pose truth;
+  truth.T = Vec3(2, 3, 1);
+  truth.C = HeadingPitchRoll(0.7, 0.1, -0.05);
+  const Vec3 r(1e-3, -2e-3, 0.5e-3), dp(1e-3, 2e-3, -3e-3);
+  Pose est;
+  est.T = truth.T + dp;
+  est.C = Eigen::AngleAxisd(r.norm(), r.normalized()).toRotationMatrix() * truth.C;
+  const Vec6 e = PoseError(est, truth);
+  EXPECT_LT((e.head<3>() - dp).norm(), 1e-15);
+  EXPECT_LT((e.tail<3>() - r).norm(), 1e-15);
+  // Not the body-frame perturbation C_true Exp([r]x), which differs at this attitude.
+  Pose body = est;
+  body.C = truth.C * Eigen::AngleAxisd(r.norm(), r.normalized()).toRotationMatrix();
+  EXPECT_GT((PoseError(body, truth).tail<3>() - r).norm(), 1e-4);
+  EXPECT_LT(PoseError(truth, truth).norm(), 1e-15);
+}
+
+TEST(TrackEval, OptionsAreValidated) {
+  TrackEvalOptions o;
+  std::string e;
+  EXPECT_TRUE(o.IsValid(&e));
+  o.warmup_s = -1;
+  EXPECT_FALSE(o.IsValid(&e));
+  EXPECT_NE(e.find("warmup_s"), std::string::npos);
+  TrackEvalResult r;
+  o = TrackEvalOptions();
+  o.transmitter_index = 5;
+  EXPECT_FALSE(EvaluateTracking(test::Plugins(), test::ReferenceConfig(), Get("static"), o, &r, &e));
+  EXPECT_NE(e.find("transmitter"), std::string::npos);
+}
+
+// Standing still, today's chain is at the bound with an honest covariance
+// (issue 13's table: 1.08, NEES 6.2): the harness reproduces that, which
+// checks the bound, the NEES and the error convention together.
+TEST(TrackEval, StandingStillTheSingleRevolutionChainIsAtTheBound) {
+  const TrackEvalResult r = Eval("static", 330, true, true);
+  EXPECT_EQ(r.revolutions, 330);
+  EXPECT_EQ(r.scored, 300);  // 1 s warm-up at 30 rev/s
+  EXPECT_EQ(r.ok, 300);
+  EXPECT_NEAR(r.pos_ratio, 1.0, 0.15);
+  EXPECT_NEAR(r.rot_ratio, 1.0, 0.15);
+  EXPECT_GT(r.mean_nees, 4.5);
+  EXPECT_LT(r.mean_nees, 8.0);
+  EXPECT_LE(r.gate_fraction, 0.01);
+  EXPECT_EQ(r.wrong, 0);
+  EXPECT_EQ(r.first_ok, 0);
+  EXPECT_LT(r.noise_free_pos_rms_mm, 1e-3);  // exact model at rest
+  ASSERT_EQ(r.records.size(), 330u);
+  // The CRB is the bound of the receivers seen: 6 at this pose, ~0.35 mm at 2".
+  EXPECT_GT(r.pos_crb_m, 0.1e-3);
+  EXPECT_LT(r.pos_crb_m, 1e-3);
+}
+
+TEST(TrackEval, EventsAreLocatedAndTheirFirstOkPoseCounted) {
+  const TrackEvalResult g = Eval("gap_circle_0.5", 0, false);
+  ASSERT_EQ(g.events.size(), 1u);
+  EXPECT_EQ(g.revolutions, 360 - 60);
+  EXPECT_GE(g.events[0].first_ok, 0);
+  const TrackEvalResult c = Eval("cold_start_circle_0.5", 200, false, true);
+  ASSERT_EQ(c.events.size(), 1u);
+  EXPECT_GE(c.events[0].first_ok, 0);
+  EXPECT_EQ(c.events[0].type, ScenarioEventType::kColdStart);
+}
+
+// ---- Issue 13 "Must hold" (off by default; see the file comment) ----
+
+struct Bounds {
+  double ratio = 1.5;
+  double ok = 0.98;
+};
+
+void ExpectMustHold(const TrackEvalResult& r, const Bounds& b) {
+  SCOPED_TRACE(r.scenario + " via " + r.chain);
+  EXPECT_LE(r.pos_ratio, b.ratio);
+  EXPECT_LE(r.rot_ratio, b.ratio);
+  EXPECT_GE(r.mean_nees, 4.5);
+  EXPECT_LE(r.mean_nees, 8.0);
+  EXPECT_LE(r.gate_fraction, 0.01);
+  EXPECT_EQ(r.wrong, 0);
+  EXPECT_GE(r.ok_fraction, b.ok);
+  EXPECT_GE(r.noise_free_pos_rms_mm, 0.0);  // some OK pose noise-free
+  EXPECT_LE(r.noise_free_pos_rms_mm, 0.05);
+  EXPECT_EQ(r.no_covariance, 0);
+  for (const auto& e : r.events) {
+    EXPECT_GE(e.first_ok, 0) << ToString(e.type);
+    EXPECT_LE(e.first_ok, 3) << ToString(e.type);
+    EXPECT_FALSE(e.first_ok_wrong) << ToString(e.type);
+  }
+}
+
+TEST(TrackingAcceptance, StandingStill) { ExpectMustHold(Eval("static", 330), {1.1, 0.98}); }
+TEST(TrackingAcceptance, Circle02) { ExpectMustHold(Eval("circle_0.2", 450), {}); }
+TEST(TrackingAcceptance, Circle10) { ExpectMustHold(Eval("circle_1.0", 450), {}); }
+TEST(TrackingAcceptance, FigureEight) { ExpectMustHold(Eval("figure_eight_0.5", 450), {}); }
+TEST(TrackingAcceptance, StopAndGo) { ExpectMustHold(Eval("stop_and_go", 480), {}); }
+TEST(TrackingAcceptance, Turn90) { ExpectMustHold(Eval("turn_90", 450), {}); }
+TEST(TrackingAcceptance, DirtyCircle) { ExpectMustHold(Eval("dirty_circle_0.5", 450), {1.5, 0.95}); }
+TEST(TrackingAcceptance, Blocked20) { ExpectMustHold(Eval("blocked20_circle_0.5", 450), {1.5, 0.95}); }
+TEST(TrackingAcceptance, GapJumpColdStart) {
+  ExpectMustHold(Eval("gap_circle_0.5", 0), {});
+  ExpectMustHold(Eval("jump_circle_0.5", 0), {});
+  ExpectMustHold(Eval("cold_start_circle_0.5", 0), {});
+}
+
+}  // namespace
+}  // namespace lps
