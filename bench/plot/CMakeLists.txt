@@ -8,3 +8,11 @@ endif()
 find_package(nlohmann_json REQUIRED)
 add_executable(lps_bench_plot lps_bench_plot.cc)
 target_link_libraries(lps_bench_plot PRIVATE lps::warnings CLI11::CLI11 nlohmann_json::nlohmann_json PkgConfig::CAIRO)
+# lps_track_plot: position error against time with the reported +-3 sigma
+# envelope for a motion scenario (issue 13; track_error_circle_0.5.png here).
+add_executable(lps_track_plot lps_track_plot.cc)
+target_link_libraries(lps_track_plot PRIVATE lps::core lps::warnings CLI11::CLI11 PkgConfig::CAIRO)
+get_property(_lps_plugins GLOBAL PROPERTY LPS_PLUGIN_TARGETS)
+if(_lps_plugins)
+  add_dependencies(lps_track_plot ${_lps_plugins})
+endif()
