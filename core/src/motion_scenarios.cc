@@ -186,12 +186,12 @@ bool MakeMotionScenario(const std::string& name, MotionScenario* out, std::strin
     std::snprintf(b, sizeof b, "circle R 1.5 m at %.1f m/s, heading along the tangent +-12 deg weave", v);
     sc.description = b;
   } else if (name == "figure_eight_0.5") {
-    const FigureEight f(Vec3(2.2, 3.2, 1.2), 1.0, 2.0, 0.5, 1 * kDeg, 0.5 * kDeg);
+    const FigureEight f(Vec3(2.2, 3.2, 1.2), 0.75, 2.2, 0.5, 1 * kDeg, 0.5 * kDeg);
     sc.trajectory = f;
     sc.max_speed = 0.5;
-    // Curvature of (sin 2phi, 2 sin phi) peaks at the ends (radius 2 m): yaw rate <= 0.25 rad/s; bound with margin.
-    sc.max_yaw_rate = 0.3;
-    sc.description = "figure eight 2 x 4 m at 0.5 m/s, heading along the tangent";
+    // The curvature of (0.75 sin 2phi, 2.2 sin phi) peaks at 1.82 /m (numerically): yaw rate <= 0.912 rad/s.
+    sc.max_yaw_rate = 0.92;
+    sc.description = "figure eight 1.5 x 4.4 m at 0.5 m/s, heading along the tangent";
   } else if (name == "stop_and_go") {
     const StopAndGo s;
     sc.trajectory = s;

@@ -13,18 +13,18 @@ namespace {
 
 // Hits of plane `pl` on nav point `L` with instants in [0, period) after the
 // strobe, for a pose moving as pose_at(t): the fixed points of
-// theta = hit(pose(theta / omega)), seeded by the frozen hit angle at the
-// previous, this and the next strobe (minus/plus one turn), so that a hit that
-// motion carries across a strobe is found in the revolution it belongs to.
-// Returns the number of hits (0, 1 or 2) in th[], in increasing order.
+// theta = hit(pose(theta / omega)) on the branches of the frozen hit angle at
+// the strobe minus, plus and plus two pi, so that a hit that motion carries
+// across a strobe is found in the revolution it belongs to (turning
+// anticlockwise, a receiver is swept slightly more often than once per
+// revolution; clockwise, slightly less). Returns the number of hits (0, 1 or
+// 2) in th[], in increasing order.
 int MovingHits(const TransmitterCalibration& cal, const Plane& pl, const Vec3& L,
                const std::function<Pose(double)>& pose_at, const Pose& at_strobe, double th[2]) {
-  const double period = kTwoPi / cal.omega;
   int n = 0;
+  auto h0 = HitAngle(pl, at_strobe.ToBody(L));
+  if (!h0) return 0;
   for (int k = -1; k <= 1; ++k) {
-    const Pose p0 = k == 0 ? at_strobe : pose_at(k * period);
-    auto h0 = HitAngle(pl, p0.ToBody(L));
-    if (!h0) continue;
     double t = *h0 + k * kTwoPi;
     bool converged = false;
     for (int it = 0; it < 30; ++it) {

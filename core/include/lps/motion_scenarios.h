@@ -11,8 +11,8 @@
 //                             circle R 1.5 m about (2.2, 3.2, 1.2) at 0.2/0.5/1.0 m/s,
 //                             heading along the tangent +- a 12 deg weave (period 6 s),
 //                             pitch 1 deg, roll 0.5 deg (lps::CircleWeave)
-//   figure_eight_0.5          figure eight (y 1.2-5.2, x 1.2-3.2 m) at a constant 0.5 m/s,
-//                             heading along the tangent
+//   figure_eight_0.5          figure eight (x 1.45-2.95, y 1.0-5.4 m) at a constant 0.5 m/s,
+//                             heading along the tangent (yaw rate up to 0.91 rad/s in the lobes)
 //   stop_and_go               3 m line along +y at 1 m/s, 1 m/s^2 ramps, 2 s stops,
 //                             there and back (reversing, heading fixed)
 //   turn_30, turn_90          turning in place at 30 and 90 deg/s (anticlockwise)
