@@ -121,5 +121,35 @@ TEST(Simulator, RandomPosesStayInTheVolumeAndTiltLimits) {
   }
 }
 
+TEST(Simulator, OutliersAreOffByTheirMagnitudeAtTheConfiguredRate) {
+  SimOptions so;
+  so.sigma = 0;
+  so.freeze_pose = true;
+  so.outlier_probability = 0.3;
+  so.outlier_magnitude = 60 * kArcsec;
+  Simulator sim(test::RefCal(), test::RefMap(), so);
+  const Pose p = Pose::FromQuaternion(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Vec3::UnitZ())), Vec3(2, 3, 1));
+  const auto exact = test::ObservationsAt(p);
+  int off = 0, n = 0, counted = 0, plus = 0;
+  for (int k = 0; k < 1000; ++k) {
+    const auto rev = sim.Revolution(k, 0, [&](double) { return p; });
+    counted += rev.outliers;
+    const auto a = Angles(rev);
+    ASSERT_EQ(a.size(), 2 * exact.size());
+    for (size_t i = 0; i < exact.size(); ++i)
+      for (int m = 0; m < 2; ++m) {
+        const double d = WrapPi(a[2 * i + m] - exact[i].theta[m]);
+        ++n;
+        if (std::fabs(d) < 0.05 * kArcsec) continue;  // exact to the ns rounding (0.02")
+        EXPECT_NEAR(std::fabs(d), 60 * kArcsec, 0.05 * kArcsec);
+        ++off;
+        plus += d > 0;
+      }
+  }
+  EXPECT_EQ(off, counted);
+  EXPECT_NEAR(static_cast<double>(off) / n, 0.3, 0.02);  // n = 12000
+  EXPECT_NEAR(static_cast<double>(plus) / off, 0.5, 0.04);
+}
+
 }  // namespace
 }  // namespace lps

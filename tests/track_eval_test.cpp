@@ -68,26 +68,49 @@ TEST(TrackEval, OptionsAreValidated) {
   EXPECT_NE(e.find("transmitter"), std::string::npos);
 }
 
-// Standing still, today's chain is at the bound with an honest covariance
-// (issue 13's table: 1.08, NEES 6.2): the harness reproduces that, which
-// checks the bound, the NEES and the error convention together.
-TEST(TrackEval, StandingStillTheSingleRevolutionChainIsAtTheBound) {
-  const TrackEvalResult r = Eval("static", 330, true, true);
-  EXPECT_EQ(r.revolutions, 330);
-  EXPECT_EQ(r.scored, 300);  // 1 s warm-up at 30 rev/s
-  EXPECT_EQ(r.ok, 300);
-  EXPECT_NEAR(r.pos_ratio, 1.0, 0.15);
-  EXPECT_NEAR(r.rot_ratio, 1.0, 0.15);
-  EXPECT_GT(r.mean_nees, 4.5);
-  EXPECT_LT(r.mean_nees, 8.0);
+// Standing still, the single-revolution maximum-likelihood chain with the
+// frozen model (ml_refine motion: none) is at the bound with an honest
+// covariance: the harness must find ratio ~1 and NEES ~6, which checks the
+// bound, the NEES and the error convention together.
+TEST(TrackEval, StandingStillTheFrozenModelChainIsAtTheBound) {
+  Config cfg = test::ReferenceConfig();
+  SolverOptions ml("ml_refine");
+  ml.Set("motion", "none");
+  cfg.transmitters.at(0).solver_options["ml_refine"] = ml;
+  TrackEvalOptions o;
+  o.revolutions = 630;
+  o.keep_records = true;
+  TrackEvalResult r;
+  std::string e;
+  ASSERT_TRUE(EvaluateTracking(test::Plugins(), cfg, Get("static"), o, &r, &e)) << e;
+  EXPECT_EQ(r.chain, "closed_form_3pt>ml_refine");
+  EXPECT_EQ(r.revolutions, 630);
+  EXPECT_EQ(r.scored, 600);  // 1 s warm-up at 30 rev/s
+  EXPECT_EQ(r.ok, 600);
+  // 600 revolutions: the RMSE ratio is within ~4 % of its mean, the mean NEES within ~0.15 of 6.
+  EXPECT_NEAR(r.pos_ratio, 1.0, 0.1);
+  EXPECT_NEAR(r.rot_ratio, 1.0, 0.1);
+  EXPECT_NEAR(r.mean_nees, 6.0, 0.6);
   EXPECT_LE(r.gate_fraction, 0.01);
   EXPECT_EQ(r.wrong, 0);
+  EXPECT_EQ(r.no_covariance, 0);
   EXPECT_EQ(r.first_ok, 0);
-  EXPECT_LT(r.noise_free_pos_rms_mm, 1e-3);  // exact model at rest
-  ASSERT_EQ(r.records.size(), 330u);
-  // The CRB is the bound of the receivers seen: 6 at this pose, ~0.35 mm at 2".
+  EXPECT_LT(r.noise_free_pos_rms_mm, 0.02);  // exact model at rest, to the 1 ns timing resolution
+  ASSERT_EQ(r.records.size(), 630u);
+  // The CRB of 6 receivers at this pose, ~0.35 mm at 2".
   EXPECT_GT(r.pos_crb_m, 0.1e-3);
   EXPECT_LT(r.pos_crb_m, 1e-3);
+  // Each record's NEES is e^T P^-1 e of its own error and covariance.
+  const TrackRecord& k = r.records[100];
+  EXPECT_NEAR(k.nees, k.error.dot(k.covariance.ldlt().solve(k.error)), 1e-9 * k.nees);
+}
+
+// Today's default chain (motion: joint) while moving: the covariance is far
+// too small (issue 13's "before"); the harness must see it.
+TEST(TrackEval, MovingTheDefaultSingleRevolutionChainIsOverconfident) {
+  const TrackEvalResult r = Eval("circle_0.5", 300, false);
+  EXPECT_GT(r.mean_nees, 20.0);
+  EXPECT_GT(r.gate_fraction, 0.2);
 }
 
 TEST(TrackEval, EventsAreLocatedAndTheirFirstOkPoseCounted) {
