@@ -73,12 +73,12 @@ int main(int argc, char** argv) {
     return 1;
   }
   const double t0 = 0, t1 = recs.back()->t_s;
-  if (title.empty()) {
-    char b[400];
-    std::snprintf(b, sizeof b, "%s via %s: pos RMSE/CRLB %.2f, mean NEES %.1f, %.1f %% outside the 99.9 %% gate",
-                  sc.description.c_str(), r.chain.c_str(), r.pos_ratio, r.mean_nees, 100 * r.gate_fraction);
-    title = b;
-  }
+  if (title.empty()) title = sc.description + " via " + r.chain;
+  char summary[300];
+  std::snprintf(summary, sizeof summary,
+                "after the 1 s warm-up: pos RMSE / static CRLB %.2f, mean NEES %.1f (ideal 6), %.1f %% of OK poses "
+                "outside the 99.9 %% gate, %.1f %% OK",
+                r.pos_ratio, r.mean_nees, 100 * r.gate_fraction, 100 * r.ok_fraction);
 
   // Common y scale (mm) for the three panels: the 99th percentile of |error| and 3 sigma.
   std::vector<double> mags;
@@ -98,13 +98,16 @@ int main(int argc, char** argv) {
   cairo_set_source_rgb(cr, 1, 1, 1);
   cairo_paint(cr);
   cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
-  const double L = 80, R = width - 20.0, top = 50, bottom = height - 50.0, gap = 28;
+  const double L = 80, R = width - 20.0, top = 62, bottom = height - 50.0, gap = 28;
   const double ph = (bottom - top - 2 * gap) / 3;
   auto X = [&](double t) { return L + (t - t0) / std::max(1e-9, t1 - t0) * (R - L); };
   cairo_set_font_size(cr, 14);
   cairo_set_source_rgb(cr, 0, 0, 0);
-  cairo_move_to(cr, L, 28);
+  cairo_move_to(cr, L, 22);
   cairo_show_text(cr, title.c_str());
+  cairo_set_font_size(cr, 12);
+  cairo_move_to(cr, L, 42);
+  cairo_show_text(cr, summary);
   const char* axis_name[3] = {"x", "y", "z"};
   const double col[3][3] = {{0.12, 0.47, 0.71}, {0.84, 0.15, 0.16}, {0.17, 0.63, 0.17}};
   char buf[128];
