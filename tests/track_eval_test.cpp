@@ -90,6 +90,9 @@ TEST(TrackEval, StandingStillTheFrozenModelChainIsAtTheBound) {
   // 600 revolutions: the RMSE ratio is within ~4 % of its mean, the mean NEES within ~0.15 of 6.
   EXPECT_NEAR(r.pos_ratio, 1.0, 0.1);
   EXPECT_NEAR(r.rot_ratio, 1.0, 0.1);
+  // One geometry: the per-revolution ratios equal the others.
+  EXPECT_NEAR(r.pos_ratio_per_rev, r.pos_ratio, 0.01);
+  EXPECT_NEAR(r.rot_ratio_per_rev, r.rot_ratio, 0.01);
   EXPECT_NEAR(r.mean_nees, 6.0, 0.6);
   EXPECT_LE(r.gate_fraction, 0.01);
   EXPECT_EQ(r.wrong, 0);
@@ -135,6 +138,8 @@ void ExpectMustHold(const TrackEvalResult& r, const Bounds& b) {
   SCOPED_TRACE(r.scenario + " via " + r.chain);
   EXPECT_LE(r.pos_ratio, b.ratio);
   EXPECT_LE(r.rot_ratio, b.ratio);
+  EXPECT_LE(r.pos_ratio_per_rev, b.ratio);
+  EXPECT_LE(r.rot_ratio_per_rev, b.ratio);
   EXPECT_GE(r.mean_nees, 4.5);
   EXPECT_LE(r.mean_nees, 8.0);
   EXPECT_LE(r.gate_fraction, 0.01);
@@ -150,19 +155,26 @@ void ExpectMustHold(const TrackEvalResult& r, const Bounds& b) {
   }
 }
 
-TEST(TrackingAcceptance, StandingStill) { ExpectMustHold(Eval("static", 330), {1.1, 0.98}); }
-TEST(TrackingAcceptance, Circle02) { ExpectMustHold(Eval("circle_0.2", 450), {}); }
-TEST(TrackingAcceptance, Circle10) { ExpectMustHold(Eval("circle_1.0", 450), {}); }
-TEST(TrackingAcceptance, FigureEight) { ExpectMustHold(Eval("figure_eight_0.5", 450), {}); }
-TEST(TrackingAcceptance, StopAndGo) { ExpectMustHold(Eval("stop_and_go", 480), {}); }
-TEST(TrackingAcceptance, Turn90) { ExpectMustHold(Eval("turn_90", 450), {}); }
-TEST(TrackingAcceptance, DirtyCircle) { ExpectMustHold(Eval("dirty_circle_0.5", 450), {1.5, 0.95}); }
-TEST(TrackingAcceptance, Blocked20) { ExpectMustHold(Eval("blocked20_circle_0.5", 450), {1.5, 0.95}); }
-TEST(TrackingAcceptance, GapJumpColdStart) {
-  ExpectMustHold(Eval("gap_circle_0.5", 0), {});
-  ExpectMustHold(Eval("jump_circle_0.5", 0), {});
-  ExpectMustHold(Eval("cold_start_circle_0.5", 0), {});
+// Issue 13's bounds for the class: ratio <= 1.1 at rest, 1.5 moving; OK >= 95 % dirty, 98 % otherwise.
+void Accept(const std::string& name, int revolutions) {
+  const MotionScenario sc = Get(name);
+  ExpectMustHold(Eval(name, revolutions), {sc.moving ? 1.5 : 1.1, sc.dirty ? 0.95 : 0.98});
 }
+
+TEST(TrackingAcceptance, StandingStill) { Accept("static", 330); }
+TEST(TrackingAcceptance, Circle02) { Accept("circle_0.2", 450); }
+TEST(TrackingAcceptance, Circle05) { Accept("circle_0.5", 450); }
+TEST(TrackingAcceptance, Circle10) { Accept("circle_1.0", 450); }
+TEST(TrackingAcceptance, FigureEight) { Accept("figure_eight_0.5", 450); }
+TEST(TrackingAcceptance, StopAndGo) { Accept("stop_and_go", 480); }
+TEST(TrackingAcceptance, Turn30) { Accept("turn_30", 450); }
+TEST(TrackingAcceptance, Turn90) { Accept("turn_90", 450); }
+TEST(TrackingAcceptance, DirtyCircle) { Accept("dirty_circle_0.5", 450); }
+TEST(TrackingAcceptance, Blocked10) { Accept("blocked10_circle_0.5", 450); }
+TEST(TrackingAcceptance, Blocked20) { Accept("blocked20_circle_0.5", 450); }
+TEST(TrackingAcceptance, Gap) { Accept("gap_circle_0.5", 0); }
+TEST(TrackingAcceptance, Jump) { Accept("jump_circle_0.5", 0); }
+TEST(TrackingAcceptance, ColdStart) { Accept("cold_start_circle_0.5", 0); }
 
 }  // namespace
 }  // namespace lps

@@ -586,13 +586,18 @@ int main(int argc, char** argv) {
        << "motion scenario of lps/motion_scenarios.h (lps::EvaluateTracking): revolutions back to back at 30 Hz, "
           "every hit at its own instant, sigma = 2\", fixed seeds per scenario, statistics after a 1 s warm-up "
           "(events included). ratio = RMSE of the OK poses / sqrt(mean trace of the static single-revolution "
-          "CRLB block at the true pose, receivers seen). NEES over (x, y, z, rx, ry, rz) with the reported "
+          "CRLB block at the true pose, receivers seen); in brackets the same per revolution, sqrt(mean(|e|^2 / "
+          "trace)), which poor-geometry revolutions (receivers blocked) do not dominate. NEES over (x, y, z, rx, ry, rz) with the reported "
           "covariance, rotation error Log(C_est C_true^T) about the fixed N axes (ideal mean 6); gate = OK poses "
           "with NEES > 22.458 (chi^2 6 dof, 99.9 %); OK = status OK among the scored revolutions; wrong = OK "
           "poses off by > 1 cm or > 0.01 rad; noise-free = RMS position error (mm) of the OK poses of the same "
           "run with sigma = 0 and no outliers; first OK = revolutions from the event (start, or gap end / jump / "
-          "cold start) to the first OK pose. Issue 13 requires ratio <= 1.5 (1.1 at rest), NEES in [4.5, 8], "
-          "gate <= 1 %, 0 wrong, OK >= 98 % (95 % dirty), noise-free <= 0.05 mm, first OK within 3.\n\n"
+          "cold start) to the first OK pose. Issue 13 requires ratio <= 1.5 (1.1 at rest; tests/track_eval_test.cpp asserts both ratios), NEES in [4.5, 8], "
+          "gate <= 1 %, 0 wrong, OK >= 98 % (95 % dirty), noise-free <= 0.05 mm, first OK within 3. Hits across the "
+          "strobe are simulated (a hit belongs to the latest strobe before it): turning anticlockwise a plane "
+          "now and then hits a receiver twice in one revolution, which is then reported twice, and today's chain "
+          "rejects such a revolution (INVALID_INPUT, duplicate receiver): turn_90 has 30 of its 360 revolutions so, "
+          "circle_1.0 26, and the moving section above 3 (its 3 failures).\n\n"
        << "| class | motion | revs | pos ratio | rot ratio | mean NEES | gate % | OK % | wrong | worst (mm) | "
           "noise-free (mm) | first OK (start; events) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     json tr = json::array();
@@ -618,7 +623,8 @@ int main(int argc, char** argv) {
                        {"first_ok_wrong", e.first_ok_wrong}, {"first_ok_error_mm", e.first_ok_error_m * 1e3}});
       }
       md << "| " << name << " | " << sc.description << " | " << r.revolutions << " | " << Fmt("%.2f", r.pos_ratio)
-         << " | " << Fmt("%.2f", r.rot_ratio) << " | " << Fmt("%.1f", r.mean_nees) << " | "
+         << " (" << Fmt("%.2f", r.pos_ratio_per_rev) << ") | " << Fmt("%.2f", r.rot_ratio) << " ("
+         << Fmt("%.2f", r.rot_ratio_per_rev) << ") | " << Fmt("%.1f", r.mean_nees) << " | "
          << Fmt("%.1f", 100 * r.gate_fraction) << " | " << Fmt("%.1f", 100 * r.ok_fraction) << " | " << r.wrong
          << " of " << r.ok << " | " << Fmt("%.1f", r.worst_pos_m * 1e3) << " | "
          << (r.noise_free_pos_rms_mm >= 0 ? Fmt("%.3f", r.noise_free_pos_rms_mm) : std::string("-")) << " | " << ev
@@ -629,6 +635,8 @@ int main(int argc, char** argv) {
                     {"scored", r.scored},
                     {"pos_ratio", r.pos_ratio},
                     {"rot_ratio", r.rot_ratio},
+                    {"pos_ratio_per_rev", r.pos_ratio_per_rev},
+                    {"rot_ratio_per_rev", r.rot_ratio_per_rev},
                     {"pos_rmse_mm", r.pos_rmse_m * 1e3},
                     {"pos_crb_mm", r.pos_crb_m * 1e3},
                     {"mean_nees", r.mean_nees},

@@ -141,7 +141,7 @@ bool EvaluateTracking(const PluginHost& host, const Config& cfg, const MotionSce
   const auto& recs = pass.records;
   out->revolutions = static_cast<int>(recs.size());
 
-  double sp = 0, sr = 0, cp = 0, cr = 0, snees = 0;
+  double sp = 0, sr = 0, cp = 0, cr = 0, snees = 0, np = 0, nr = 0;
   int n_err = 0, n_nees = 0, gate = 0;
   for (const TrackRecord& r : recs) {
     if (!r.scored) continue;
@@ -154,7 +154,9 @@ bool EvaluateTracking(const PluginHost& host, const Config& cfg, const MotionSce
     if (Wrong(r, opt)) ++out->wrong;
     if (r.crb_ok) {
       sp += ep * ep, sr += er * er;
-      cp += r.crb.topLeftCorner<3, 3>().trace(), cr += r.crb.bottomRightCorner<3, 3>().trace();
+      const double tp = r.crb.topLeftCorner<3, 3>().trace(), tr = r.crb.bottomRightCorner<3, 3>().trace();
+      cp += tp, cr += tr;
+      np += ep * ep / tp, nr += er * er / tr;
       ++n_err;
     }
     if (r.has_covariance && !std::isnan(r.nees)) {
@@ -173,6 +175,8 @@ bool EvaluateTracking(const PluginHost& host, const Config& cfg, const MotionSce
   out->rot_crb_rad = n_err ? std::sqrt(cr / n_err) : nan;
   out->pos_ratio = out->pos_rmse_m / out->pos_crb_m;
   out->rot_ratio = out->rot_rmse_rad / out->rot_crb_rad;
+  out->pos_ratio_per_rev = n_err ? std::sqrt(np / n_err) : nan;
+  out->rot_ratio_per_rev = n_err ? std::sqrt(nr / n_err) : nan;
   out->mean_nees = n_nees ? snees / n_nees : nan;
   out->gate_fraction = n_nees ? static_cast<double>(gate) / n_nees : nan;
 

@@ -61,7 +61,7 @@ struct MotionScenario {
   SimOptions sim;           // sigma 2", seed, dropout, outliers
   std::vector<ScenarioEvent> events;
   bool moving = true;       // false: standing still (issue 13: RMSE <= 1.1 x CRLB; moving <= 1.5 x)
-  bool dirty = false;       // outliers and missing receivers (issue 13: >= 95 % OK instead of 98 %)
+  bool dirty = false;       // outliers or missing/blocked receivers (issue 13: >= 95 % OK instead of 98 %)
   // Nominal speed (m/s) and yaw rate (rad/s) bounds of the path, for tests:
   // the speed never exceeds max_speed, the yaw rate never exceeds max_yaw_rate.
   double max_speed = 0;

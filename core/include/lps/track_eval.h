@@ -8,7 +8,8 @@
 //    single-revolution Cramér–Rao bound at the true strobe pose,
 //    sqrt(mean trace of the block of (J^T J)^-1 sigma^2), J the Jacobian of the
 //    hit angles of the receivers seen in that revolution with respect to
-//    (x, y, z, rx, ry, rz) at a frozen pose (lps::PoseCovariance);
+//    (x, y, z, rx, ry, rz) at a frozen pose (lps::PoseCovariance); and the
+//    per-revolution normalised ratios sqrt(mean(|e|^2 / trace of the block));
 //  - NEES = e^T P^-1 e with P the reported covariance and
 //    e = (T_est - T_true, Log(C_est C_true^T)) (the rotation about the fixed N
 //    axes of lps/types.h: C_est = Exp([r]x) C_true); the mean over OK poses
@@ -81,6 +82,11 @@ struct TrackEvalResult {
   double ok_fraction = 0;
   double pos_rmse_m = 0, pos_crb_m = 0, pos_ratio = 0;
   double rot_rmse_rad = 0, rot_crb_rad = 0, rot_ratio = 0;
+  // The same per revolution: sqrt(mean(|e|^2 / trace of the bound block)).
+  // Equal to the ratios above when the geometry is the same in every
+  // revolution; with receivers missing, the ratios above are dominated by
+  // the few revolutions of poor geometry (huge bound), these are not.
+  double pos_ratio_per_rev = 0, rot_ratio_per_rev = 0;
   double mean_nees = 0;
   double gate_fraction = 0;   // of OK poses with a covariance, NEES above the gate
   int no_covariance = 0;      // OK poses without a covariance (not in the NEES statistics)
