@@ -217,6 +217,7 @@ TEST(MotionScenarios, HitsAcrossTheStrobeBelongToTheLatestStrobe) {
     t.rate = rate;
     SimOptions so;
     so.sigma = 0;
+    so.hits_across_strobe = true;
     Simulator sim(cal, test::RefMap(), so);
     const auto revs = sim.Run(t, 240);  // 8 s: two turns
     int doubles = 0, missing = 0;
@@ -243,7 +244,19 @@ TEST(MotionScenarios, HitsAcrossTheStrobeBelongToTheLatestStrobe) {
       EXPECT_GE(missing, 12);
       EXPECT_EQ(doubles, 0);
     }
+    // Off: one hit per plane and receiver, never a double; a hit carried past
+    // the end of the revolution is left out.
+    so.hits_across_strobe = false;
+    Simulator legacy(cal, test::RefMap(), so);
+    for (const auto& r : legacy.Run(t, 240)) {
+      EXPECT_EQ(r.crossing_double, 0);
+      for (size_t i = 1; i < r.hits.size(); ++i) EXPECT_NE(r.hits[i].receiver_id, r.hits[i - 1].receiver_id);
+    }
   }
+  EXPECT_TRUE(MotionScenario().sim.hits_across_strobe == false);
+  MotionScenario sc;
+  ASSERT_TRUE(MakeMotionScenario("circle_0.5", &sc, nullptr));
+  EXPECT_TRUE(sc.sim.hits_across_strobe);
 }
 
 TEST(MotionScenarios, DirtyClassHasItsOutliersAndMissingReceivers) {

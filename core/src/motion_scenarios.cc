@@ -163,6 +163,7 @@ bool MakeMotionScenario(const std::string& name, MotionScenario* out, std::strin
   MotionScenario sc;
   sc.name = name;
   sc.sim.sigma = 2 * kArcsec;
+  sc.sim.hits_across_strobe = true;
   sc.sim.seed = 1300 + 17 * index;  // fixed, different per scenario
   sc.duration_s = 20;
   auto circle = [&](double speed) {

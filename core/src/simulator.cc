@@ -19,12 +19,13 @@ namespace {
 // anticlockwise, a receiver is swept slightly more often than once per
 // revolution; clockwise, slightly less). Returns the number of hits (0, 1 or
 // 2) in th[], in increasing order.
+// Without `across`, only the branch of the frozen angle itself.
 int MovingHits(const TransmitterCalibration& cal, const Plane& pl, const Vec3& L,
-               const std::function<Pose(double)>& pose_at, const Pose& at_strobe, double th[2]) {
+               const std::function<Pose(double)>& pose_at, const Pose& at_strobe, bool across, double th[2]) {
   int n = 0;
   auto h0 = HitAngle(pl, at_strobe.ToBody(L));
   if (!h0) return 0;
-  for (int k = -1; k <= 1; ++k) {
+  for (int k = across ? -1 : 0; k <= (across ? 1 : 0); ++k) {
     double t = *h0 + k * kTwoPi;
     bool converged = false;
     for (int it = 0; it < 30; ++it) {
@@ -79,7 +80,8 @@ SimRevolution Simulator::Revolution(int64_t sweep, int64_t t0, const std::functi
     int count[2] = {1, 1};
     if (!opt_.freeze_pose) {
       // Each hit at the pose of its own instant.
-      for (int m = 0; m < 2; ++m) count[m] = MovingHits(cal_, cal_.planes[m], lm.p, pose_at, rev.truth, th[m]);
+      for (int m = 0; m < 2; ++m)
+        count[m] = MovingHits(cal_, cal_.planes[m], lm.p, pose_at, rev.truth, opt_.hits_across_strobe, th[m]);
       if (count[0] == 0 || count[1] == 0) {
         ++rev.crossing_missing;
         continue;

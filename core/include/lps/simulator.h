@@ -29,6 +29,13 @@ struct SimOptions {
   // streams of runs without outliers are unchanged).
   double outlier_probability = 0.0;
   double outlier_magnitude = 60 * kArcsec;  // 1 arc-minute
+  // Hits across the strobe (moving, not frozen): a hit belongs to the latest
+  // strobe at or before it, so now and then a revolution has a receiver's
+  // plane twice (reported twice) or not at all (left out); see SimRevolution.
+  // Off: one hit per plane, the one nearest the strobe's frozen hit angle
+  // (a hit that motion carries past the end of the revolution is left out).
+  // The motion scenarios (lps/motion_scenarios.h) turn it on.
+  bool hits_across_strobe = false;
   bool freeze_pose = false;     // one pose per revolution (the strobe's)
   uint64_t seed = 1;
   int64_t start_ns = 1700000000000000000LL;  // hub clock at the first strobe
@@ -44,12 +51,12 @@ struct SimRevolution {
   std::vector<TimingHit> hits;  // one per visible, non-occluded receiver, ordered by receiver id
   Pose truth;                   // pose at the strobe instant
   int outliers = 0;             // hit times made outliers (SimOptions::outlier_probability)
-  // Hits across the strobe (moving, not frozen): a hit belongs to the latest
-  // strobe at or before it, so motion can carry a receiver's hit of one plane
-  // into the neighbouring revolution. A receiver with no hit of a plane in
-  // this revolution is left out (counted in crossing_missing); one with two
-  // hits of a plane is reported twice, one TimingHit per hit in time order,
-  // the other plane's time repeated (counted in crossing_double).
+  // Hits across the strobe (SimOptions::hits_across_strobe): a hit belongs to
+  // the latest strobe at or before it, so motion can carry a receiver's hit
+  // of one plane into the neighbouring revolution. A receiver with no hit of
+  // a plane in this revolution is left out (counted in crossing_missing); one
+  // with two hits of a plane is reported twice, one TimingHit per hit in time
+  // order, the other plane's time repeated (counted in crossing_double).
   int crossing_missing = 0;
   int crossing_double = 0;
 };
