@@ -19,3 +19,16 @@ if(LPS_TRACKING_ACCEPTANCE)
   add_test(NAME tracking_acceptance COMMAND track_eval_test --gtest_filter=TrackingAcceptance.*)
   set_tests_properties(tracking_acceptance PROPERTIES TIMEOUT 300 LABELS tracking_acceptance)
 endif()
+if(TARGET lps_track_plot)
+  # The error/envelope plot of a short run: a PNG is written (its content is not checked).
+  add_test(NAME track_plot_smoke
+           COMMAND $<TARGET_FILE:lps_track_plot> --scenario circle_0.5 -n 60 --plugin-dir ${LPS_PLUGIN_OUTPUT_DIR}
+                   --config ${PROJECT_SOURCE_DIR}/config/lps.yaml --out ${CMAKE_CURRENT_BINARY_DIR}/track_plot_smoke.png)
+  set_tests_properties(track_plot_smoke PROPERTIES TIMEOUT 60 LABELS bench)
+endif()
+# lps_sim --scenario: a gap scenario's CSV (200 revolutions, 60 of them in the gap).
+add_test(NAME lps_sim_scenario_smoke
+         COMMAND lps_sim --scenario gap_circle_0.5 -n 200 --config ${PROJECT_SOURCE_DIR}/config/lps.yaml
+                 --timing ${CMAKE_CURRENT_BINARY_DIR}/sim_scenario_smoke.csv)
+set_tests_properties(lps_sim_scenario_smoke PROPERTIES TIMEOUT 60
+                     PASS_REGULAR_EXPRESSION "lps_sim: 140 revolutions, .* scenario gap_circle_0.5")

@@ -80,6 +80,12 @@ int main(int argc, char** argv) {
     so = sso;
     revs = lps::SimulateScenario(sc, tx->calib, cfg.landmarks, &sso, app.count("--revolutions") ? revolutions : 0);
     seed = sso.seed;
+    for (const auto& e : sc.events) {
+      std::cerr << "lps_sim: scenario event " << lps::ToString(e.type) << " at t = " << e.t_s << " s";
+      if (e.type == lps::ScenarioEventType::kGap) std::cerr << " (" << e.duration_s << " s without data)";
+      if (e.type == lps::ScenarioEventType::kColdStart) std::cerr << " (an estimator restart: not in the CSV)";
+      std::cerr << "\n";
+    }
   } else if (!poses_path.empty() || trajectory == "random") {
     std::vector<lps::Pose> poses;
     if (!poses_path.empty()) {
