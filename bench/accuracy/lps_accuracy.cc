@@ -597,7 +597,7 @@ int main(int argc, char** argv) {
           "strobe are simulated (a hit belongs to the latest strobe before it): turning anticlockwise a plane "
           "now and then hits a receiver twice in one revolution, which is then reported twice, and today's chain "
           "rejects such a revolution (INVALID_INPUT, duplicate receiver): turn_90 has 30 of its 360 revolutions so, "
-          "circle_1.0 26, and the moving section above 3 (its 3 failures).\n\n"
+          "circle_1.0 26 of 600. (The sections above simulate without it: SimOptions::hits_across_strobe off.)\n\n"
        << "| class | motion | revs | pos ratio | rot ratio | mean NEES | gate % | OK % | wrong | worst (mm) | "
           "noise-free (mm) | first OK (start; events) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     json tr = json::array();
