@@ -58,3 +58,5 @@ if(LPS_BUILD_TESTS)
 endif()
 
 install(DIRECTORY config/ DESTINATION share/lps/config)
+# find_package(lps) and the Debian package (cpack -G DEB).
+include(cmake/LpsPackaging.cmake)

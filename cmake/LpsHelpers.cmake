@@ -13,7 +13,8 @@ function(lps_add_plugin name)
     PREFIX "lib"
     LIBRARY_OUTPUT_DIRECTORY ${LPS_PLUGIN_OUTPUT_DIR}
     CXX_VISIBILITY_PRESET hidden
-    VISIBILITY_INLINES_HIDDEN ON)
+    VISIBILITY_INLINES_HIDDEN ON
+    INSTALL_RPATH "$ORIGIN/../..")  # <prefix>/lib/lps/plugins -> <prefix>/lib
   install(TARGETS ${target} LIBRARY DESTINATION ${LPS_PLUGIN_INSTALL_DIR})
   set_property(GLOBAL APPEND PROPERTY LPS_PLUGIN_TARGETS ${target})
 endfunction()

@@ -18,7 +18,10 @@ target_include_directories(lps_core PUBLIC
   $<INSTALL_INTERFACE:include>)
 target_link_libraries(lps_core PUBLIC Eigen3::Eigen yaml-cpp PRIVATE lps::warnings ${CMAKE_DL_LIBS})
 target_compile_definitions(lps_core PRIVATE LPS_SOURCE_CONFIG="${PROJECT_SOURCE_DIR}/config/lps.yaml")
-install(TARGETS lps_core LIBRARY DESTINATION lib)
+# Installed and exported as lps::core (find_package(lps), cmake/LpsPackaging.cmake).
+target_compile_features(lps_core PUBLIC cxx_std_20)
+set_target_properties(lps_core PROPERTIES EXPORT_NAME core)
+install(TARGETS lps_core EXPORT lpsTargets LIBRARY DESTINATION lib)
 install(DIRECTORY include/lps DESTINATION include)
 
 add_subdirectory(tools)

@@ -143,7 +143,7 @@ TEST(PluginHost, UnknownSolverListsAvailable) {
 TEST(PluginHost, ListsAndDescribesPlugins) {
   const auto names = test::Plugins().Available();
   EXPECT_NE(std::find(names.begin(), names.end(), "closed_form_3pt"), names.end());
-  const SolverPluginV1* p = test::Plugins().Find("closed_form_3pt");
+  const SolverPlugin* p = test::Plugins().Find("closed_form_3pt");
   ASSERT_NE(p, nullptr);
   EXPECT_EQ(p->abi_version, kSolverAbiVersion);
   EXPECT_NE(std::string(p->description).find("wMPS"), std::string::npos);

@@ -18,8 +18,8 @@
 //    roll within +-10 deg), frozen over the revolution; timings from
 //    lps::Simulator (sigma 2", integer-ns timings) turned into angles by
 //    lps::TimingToAngles. kRevs revolutions per scenario, cycled.
-//  - Planar poses (bearing_* solvers): pitch = roll = 0, height 1.2 m, and
-//    calib.height = 1.2 m.
+//  - Planar poses (solvers whose plugin declares planar_only, lps::SolverNeeds):
+//    pitch = roll = 0, height 1.2 m, and calib.height = 1.2 m.
 //  - Prior: every solver gets SolveInput::prior = the truth perturbed by a
 //    seeded 5 cm translation (random direction) and a 1 deg rotation (random
 //    axis), standing in for the tracked pose (wMPS eq. 30).
@@ -618,6 +618,10 @@ int Setup(int* argc, char** argv) {
   benchmark::AddCustomContext("lps_cpu", CpuModel());
   benchmark::AddCustomContext("lps_plugins", G->host.AvailableList());
   benchmark::AddCustomContext("lps_missing_plugins", missing.empty() ? "(none)" : missing);
+  std::string needs;
+  for (const std::string& name : G->host.Available())
+    needs += (needs.empty() ? "" : "; ") + name + ": " + G->host.NeedsString(name);
+  benchmark::AddCustomContext("lps_solver_needs", needs);
   benchmark::AddCustomContext("lps_scenario",
                               "sigma 2 arcsec; receivers = first N visible of 6 reference + 60 wall landmarks "
                               "(seed " + std::to_string(kLandmarkSeed) +
@@ -652,9 +656,13 @@ int Setup(int* argc, char** argv) {
       }
       Solver* solver = s.get();
       G->solvers.push_back(std::move(s));
-      const bool planar = name.rfind("bearing", 0) == 0;
+      // What the solver needs, as its plugin declares it (every solver gets a
+      // prior here, so needs_prior is always met): planar-only solvers get the
+      // planar scenarios. Counts below min_receivers are still timed (the
+      // INSUFFICIENT_RECEIVERS path; success 0).
+      const SolverNeeds& needs = *G->host.Needs(name);
       for (int n : kReceivers) {
-        const Scenario* sc = GetScenario(planar ? "planar" : "static", n);
+        const Scenario* sc = GetScenario(needs.planar_only ? "planar" : "static", n);
         benchmark::RegisterBenchmark(("Solve/" + label + "/" + std::to_string(n)).c_str(), BM_Solve, solver, sc)
             ->Unit(benchmark::kMicrosecond);
       }

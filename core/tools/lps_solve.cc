@@ -53,7 +53,14 @@ int main(int argc, char** argv) {
     if (host.Available().empty()) return 2;
   }
   if (list) {
-    for (const auto& n : host.Available()) std::cout << n << "  " << host.Find(n)->description << "\n";
+    // One line per solver: name, needs (declared by the plugin), description;
+    // then where it came from and what it was built with.
+    for (const auto& n : host.Available()) {
+      const lps::SolverPlugin* p = host.Find(n);
+      std::cout << n << "  [" << host.NeedsString(n) << "]  " << p->description << "\n"
+                << "    " << host.PathOf(n) << " (" << lps::PluginHost::DescribeBuild(p->build) << ")\n";
+    }
+    for (const auto& e : host.errors()) std::cout << "not loaded: " << e << "\n";
     return 0;
   }
   if (input.empty() || output.empty()) {

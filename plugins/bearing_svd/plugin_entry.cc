@@ -7,4 +7,4 @@
 LPS_REGISTER_SOLVER(bearing_svd,
                     "planar (x, y, heading) from receiver azimuths, SVD variants initial/bounded/scaled/weighted "
                     "(Shimshoni 2002)",
-                    lps::BearingSvd)
+                    lps::BearingSvd, .planar_only = true, .min_receivers = 3)

@@ -210,4 +210,4 @@ SolveStatus ClosedForm3pt::Solve(const SolveInput& in, SolveResult* out) {
 }  // namespace lps
 
 LPS_REGISTER_SOLVER(closed_form_3pt, "three-point closed form with exact body lines (wMPS §III-A, eq. 7-13, 26-29)",
-                    lps::ClosedForm3pt)
+                    lps::ClosedForm3pt, .min_receivers = 3)

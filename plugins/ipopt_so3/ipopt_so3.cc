@@ -293,4 +293,4 @@ SolveStatus IpoptSo3::Solve(const SolveInput& in, SolveResult* out) {
 LPS_REGISTER_SOLVER(ipopt_so3,
                     "Ipopt with exact R^T R = I constraints and exact Hessian on the wMPS plane residuals (eq. 21, "
                     "24-25 with M -> inf)",
-                    lps::IpoptSo3)
+                    lps::IpoptSo3, .min_receivers = 3)

@@ -147,4 +147,4 @@ SolveStatus LinearLsq::Solve(const SolveInput& in, SolveResult* out) {
 LPS_REGISTER_SOLVER(linear_lsq,
                     "linear least squares [C T] = G S^T (S S^T)^-1 on exact body lines, projected onto SO(3) "
                     "(wMPS §III-B, eq. 15-20)",
-                    lps::LinearLsq)
+                    lps::LinearLsq, .min_receivers = 4)

@@ -980,6 +980,7 @@ SolveStatus MlRefine::Solve(const SolveInput& in, SolveResult* out) {
   return out->status;
 }
 
-LPS_REGISTER_SOLVER(ml_refine, "maximum-likelihood refinement on the hit angles, SO(3) x R^3, motion-aware", MlRefine)
+LPS_REGISTER_SOLVER(ml_refine, "maximum-likelihood refinement on the hit angles, SO(3) x R^3, motion-aware", MlRefine,
+                    .needs_prior = true, .min_receivers = 3)
 
 }  // namespace lps

@@ -298,4 +298,4 @@ SolveStatus PenaltyLm::Solve(const SolveInput& in, SolveResult* out) {
 LPS_REGISTER_SOLVER(penalty_lm,
                     "Levenberg-Marquardt (Ceres) on plane residuals with distance and orthogonality penalties "
                     "(wMPS §III-B, eq. 21-25)",
-                    lps::PenaltyLm)
+                    lps::PenaltyLm, .min_receivers = 3)
