@@ -105,6 +105,7 @@ TEST(PluginBoundary, ExceptionFromCreateIsAnErrorAndIsCounted) {
 TEST(PluginBoundary, PipelineKeepsServingAfterAThrowingStage) {
   Config cfg = test::ReferenceConfig();
   cfg.transmitters[0].chain = {"test_throwing"};
+  cfg.transmitters[0].solver_options.clear();  // options of solvers this host does not have
   std::string e;
   auto p = Pipeline::Create(ThrowingHost(), cfg.transmitters[0], cfg, &e);
   ASSERT_TRUE(p) << e;
