@@ -134,8 +134,11 @@ TEST(PluginBoundary, PluginBuiltWithOtherStringAbiIsRefused) {
   EXPECT_FALSE(host.LoadFile(path, &e));
   EXPECT_TRUE(Contains(e, path)) << e;
   EXPECT_TRUE(Contains(e, "refused")) << e;
+#if !defined(_GLIBCXX_USE_CXX11_ABI) || !_GLIBCXX_USE_CXX11_ABI
+  GTEST_SKIP() << "the host itself uses the pre-C++11 std::string";
+#endif
   EXPECT_TRUE(Contains(e, "_GLIBCXX_USE_CXX11_ABI 0, host 1")) << e;
-  EXPECT_TRUE(Contains(e, "sizeof(std::string) 8, host 32")) << e;
+  EXPECT_TRUE(Contains(e, "sizeof(std::string) 8, host " + std::to_string(sizeof(std::string)))) << e;
   EXPECT_TRUE(Contains(e, "sizeof(lps::SolveResult)")) << e;
   EXPECT_TRUE(Contains(e, "sizeof(lps::SolverOptions)")) << e;
   EXPECT_EQ(host.Available().size(), 0u);
@@ -144,9 +147,11 @@ TEST(PluginBoundary, PluginBuiltWithOtherStringAbiIsRefused) {
 TEST(PluginBoundary, PluginBuiltWithOtherEigenAlignmentIsRefused) {
   PluginHost host;
   std::string e;
+  if (EIGEN_MAX_STATIC_ALIGN_BYTES == 32) GTEST_SKIP() << "the host itself has Eigen's AVX alignment";
   EXPECT_FALSE(host.LoadFile(TestPlugin("test_skew_eigen_align"), &e));
-  EXPECT_TRUE(Contains(e, "EIGEN_MAX_STATIC_ALIGN_BYTES 32, host 16")) << e;
-  EXPECT_TRUE(Contains(e, "alignof(lps::Mat6) 32, host 16")) << e;
+  const std::string h = std::to_string(EIGEN_MAX_STATIC_ALIGN_BYTES);
+  EXPECT_TRUE(Contains(e, "EIGEN_MAX_STATIC_ALIGN_BYTES 32, host " + h)) << e;
+  EXPECT_TRUE(Contains(e, "alignof(lps::Mat6) 32, host " + std::to_string(alignof(Mat6)))) << e;
   EXPECT_TRUE(Contains(e, "lps::SolveResult")) << e;
 }
 

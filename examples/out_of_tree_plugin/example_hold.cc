@@ -2,10 +2,10 @@
 //
 // It "solves" by holding the prior pose (the previous chain stage's, or the
 // tracked one) and reporting how well that pose explains this revolution's hit
-// angles: status OK when the RMS of the wrapped hit-angle residuals is at most
+// angles (under the tracked twist when the pipeline gives one): status OK when the RMS of the wrapped hit-angle residuals is at most
 // max_residual_rad, else HIGH_RESIDUAL (the pose is kept but flagged: never a
 // silent wrong pose). Put it after a real solver, e.g.
-//   lps_solve --solver 'closed_form_3pt>example_hold' ...
+//   lps_solve --solver 'closed_form_3pt>ml_refine>example_hold' ...
 // It shows the pieces every plugin has: a Ceres-style Options struct with
 // defaults and IsValid, Create validating the options (unknown keys are
 // errors), ValidateInput / FinalizeResult from lps::core, the declared needs,
@@ -57,7 +57,9 @@ class Hold final : public lps::Solver {
     out->message.clear();
     out->pose = *in.prior;
     out->iterations = 0;
-    lps::FinalizeResult(in, out);
+    // The hits at their own instants under the tracked motion when there is
+    // one (as the motion-aware stages before it model them), else frozen.
+    lps::FinalizeResult(in, out, in.twist);
     if (out->rms_residual_rad > options_.max_residual_rad)
       out->Fail(lps::SolveStatus::HIGH_RESIDUAL, "example_hold: the prior misses the hits by more than max_residual_rad");
     return out->status;

@@ -34,23 +34,32 @@ function(lps_expect_files root)
   endforeach()
 endfunction()
 
-# lps_solve_with(<bin_dir> <work_dir> <chain> <min_ok>): simulates 20
-# independent revolutions with the installed lps_sim, solves them with the
-# installed lps_solve and the given chain (default configuration and plugin
-# directory: the installation's own), and checks that at least <min_ok> rows
-# are OK and name the chain.
-function(lps_solve_with bin work chain min_ok)
+# lps_simulate(<bin_dir> <work_dir>): 20 independent revolutions (sigma 2")
+# simulated by the installed lps_sim into <work_dir>/timing.csv and truth.csv,
+# with the installation's own default configuration.
+function(lps_simulate bin work)
   file(MAKE_DIRECTORY ${work})
   lps_run(out ${CMAKE_COMMAND} -E env --unset=LPS_PLUGIN_DIR --unset=LPS_CONFIG
           ${bin}/lps_sim --trajectory random -n 20 --sigma-arcsec 2 --timing ${work}/timing.csv --truth ${work}/truth.csv)
+endfunction()
+
+# lps_solve_chain(<bin_dir> <work_dir> <chain> <csv>): solves
+# <work_dir>/timing.csv with the installed lps_solve (default configuration and
+# plugin directory: the installation's own) into <csv>.
+function(lps_solve_chain bin work chain csv)
   lps_run(out ${CMAKE_COMMAND} -E env --unset=LPS_PLUGIN_DIR --unset=LPS_CONFIG
-          ${bin}/lps_solve --input ${work}/timing.csv --output ${work}/poses.csv --truth ${work}/truth.csv
+          ${bin}/lps_solve --input ${work}/timing.csv --output ${csv} --truth ${work}/truth.csv
           --solver ${chain} --quiet)
-  file(STRINGS ${work}/poses.csv rows REGEX ",OK,${chain},")
+endfunction()
+
+# lps_expect_ok_rows(<csv> <chain> <min_ok>): at least <min_ok> rows OK with
+# every stage of <chain> run and successful.
+function(lps_expect_ok_rows csv chain min_ok)
+  file(STRINGS ${csv} rows REGEX ",OK,${chain},")
   list(LENGTH rows n)
   if(n LESS min_ok)
-    file(READ ${work}/poses.csv csv)
-    message(FATAL_ERROR "${chain}: ${n} OK rows, expected >= ${min_ok}:\n${csv}")
+    file(READ ${csv} text)
+    message(FATAL_ERROR "${chain}: ${n} OK rows, expected >= ${min_ok}:\n${text}")
   endif()
   message(STATUS "${chain}: ${n} of 20 revolutions OK")
 endfunction()

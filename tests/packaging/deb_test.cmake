@@ -46,4 +46,6 @@ lps_expect_contains("${out}" "${root}/usr/lib/lps/plugins/liblps_solver_closed_f
 lps_expect_not_contains("${out}" "${LPS_BUILD_DIR}" "plugin path")
 
 # And it solves with the packaged configuration (the default chain).
-lps_solve_with(${root}/usr/bin ${SCRATCH}/solve "closed_form_3pt>ml_refine" 15)
+lps_simulate(${root}/usr/bin ${SCRATCH}/solve)
+lps_solve_chain(${root}/usr/bin ${SCRATCH}/solve "closed_form_3pt>ml_refine" ${SCRATCH}/solve/poses.csv)
+lps_expect_ok_rows(${SCRATCH}/solve/poses.csv "closed_form_3pt>ml_refine" 18)

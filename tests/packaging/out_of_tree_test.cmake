@@ -41,5 +41,43 @@ endforeach()
 lps_expect_contains("${out}" "${prefix}/lib/lps/plugins/liblps_solver_example_hold.so" "plugin path")
 lps_expect_not_contains("${out}" "not loaded" "lps_solve --list-solvers (installed)")
 
-# And it solves: closed_form_3pt seeds, example_hold scores the seed on the hits.
-lps_solve_with(${prefix}/bin ${SCRATCH}/solve "closed_form_3pt>example_hold" 15)
+# And it solves. closed_form_3pt seeds, ml_refine refines, example_hold holds
+# ml_refine's pose (its prior, across the boundary) and scores it: every pose
+# must be exactly ml_refine's without example_hold, and every example_hold
+# stage must have run with a pose (OK, or HIGH_RESIDUAL when its frozen or
+# tracked-twist residual exceeds its max_residual_rad, e.g. the first
+# revolution where ml_refine estimated a twist that is not passed on).
+set(work ${SCRATCH}/solve)
+lps_simulate(${prefix}/bin ${work})
+lps_solve_chain(${prefix}/bin ${work} "closed_form_3pt>ml_refine" ${work}/ml.csv)
+lps_solve_chain(${prefix}/bin ${work} "closed_form_3pt>ml_refine>example_hold" ${work}/hold.csv)
+file(STRINGS ${work}/ml.csv ml)
+file(STRINGS ${work}/hold.csv hold)
+list(LENGTH ml n_ml)
+list(LENGTH hold n_hold)
+if(NOT n_ml EQUAL 21 OR NOT n_hold EQUAL 21)
+  message(FATAL_ERROR "expected a header and 20 rows, got ${n_ml} and ${n_hold}")
+endif()
+set(held 0)
+foreach(i RANGE 1 20)
+  list(GET ml ${i} a)
+  list(GET hold ${i} b)
+  string(REPLACE "," ";" a "${a}")
+  string(REPLACE "," ";" b "${b}")
+  list(GET b 3 stages)
+  if(NOT stages MATCHES "ml_refine>example_hold(!HIGH_RESIDUAL)?$")
+    message(FATAL_ERROR "row ${i}: stages ${stages}: example_hold did not run or failed")
+  endif()
+  list(SUBLIST a 4 7 pose_a)  # x y z qw qx qy qz
+  list(SUBLIST b 4 7 pose_b)
+  if(NOT pose_a STREQUAL pose_b)
+    message(FATAL_ERROR "row ${i}: example_hold gave ${pose_b}, ml_refine ${pose_a}")
+  endif()
+  if(NOT "${pose_b}" STREQUAL ";;;;;;")
+    math(EXPR held "${held} + 1")
+  endif()
+endforeach()
+if(held LESS 18)
+  message(FATAL_ERROR "only ${held} of 20 revolutions with a pose")
+endif()
+message(STATUS "example_hold held ml_refine's pose in ${held} of 20 revolutions")
