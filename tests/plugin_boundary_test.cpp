@@ -3,7 +3,7 @@
 //
 // Test-only plugins (tests/plugins/, built into LPS_TEST_PLUGIN_DIR, never
 // into the plugin directory nor installed):
-//   liblps_solver_test_throwing.so         throws from Solve / create on request
+//   throwing/liblps_solver_test_throwing.so throws from Solve / create on request
 //   liblps_solver_test_skew_cxx11_abi0.so  built with _GLIBCXX_USE_CXX11_ABI=0
 //   liblps_solver_test_skew_eigen_align.so built with EIGEN_MAX_STATIC_ALIGN_BYTES=32
 //   liblps_solver_test_skew_abi_version.so descriptor claiming ABI 99
@@ -17,7 +17,8 @@ namespace lps {
 namespace {
 
 std::string TestPlugin(const std::string& name) {
-  return std::string(LPS_TEST_PLUGIN_DIR) + "/liblps_solver_" + name + ".so";
+  return std::string(name == "test_throwing" ? LPS_THROWING_PLUGIN_DIR : LPS_TEST_PLUGIN_DIR) + "/liblps_solver_" +
+         name + ".so";
 }
 
 PluginHost& ThrowingHost() {
@@ -169,6 +170,8 @@ TEST(PluginBoundary, DirectoryLoadKeepsGoodPluginsAndListsRefusedOnes) {
   PluginHost host;
   std::string e;
   EXPECT_FALSE(host.LoadDirectory(LPS_TEST_PLUGIN_DIR, &e));
+  EXPECT_TRUE(Contains(e, "refused")) << e;
+  EXPECT_TRUE(host.LoadFile(TestPlugin("test_throwing"), &e)) << e;  // the others do not stop it
   EXPECT_EQ(host.AvailableList(), "test_throwing");
   EXPECT_EQ(host.errors().size(), 4u);
   for (const auto& x : host.errors()) EXPECT_TRUE(Contains(x, "test_skew_")) << x;
