@@ -58,6 +58,8 @@ set(CPACK_PACKAGE_DESCRIPTION
 set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
 set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
+# Building a plugin out of tree against /usr/lib/cmake/lps also needs these headers.
+set(CPACK_DEBIAN_PACKAGE_SUGGESTS "cmake, g++, libeigen3-dev (>= 3.4), libyaml-cpp-dev")
 # Depends from the binaries' shared libraries (dpkg-shlibdeps); our own
 # libraries are found in the package itself.
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)

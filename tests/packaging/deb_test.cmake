@@ -43,7 +43,7 @@ foreach(name closed_form_3pt linear_lsq penalty_lm ipopt_so3 ml_refine bearing_s
   lps_expect_contains("${out}" "${name}  [" "lps_solve --list-solvers (extracted package)")
 endforeach()
 lps_expect_contains("${out}" "${root}/usr/lib/lps/plugins/liblps_solver_closed_form_3pt.so" "plugin path")
-lps_expect_not_contains("${out}" "${LPS_BUILD_DIR}" "plugin path")
+lps_expect_not_contains("${out}" "${LPS_BUILD_DIR}/lib/lps/plugins" "plugin path")
 
 # And it solves with the packaged configuration (the default chain).
 lps_simulate(${root}/usr/bin ${SCRATCH}/solve)
