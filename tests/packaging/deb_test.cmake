@@ -31,6 +31,14 @@ if(LPS_WITH_NODE)
   file(READ ${root}/usr/lib/systemd/system/lps-node.service unit)
   lps_expect_contains("${unit}" "ExecStart=/usr/bin/lps_node --config \${LPS_CONFIG}" "lps-node.service")
   lps_expect_contains("${unit}" "Environment=LPS_CONFIG=/usr/share/lps/config/lps.yaml" "lps-node.service")
+  # The unit parses (systemd-analyze verify, when there is one), with its
+  # executable pointed at the extracted root (it is not installed in /usr).
+  find_program(SYSTEMD_ANALYZE systemd-analyze)
+  if(SYSTEMD_ANALYZE)
+    string(REPLACE "/usr/bin/lps_node" "${root}/usr/bin/lps_node" unit_here "${unit}")
+    file(WRITE ${SCRATCH}/unit/lps-node.service "${unit_here}")
+    lps_run(out ${SYSTEMD_ANALYZE} verify ${SCRATCH}/unit/lps-node.service)
+  endif()
 endif()
 # Nothing of the build tree or the tests in the package.
 lps_run(contents dpkg-deb --contents ${debs})
