@@ -2,7 +2,7 @@
 # Included from the top CMakeLists.txt after every target is defined.
 #
 #   cmake --install build --prefix /opt/lps    # also <prefix>/lib/cmake/lps: find_package(lps)
-#   (cd build && cpack -G DEB)                 # lps_<version>_<arch>.deb, prefix /usr
+#   (cd build && cpack -G DEB)                 # lps_<version>_<arch>.deb, prefix /usr (build first)
 #
 # Layout under the prefix (the binaries find their plugins and configuration
 # relative to their own location, so any prefix works, also a dpkg-deb -x root):
@@ -14,6 +14,13 @@
 #   share/lps/config/            the reference configuration and QoS profiles
 #   lib/systemd/system/          lps-node.service (when the node is built)
 include(CMakePackageConfigHelpers)
+
+# Installing and packaging never build: `cpack` (and `make install` /
+# `make package`) take the tree as it was built by `cmake --build`, as
+# `cmake --install` always does. Otherwise cpack's preinstall step rebuilds
+# whatever is out of date, which in the packaging test (tests/packaging_tests.cmake)
+# would relink libraries that concurrently running tests are loading.
+set(CMAKE_SKIP_INSTALL_ALL_DEPENDENCY ON)
 
 set(LPS_CMAKE_INSTALL_DIR lib/cmake/lps)
 file(STRINGS ${PROJECT_SOURCE_DIR}/core/include/lps/solver_plugin.h _abi
