@@ -3,7 +3,7 @@
 # Idempotent: when everything is already installed it only runs dpkg-query (well under a second).
 set -euo pipefail
 PKGS=(
-  cmake g++ make pkg-config python3
+  cmake g++ make pkg-config python3 file dpkg-dev
   libeigen3-dev libceres-dev coinor-libipopt-dev
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools
   libyaml-cpp-dev libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev

@@ -62,6 +62,9 @@ TEST_P(ThrowingPluginAtTheNode, YieldsInternalErrorAndKeepsServing) {
   const Config cfg = ParseConfig(Yaml(GetParam()), std::string(LPS_SOURCE_DIR) + "/config/test.yaml");
   Collector sink;
   NodeCore core(&sink);
+  // The throwing plugin lives in a test-only directory: allowed as lps_node
+  // --allow-plugin-dir would.
+  core.AllowConfiguredPluginDir(true);
   std::string e;
   ASSERT_TRUE(core.Start(cfg, &e)) << e;
   SimSourceOptions so;
