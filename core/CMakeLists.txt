@@ -11,6 +11,7 @@ add_library(lps_core SHARED
   src/solver_options.cc
   src/status.cc
   src/timing.cc
+  src/tracker.cc
 )
 add_library(lps::core ALIAS lps_core)
 target_include_directories(lps_core PUBLIC

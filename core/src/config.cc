@@ -169,6 +169,51 @@ class Parser {
     return t;
   }
 
+  // tracking.tracker: the lps::TrackerOptions fields by name.
+  void ParseTracker(const YAML::Node& n, TrackerOptions* o) const {
+    const std::string f = "tracking.tracker";
+    struct D {
+      const char* key;
+      double* value;
+    };
+    const D doubles[] = {{"q_lin_jerk", &o->q_lin_jerk},
+                         {"q_ang_jerk", &o->q_ang_jerk},
+                         {"gate_probability", &o->gate_probability},
+                         {"nis_probability", &o->nis_probability},
+                         {"manoeuvre_inflation", &o->manoeuvre_inflation},
+                         {"max_gap_s", &o->max_gap_s},
+                         {"max_position_sigma_m", &o->max_position_sigma_m},
+                         {"max_rotation_sigma_rad", &o->max_rotation_sigma_rad},
+                         {"lost_fraction", &o->lost_fraction},
+                         {"init_position_sigma_m", &o->init_position_sigma_m},
+                         {"init_rotation_sigma_rad", &o->init_rotation_sigma_rad},
+                         {"init_velocity_sigma", &o->init_velocity_sigma},
+                         {"init_rate_sigma", &o->init_rate_sigma},
+                         {"init_accel_sigma", &o->init_accel_sigma},
+                         {"init_ang_accel_sigma", &o->init_ang_accel_sigma}};
+    struct I {
+      const char* key;
+      int* value;
+    };
+    const I ints[] = {{"min_ok_hits", &o->min_ok_hits},
+                      {"lost_min_hits", &o->lost_min_hits},
+                      {"iterations", &o->iterations},
+                      {"init_iterations", &o->init_iterations}};
+    std::set<std::string> allowed;
+    for (const auto& d : doubles) allowed.insert(d.key);
+    for (const auto& i : ints) allowed.insert(i.key);
+    CheckKeys(n, f, allowed);
+    for (const auto& kv : n) {
+      const std::string k = kv.first.as<std::string>();
+      for (const auto& d : doubles)
+        if (k == d.key) *d.value = Double(kv.second, f + "." + k);
+      for (const auto& i : ints)
+        if (k == i.key) *i.value = Int(kv.second, f + "." + k);
+      std::string e;
+      if (!o->IsValid(&e)) Fail(kv.second, f + "." + k, e);
+    }
+  }
+
   Config Parse(const YAML::Node& root) const {
     Config cfg;
     cfg.path = file_;
@@ -182,7 +227,17 @@ class Parser {
     }
     if (root["tracking"]) {
       const YAML::Node t = root["tracking"];
-      CheckKeys(t, "tracking", {"max_age_s", "twist_window", "refine_only_when_tracked"});
+      CheckKeys(t, "tracking", {"max_age_s", "twist_window", "refine_only_when_tracked", "estimator", "tracker"});
+      if (t["estimator"]) {
+        const std::string e = String(t["estimator"], "tracking.estimator");
+        if (e == "tracker")
+          cfg.tracking.estimator = TrackingOptions::Estimator::kTracker;
+        else if (e == "chain")
+          cfg.tracking.estimator = TrackingOptions::Estimator::kChain;
+        else
+          Fail(t["estimator"], "tracking.estimator", "expected tracker or chain, got '" + e + "'");
+      }
+      if (t["tracker"]) ParseTracker(t["tracker"], &cfg.tracking.tracker);
       if (t["refine_only_when_tracked"])
         cfg.tracking.refine_only_when_tracked = Bool(t["refine_only_when_tracked"], "tracking.refine_only_when_tracked");
       if (t["max_age_s"]) cfg.tracking.max_age_s = Double(t["max_age_s"], "tracking.max_age_s");

@@ -1,5 +1,6 @@
 #include <lps/pipeline.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -34,6 +35,16 @@ std::unique_ptr<Pipeline> Pipeline::Create(const PluginHost& host, const Transmi
                name + "'; available: " + host.AvailableList();
       return nullptr;
     }
+  }
+  if (cfg.tracking.estimator == TrackingOptions::Estimator::kTracker) {
+    std::string e;
+    if (!cfg.tracking.tracker.IsValid(&e)) {
+      *error = "transmitter " + std::to_string(tx.calib.id) + ": tracking.tracker: " + e;
+      return nullptr;
+    }
+    p->tracker_ = std::make_unique<Tracker>(cfg.tracking.tracker);
+    p->seed_result_.message.reserve(256);
+    p->seed_obs_.reserve(64);
   }
   p->stage_result_.message.reserve(256);
   return p;
@@ -101,6 +112,64 @@ SolveStatus Pipeline::RunStage(size_t i, const SolveInput& in) {
 
 SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double t, SolveResult* out,
                             std::string* stages) {
+  if (!tracker_) return RunChain(obs, n, omega, t, out, stages);
+  const auto start = std::chrono::steady_clock::now();
+  auto finish = [&]() {
+    out->solve_ns =
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - start).count();
+    return out->status;
+  };
+  SolveInput in;
+  in.calib = &calib_;
+  in.landmarks = &landmarks_;
+  in.obs = obs;
+  in.num_obs = n;
+  in.omega = omega;
+  if (stages) stages->clear();
+  int lost_rejected = -1;
+  std::string lost_why;
+  if (!tracker_->NeedsSeed(t)) {
+    if (tracker_->Update(in, t, out) == Tracker::Outcome::kTracked) {
+      if (stages) *stages = "tracker";
+      return finish();
+    }
+    if (stages) *stages = "tracker!LOST>";
+    lost_rejected = out->hits_rejected;
+    lost_why = out->message;
+    history_.clear();  // the chain's own tracked prior belongs to the lost track
+  }
+  // Seed a new track from the chain (one hit pair per receiver: the chain's
+  // solvers reject a receiver seen twice).
+  seed_obs_.clear();
+  for (int i = 0; i < n; ++i) {
+    bool dup = false;
+    for (const auto& o : seed_obs_) dup |= o.receiver_id == obs[i].receiver_id;
+    if (!dup) seed_obs_.push_back(obs[i]);
+  }
+  std::string* chain_stages = stages;
+  std::string tmp;
+  if (stages && !stages->empty()) chain_stages = &tmp;
+  const SolveStatus cs =
+      RunChain(seed_obs_.data(), static_cast<int>(seed_obs_.size()), omega, t, &seed_result_, chain_stages);
+  if (stages && chain_stages == &tmp) *stages += tmp;
+  if (!HasPose(cs)) {
+    *out = seed_result_;
+    tracker_->Reset();
+    return finish();
+  }
+  tracker_->Initialize(in, t, seed_result_.pose, seed_result_.has_twist ? &seed_result_.twist : nullptr, out);
+  if (stages) *stages += ">tracker(init)";
+  if (lost_rejected >= 0) {
+    // Re-initialised on the revolution that lost the track: never OK, say why.
+    out->hits_rejected = std::max(out->hits_rejected, lost_rejected);
+    if (out->status == SolveStatus::OK) out->Fail(SolveStatus::NOT_CONVERGED, "tracker: re-initialised");
+    out->message = lost_why + "; re-initialised: " + out->message;
+  }
+  return finish();
+}
+
+SolveStatus Pipeline::RunChain(const Observation* obs, int n, double omega, double t, SolveResult* out,
+                               std::string* stages) {
   const auto start = std::chrono::steady_clock::now();
   SolveInput in;
   in.calib = &calib_;

@@ -8,6 +8,7 @@
 
 #include <lps/calibration.h>
 #include <lps/solver_options.h>
+#include <lps/tracker.h>
 
 #include <yaml-cpp/yaml.h>
 
@@ -35,6 +36,13 @@ struct TrackingOptions {
   // the whole chain runs when that stage fails or is flagged. Saves the seed
   // stages' time on every tracked revolution. Off by default.
   bool refine_only_when_tracked = false;
+  // Which estimator produces the poses: kTracker (default) tracks the
+  // trajectory over revolutions (lps::Tracker, docs/tracking.md) and uses the
+  // chain only to (re)start the track; kChain solves every revolution with
+  // the chain alone (the options above).
+  enum class Estimator { kTracker, kChain };
+  Estimator estimator = Estimator::kTracker;
+  TrackerOptions tracker;  // `tracking.tracker:` keys of the same names
 };
 
 struct TransmitterConfig {

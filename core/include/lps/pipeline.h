@@ -15,11 +15,22 @@
 //   exists, only the last stage runs, seeded by the prediction (`stages` is
 //   then that stage's name alone); an unflagged OK result ends there, anything
 //   else runs the whole chain as above.
+//
+// tracking.estimator: tracker (the default): the poses come from lps::Tracker
+// (docs/tracking.md), which follows the trajectory over revolutions. The
+// chain runs only to seed a new track: at start-up, after a gap, after
+// ResetTracking() and on a revolution the track cannot explain (a jump);
+// `stages` is then e.g. "closed_form_3pt>ml_refine>tracker(init)" (or
+// "tracker!LOST>closed_form_3pt>ml_refine>tracker(init)"), else "tracker".
+// A receiver seen twice in one revolution is fine for the tracker (each hit
+// at its own instant); the seeding chain gets its first occurrence only.
+// estimator: chain: every revolution through the chain as described above.
 #pragma once
 
 #include <lps/config.h>
 #include <lps/plugin_host.h>
 #include <lps/solver.h>
+#include <lps/tracker.h>
 
 #include <memory>
 #include <string>
@@ -40,7 +51,12 @@ class Pipeline {
   SolveStatus Solve(const Observation* obs, int n, double omega, double t_strobe_s, SolveResult* out,
                     std::string* stages);
 
-  void ResetTracking() { history_.clear(); }
+  void ResetTracking() {
+    history_.clear();
+    if (tracker_) tracker_->Reset();
+  }
+  // The tracker, or nullptr with tracking.estimator: chain.
+  const Tracker* tracker() const { return tracker_.get(); }
   const std::vector<std::string>& chain() const { return names_; }
   std::string ChainString() const;  // "a>b"
   const TransmitterCalibration& calib() const { return calib_; }
@@ -78,6 +94,8 @@ class Pipeline {
   bool TrackedPrior(double t, Pose* prior, Twist* twist) const;
   // Stage i on `in` into stage_result_ (reset first).
   SolveStatus RunStage(size_t i, const SolveInput& in);
+  // The chain on one revolution (tracked prior, fallback, flag; estimator: chain).
+  SolveStatus RunChain(const Observation* obs, int n, double omega, double t, SolveResult* out, std::string* stages);
 
   TransmitterCalibration calib_;
   LandmarkMap landmarks_;
@@ -87,6 +105,9 @@ class Pipeline {
   std::vector<std::unique_ptr<Solver>> stages_;
   History history_;  // capacity tracking.twist_window
   SolveResult stage_result_;
+  std::unique_ptr<Tracker> tracker_;  // estimator: tracker
+  SolveResult seed_result_;
+  std::vector<Observation> seed_obs_;  // the seeding chain's input (one hit pair per receiver)
 };
 
 }  // namespace lps

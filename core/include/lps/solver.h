@@ -50,6 +50,13 @@ struct SolveResult {
   bool has_twist = false;            // set by motion-aware solvers that estimated the twist
   Twist twist;
   int candidates = 0;                // closed-form solvers: number of real solutions considered
+  // Tracker (lps::Tracker): hits left out by the gate (or invalid), the
+  // revolution's normalised innovation squared and its degrees of freedom
+  // (accepted hits), and whether the manoeuvre retry (inflated process noise) was used.
+  int hits_rejected = 0;
+  double nis = 0;
+  int nis_dof = 0;
+  bool manoeuvre = false;
 
   void Fail(SolveStatus s, const char* msg) {
     status = s;

@@ -1,0 +1,442 @@
+#include <lps/model.h>
+#include <lps/tracker.h>
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace lps {
+
+namespace {
+
+Mat3 Skew(const Vec3& v) {
+  Mat3 m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
+
+Mat3 ExpSO3(const Vec3& phi) {
+  const double a = phi.norm();
+  if (a < 1e-12) return Mat3::Identity() + Skew(phi);
+  return Eigen::AngleAxisd(a, phi / a).toRotationMatrix();
+}
+
+// Left Jacobian of SO(3): Exp(phi + d) ~ Exp(J_l(phi) d) Exp(phi).
+Mat3 LeftJacobian(const Vec3& phi) {
+  const double a2 = phi.squaredNorm();
+  const Mat3 K = Skew(phi);
+  if (a2 < 1e-12) return Mat3::Identity() + 0.5 * K + K * K / 6.0;
+  const double a = std::sqrt(a2);
+  return Mat3::Identity() + (1 - std::cos(a)) / a2 * K + (a - std::sin(a)) / (a2 * a) * K * K;
+}
+
+// Inverse standard normal CDF by bisection (set-up only).
+double NormalQuantile(double p) {
+  double lo = -40, hi = 40;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    if (0.5 * std::erfc(-mid / std::sqrt(2.0)) < p)
+      lo = mid;
+    else
+      hi = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+// Predicted hit angle of plane `pl` at body point pb (the formula of
+// HitResiduals); false when out of the fan's reach.
+inline bool PredictHit(const Plane& pl, const Vec3& pb, double* th) {
+  const double A = pl.n.x() * pb.x() + pl.n.y() * pb.y();
+  const double B = pl.n.x() * pb.y() - pl.n.y() * pb.x();
+  const double rho2 = A * A + B * B;
+  const double k = pl.n.z() * pb.z() + pl.d;
+  if (!(k * k < rho2)) return false;
+  const double s = std::sqrt(rho2 - k * k);
+  *th = std::atan2(-B * k - A * s, -A * k + B * s);
+  return true;
+}
+
+}  // namespace
+
+bool TrackerOptions::IsValid(std::string* error) const {
+  auto fail = [&](const char* what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!(q_lin_jerk > 0 && std::isfinite(q_lin_jerk))) return fail("q_lin_jerk must be > 0");
+  if (!(q_ang_jerk > 0 && std::isfinite(q_ang_jerk))) return fail("q_ang_jerk must be > 0");
+  if (!(gate_probability > 0.5 && gate_probability < 1)) return fail("gate_probability must be in (0.5, 1)");
+  if (!(nis_probability > 0.5 && nis_probability < 1)) return fail("nis_probability must be in (0.5, 1)");
+  if (!(manoeuvre_inflation >= 1 && std::isfinite(manoeuvre_inflation)))
+    return fail("manoeuvre_inflation must be >= 1");
+  if (!(max_gap_s > 0 && std::isfinite(max_gap_s))) return fail("max_gap_s must be > 0");
+  if (!(max_position_sigma_m > 0)) return fail("max_position_sigma_m must be > 0");
+  if (!(max_rotation_sigma_rad > 0)) return fail("max_rotation_sigma_rad must be > 0");
+  if (min_ok_hits < 1) return fail("min_ok_hits must be >= 1");
+  if (!(lost_fraction > 0 && lost_fraction <= 1)) return fail("lost_fraction must be in (0, 1]");
+  if (lost_min_hits < 1) return fail("lost_min_hits must be >= 1");
+  if (iterations < 1 || iterations > 50) return fail("iterations must be in [1, 50]");
+  if (init_iterations < 1 || init_iterations > 100) return fail("init_iterations must be in [1, 100]");
+  const double s[] = {init_position_sigma_m, init_rotation_sigma_rad, init_velocity_sigma,
+                      init_rate_sigma,       init_accel_sigma,        init_ang_accel_sigma};
+  for (double x : s)
+    if (!(x > 0 && std::isfinite(x))) return fail("init_*_sigma must be > 0");
+  return true;
+}
+
+double Tracker::ChiSquareQuantile(int k, double p) {
+  const double z = NormalQuantile(p);
+  const double c = 2.0 / (9.0 * k);
+  const double b = 1 - c + z * std::sqrt(c);
+  return k * b * b * b;
+}
+
+Tracker::State BoxPlus(const Tracker::State& x, const Tracker::Vec18& d) {
+  Tracker::State y;
+  y.p = x.p + d.segment<3>(0);
+  y.C = ExpSO3(d.segment<3>(3)) * x.C;
+  y.v = x.v + d.segment<3>(6);
+  y.w = x.w + d.segment<3>(9);
+  y.a = x.a + d.segment<3>(12);
+  y.alpha = x.alpha + d.segment<3>(15);
+  return y;
+}
+
+Tracker::Tracker(const TrackerOptions& o) : opt_(o) {
+  const double zg = NormalQuantile(0.5 * (1 + std::clamp(opt_.gate_probability, 0.51, 1 - 1e-15)));
+  gate_chi2_ = zg * zg;
+  opt_.nis_probability = std::clamp(opt_.nis_probability, 0.51, 1 - 1e-15);
+  // Thresholds for the revolution NIS by degrees of freedom (Wilson-Hilferty).
+  const double z = NormalQuantile(opt_.nis_probability);
+  nis_threshold_.resize(257);
+  nis_threshold_[0] = 0;
+  for (int k = 1; k < 257; ++k) {
+    const double c = 2.0 / (9.0 * k);
+    const double b = 1 - c + z * std::sqrt(c);
+    nis_threshold_[k] = k * b * b * b;
+  }
+  opt_.iterations = std::clamp(opt_.iterations, 1, 50);
+  opt_.init_iterations = std::clamp(opt_.init_iterations, 1, 100);
+  hits_.resize(128);
+  why_.reserve(256);
+}
+
+bool Tracker::NeedsSeed(double t) const {
+  if (!initialized_) return true;
+  const double dt = t - t_;
+  return !(dt > 0 && dt < opt_.max_gap_s);
+}
+
+void Tracker::Predict(double dt, double q_scale, State* x, Mat18* P) const {
+  const Vec3 phi = x->w * dt + x->alpha * (0.5 * dt * dt);
+  const Mat3 R = ExpSO3(phi);
+  const Mat3 Jl = LeftJacobian(phi);
+  Mat18 F = Mat18::Identity();
+  const Mat3 I = Mat3::Identity();
+  // Translation: p' = p + v dt + a dt^2/2, v' = v + a dt.
+  F.block<3, 3>(0, 6) = dt * I;
+  F.block<3, 3>(0, 12) = 0.5 * dt * dt * I;
+  F.block<3, 3>(6, 12) = dt * I;
+  // Rotation: dr' = R dr + J_l (dt dw + dt^2/2 dalpha), w' = w + alpha dt.
+  F.block<3, 3>(3, 3) = R;
+  F.block<3, 3>(3, 9) = dt * Jl;
+  F.block<3, 3>(3, 15) = 0.5 * dt * dt * Jl;
+  F.block<3, 3>(9, 15) = dt * I;
+
+  x->p += x->v * dt + x->a * (0.5 * dt * dt);
+  x->v += x->a * dt;
+  x->C = R * x->C;
+  x->w += x->alpha * dt;
+
+  Mat18 Pn = F * P->selfadjointView<Eigen::Upper>() * F.transpose();
+  // White-noise jerk over dt, per axis for (pos, vel, acc) and (rot, rate, ang acc).
+  const double d2 = dt * dt, d3 = d2 * dt, d4 = d3 * dt, d5 = d4 * dt;
+  const double q[3][3] = {{d5 / 20, d4 / 8, d3 / 6}, {d4 / 8, d3 / 3, d2 / 2}, {d3 / 6, d2 / 2, dt}};
+  const int lin[3] = {0, 6, 12}, ang[3] = {3, 9, 15};
+  const double ql = opt_.q_lin_jerk * q_scale, qa = opt_.q_ang_jerk * q_scale;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      for (int k = 0; k < 3; ++k) {
+        Pn(lin[i] + k, lin[j] + k) += ql * q[i][j];
+        Pn(ang[i] + k, ang[j] + k) += qa * q[i][j];
+      }
+  *P = 0.5 * (Pn + Pn.transpose());
+}
+
+int Tracker::CollectHits(const SolveInput& in, int* invalid, std::string* why) {
+  nhits_ = 0;
+  *invalid = 0;
+  const int need = 2 * std::max(in.num_obs, 0);
+  if (static_cast<int>(hits_.size()) < need) hits_.resize(need);  // only beyond 64 receivers
+  for (int i = 0; i < in.num_obs; ++i) {
+    const Observation& o = in.obs[i];
+    for (int m = 0; m < 2; ++m) {
+      if (!std::isfinite(o.theta[m]) || o.theta[m] < 0 || o.theta[m] >= kTwoPi || !o.landmark.allFinite()) {
+        if (*invalid == 0 && why) {
+          char buf[160];
+          std::snprintf(buf, sizeof buf, "receiver %d: hit %d (angle %g) is invalid and skipped", o.receiver_id,
+                        m + 1, o.theta[m]);
+          *why = buf;
+        }
+        ++*invalid;
+        continue;
+      }
+      Hit& h = hits_[nhits_++];
+      h.landmark = o.landmark;
+      h.receiver_id = o.receiver_id;
+      h.plane = m;
+      h.tau = o.theta[m] / in.omega;
+      h.theta = o.theta[m];
+      h.accepted = true;
+    }
+  }
+  return nhits_;
+}
+
+void Tracker::Evaluate(const TransmitterCalibration& cal, const State& x, double q_scale) {
+  const double ql = opt_.q_lin_jerk * q_scale, qa = opt_.q_ang_jerk * q_scale;
+  const double s2 = cal.sigma * cal.sigma;
+  for (int j = 0; j < nhits_; ++j) {
+    Hit& h = hits_[j];
+    const double tau = h.tau, t2 = 0.5 * tau * tau;
+    const Vec3 phi = x.w * tau + x.alpha * t2;
+    const Mat3 R = ExpSO3(phi);
+    const Mat3 Ct = R * x.C;
+    const Vec3 T = x.p + x.v * tau + x.a * t2;
+    const Vec3 rr = h.landmark - T;
+    const Vec3 pb = Ct.transpose() * rr;
+    const Plane& pl = cal.planes[h.plane];
+    double th;
+    if (!PredictHit(pl, pb, &th)) {
+      // Out of the fan's reach at this state: no information from this hit.
+      h.r = 0;
+      h.var = s2;
+      h.H.setZero();
+      h.accepted = false;
+      continue;
+    }
+    h.r = WrapPi(h.theta - th);
+    const Eigen::RowVector3d g = HitAngleGradient(pl, pb);
+    const Vec3 hn = Ct * g.transpose();  // gradient w.r.t. the nav point, in N axes
+    const Vec3 hr = hn.cross(rr);        // w.r.t. the left rotation perturbation at t_m
+    const Mat3 Jl = LeftJacobian(phi);
+    const Eigen::RowVector3d hrJ = hr.transpose() * Jl;
+    h.H.segment<3>(0) = -hn.transpose();
+    h.H.segment<3>(3) = hr.transpose() * R;
+    h.H.segment<3>(6) = -tau * hn.transpose();
+    h.H.segment<3>(9) = tau * hrJ;
+    h.H.segment<3>(12) = -t2 * hn.transpose();
+    h.H.segment<3>(15) = t2 * hrJ;
+    // Process noise between the strobe and the hit (not in the state): the
+    // pose at t_m wanders by q tau^5 / 20 per axis.
+    const double t5 = tau * tau * tau * tau * tau / 20.0;
+    h.var = s2 + t5 * (ql * hn.squaredNorm() + qa * hr.squaredNorm());
+  }
+}
+
+Tracker::FuseStats Tracker::Fuse(const TransmitterCalibration& cal, const State& x0, const Mat18& P0,
+                                 const Vec18& delta0, bool gate, int max_iterations, double q_scale, State* x,
+                                 Mat18* P) {
+  FuseStats st;
+  // Scaled coordinates (unit prior variances) for conditioning: delta = D ds.
+  Vec18 D = P0.diagonal().cwiseMax(1e-300).cwiseSqrt();
+  const Vec18 Dinv = D.cwiseInverse();
+  Mat18 Corr = Dinv.asDiagonal() * P0 * Dinv.asDiagonal();
+  Eigen::LLT<Mat18> llt(Corr);
+  if (llt.info() != Eigen::Success) return st;
+  const Mat18 Cinv = llt.solve(Mat18::Identity());
+  Vec18 ds = Dinv.cwiseProduct(delta0);
+  State xi = BoxPlus(x0, delta0);
+  Mat18 A;
+  bool converged = false;
+  for (int it = 0;; ++it) {
+    Evaluate(cal, xi, q_scale);
+    if (it == 0) {
+      for (int j = 0; j < nhits_; ++j) {
+        Hit& h = hits_[j];
+        if (!h.accepted) continue;
+        if (gate) {
+          const double S = h.H * P0.selfadjointView<Eigen::Upper>() * h.H.transpose() + h.var;
+          h.accepted = h.r * h.r <= gate_chi2_ * S;
+        }
+      }
+    }
+    A = Cinv;
+    Vec18 b = Vec18::Zero();
+    double cost = ds.dot(Cinv * ds), ss = 0;
+    int acc = 0;
+    for (int j = 0; j < nhits_; ++j) {
+      const Hit& h = hits_[j];
+      if (!h.accepted) continue;
+      const Row18 Hs = h.H.cwiseProduct(D.transpose());
+      const double wgt = 1.0 / h.var;
+      A.selfadjointView<Eigen::Upper>().rankUpdate(Hs.transpose(), wgt);
+      b.noalias() += (wgt * (h.r + Hs.dot(ds))) * Hs.transpose();
+      cost += h.r * h.r * wgt;
+      ss += h.r * h.r;
+      ++acc;
+    }
+    st.accepted = acc;
+    st.nis = cost;
+    st.ss = ss;
+    if (it >= max_iterations || converged) break;
+    Eigen::LLT<Mat18, Eigen::Upper> la(A);
+    if (la.info() != Eigen::Success) return st;
+    const Vec18 dn = la.solve(b);
+    const double step = (dn - ds).cwiseAbs().maxCoeff();
+    ds = dn;
+    xi = BoxPlus(x0, D.cwiseProduct(ds));
+    ++st.iterations;
+    converged = step < 1e-6;
+  }
+  Eigen::LLT<Mat18, Eigen::Upper> la(A);
+  if (la.info() != Eigen::Success) return st;
+  const Mat18 Ainv = la.solve(Mat18::Identity());
+  Mat18 Pn = D.asDiagonal() * Ainv * D.asDiagonal();
+  *P = 0.5 * (Pn + Pn.transpose());
+  *x = xi;
+  st.rejected = 0;
+  int receivers = 0;
+  for (int j = 0; j < nhits_; ++j) {
+    const Hit& h = hits_[j];
+    if (!h.accepted) {
+      ++st.rejected;
+      continue;
+    }
+    // A receiver counts once however many of its hits were accepted.
+    bool seen = false;
+    for (int k = j - 1; k >= 0 && k >= j - 3; --k)
+      if (hits_[k].accepted && hits_[k].receiver_id == h.receiver_id) seen = true;
+    receivers += !seen;
+  }
+  st.receivers = receivers;
+  st.ok = true;
+  return st;
+}
+
+void Tracker::Report(const FuseStats& s, int invalid, const std::string& why, SolveResult* out) const {
+  out->pose.C = x_.C;
+  out->pose.T = x_.p;
+  out->covariance = P_.topLeftCorner<6, 6>();
+  out->has_covariance = true;
+  out->has_twist = true;
+  out->twist.v = x_.v;
+  out->twist.w = x_.w;
+  out->rms_residual_rad = s.accepted ? std::sqrt(s.ss / s.accepted) : 0.0;
+  out->receivers_used = s.receivers;
+  out->iterations = s.iterations;
+  out->hits_rejected = s.rejected + invalid;
+  out->nis = s.nis;
+  out->nis_dof = s.accepted;
+  out->candidates = 0;
+  const double sp = std::sqrt(P_.diagonal().segment<3>(0).maxCoeff());
+  const double sr = std::sqrt(P_.diagonal().segment<3>(3).maxCoeff());
+  char buf[200];
+  if (s.accepted < opt_.min_ok_hits) {
+    std::snprintf(buf, sizeof buf, "tracker: %d hits accepted (%d rejected), OK needs %d", s.accepted,
+                  out->hits_rejected, opt_.min_ok_hits);
+    out->Fail(SolveStatus::INSUFFICIENT_RECEIVERS, buf);
+  } else if (sp > opt_.max_position_sigma_m || sr > opt_.max_rotation_sigma_rad) {
+    std::snprintf(buf, sizeof buf, "tracker: converging, sigma %.3g m / %.3g rad above %.3g m / %.3g rad", sp, sr,
+                  opt_.max_position_sigma_m, opt_.max_rotation_sigma_rad);
+    out->Fail(SolveStatus::NOT_CONVERGED, buf);
+  } else {
+    out->status = SolveStatus::OK;
+    out->message.clear();
+    if (invalid) out->message = why;  // an OK pose can still say what was skipped
+  }
+}
+
+Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* out) {
+  if (!in.calib || (in.num_obs > 0 && !in.obs) || !(in.omega > 0) || NeedsSeed(t)) {
+    out->Fail(SolveStatus::INVALID_INPUT, "tracker: no track to continue, or input without calibration");
+    initialized_ = false;
+    return Outcome::kLost;
+  }
+  const TransmitterCalibration& cal = *in.calib;
+  const double dt = t - t_;
+  int invalid = 0;
+  CollectHits(in, &invalid, &why_);
+  const Vec18 zero = Vec18::Zero();
+  State xp = x_, xn;
+  Mat18 Pp = P_, Pn;
+  Predict(dt, 1.0, &xp, &Pp);
+  FuseStats s = Fuse(cal, xp, Pp, zero, true, opt_.iterations, 1.0, &xn, &Pn);
+  auto lost = [&](const FuseStats& f) {
+    return !f.ok || (nhits_ >= opt_.lost_min_hits && f.rejected > opt_.lost_fraction * nhits_);
+  };
+  auto implausible = [&](const FuseStats& f) {
+    const int k = std::min<int>(f.accepted, static_cast<int>(nis_threshold_.size()) - 1);
+    const double thr = f.accepted < static_cast<int>(nis_threshold_.size())
+                           ? nis_threshold_[k]
+                           : ChiSquareQuantile(f.accepted, opt_.nis_probability);
+    return f.accepted > 0 && f.nis > thr;
+  };
+  bool manoeuvre = false;
+  if (lost(s) || implausible(s)) {
+    // A manoeuvre: the same revolution with the process noise inflated.
+    for (int j = 0; j < nhits_; ++j) hits_[j].accepted = true;
+    xp = x_;
+    Pp = P_;
+    Predict(dt, opt_.manoeuvre_inflation, &xp, &Pp);
+    s = Fuse(cal, xp, Pp, zero, true, opt_.iterations, opt_.manoeuvre_inflation, &xn, &Pn);
+    manoeuvre = true;
+    if (lost(s) || implausible(s)) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "tracker: track lost (%d of %d hits rejected, NIS %.3g over %d hits even with the process noise "
+                    "x%g)",
+                    s.rejected, nhits_, s.nis, s.accepted, opt_.manoeuvre_inflation);
+      out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
+      out->hits_rejected = s.rejected + invalid;
+      initialized_ = false;
+      return Outcome::kLost;
+    }
+  }
+  x_ = xn;
+  P_ = Pn;
+  t_ = t;
+  Report(s, invalid, why_, out);
+  out->manoeuvre = manoeuvre;
+  return Outcome::kTracked;
+}
+
+void Tracker::Initialize(const SolveInput& in, double t, const Pose& seed, const Twist* seed_twist,
+                         SolveResult* out) {
+  initialized_ = false;
+  if (!in.calib || (in.num_obs > 0 && !in.obs) || !(in.omega > 0)) {
+    out->Fail(SolveStatus::INVALID_INPUT, "tracker: input without calibration or observations");
+    return;
+  }
+  State x0;
+  x0.p = seed.T;
+  x0.C = seed.C;
+  Vec18 sd;
+  sd << Vec3::Constant(opt_.init_position_sigma_m), Vec3::Constant(opt_.init_rotation_sigma_rad),
+      Vec3::Constant(opt_.init_velocity_sigma), Vec3::Constant(opt_.init_rate_sigma),
+      Vec3::Constant(opt_.init_accel_sigma), Vec3::Constant(opt_.init_ang_accel_sigma);
+  const Mat18 P0 = sd.cwiseProduct(sd).asDiagonal();
+  Vec18 d0 = Vec18::Zero();
+  if (seed_twist) {
+    d0.segment<3>(6) = seed_twist->v;
+    d0.segment<3>(9) = seed_twist->w;
+  }
+  int invalid = 0;
+  CollectHits(in, &invalid, &why_);
+  State xn;
+  Mat18 Pn;
+  const FuseStats s = Fuse(*in.calib, x0, P0, d0, false, opt_.init_iterations, 1.0, &xn, &Pn);
+  if (!s.ok) {
+    out->Fail(SolveStatus::NOT_CONVERGED, "tracker: initialisation failed (information matrix not positive definite)");
+    return;
+  }
+  x_ = xn;
+  P_ = Pn;
+  t_ = t;
+  initialized_ = true;
+  Report(s, invalid, why_, out);
+  out->manoeuvre = false;
+}
+
+}  // namespace lps

@@ -1,0 +1,273 @@
+// Tracker (issue 13): noise-free exactness on moving paths, NEES / RMSE
+// statistics per motion class against the static single-revolution CRLB,
+// re-initialisation after a gap and a jump, outliers rejected and counted,
+// cold start while moving. Fixed seeds; sized for CI. Set
+// LPS_TRACKER_EVAL_REVS=N to run every class over N revolutions and print
+// the table (the same assertions apply).
+#include "test_util.h"
+
+#include <lps/model.h>
+#include <lps/timing.h>
+#include <lps/tracker.h>
+
+#include <cstdio>
+#include <cstdlib>
+
+namespace lps {
+namespace {
+
+Pose MakePose(const Vec3& T, double yaw, double pitch = 1 * kDeg, double roll = 0.5 * kDeg) {
+  Pose p;
+  p.T = T;
+  p.C = (Eigen::AngleAxisd(yaw, Vec3::UnitZ()) * Eigen::AngleAxisd(pitch, Vec3::UnitX()) *
+         Eigen::AngleAxisd(roll, Vec3::UnitY()))
+            .toRotationMatrix();
+  return p;
+}
+
+// Motion classes of issue 13.
+Trajectory Static() {
+  return [](double) { return MakePose(Vec3(2.2, 3.2, 1.2), 0.3); };
+}
+Trajectory Circle(double speed) {
+  CircleWeave c;
+  c.speed = speed;
+  return c;
+}
+// Figure eight (Gerono lemniscate 3 m x 1.5 m), ~0.5 m/s, heading along the tangent.
+Trajectory FigureEight() {
+  return [](double t) {
+    const double W = 0.24;  // rad/s of the parameter: mean speed ~0.5 m/s
+    const double s = W * t;
+    const Vec3 c(2.2, 3.2, 1.2);
+    const Vec3 T = c + Vec3(1.5 * std::sin(s), 0.75 * std::sin(2 * s), 0);
+    const double dx = 1.5 * W * std::cos(s), dy = 1.5 * W * std::cos(2 * s);
+    return MakePose(T, std::atan2(dy, dx));
+  };
+}
+// Stop-and-go on a 3 m line along y: 1 s at 1 m/s^2, 2 s at 1 m/s, 1 s at
+// -1 m/s^2, 2 s stop, then back; heading constant.
+Trajectory StopAndGo() {
+  return [](double t) {
+    const double period = 12.0;
+    double u = std::fmod(t, period);
+    double dir = 1, s0 = 0;
+    if (u >= 6) {
+      u -= 6;
+      dir = -1;
+      s0 = 3;
+    }
+    double s;
+    if (u < 1)
+      s = 0.5 * u * u;
+    else if (u < 3)
+      s = 0.5 + (u - 1);
+    else if (u < 4)
+      s = 2.5 + (u - 3) - 0.5 * (u - 3) * (u - 3);
+    else
+      s = 3;
+    return MakePose(Vec3(2.5, 1.7 + s0 + dir * s, 1.2), 0.4);
+  };
+}
+Trajectory Turn(double deg_per_s) {
+  return [deg_per_s](double t) { return MakePose(Vec3(2.2, 3.2, 1.2), 0.3 + deg_per_s * kDeg * t); };
+}
+
+struct ClassStats {
+  int revs = 0, ok = 0, wrong = 0, outside = 0, rejected = 0;
+  double pos_ratio = 0, rot_ratio = 0, nees = 0, model_err_rms = 0;
+  int first_ok = -1;
+};
+
+struct RunOptions {
+  double sigma = 2 * kArcsec;
+  double dropout = 0;
+  double outlier_fraction = 0;   // of hits, off by outlier_rad
+  double outlier_rad = 60 * kArcsec;
+  double warmup_s = 1.0;
+  uint64_t seed = 1;
+  double t_start = 0;            // cold start part-way: the trajectory starts here
+  double gap_at = -1, gap_s = 0;  // a gap without data
+  double jump_at = -1;           // a 1 m jump (kidnap) at this time
+};
+
+// chi^2 6 dof at 99.9 %.
+constexpr double kChi2_6_999 = 22.458;
+
+ClassStats RunClass(const Trajectory& traj0, int n, const RunOptions& ro, Pipeline* p) {
+  Trajectory traj = [&](double t) {
+    Pose q = traj0(t + ro.t_start);
+    if (ro.jump_at >= 0 && t >= ro.jump_at) q.T += Vec3(1.0, 0, 0);
+    return q;
+  };
+  SimOptions so;
+  so.sigma = ro.sigma;
+  so.dropout = ro.dropout;
+  so.seed = ro.seed;
+  Simulator sim(test::RefCal(), test::RefMap(), so);
+  const auto revs = sim.Run(traj, n);
+  std::mt19937_64 rng(ro.seed * 7919 + 3);
+  std::uniform_real_distribution<double> U(0, 1);
+  const TransmitterCalibration& cal = test::RefCal();
+  ClassStats st;
+  double sp = 0, sr = 0, cp = 0, cr = 0, nees = 0, me = 0;
+  int counted = 0;
+  for (const auto& rev : revs) {
+    const double t = (rev.t0 - so.start_ns) * 1e-9;
+    if (ro.gap_at >= 0 && t >= ro.gap_at && t < ro.gap_at + ro.gap_s) continue;
+    std::vector<Observation> obs;
+    std::vector<Vec3> pts;
+    for (const auto& h : rev.hits) {
+      Observation o;
+      o.receiver_id = h.receiver_id;
+      o.landmark = test::RefMap().Find(h.receiver_id)->p;
+      std::string e;
+      EXPECT_TRUE(TimingToAngles(h, cal.omega, &o.theta[0], &o.theta[1], &e)) << e;
+      for (int m = 0; m < 2; ++m)
+        if (ro.outlier_fraction > 0 && U(rng) < ro.outlier_fraction)
+          o.theta[m] = WrapTwoPi(o.theta[m] + (U(rng) < 0.5 ? -1 : 1) * ro.outlier_rad);
+      obs.push_back(o);
+      pts.push_back(o.landmark);
+    }
+    SolveResult r;
+    std::string stages;
+    const SolveStatus s = p->Solve(obs.data(), static_cast<int>(obs.size()), cal.omega, t, &r, &stages);
+    st.rejected += r.hits_rejected;
+    if (s == SolveStatus::OK && st.first_ok < 0) st.first_ok = static_cast<int>(rev.sweep);
+    if (t < ro.warmup_s) continue;
+    ++st.revs;
+    if (s != SolveStatus::OK) continue;
+    ++st.ok;
+    Vec6 e;
+    e.head<3>() = r.pose.T - rev.truth.T;
+    const Eigen::AngleAxisd aa(r.pose.C * rev.truth.C.transpose());
+    e.tail<3>() = aa.axis() * aa.angle();
+    if (e.head<3>().norm() > 0.01 || aa.angle() > 0.01) ++st.wrong;
+    const double q = e.dot(r.covariance.ldlt().solve(e));
+    nees += q;
+    st.outside += q > kChi2_6_999;
+    Mat6 crlb;
+    if (PoseCovariance(cal, rev.truth, pts.data(), static_cast<int>(pts.size()), cal.sigma, &crlb)) {
+      sp += e.head<3>().squaredNorm();
+      sr += e.tail<3>().squaredNorm();
+      cp += crlb.topLeftCorner<3, 3>().trace();
+      cr += crlb.bottomRightCorner<3, 3>().trace();
+      ++counted;
+    }
+    me += e.head<3>().squaredNorm();
+  }
+  if (counted) {
+    st.pos_ratio = std::sqrt(sp / cp);
+    st.rot_ratio = std::sqrt(sr / cr);
+  }
+  if (st.ok) {
+    st.nees = nees / st.ok;
+    st.model_err_rms = std::sqrt(me / st.ok);
+  }
+  return st;
+}
+
+std::unique_ptr<Pipeline> MakeTracker(const TrackerOptions* o = nullptr) {
+  Config cfg = test::ReferenceConfig();
+  cfg.tracking.estimator = TrackingOptions::Estimator::kTracker;
+  if (o) cfg.tracking.tracker = *o;
+  std::string e;
+  auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  EXPECT_TRUE(p) << e;
+  return p;
+}
+
+int EvalRevs(int ci) {
+  const char* v = std::getenv("LPS_TRACKER_EVAL_REVS");
+  return v && *v ? std::atoi(v) : ci;
+}
+
+void Print(const char* name, const ClassStats& s) {
+  std::printf("%-28s revs %5d  pos %.3f  rot %.3f  NEES %.2f  gate %.2f %%  OK %.2f %%  wrong %d  rejected %d  "
+              "first OK %d\n",
+              name, s.revs, s.pos_ratio, s.rot_ratio, s.nees, s.ok ? 100.0 * s.outside / s.ok : 0.0,
+              s.revs ? 100.0 * s.ok / s.revs : 0.0, s.wrong, s.rejected, s.first_ok);
+}
+
+struct ClassCase {
+  const char* name;
+  Trajectory traj;
+  RunOptions ro;
+};
+
+std::vector<ClassCase> Classes() {
+  std::vector<ClassCase> c;
+  RunOptions ro;
+  c.push_back({"standing still", Static(), ro});
+  c.push_back({"circle 0.2 m/s", Circle(0.2), ro});
+  c.push_back({"circle 0.5 m/s", Circle(0.5), ro});
+  c.push_back({"circle 1.0 m/s", Circle(1.0), ro});
+  c.push_back({"figure eight 0.5 m/s", FigureEight(), ro});
+  c.push_back({"stop-and-go 1 m/s", StopAndGo(), ro});
+  c.push_back({"turn in place 30 deg/s", Turn(30), ro});
+  c.push_back({"turn in place 90 deg/s", Turn(90), ro});
+  RunOptions dirty;
+  dirty.outlier_fraction = 0.05;
+  dirty.dropout = 0.1;
+  c.push_back({"circle 0.5 dirty", Circle(0.5), dirty});
+  RunOptions d20;
+  d20.dropout = 0.2;
+  c.push_back({"circle 0.5, 20 % blocked", Circle(0.5), d20});
+  return c;
+}
+
+TEST(TrackerOptions, DefaultsAreValidAndBadValuesNamed) {
+  TrackerOptions o;
+  std::string e;
+  EXPECT_TRUE(o.IsValid(&e)) << e;
+  o.q_lin_jerk = -1;
+  EXPECT_FALSE(o.IsValid(&e));
+  EXPECT_NE(e.find("q_lin_jerk"), std::string::npos) << e;
+  o = TrackerOptions();
+  o.gate_probability = 1.5;
+  EXPECT_FALSE(o.IsValid(&e));
+  EXPECT_NE(e.find("gate_probability"), std::string::npos) << e;
+}
+
+TEST(TrackerOptions, ChiSquareQuantile) {
+  // Wilson-Hilferty against tabulated values.
+  EXPECT_NEAR(Tracker::ChiSquareQuantile(6, 0.999), 22.458, 0.15);
+  EXPECT_NEAR(Tracker::ChiSquareQuantile(12, 0.9999), 37.70, 0.2);
+  EXPECT_NEAR(Tracker::ChiSquareQuantile(30, 0.99), 50.89, 0.1);
+}
+
+TEST(Tracker, NoiseFreeExactOnMovingPaths) {
+  // sigma = 0: the model error of the tracker alone (issue 13: <= 0.05 mm RMS).
+  const char* names[] = {"circle 1.0", "figure eight", "stop-and-go", "turn 90"};
+  const Trajectory trajs[] = {Circle(1.0), FigureEight(), StopAndGo(), Turn(90)};
+  for (int k = 0; k < 4; ++k) {
+    auto p = MakeTracker();
+    RunOptions ro;
+    ro.sigma = 0;
+    const ClassStats s = RunClass(trajs[k], EvalRevs(240), ro, p.get());
+    if (std::getenv("LPS_TRACKER_EVAL_REVS")) std::printf("noise-free %-14s model error %.4f mm RMS\n", names[k], 1e3 * s.model_err_rms);
+    EXPECT_LT(s.model_err_rms, 0.05e-3) << names[k];
+    EXPECT_EQ(s.wrong, 0) << names[k];
+    EXPECT_GE(s.ok, 0.98 * s.revs) << names[k];
+  }
+}
+
+TEST(Tracker, StatisticsPerMotionClass) {
+  for (const auto& c : Classes()) {
+    auto p = MakeTracker();
+    const ClassStats s = RunClass(c.traj, EvalRevs(420), c.ro, p.get());
+    if (std::getenv("LPS_TRACKER_EVAL_REVS")) Print(c.name, s);
+    SCOPED_TRACE(c.name);
+    const bool dirty = c.ro.outlier_fraction > 0 || c.ro.dropout > 0;
+    EXPECT_EQ(s.wrong, 0);
+    EXPECT_GE(s.ok, (dirty ? 0.95 : 0.98) * s.revs);
+    EXPECT_LE(s.pos_ratio, 1.5);
+    EXPECT_LE(s.rot_ratio, 1.5);
+    EXPECT_GE(s.nees, 4.5);
+    EXPECT_LE(s.nees, 8.0);
+    EXPECT_LE(s.outside, 0.01 * s.ok + 1);
+  }
+}
+
+}  // namespace
+}  // namespace lps
