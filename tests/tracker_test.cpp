@@ -116,7 +116,8 @@ ClassStats RunClass(const Trajectory& traj0, int n, const RunOptions& ro, Pipeli
     const double t = (rev.t0 - so.start_ns) * 1e-9;
     if (ro.gap_at >= 0 && t >= ro.gap_at && t < ro.gap_at + ro.gap_s) continue;
     std::vector<Observation> obs;
-    std::vector<Vec3> pts;
+    std::vector<Vec3> pts;  // CRLB: every receiver visible at the truth (a full static revolution)
+    for (const auto& x : ExactHits(cal, test::RefMap(), rev.truth)) pts.push_back(x.landmark);
     for (const auto& h : rev.hits) {
       Observation o;
       o.receiver_id = h.receiver_id;
@@ -127,12 +128,14 @@ ClassStats RunClass(const Trajectory& traj0, int n, const RunOptions& ro, Pipeli
         if (ro.outlier_fraction > 0 && U(rng) < ro.outlier_fraction)
           o.theta[m] = WrapTwoPi(o.theta[m] + (U(rng) < 0.5 ? -1 : 1) * ro.outlier_rad);
       obs.push_back(o);
-      pts.push_back(o.landmark);
     }
     SolveResult r;
     std::string stages;
     const SolveStatus s = p->Solve(obs.data(), static_cast<int>(obs.size()), cal.omega, t, &r, &stages);
     st.rejected += r.hits_rejected;
+    if (std::getenv("LPS_TRACKER_DEBUG") && (s != SolveStatus::OK || r.manoeuvre || std::getenv("LPS_TRACKER_DEBUG")[0] == '2'))
+      std::printf("  t %.3f %s %s: nis %.1f/%d rej %d man %d err %.3f mm: %s\n", t, ToString(s), stages.c_str(), r.nis,
+                  r.nis_dof, r.hits_rejected, r.manoeuvre, 1e3 * (r.pose.T - rev.truth.T).norm(), r.message.c_str());
     if (s == SolveStatus::OK && st.first_ok < 0) st.first_ok = static_cast<int>(rev.sweep);
     if (t < ro.warmup_s) continue;
     ++st.revs;
@@ -171,6 +174,10 @@ std::unique_ptr<Pipeline> MakeTracker(const TrackerOptions* o = nullptr) {
   Config cfg = test::ReferenceConfig();
   cfg.tracking.estimator = TrackingOptions::Estimator::kTracker;
   if (o) cfg.tracking.tracker = *o;
+  if (const char* q = std::getenv("LPS_TRACKER_Q")) {  // tuning: "q_lin,q_ang,inflation"
+    std::sscanf(q, "%lf,%lf,%lf", &cfg.tracking.tracker.q_lin_jerk, &cfg.tracking.tracker.q_ang_jerk,
+                &cfg.tracking.tracker.manoeuvre_inflation);
+  }
   std::string e;
   auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
   EXPECT_TRUE(p) << e;
@@ -230,10 +237,11 @@ TEST(TrackerOptions, DefaultsAreValidAndBadValuesNamed) {
 }
 
 TEST(TrackerOptions, ChiSquareQuantile) {
-  // Wilson-Hilferty against tabulated values.
-  EXPECT_NEAR(Tracker::ChiSquareQuantile(6, 0.999), 22.458, 0.15);
-  EXPECT_NEAR(Tracker::ChiSquareQuantile(12, 0.9999), 37.70, 0.2);
-  EXPECT_NEAR(Tracker::ChiSquareQuantile(30, 0.99), 50.89, 0.1);
+  // Against tabulated values.
+  EXPECT_NEAR(Tracker::ChiSquareQuantile(1, 0.9999), 15.137, 1e-3);
+  EXPECT_NEAR(Tracker::ChiSquareQuantile(6, 0.999), 22.458, 1e-3);
+  EXPECT_NEAR(Tracker::ChiSquareQuantile(12, 0.9999), 37.332, 1e-3);
+  EXPECT_NEAR(Tracker::ChiSquareQuantile(30, 0.99), 50.892, 1e-3);
 }
 
 TEST(Tracker, NoiseFreeExactOnMovingPaths) {

@@ -196,6 +196,7 @@ class Parser {
       int* value;
     };
     const I ints[] = {{"min_ok_hits", &o->min_ok_hits},
+                      {"manoeuvre_min_gated", &o->manoeuvre_min_gated},
                       {"lost_min_hits", &o->lost_min_hits},
                       {"iterations", &o->iterations},
                       {"init_iterations", &o->init_iterations}};

@@ -44,6 +44,35 @@ double NormalQuantile(double p) {
   return 0.5 * (lo + hi);
 }
 
+// Regularised upper incomplete gamma Q(a, x) (series / continued fraction).
+double GammaQ(double a, double x) {
+  if (x <= 0) return 1.0;
+  const double lg = -x + a * std::log(x) - std::lgamma(a);
+  if (x < a + 1) {
+    double sum = 1.0 / a, term = sum;
+    for (int n = 1; n < 1000; ++n) {
+      term *= x / (a + n);
+      sum += term;
+      if (std::fabs(term) < std::fabs(sum) * 1e-16) break;
+    }
+    return 1.0 - sum * std::exp(lg);
+  }
+  double b = x + 1 - a, c = 1e300, d = 1 / b, h = d;
+  for (int i = 1; i < 1000; ++i) {
+    const double an = -i * (i - a);
+    b += 2;
+    d = an * d + b;
+    if (std::fabs(d) < 1e-300) d = 1e-300;
+    c = b + an / c;
+    if (std::fabs(c) < 1e-300) c = 1e-300;
+    d = 1 / d;
+    const double del = d * c;
+    h *= del;
+    if (std::fabs(del - 1) < 1e-16) break;
+  }
+  return std::exp(lg) * h;
+}
+
 // Predicted hit angle of plane `pl` at body point pb (the formula of
 // HitResiduals); false when out of the fan's reach.
 inline bool PredictHit(const Plane& pl, const Vec3& pb, double* th) {
@@ -74,6 +103,7 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(max_position_sigma_m > 0)) return fail("max_position_sigma_m must be > 0");
   if (!(max_rotation_sigma_rad > 0)) return fail("max_rotation_sigma_rad must be > 0");
   if (min_ok_hits < 1) return fail("min_ok_hits must be >= 1");
+  if (manoeuvre_min_gated < 1) return fail("manoeuvre_min_gated must be >= 1");
   if (!(lost_fraction > 0 && lost_fraction <= 1)) return fail("lost_fraction must be in (0, 1]");
   if (lost_min_hits < 1) return fail("lost_min_hits must be >= 1");
   if (iterations < 1 || iterations > 50) return fail("iterations must be in [1, 50]");
@@ -86,10 +116,16 @@ bool TrackerOptions::IsValid(std::string* error) const {
 }
 
 double Tracker::ChiSquareQuantile(int k, double p) {
-  const double z = NormalQuantile(p);
-  const double c = 2.0 / (9.0 * k);
-  const double b = 1 - c + z * std::sqrt(c);
-  return k * b * b * b;
+  // Bisection on the upper tail Q(k/2, x/2) = 1 - p (set-up only).
+  double lo = 0, hi = k + 50.0 * std::sqrt(2.0 * k) + 100;
+  for (int i = 0; i < 100 && hi - lo > 1e-10 * hi; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    if (GammaQ(0.5 * k, 0.5 * mid) > 1 - p)
+      lo = mid;
+    else
+      hi = mid;
+  }
+  return 0.5 * (lo + hi);
 }
 
 Tracker::State BoxPlus(const Tracker::State& x, const Tracker::Vec18& d) {
@@ -107,15 +143,10 @@ Tracker::Tracker(const TrackerOptions& o) : opt_(o) {
   const double zg = NormalQuantile(0.5 * (1 + std::clamp(opt_.gate_probability, 0.51, 1 - 1e-15)));
   gate_chi2_ = zg * zg;
   opt_.nis_probability = std::clamp(opt_.nis_probability, 0.51, 1 - 1e-15);
-  // Thresholds for the revolution NIS by degrees of freedom (Wilson-Hilferty).
-  const double z = NormalQuantile(opt_.nis_probability);
-  nis_threshold_.resize(257);
+  // Thresholds for the revolution NIS by degrees of freedom.
+  nis_threshold_.resize(129);
   nis_threshold_[0] = 0;
-  for (int k = 1; k < 257; ++k) {
-    const double c = 2.0 / (9.0 * k);
-    const double b = 1 - c + z * std::sqrt(c);
-    nis_threshold_[k] = k * b * b * b;
-  }
+  for (int k = 1; k < 129; ++k) nis_threshold_[k] = ChiSquareQuantile(k, opt_.nis_probability);
   opt_.iterations = std::clamp(opt_.iterations, 1, 50);
   opt_.init_iterations = std::clamp(opt_.init_iterations, 1, 100);
   hits_.resize(128);
@@ -348,6 +379,33 @@ void Tracker::Report(const FuseStats& s, int invalid, const std::string& why, So
   }
 }
 
+bool Tracker::Implausible(const FuseStats& f) const {
+  if (f.accepted <= 0) return false;
+  const double thr = f.accepted < static_cast<int>(nis_threshold_.size())
+                         ? nis_threshold_[f.accepted]
+                         : ChiSquareQuantile(f.accepted, opt_.nis_probability);
+  return f.nis > thr;
+}
+
+bool Tracker::DropWorst(const Mat18& P) {
+  int worst = -1;
+  double wq = gate_chi2_;
+  for (int j = 0; j < nhits_; ++j) {
+    const Hit& h = hits_[j];
+    if (!h.accepted) continue;
+    // Residual variance after the fit: var - H P H^T (the hit's share removed).
+    const double v = std::max(h.var - h.H * P.selfadjointView<Eigen::Upper>() * h.H.transpose(), 1e-3 * h.var);
+    const double q = h.r * h.r / v;
+    if (q > wq) {
+      wq = q;
+      worst = j;
+    }
+  }
+  if (worst < 0) return false;
+  hits_[worst].accepted = false;
+  return true;
+}
+
 Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* out) {
   if (!in.calib || (in.num_obs > 0 && !in.obs) || !(in.omega > 0) || NeedsSeed(t)) {
     out->Fail(SolveStatus::INVALID_INPUT, "tracker: no track to continue, or input without calibration");
@@ -361,28 +419,35 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
   const Vec18 zero = Vec18::Zero();
   State xp = x_, xn;
   Mat18 Pp = P_, Pn;
-  Predict(dt, 1.0, &xp, &Pp);
-  FuseStats s = Fuse(cal, xp, Pp, zero, true, opt_.iterations, 1.0, &xn, &Pn);
   auto lost = [&](const FuseStats& f) {
     return !f.ok || (nhits_ >= opt_.lost_min_hits && f.rejected > opt_.lost_fraction * nhits_);
   };
-  auto implausible = [&](const FuseStats& f) {
-    const int k = std::min<int>(f.accepted, static_cast<int>(nis_threshold_.size()) - 1);
-    const double thr = f.accepted < static_cast<int>(nis_threshold_.size())
-                           ? nis_threshold_[k]
-                           : ChiSquareQuantile(f.accepted, opt_.nis_probability);
-    return f.accepted > 0 && f.nis > thr;
+  // Many hits gated at once is a manoeuvre more likely than outliers (the
+  // gate would otherwise hide it from the NIS).
+  auto suspicious = [&](const FuseStats& f) {
+    return f.rejected >= std::max(opt_.manoeuvre_min_gated, static_cast<int>(0.25 * nhits_ + 0.5));
   };
-  bool manoeuvre = false;
-  if (lost(s) || implausible(s)) {
-    // A manoeuvre: the same revolution with the process noise inflated.
+  // One attempt with the process noise scaled by qs: gate against the
+  // prediction, fuse, and while the revolution's NIS is implausible drop the
+  // hit that is itself the most implausible after the fit (an outlier the
+  // gate let through while the prediction was loose), at most max_drops.
+  auto attempt = [&](double qs) {
     for (int j = 0; j < nhits_; ++j) hits_[j].accepted = true;
     xp = x_;
     Pp = P_;
-    Predict(dt, opt_.manoeuvre_inflation, &xp, &Pp);
-    s = Fuse(cal, xp, Pp, zero, true, opt_.iterations, opt_.manoeuvre_inflation, &xn, &Pn);
+    Predict(dt, qs, &xp, &Pp);
+    FuseStats f = Fuse(cal, xp, Pp, zero, true, opt_.iterations, qs, &xn, &Pn);
+    for (int k = 0; k < 3 && f.ok && Implausible(f) && DropWorst(Pn); ++k)
+      f = Fuse(cal, xp, Pp, zero, false, opt_.iterations, qs, &xn, &Pn);
+    return f;
+  };
+  FuseStats s = attempt(1.0);
+  bool manoeuvre = false;
+  if (lost(s) || Implausible(s) || suspicious(s)) {
+    // A manoeuvre: the same revolution with the process noise inflated.
+    s = attempt(opt_.manoeuvre_inflation);
     manoeuvre = true;
-    if (lost(s) || implausible(s)) {
+    if (lost(s) || Implausible(s)) {
       char buf[200];
       std::snprintf(buf, sizeof buf,
                     "tracker: track lost (%d of %d hits rejected, NIS %.3g over %d hits even with the process noise "
@@ -426,7 +491,9 @@ void Tracker::Initialize(const SolveInput& in, double t, const Pose& seed, const
   CollectHits(in, &invalid, &why_);
   State xn;
   Mat18 Pn;
-  const FuseStats s = Fuse(*in.calib, x0, P0, d0, false, opt_.init_iterations, 1.0, &xn, &Pn);
+  FuseStats s = Fuse(*in.calib, x0, P0, d0, false, opt_.init_iterations, 1.0, &xn, &Pn);
+  for (int k = 0; k < 3 && s.ok && Implausible(s) && DropWorst(Pn); ++k)
+    s = Fuse(*in.calib, x0, P0, d0, false, opt_.init_iterations, 1.0, &xn, &Pn);
   if (!s.ok) {
     out->Fail(SolveStatus::NOT_CONVERGED, "tracker: initialisation failed (information matrix not positive definite)");
     return;

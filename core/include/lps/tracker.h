@@ -45,16 +45,19 @@ namespace lps {
 struct TrackerOptions {
   // White-noise jerk spectral densities (process noise): m^2/s^5 and rad^2/s^5.
   // Larger: follows manoeuvres faster, averages fewer revolutions (noisier).
-  double q_lin_jerk = 2.0;
-  double q_ang_jerk = 2.0;
+  double q_lin_jerk = 0.02;
+  double q_ang_jerk = 0.02;
   // Per-hit gate: a hit whose innovation is outside this two-sided
   // probability of N(0, H P H^T + sigma^2) is rejected (0.9999 = 3.9 sigma).
   double gate_probability = 0.9999;
   // A revolution whose NIS exceeds the chi^2 quantile at this probability
   // (dof = accepted hits) is a manoeuvre or a lost track.
   double nis_probability = 0.9999;
-  // Process-noise factor for the manoeuvre retry.
-  double manoeuvre_inflation = 100.0;
+  // Process-noise factor for the manoeuvre retry, tried when the NIS is
+  // implausible or when at least max(manoeuvre_min_gated, 25 %) of the
+  // revolution's hits were gated.
+  double manoeuvre_inflation = 1000.0;
+  int manoeuvre_min_gated = 3;
   // A revolution this long (s) after the previous one starts a new track.
   double max_gap_s = 0.5;
   // OK only when the reported pose's per-axis 1-sigma is at most these.
@@ -119,7 +122,7 @@ class Tracker {
   const Mat18& covariance() const { return P_; }
   const TrackerOptions& options() const { return opt_; }
 
-  // chi^2 quantile (Wilson-Hilferty) for k dof at probability p; exposed for tests.
+  // chi^2 quantile for k dof at probability p; exposed for tests.
   static double ChiSquareQuantile(int k, double p);
 
  private:
@@ -148,6 +151,10 @@ class Tracker {
   // Iterated update of the prior (x0, P0) with hits_ into (*x, *P).
   FuseStats Fuse(const TransmitterCalibration& cal, const State& x0, const Mat18& P0, const Vec18& delta0, bool gate,
                  int max_iterations, double q_scale, State* x, Mat18* P);
+  bool Implausible(const FuseStats& f) const;
+  // Marks the accepted hit with the largest normalised residual after the fit
+  // (above the gate) rejected; false when there is none.
+  bool DropWorst(const Mat18& P_post);
   void Report(const FuseStats& s, int invalid, const std::string& why, SolveResult* out) const;
 
   TrackerOptions opt_;
