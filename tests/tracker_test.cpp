@@ -175,8 +175,8 @@ std::unique_ptr<Pipeline> MakeTracker(const TrackerOptions* o = nullptr) {
   cfg.tracking.estimator = TrackingOptions::Estimator::kTracker;
   if (o) cfg.tracking.tracker = *o;
   if (const char* q = std::getenv("LPS_TRACKER_Q")) {  // tuning: "q_lin,q_ang,inflation"
-    std::sscanf(q, "%lf,%lf,%lf", &cfg.tracking.tracker.q_lin_jerk, &cfg.tracking.tracker.q_ang_jerk,
-                &cfg.tracking.tracker.manoeuvre_inflation);
+    std::sscanf(q, "%lf,%lf,%lf,%lf", &cfg.tracking.tracker.q_lin_jerk, &cfg.tracking.tracker.q_ang_jerk,
+                &cfg.tracking.tracker.manoeuvre_inflation, &cfg.tracking.tracker.nis_probability);
   }
   std::string e;
   auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);

@@ -180,6 +180,7 @@ class Parser {
                          {"q_ang_jerk", &o->q_ang_jerk},
                          {"gate_probability", &o->gate_probability},
                          {"nis_probability", &o->nis_probability},
+                         {"soft_nis_probability", &o->soft_nis_probability},
                          {"manoeuvre_inflation", &o->manoeuvre_inflation},
                          {"max_gap_s", &o->max_gap_s},
                          {"max_position_sigma_m", &o->max_position_sigma_m},

@@ -97,6 +97,8 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(q_ang_jerk > 0 && std::isfinite(q_ang_jerk))) return fail("q_ang_jerk must be > 0");
   if (!(gate_probability > 0.5 && gate_probability < 1)) return fail("gate_probability must be in (0.5, 1)");
   if (!(nis_probability > 0.5 && nis_probability < 1)) return fail("nis_probability must be in (0.5, 1)");
+  if (!(soft_nis_probability > 0.5 && soft_nis_probability <= nis_probability))
+    return fail("soft_nis_probability must be in (0.5, nis_probability]");
   if (!(manoeuvre_inflation >= 1 && std::isfinite(manoeuvre_inflation)))
     return fail("manoeuvre_inflation must be >= 1");
   if (!(max_gap_s > 0 && std::isfinite(max_gap_s))) return fail("max_gap_s must be > 0");
@@ -146,7 +148,12 @@ Tracker::Tracker(const TrackerOptions& o) : opt_(o) {
   // Thresholds for the revolution NIS by degrees of freedom.
   nis_threshold_.resize(129);
   nis_threshold_[0] = 0;
-  for (int k = 1; k < 129; ++k) nis_threshold_[k] = ChiSquareQuantile(k, opt_.nis_probability);
+  soft_threshold_.resize(129);
+  soft_threshold_[0] = 0;
+  for (int k = 1; k < 129; ++k) {
+    nis_threshold_[k] = ChiSquareQuantile(k, opt_.nis_probability);
+    soft_threshold_[k] = ChiSquareQuantile(k, std::clamp(opt_.soft_nis_probability, 0.51, 1 - 1e-15));
+  }
   opt_.iterations = std::clamp(opt_.iterations, 1, 50);
   opt_.init_iterations = std::clamp(opt_.init_iterations, 1, 100);
   hits_.resize(128);
@@ -443,11 +450,26 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
   };
   FuseStats s = attempt(1.0);
   bool manoeuvre = false;
-  if (lost(s) || Implausible(s) || suspicious(s)) {
-    // A manoeuvre: the same revolution with the process noise inflated.
+  const bool bad = lost(s) || Implausible(s) || suspicious(s);
+  if (bad || (s.rejected > 0 && s.accepted < static_cast<int>(soft_threshold_.size()) &&
+              s.nis > soft_threshold_[s.accepted])) {
+    // Maybe a manoeuvre: the same revolution with the process noise inflated.
+    // Taken when the nominal attempt is implausible, or when hits were gated
+    // and the rest still fit poorly (NIS above the soft_nis_probability
+    // quantile: a prediction lagging a jerk; a gated outlier leaves the rest
+    // fitting well) and the retry explains more hits.
+    const State x1 = xn;
+    const Mat18 P1 = Pn;
+    const FuseStats s1 = s;
     s = attempt(opt_.manoeuvre_inflation);
     manoeuvre = true;
-    if (lost(s) || Implausible(s)) {
+    const bool bad2 = lost(s) || Implausible(s);
+    if (!bad && (bad2 || s.rejected >= s1.rejected)) {
+      s = s1;  // the nominal attempt stands
+      xn = x1;
+      Pn = P1;
+      manoeuvre = false;
+    } else if (bad2) {
       char buf[200];
       std::snprintf(buf, sizeof buf,
                     "tracker: track lost (%d of %d hits rejected, NIS %.3g over %d hits even with the process noise "

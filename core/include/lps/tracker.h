@@ -53,6 +53,8 @@ struct TrackerOptions {
   // A revolution whose NIS exceeds the chi^2 quantile at this probability
   // (dof = accepted hits) is a manoeuvre or a lost track.
   double nis_probability = 0.9999;
+  // With hits gated, a NIS above this quantile also tries the manoeuvre.
+  double soft_nis_probability = 0.95;
   // Process-noise factor for the manoeuvre retry, tried when the NIS is
   // implausible or when at least max(manoeuvre_min_gated, 25 %) of the
   // revolution's hits were gated.
@@ -159,7 +161,8 @@ class Tracker {
 
   TrackerOptions opt_;
   double gate_chi2_ = 0;
-  std::vector<double> nis_threshold_;  // by dof
+  std::vector<double> nis_threshold_;   // by dof
+  std::vector<double> soft_threshold_;  // by dof
   bool initialized_ = false;
   double t_ = 0;
   State x_;
