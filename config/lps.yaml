@@ -7,6 +7,33 @@
 # plugin_dir: ""          # default: <bin>/../lib/lps/plugins (build tree and install alike)
 
 tracking:
+  # tracker: follow the trajectory over revolutions (docs/tracking.md); the
+  # chain below only starts a track (start-up, after a gap, after a jump).
+  # chain: every revolution through the chain alone (the keys max_age_s ...
+  # refine_only_when_tracked below).
+  estimator: tracker
+  tracker:                # all optional; the defaults, tuned on the motion classes of docs/tracking.md
+    q_lin_jerk: 0.02      # m^2/s^5, white-noise jerk density: larger follows manoeuvres faster but averages less
+    q_ang_jerk: 0.02      # rad^2/s^5, the same for rotation
+    gate_probability: 0.9999       # per-hit gate (two-sided, 1 dof: 3.9 sigma of the predicted innovation)
+    nis_probability: 0.9999        # a revolution whose NIS is above this chi^2 quantile is a manoeuvre or a lost track
+    soft_nis_probability: 0.95     # hits gated and NIS above this quantile: also try the manoeuvre
+    manoeuvre_inflation: 1000      # process-noise factor of the manoeuvre retry
+    manoeuvre_min_gated: 3         # this many gated hits (and >= 25 %) also try the manoeuvre
+    max_gap_s: 0.5                 # a revolution this long after the previous one starts a new track
+    max_position_sigma_m: 0.001    # OK only when the pose's per-axis 1-sigma is at most these
+    max_rotation_sigma_rad: 0.001
+    min_ok_hits: 4                 # OK needs this many accepted hits in the revolution
+    lost_fraction: 0.5             # more hits than this fraction gated (of >= lost_min_hits) even after the retry: lost
+    lost_min_hits: 6
+    iterations: 3                  # Gauss-Newton iterations per revolution (init_iterations when starting a track)
+    init_iterations: 10
+    init_position_sigma_m: 0.05    # a new track's prior: the seed pose's 1-sigma, and the motion's (started at zero)
+    init_rotation_sigma_rad: 0.05
+    init_velocity_sigma: 1.5       # m/s
+    init_rate_sigma: 2.0           # rad/s
+    init_accel_sigma: 2.0          # m/s^2
+    init_ang_accel_sigma: 5.0      # rad/s^2
   max_age_s: 0.2          # a previous pose younger than this seeds iterative solvers (wMPS eq. 30)
   twist_window: 3         # revolutions over which the velocity is fitted (least-squares line) for motion models
   refine_only_when_tracked: false  # true: tracked revolutions run only the chain's last stage from the prediction
@@ -28,6 +55,7 @@ transmitters:
     elevation_limits_deg: [-60, 60]
     sigma_arcsec: 2               # scanning-angle accuracy (1 sigma)
     chain: [closed_form_3pt, ml_refine]   # default 6-DoF chain: closed form seeds the maximum-likelihood refinement
+                                          # (with estimator: tracker, it seeds the tracker)
 
 landmarks:
   - {id: 1, x: 6.610839, y: 0.129120, z: 0.952740}

@@ -4,6 +4,7 @@
 # lps/pose). Edit a chain and send SIGHUP to lps_node to swap it at run time.
 
 tracking:
+  estimator: tracker      # each transmitter has its own track (config/lps.yaml documents tracking.tracker)
   max_age_s: 0.2
   twist_window: 3
 

@@ -341,6 +341,7 @@ MovingRun RunMoving(const std::string& backend, const std::string& motion, const
   Config cfg = test::ReferenceConfig();
   TransmitterConfig& tx = cfg.transmitters.at(0);
   tx.chain = {"closed_form_3pt", "ml_refine"};
+  cfg.tracking.estimator = TrackingOptions::Estimator::kChain;  // the chain's own tracking
   tx.solver_options["ml_refine"] = MlOptions(backend, motion);
   tx.solver_options["closed_form_3pt"] = ClosedFormForMotion();
   std::string err;
@@ -424,6 +425,7 @@ TEST_P(MlRefine, GoldenMovingVectors) {
     Config cfg = test::ReferenceConfig();
     TransmitterConfig& tx = cfg.transmitters.at(0);
     tx.chain = {"closed_form_3pt", "ml_refine"};
+    cfg.tracking.estimator = TrackingOptions::Estimator::kChain;
     tx.solver_options["ml_refine"] = Ml(motion);
     tx.solver_options["closed_form_3pt"] = ClosedFormForMotion();
     auto pipe = Pipeline::Create(test::Plugins(), tx, cfg, &err);

@@ -9,6 +9,7 @@ namespace {
 
 std::unique_ptr<Pipeline> Make(const std::vector<std::string>& chain, Config* cfg_out = nullptr) {
   Config cfg = test::ReferenceConfig();
+  cfg.tracking.estimator = TrackingOptions::Estimator::kChain;  // these tests are about the chain
   cfg.transmitters[0].chain = chain;
   std::string e;
   auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
@@ -106,7 +107,8 @@ TEST(Pipeline, HighResidualIsFlaggedWithThePoseKept) {
 TEST(Pipeline, DefaultChainOnAMovingTransmitter) {
   // The reference configuration's chain (closed_form_3pt > ml_refine, joint
   // yaw rate) on a transmitter moving at 0.2 m/s with ~20 deg/s of yaw rate.
-  const Config& cfg = test::ReferenceConfig();
+  Config cfg = test::ReferenceConfig();
+  cfg.tracking.estimator = TrackingOptions::Estimator::kChain;
   std::string e;
   auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
   if (!p) GTEST_FAIL() << e;
@@ -144,6 +146,7 @@ TEST(Pipeline, RefineOnlyWhenTrackedMatchesTheFullChain) {
   // (the same maximum-likelihood optimum), and the chain must still run where
   // there is no twist yet (the first revolutions) or the refinement fails.
   Config full = test::ReferenceConfig();
+  full.tracking.estimator = TrackingOptions::Estimator::kChain;
   Config fast = full;
   fast.tracking.refine_only_when_tracked = true;
   std::string e;
@@ -183,6 +186,70 @@ TEST(Pipeline, RefineOnlyWhenTrackedMatchesTheFullChain) {
   EXPECT_GE(full_chain, 2);
   EXPECT_GE(ok_fast, ok_full - 2);
   EXPECT_LT(worst_diff, 1e-4) << "metres between the two pipelines' poses";
+}
+
+TEST(Pipeline, DefaultIsTheTrackerSeededByTheChain) {
+  // The reference configuration: estimator tracker. The first revolution runs
+  // the chain to start the track; the next ones only the tracker, which
+  // reports the twist and the hits it rejected.
+  const Config& cfg = test::ReferenceConfig();
+  ASSERT_EQ(cfg.tracking.estimator, TrackingOptions::Estimator::kTracker);
+  std::string e;
+  auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  ASSERT_TRUE(p) << e;
+  ASSERT_NE(p->tracker(), nullptr);
+  SimOptions so;
+  so.seed = 21;
+  Simulator sim(test::RefCal(), test::RefMap(), so);
+  const auto revs = sim.Run(CircleWeave{}, 90);
+  int ok = 0;
+  double worst = 0;
+  for (const auto& rev : revs) {
+    auto obs = ToObs(rev);
+    if (rev.sweep == 60) {
+      obs[2].theta[0] = WrapTwoPi(obs[2].theta[0] + 1e-3);  // ~100 sigma: gated and counted
+    }
+    if (rev.sweep == 70) obs.push_back(obs[1]);  // a receiver twice in one revolution (across the strobe) is fine
+    SolveResult r;
+    std::string st;
+    const SolveStatus s = p->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega,
+                                   (rev.t0 - so.start_ns) * 1e-9, &r, &st);
+    if (rev.sweep == 0) {
+      // The chain seeds (its closed form may be flagged while moving: frozen pose).
+      EXPECT_EQ(st.rfind("closed_form_3pt", 0), 0u) << st;
+      EXPECT_NE(st.find(">ml_refine>tracker(init)"), std::string::npos) << st;
+      EXPECT_NE(s, SolveStatus::OK) << "a first revolution does not know the motion yet";
+    } else {
+      EXPECT_EQ(st, "tracker") << rev.sweep << ": " << r.message;
+    }
+    if (rev.sweep == 60) {
+      EXPECT_GE(r.hits_rejected, 1);
+    }
+    if (s == SolveStatus::OK) {
+      ++ok;
+      EXPECT_TRUE(r.has_twist);
+      EXPECT_TRUE(r.has_covariance);
+      worst = std::max(worst, (r.pose.T - rev.truth.T).norm());
+    }
+  }
+  EXPECT_GE(ok, 87);
+  EXPECT_LT(worst, 2e-3);
+}
+
+TEST(Pipeline, TrackerReinitialisesAfterResetTracking) {
+  const Config& cfg = test::ReferenceConfig();
+  std::string e;
+  auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+  ASSERT_TRUE(p) << e;
+  const auto obs = test::ObservationsAt(Pose::FromQuaternion(Eigen::Quaterniond::Identity(), Vec3(2, 3, 1)));
+  SolveResult r;
+  std::string st;
+  p->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega, 0.0, &r, &st);
+  p->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega, 1.0 / 30, &r, &st);
+  EXPECT_EQ(st, "tracker");
+  p->ResetTracking();
+  p->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega, 2.0 / 30, &r, &st);
+  EXPECT_EQ(st, "closed_form_3pt>ml_refine>tracker(init)");
 }
 
 }  // namespace

@@ -41,7 +41,7 @@ TEST_F(Tools, SimulateAndSolveWithTruth) {
                             P("g.csv"),
                         &st);
   ASSERT_EQ(st, 0) << out;
-  out = Shell(Bin("lps_solve") + " -q --solver 'closed_form_3pt>ml_refine' -i " + P("t.csv") + " -o " + P("p.csv") +
+  out = Shell(Bin("lps_solve") + " -q --estimator chain --solver 'closed_form_3pt>ml_refine' -i " + P("t.csv") + " -o " + P("p.csv") +
                 " --truth " + P("g.csv"),
             &st);
   ASSERT_EQ(st, 0) << out;
@@ -71,7 +71,7 @@ TEST_F(Tools, MalformedRowsAreReportedAndSkipped) {
     f << "1,3,77,1700000000000000000,1700000000000000001,1700000000000000002\n";  // unknown receiver
   }
   int st;
-  const std::string out = Shell(Bin("lps_solve") + " -i " + P("bad.csv") + " -o " + P("p.csv"), &st);
+  const std::string out = Shell(Bin("lps_solve") + " --estimator chain -i " + P("bad.csv") + " -o " + P("p.csv"), &st);
   ASSERT_EQ(st, 0) << out;
   EXPECT_NE(out.find("bad.csv:8: t1_ns 'abc' is not an integer"), std::string::npos) << out;
   EXPECT_NE(out.find("bad.csv:9: expected 6 fields"), std::string::npos) << out;

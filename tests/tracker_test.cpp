@@ -240,7 +240,7 @@ TEST(TrackerOptions, ChiSquareQuantile) {
   // Against tabulated values.
   EXPECT_NEAR(Tracker::ChiSquareQuantile(1, 0.9999), 15.137, 1e-3);
   EXPECT_NEAR(Tracker::ChiSquareQuantile(6, 0.999), 22.458, 1e-3);
-  EXPECT_NEAR(Tracker::ChiSquareQuantile(12, 0.9999), 37.332, 1e-3);
+  EXPECT_NEAR(Tracker::ChiSquareQuantile(12, 0.9999), 39.1344, 1e-3);  // closed form for even dof
   EXPECT_NEAR(Tracker::ChiSquareQuantile(30, 0.99), 50.892, 1e-3);
 }
 
@@ -275,6 +275,145 @@ TEST(Tracker, StatisticsPerMotionClass) {
     EXPECT_LE(s.nees, 8.0);
     EXPECT_LE(s.outside, 0.01 * s.ok + 1);
   }
+}
+
+// First OK revolution at or after t_from (sweep index), and wrong OK poses, of a run.
+struct Recovery {
+  int first_ok_after = -1;
+  int wrong = 0;
+  int reinit = 0;
+};
+Recovery RunRecovery(const Trajectory& traj, int n, const RunOptions& ro, double t_from) {
+  auto p = MakeTracker();
+  SimOptions so;
+  so.seed = ro.seed;
+  Simulator sim(test::RefCal(), test::RefMap(), so);
+  Trajectory tr = [&](double t) {
+    Pose q = traj(t + ro.t_start);
+    if (ro.jump_at >= 0 && t >= ro.jump_at) q.T += Vec3(1.0, 0, 0);
+    return q;
+  };
+  const auto revs = sim.Run(tr, n);
+  Recovery rc;
+  int first_after = -1;
+  for (const auto& rev : revs) {
+    const double t = (rev.t0 - so.start_ns) * 1e-9;
+    if (ro.gap_at >= 0 && t >= ro.gap_at && t < ro.gap_at + ro.gap_s) continue;
+    std::vector<Observation> obs;
+    for (const auto& h : rev.hits) {
+      Observation o;
+      o.receiver_id = h.receiver_id;
+      o.landmark = test::RefMap().Find(h.receiver_id)->p;
+      std::string e;
+      EXPECT_TRUE(TimingToAngles(h, test::RefCal().omega, &o.theta[0], &o.theta[1], &e)) << e;
+      obs.push_back(o);
+    }
+    SolveResult r;
+    std::string st;
+    const SolveStatus s = p->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega, t, &r, &st);
+    rc.reinit += st.find("tracker(init)") != std::string::npos;
+    if (t >= t_from && first_after < 0) first_after = static_cast<int>(rev.sweep);
+    if (s != SolveStatus::OK) continue;
+    const Eigen::AngleAxisd aa(r.pose.C * rev.truth.C.transpose());
+    if ((r.pose.T - rev.truth.T).norm() > 0.01 || aa.angle() > 0.01) ++rc.wrong;
+    if (t >= t_from && rc.first_ok_after < 0) rc.first_ok_after = static_cast<int>(rev.sweep) - first_after;
+  }
+  return rc;
+}
+
+TEST(Tracker, ColdStartWhileMovingAt1mps) {
+  // Started part-way along the 1 m/s circle: the first OK pose within 3
+  // revolutions, and no wrong OK pose.
+  for (uint64_t seed : {1u, 2u, 3u, 4u, 5u}) {
+    RunOptions ro;
+    ro.seed = seed;
+    ro.t_start = 3.7 * seed;
+    const Recovery rc = RunRecovery(Circle(1.0), 60, ro, 0.0);
+    EXPECT_GE(rc.first_ok_after, 0) << seed;
+    EXPECT_LE(rc.first_ok_after, 2) << seed << ": revolutions before the first OK pose";
+    EXPECT_EQ(rc.wrong, 0) << seed;
+    EXPECT_EQ(rc.reinit, 1) << seed;
+  }
+}
+
+TEST(Tracker, ReinitialisesAfterAGap) {
+  // 2 s without data on the 0.5 m/s circle: a new track, OK again within 3 revolutions.
+  RunOptions ro;
+  ro.seed = 8;
+  ro.gap_at = 1.0;
+  ro.gap_s = 2.0;
+  const Recovery rc = RunRecovery(Circle(0.5), 150, ro, 3.0);
+  EXPECT_EQ(rc.reinit, 2);
+  EXPECT_GE(rc.first_ok_after, 0);
+  EXPECT_LE(rc.first_ok_after, 2);
+  EXPECT_EQ(rc.wrong, 0);
+}
+
+TEST(Tracker, ReinitialisesAfterAJump) {
+  // Kidnapped: 1 m away from one revolution to the next. The track is lost
+  // on that revolution, re-initialised from the chain, OK within 3.
+  for (const auto& traj : {Circle(0.5), Static(), StopAndGo()}) {
+    RunOptions ro;
+    ro.seed = 9;
+    ro.jump_at = 2.0;
+    const Recovery rc = RunRecovery(traj, 120, ro, 2.0);
+    EXPECT_EQ(rc.reinit, 2);
+    EXPECT_GE(rc.first_ok_after, 0);
+    EXPECT_LE(rc.first_ok_after, 2);
+    EXPECT_EQ(rc.wrong, 0);
+  }
+}
+
+TEST(Tracker, OutliersAreRejectedAndCounted) {
+  // 5 % of hits 1' (30 sigma) off while moving at 0.5 m/s: they are gated and
+  // counted (about as many as were injected), and the poses stay honest.
+  auto p = MakeTracker();
+  RunOptions ro;
+  ro.seed = 12;
+  ro.outlier_fraction = 0.05;
+  const int n = 240;
+  const ClassStats s = RunClass(Circle(0.5), n, ro, p.get());
+  const double injected = 0.05 * 12 * n;
+  EXPECT_GT(s.rejected, 0.7 * injected);
+  EXPECT_LT(s.rejected, 1.3 * injected);
+  EXPECT_EQ(s.wrong, 0);
+  EXPECT_GE(s.ok, 0.95 * s.revs);
+  EXPECT_LT(s.nees, 8.0);
+}
+
+TEST(Tracker, TrackerOnlyWithFewReceivers) {
+  // Two receivers per revolution cannot give a single-revolution pose; the
+  // tracker keeps going on them with an honest (growing) covariance.
+  auto p = MakeTracker();
+  SimOptions so;
+  so.seed = 4;
+  Simulator sim(test::RefCal(), test::RefMap(), so);
+  const auto revs = sim.Run(Circle(0.2), 90);
+  int ok_two = 0;
+  for (const auto& rev : revs) {
+    std::vector<Observation> obs;
+    for (const auto& h : rev.hits) {
+      Observation o;
+      o.receiver_id = h.receiver_id;
+      o.landmark = test::RefMap().Find(h.receiver_id)->p;
+      std::string e;
+      ASSERT_TRUE(TimingToAngles(h, test::RefCal().omega, &o.theta[0], &o.theta[1], &e));
+      obs.push_back(o);
+    }
+    if (rev.sweep >= 60 && obs.size() > 2) obs.resize(2);
+    SolveResult r;
+    std::string st;
+    const SolveStatus s = p->Solve(obs.data(), static_cast<int>(obs.size()), test::RefCal().omega,
+                                   (rev.t0 - so.start_ns) * 1e-9, &r, &st);
+    if (rev.sweep >= 60) {
+      EXPECT_EQ(st, "tracker");
+      if (s == SolveStatus::OK) {
+        ++ok_two;
+        EXPECT_LT((r.pose.T - rev.truth.T).norm(), 5 * std::sqrt(r.covariance.topLeftCorner<3, 3>().trace()) + 1e-4);
+      }
+    }
+  }
+  EXPECT_GT(ok_two, 0);
 }
 
 }  // namespace

@@ -52,6 +52,7 @@
 #include <lps/simulator.h>
 #include <lps/solver.h>
 #include <lps/timing.h>
+#include <lps/tracker.h>
 
 #include <dlfcn.h>
 
@@ -486,6 +487,61 @@ void BM_Pipeline(benchmark::State& st, Pipeline* pl, const Scenario* sc, bool at
   ReportTally(st, t);
 }
 
+// lps::Tracker alone, one revolution per iteration (predict + gated iterated
+// EKF update, default options) on consecutive revolutions of the moving
+// path. A new track is started from the truth when the trajectory restarts
+// (one Initialize per kRevs revolutions, counted in `inits`).
+void BM_Tracker(benchmark::State& st, const Scenario* sc) {
+  if (sc->revs.empty()) {
+    st.SkipWithError("no revolution with enough visible receivers");
+    return;
+  }
+  Tracker tr{TrackerOptions()};
+  SolveResult r;
+  r.message.reserve(1024);
+  SolveInput in;
+  in.calib = &sc->cal;
+  in.landmarks = sc->map;
+  in.omega = sc->cal.omega;
+  double t_off = 0;
+  const double span = sc->revs.back().t + sc->cal.PeriodSeconds();
+  auto step = [&](const Rev& rv) {
+    in.obs = rv.obs.data();
+    in.num_obs = static_cast<int>(rv.obs.size());
+    const double t = rv.t + t_off;
+    if (tr.NeedsSeed(t) || tr.Update(in, t, &r) == Tracker::Outcome::kLost) {
+      tr.Initialize(in, t, rv.truth, nullptr, &r);
+      return true;
+    }
+    return false;
+  };
+  for (const Rev& rv : sc->revs) step(rv);  // warm-up
+  t_off += span + 1.0;
+  Tally t;
+  int64_t inits = 0, rejected = 0, manoeuvres = 0;
+  size_t i = 0;
+  AllocWindow aw;
+  for (auto _ : st) {
+    const Rev& rv = sc->revs[i];
+    if (++i == sc->revs.size()) {
+      i = 0;
+      t_off += span + 1.0;
+    }
+    inits += step(rv);
+    benchmark::DoNotOptimize(r.pose);
+    t.Add(r, rv.truth);
+    rejected += r.hits_rejected;
+    manoeuvres += r.manoeuvre;
+  }
+  aw.Report(st, st.iterations());
+  ReportTally(st, t);
+  const double d = st.iterations() > 0 ? static_cast<double>(st.iterations()) : 1.0;
+  st.counters["inits"] = static_cast<double>(inits) / d;
+  st.counters["rejected"] = static_cast<double>(rejected) / d;
+  st.counters["manoeuvres"] = static_cast<double>(manoeuvres) / d;
+  st.counters["receivers"] = static_cast<double>(sc->revs[0].obs.size());
+}
+
 // Forward model: both hit angles of every receiver of a revolution (ToBody + HitAngles).
 void BM_HitAngles(benchmark::State& st, const Scenario* sc) {
   size_t i = 0;
@@ -628,6 +684,9 @@ int Setup(int* argc, char** argv) {
     benchmark::RegisterBenchmark(("HitAngles/" + std::to_string(n)).c_str(), BM_HitAngles, sc);
     benchmark::RegisterBenchmark(("TimingToAngles/" + std::to_string(n)).c_str(), BM_TimingToAngles, sc);
     benchmark::RegisterBenchmark(("FinalizeResult/" + std::to_string(n)).c_str(), BM_FinalizeResult, sc);
+    benchmark::RegisterBenchmark(("Tracker/moving/" + std::to_string(n)).c_str(), BM_Tracker,
+                                 GetScenario("moving", n))
+        ->Unit(benchmark::kMicrosecond);
   }
   // Solvers with paper variants are timed per variant (option -> values); the rest with their options.
   const std::map<std::string, std::pair<std::string, std::vector<std::string>>> variants = {
@@ -680,6 +739,7 @@ int Setup(int* argc, char** argv) {
     tx.chain = c;
     Config cfg = G->cfg;
     cfg.landmarks = G->pool;
+    cfg.tracking.estimator = TrackingOptions::Estimator::kChain;  // the chain on every revolution (Tracker/... above)
     auto pl = Pipeline::Create(G->host, tx, cfg, &err);
     if (!pl) {
       std::fprintf(stderr, "lps_bench_micro: chain: %s\n", err.c_str());
@@ -710,6 +770,23 @@ int Setup(int* argc, char** argv) {
           ->Unit(benchmark::kMicrosecond)
           ->UseManualTime()
           ->Iterations(90);
+    }
+  }
+  // The default estimator (the tracker, seeded by the configured chain) through lps::Pipeline.
+  {
+    TransmitterConfig tx = G->cfg.transmitters.at(0);
+    Config cfg = G->cfg;
+    cfg.landmarks = G->pool;
+    cfg.tracking.estimator = TrackingOptions::Estimator::kTracker;
+    if (auto pl = Pipeline::Create(G->host, tx, cfg, &err)) {
+      Pipeline* p = pl.get();
+      G->pipelines.push_back(std::move(pl));
+      for (int n : kReceivers)
+        benchmark::RegisterBenchmark(("Pipeline/tracker/moving/" + std::to_string(n)).c_str(), BM_Pipeline, p,
+                                     GetScenario("moving", n), false, nullptr)
+            ->Unit(benchmark::kMicrosecond);
+    } else {
+      std::fprintf(stderr, "lps_bench_micro: tracker: %s\n", err.c_str());
     }
   }
   return 0;

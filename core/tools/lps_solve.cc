@@ -30,12 +30,14 @@ double Percentile(std::vector<double> v, double p) {
 
 int main(int argc, char** argv) {
   CLI::App app{"lps_solve: solve timing CSV revolutions offline"};
-  std::string config, input, output, solver, plugin_dir, truth_path;
+  std::string config, input, output, solver, plugin_dir, truth_path, estimator;
   bool list = false, quiet = false;
   app.add_option("--config", config, "configuration YAML (default: the reference configuration)");
   app.add_option("--input,-i", input, "timing CSV");
   app.add_option("--output,-o", output, "pose CSV to write");
   app.add_option("--solver", solver, "solver or chain (a>b) for every transmitter, overriding the configuration");
+  app.add_option("--estimator", estimator, "tracker or chain, overriding the configuration's tracking.estimator")
+      ->check(CLI::IsMember({"tracker", "chain"}));
   app.add_option("--plugin-dir", plugin_dir, "solver plugin directory (default: configuration, then next to the binary)");
   app.add_option("--truth", truth_path, "truth CSV: print errors against it");
   app.add_flag("--list-solvers", list, "list the available solvers and exit");
@@ -67,6 +69,8 @@ int main(int argc, char** argv) {
     std::unique_ptr<lps::OmegaEstimator> omega;
   };
   std::map<int, Tx> txs;
+  if (estimator == "chain") cfg.tracking.estimator = lps::TrackingOptions::Estimator::kChain;
+  if (estimator == "tracker") cfg.tracking.estimator = lps::TrackingOptions::Estimator::kTracker;
   for (auto t : cfg.transmitters) {
     if (!solver.empty()) t.chain = lps::tools::SplitChain(solver);
     auto p = lps::Pipeline::Create(host, t, cfg, &err);
@@ -74,7 +78,8 @@ int main(int argc, char** argv) {
       std::cerr << "error: " << err << "\n";
       return 2;
     }
-    if (!quiet) std::cerr << "transmitter " << t.calib.id << ": chain " << p->ChainString() << "\n";
+    if (!quiet) std::cerr << "transmitter " << t.calib.id << ": chain " << p->ChainString()
+                          << (p->tracker() ? " (seeds the tracker)" : "") << "\n";
     txs[t.calib.id] = {std::move(p), std::make_unique<lps::OmegaEstimator>(t.calib.omega, t.calib.omega_tolerance)};
   }
 
