@@ -12,6 +12,8 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
+#include <sstream>
 
 namespace lps {
 namespace {
@@ -234,6 +236,47 @@ TEST(TrackerOptions, DefaultsAreValidAndBadValuesNamed) {
   o.gate_probability = 1.5;
   EXPECT_FALSE(o.IsValid(&e));
   EXPECT_NE(e.find("gate_probability"), std::string::npos) << e;
+}
+
+std::string ReferenceYaml() {
+  std::ifstream f(std::string(LPS_SOURCE_DIR) + "/config/lps.yaml");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+std::string Replace(std::string s, const std::string& a, const std::string& b) {
+  const size_t i = s.find(a);
+  EXPECT_NE(i, std::string::npos) << a;
+  if (i != std::string::npos) s.replace(i, a.size(), b);
+  return s;
+}
+
+TEST(TrackerOptions, ConfigKeysAndLocatedErrors) {
+  const std::string y = ReferenceYaml();
+  EXPECT_EQ(ParseConfig(y, "ref.yaml").tracking.estimator, TrackingOptions::Estimator::kTracker);
+  EXPECT_EQ(ParseConfig(Replace(y, "estimator: tracker", "estimator: chain"), "c.yaml").tracking.estimator,
+            TrackingOptions::Estimator::kChain);
+  const Config q = ParseConfig(Replace(y, "q_lin_jerk: 0.02", "q_lin_jerk: 0.5"), "q.yaml");
+  EXPECT_EQ(q.tracking.tracker.q_lin_jerk, 0.5);
+  auto error_of = [](const std::string& text) {
+    try {
+      ParseConfig(text, "bad.yaml");
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  std::string e = error_of(Replace(y, "estimator: tracker", "estimator: kalman"));
+  EXPECT_NE(e.find("tracking.estimator"), std::string::npos) << e;
+  EXPECT_NE(e.find("kalman"), std::string::npos) << e;
+  e = error_of(Replace(y, "q_lin_jerk: 0.02", "q_lin_jerk: -1"));
+  EXPECT_NE(e.find("bad.yaml:"), std::string::npos) << e;
+  EXPECT_NE(e.find("tracking.tracker.q_lin_jerk: q_lin_jerk must be > 0"), std::string::npos) << e;
+  e = error_of(Replace(y, "q_lin_jerk: 0.02", "q_lin_jerks: 0.02"));
+  EXPECT_NE(e.find("tracking.tracker.q_lin_jerks: unknown key"), std::string::npos) << e;
+  e = error_of(Replace(y, "iterations: 3", "iterations: three"));
+  EXPECT_NE(e.find("tracking.tracker.iterations: expected an integer"), std::string::npos) << e;
 }
 
 TEST(TrackerOptions, ChiSquareQuantile) {
