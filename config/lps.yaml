@@ -13,8 +13,8 @@ tracking:
   # refine_only_when_tracked below).
   estimator: tracker
   tracker:                # all optional; the defaults, tuned on the motion classes of docs/tracking.md
-    q_lin_jerk: 0.02      # m^2/s^5, white-noise jerk density: larger follows manoeuvres faster but averages less
-    q_ang_jerk: 0.02      # rad^2/s^5, the same for rotation
+    q_lin_jerk: 0.015     # m^2/s^5, white-noise jerk density: larger follows manoeuvres faster but averages less
+    q_ang_jerk: 0.015     # rad^2/s^5, the same for rotation
     gate_probability: 0.9999       # per-hit gate (two-sided, 1 dof: 3.9 sigma of the predicted innovation)
     nis_probability: 0.9999        # a revolution whose NIS is above this chi^2 quantile is a manoeuvre or a lost track
     soft_nis_probability: 0.95     # hits gated and NIS above this quantile: also try the manoeuvre
@@ -24,6 +24,7 @@ tracking:
     max_position_sigma_m: 0.001    # OK only when the pose's per-axis 1-sigma is at most these
     max_rotation_sigma_rad: 0.001
     min_ok_hits: 4                 # OK needs this many accepted hits in the revolution
+    min_track_revolutions: 3       # OK from the 3rd revolution of a track on (the seeded one is the 1st)
     lost_fraction: 0.5             # more hits than this fraction gated (of >= lost_min_hits) even after the retry: lost
     lost_min_hits: 6
     iterations: 3                  # Gauss-Newton iterations per revolution (init_iterations when starting a track)

@@ -74,6 +74,7 @@ TEST(TrackEval, OptionsAreValidated) {
 // bound, the NEES and the error convention together.
 TEST(TrackEval, StandingStillTheFrozenModelChainIsAtTheBound) {
   Config cfg = test::ReferenceConfig();
+  cfg.tracking.estimator = TrackingOptions::Estimator::kChain;  // the single-revolution chain itself
   SolverOptions ml("ml_refine");
   ml.Set("motion", "none");
   cfg.transmitters.at(0).solver_options["ml_refine"] = ml;
@@ -111,7 +112,14 @@ TEST(TrackEval, StandingStillTheFrozenModelChainIsAtTheBound) {
 // Today's default chain (motion: joint) while moving: the covariance is far
 // too small (issue 13's "before"); the harness must see it.
 TEST(TrackEval, MovingTheDefaultSingleRevolutionChainIsOverconfident) {
-  const TrackEvalResult r = Eval("circle_0.5", 300, false);
+  Config cfg = test::ReferenceConfig();
+  cfg.tracking.estimator = TrackingOptions::Estimator::kChain;  // the chain, not the default tracker
+  TrackEvalOptions o;
+  o.revolutions = 300;
+  o.noise_free_pass = false;
+  TrackEvalResult r;
+  std::string e;
+  ASSERT_TRUE(EvaluateTracking(test::Plugins(), cfg, Get("circle_0.5"), o, &r, &e)) << e;
   EXPECT_GT(r.mean_nees, 20.0);
   EXPECT_GT(r.gate_fraction, 0.2);
 }

@@ -257,7 +257,7 @@ TEST(TrackerOptions, ConfigKeysAndLocatedErrors) {
   EXPECT_EQ(ParseConfig(y, "ref.yaml").tracking.estimator, TrackingOptions::Estimator::kTracker);
   EXPECT_EQ(ParseConfig(Replace(y, "estimator: tracker", "estimator: chain"), "c.yaml").tracking.estimator,
             TrackingOptions::Estimator::kChain);
-  const Config q = ParseConfig(Replace(y, "q_lin_jerk: 0.02", "q_lin_jerk: 0.5"), "q.yaml");
+  const Config q = ParseConfig(Replace(y, "q_lin_jerk: 0.015", "q_lin_jerk: 0.5"), "q.yaml");
   EXPECT_EQ(q.tracking.tracker.q_lin_jerk, 0.5);
   auto error_of = [](const std::string& text) {
     try {
@@ -270,10 +270,10 @@ TEST(TrackerOptions, ConfigKeysAndLocatedErrors) {
   std::string e = error_of(Replace(y, "estimator: tracker", "estimator: kalman"));
   EXPECT_NE(e.find("tracking.estimator"), std::string::npos) << e;
   EXPECT_NE(e.find("kalman"), std::string::npos) << e;
-  e = error_of(Replace(y, "q_lin_jerk: 0.02", "q_lin_jerk: -1"));
+  e = error_of(Replace(y, "q_lin_jerk: 0.015", "q_lin_jerk: -1"));
   EXPECT_NE(e.find("bad.yaml:"), std::string::npos) << e;
   EXPECT_NE(e.find("tracking.tracker.q_lin_jerk: q_lin_jerk must be > 0"), std::string::npos) << e;
-  e = error_of(Replace(y, "q_lin_jerk: 0.02", "q_lin_jerks: 0.02"));
+  e = error_of(Replace(y, "q_lin_jerk: 0.015", "q_lin_jerks: 0.02"));
   EXPECT_NE(e.find("tracking.tracker.q_lin_jerks: unknown key"), std::string::npos) << e;
   e = error_of(Replace(y, "iterations: 3", "iterations: three"));
   EXPECT_NE(e.find("tracking.tracker.iterations: expected an integer"), std::string::npos) << e;

@@ -197,6 +197,7 @@ class Parser {
       int* value;
     };
     const I ints[] = {{"min_ok_hits", &o->min_ok_hits},
+                      {"min_track_revolutions", &o->min_track_revolutions},
                       {"manoeuvre_min_gated", &o->manoeuvre_min_gated},
                       {"lost_min_hits", &o->lost_min_hits},
                       {"iterations", &o->iterations},

@@ -105,6 +105,7 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(max_position_sigma_m > 0)) return fail("max_position_sigma_m must be > 0");
   if (!(max_rotation_sigma_rad > 0)) return fail("max_rotation_sigma_rad must be > 0");
   if (min_ok_hits < 1) return fail("min_ok_hits must be >= 1");
+  if (min_track_revolutions < 1) return fail("min_track_revolutions must be >= 1");
   if (manoeuvre_min_gated < 1) return fail("manoeuvre_min_gated must be >= 1");
   if (!(lost_fraction > 0 && lost_fraction <= 1)) return fail("lost_fraction must be in (0, 1]");
   if (lost_min_hits < 1) return fail("lost_min_hits must be >= 1");
@@ -375,6 +376,10 @@ void Tracker::Report(const FuseStats& s, int invalid, const std::string& why, So
     std::snprintf(buf, sizeof buf, "tracker: %d hits accepted (%d rejected), OK needs %d", s.accepted,
                   out->hits_rejected, opt_.min_ok_hits);
     out->Fail(SolveStatus::INSUFFICIENT_RECEIVERS, buf);
+  } else if (track_revolutions_ < opt_.min_track_revolutions) {
+    std::snprintf(buf, sizeof buf, "tracker: converging, revolution %d of a new track (OK from %d)",
+                  track_revolutions_, opt_.min_track_revolutions);
+    out->Fail(SolveStatus::NOT_CONVERGED, buf);
   } else if (sp > opt_.max_position_sigma_m || sr > opt_.max_rotation_sigma_rad) {
     std::snprintf(buf, sizeof buf, "tracker: converging, sigma %.3g m / %.3g rad above %.3g m / %.3g rad", sp, sr,
                   opt_.max_position_sigma_m, opt_.max_rotation_sigma_rad);
@@ -484,6 +489,7 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
   x_ = xn;
   P_ = Pn;
   t_ = t;
+  ++track_revolutions_;
   Report(s, invalid, why_, out);
   out->manoeuvre = manoeuvre;
   return Outcome::kTracked;
@@ -524,6 +530,7 @@ void Tracker::Initialize(const SolveInput& in, double t, const Pose& seed, const
   P_ = Pn;
   t_ = t;
   initialized_ = true;
+  track_revolutions_ = 1;
   Report(s, invalid, why_, out);
   out->manoeuvre = false;
 }

@@ -45,8 +45,8 @@ namespace lps {
 struct TrackerOptions {
   // White-noise jerk spectral densities (process noise): m^2/s^5 and rad^2/s^5.
   // Larger: follows manoeuvres faster, averages fewer revolutions (noisier).
-  double q_lin_jerk = 0.02;
-  double q_ang_jerk = 0.02;
+  double q_lin_jerk = 0.015;
+  double q_ang_jerk = 0.015;
   // Per-hit gate: a hit whose innovation is outside this two-sided
   // probability of N(0, H P H^T + sigma^2) is rejected (0.9999 = 3.9 sigma).
   double gate_probability = 0.9999;
@@ -67,6 +67,9 @@ struct TrackerOptions {
   double max_rotation_sigma_rad = 1e-3;
   // OK needs at least this many accepted hits in the revolution.
   int min_ok_hits = 4;
+  // OK from this revolution of a track on (1 = the seeded one): the first
+  // updates of a track are the least linear.
+  int min_track_revolutions = 3;
   // The track is lost when more than this fraction of a revolution's hits is
   // rejected (and at least lost_min_hits hits came).
   double lost_fraction = 0.5;
@@ -169,6 +172,7 @@ class Tracker {
   Mat18 P_ = Mat18::Identity();
   std::vector<Hit> hits_;
   int nhits_ = 0;
+  int track_revolutions_ = 0;
   std::string why_;
 };
 
