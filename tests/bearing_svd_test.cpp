@@ -387,7 +387,8 @@ TEST(BearingSvdPlugin, ChainThroughPipeline) {
   const std::regex chain_line(R"((\n[ \t]*)chain:[^\n]*)");
   ASSERT_TRUE(std::regex_search(text, chain_line));
   text = std::regex_replace(text, chain_line, "$1height_m: 1.1$1chain: [bearing_svd]", std::regex_constants::format_first_only);
-  const Config cfg = ParseConfig(text, "bearing_svd_test.yaml");
+  Config cfg = ParseConfig(text, "bearing_svd_test.yaml");
+  cfg.tracking.estimator = TrackingOptions::Estimator::kChain;  // the chain itself, on independent poses
   ASSERT_EQ(cfg.transmitters.size(), 1u);
   EXPECT_DOUBLE_EQ(cfg.transmitters[0].calib.height, 1.1);
   std::string e;
