@@ -25,7 +25,11 @@ const char* kPlanes = R"(
 )";
 
 std::string Yaml(const std::string& chain1, const std::string& chain2, const std::string& node = "") {
-  std::string y = "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntransmitters:\n";
+  // The dispatcher tests count poses per revolution as the single-revolution
+  // chain gives them (OK from the first revolution, independent revolutions):
+  // estimator chain. (With the default tracker the first two revolutions of a
+  // track are not OK.)
+  std::string y = "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntracking:\n  estimator: chain\ntransmitters:\n";
   y += "  - id: 1\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain1 + "\n";
   y += "  - id: 2\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain2 + "\n";
   y += R"(landmarks:

@@ -36,7 +36,11 @@ const char* kPlanes = R"(
 
 std::string Yaml(const std::string& chain1, const std::string& chain2, int domain, const std::string& extra2 = "",
                  const std::string& top = "") {
-  std::string y = top + "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntransmitters:\n";
+  // These tests compare the node with the single-revolution chain (stage
+  // names, OK from the first revolution, reloads that swap chains):
+  // estimator chain. The default tracker is exercised offline
+  // (tests/tracker_test.cpp, tests/track_eval_test.cpp).
+  std::string y = top + "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntracking:\n  estimator: chain\ntransmitters:\n";
   y += "  - id: 1\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain1 + "\n";
   y += "  - id: 2\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain2 + "\n" + extra2;
   y += R"(landmarks:
