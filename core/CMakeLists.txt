@@ -12,6 +12,7 @@ add_library(lps_core SHARED
   src/solver_options.cc
   src/status.cc
   src/timing.cc
+  src/tracker.cc
   src/track_eval.cc
   src/wmps_seed.cc
 )

@@ -8,6 +8,7 @@ lps_add_test(pipeline_test SOURCES pipeline_test.cpp)
 lps_add_test(tools_test SOURCES tools_test.cpp)
 target_compile_definitions(tools_test PRIVATE LPS_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
 add_dependencies(tools_test lps_sim lps_solve)
+lps_add_test(tracker_test SOURCES tracker_test.cpp)
 lps_add_test(motion_scenarios_test SOURCES motion_scenarios_test.cpp)
 # Tracking evaluation (issue 13). The harness tests run by default; the
 # "Must hold" acceptance tests (TrackingAcceptance.*, which fail against the
