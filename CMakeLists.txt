@@ -12,6 +12,10 @@ endif()
 option(LPS_BUILD_NODE "Build the DDS node and tools (needs Fast DDS)" ON)
 option(LPS_BUILD_TESTS "Build the test suites" ON)
 option(LPS_BUILD_BENCH "Build the benchmarks" ON)
+# libFuzzer harnesses (bench/fuzz/README.md). Clang only; instruments all the
+# project's code with ASan + UBSan + fuzzer coverage, so use a separate build
+# directory (build-fuzz) for it.
+option(LPS_FUZZ "Build the libFuzzer harnesses in bench/fuzz (clang; ASan+UBSan)" OFF)
 
 # Build-tree layout mirrors the install layout so that tools find their plugins
 # without flags: <prefix>/bin/<tool> and <prefix>/lib/lps/plugins/<plugin>.so
@@ -34,6 +38,17 @@ set(CMAKE_INSTALL_RPATH "$ORIGIN/../lib")
 # alternating runs; a few per cent, near this VM's noise (bench/README.md).
 add_compile_options(-fno-math-errno)
 
+if(LPS_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "LPS_FUZZ needs clang (CC=clang CXX=clang++), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  # Every project target gets fuzzer coverage + ASan + UBSan (UB aborts, so the
+  # fuzzer sees it); the harness executables add -fsanitize=fuzzer (libFuzzer's main).
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 add_library(lps_warnings INTERFACE)
 target_compile_options(lps_warnings INTERFACE -Wall -Wextra -Wpedantic)
 add_library(lps::warnings ALIAS lps_warnings)
@@ -51,6 +66,9 @@ endif()
 if(LPS_BUILD_BENCH)
   find_package(benchmark 1.7 REQUIRED)
   add_subdirectory(bench)
+endif()
+if(LPS_FUZZ)
+  add_subdirectory(bench/fuzz)
 endif()
 if(LPS_BUILD_TESTS)
   find_package(GTest 1.12 REQUIRED)
