@@ -2,6 +2,8 @@
 # The project's code is instrumented by the top-level LPS_FUZZ flags
 # (fuzzer-no-link, ASan, UBSan); the harnesses link libFuzzer's main.
 
+find_package(spdlog REQUIRED)
+
 set(LPS_FUZZ_CORPUS ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
 
 # lps_add_fuzzer(<name> SOURCES <src>... [LIBS <lib>...] MAX_LEN <n> [DICT <file>])
@@ -30,12 +32,49 @@ function(lps_add_fuzzer name)
 endfunction()
 
 lps_add_fuzzer(timing_csv SOURCES fuzz_timing_csv.cc MAX_LEN 512)
+set(_fuzz_targets fuzz_timing_csv)
 if(TARGET lps::node_core)
-  lps_add_fuzzer(config SOURCES fuzz_config.cc LIBS lps::node_core MAX_LEN 4096 DICT yaml.dict)
-  lps_add_fuzzer(sample SOURCES fuzz_sample.cc LIBS lps::node_core MAX_LEN 2048)
+  set(_node_core lps::node_core)
+  if(CMAKE_CXX_COMPILER_VERSION VERSION_LESS 16)
+    # clang < 16 cannot capture a structured binding in a lambda (C++20
+    # P1091), which node/src/dispatcher.cc does in Dispatcher::Stop. Here the
+    # fuzz build compiles lps_node_core's sources itself, dispatcher.cc from
+    # a copy in the build tree with that capture spelled as an init-capture
+    # (same meaning). node/src/dispatcher.cc is not touched; if the pattern
+    # is gone (fixed upstream), the copy is verbatim.
+    set(_src ${PROJECT_SOURCE_DIR}/node/src)
+    set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_src}/dispatcher.cc)
+    file(READ ${_src}/dispatcher.cc _disp)
+    string(REPLACE "w->idle_cv.wait(wl, [&] { return w->inline_calls == 0; });"
+                   "w->idle_cv.wait(wl, [wp = w.get()] { return wp->inline_calls == 0; });" _disp "${_disp}")
+    set(_copy ${CMAKE_CURRENT_BINARY_DIR}/dispatcher_clang14.cc)
+    set(_old "")
+    if(EXISTS ${_copy})
+      file(READ ${_copy} _old)
+    endif()
+    if(NOT _old STREQUAL _disp)
+      file(WRITE ${_copy} "${_disp}")
+    endif()
+    add_library(lps_fuzz_node_core SHARED
+      ${_src}/node_options.cc
+      ${_src}/validator.cc
+      ${_src}/health.cc
+      ${_copy}
+      ${_src}/node_core.cc
+      ${_src}/sim_source.cc)
+    target_include_directories(lps_fuzz_node_core PUBLIC ${PROJECT_SOURCE_DIR}/node/include)
+    target_link_libraries(lps_fuzz_node_core PUBLIC lps::core spdlog::spdlog Threads::Threads PRIVATE lps::warnings)
+    set(_node_core lps_fuzz_node_core)
+  endif()
+  lps_add_fuzzer(config SOURCES fuzz_config.cc LIBS ${_node_core} MAX_LEN 4096 DICT yaml.dict)
+  lps_add_fuzzer(sample SOURCES fuzz_sample.cc LIBS ${_node_core} MAX_LEN 2048)
   add_executable(fuzz_make_seeds fuzz_make_seeds.cc)
-  target_link_libraries(fuzz_make_seeds PRIVATE lps::core lps::node_core lps::warnings)
+  target_link_libraries(fuzz_make_seeds PRIVATE lps::core ${_node_core} lps::warnings)
+  list(APPEND _fuzz_targets fuzz_config fuzz_sample fuzz_make_seeds)
   target_compile_definitions(fuzz_make_seeds PRIVATE LPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 else()
   message(STATUS "LPS_FUZZ: LPS_BUILD_NODE is OFF: only fuzz_timing_csv (config and sample need lps_node_core)")
 endif()
+
+# Everything of the fuzz build: cmake --build build-fuzz --target lps_fuzz
+add_custom_target(lps_fuzz DEPENDS ${_fuzz_targets})
