@@ -45,6 +45,10 @@ bool ParseF(const std::string& s, double* v) {
   return true;
 }
 
+// Largest hub time accepted, ns (the year 2096; the node's validator uses
+// the same bound, lps_node/validator.h).
+constexpr int64_t kMaxTimeNs = 4000000000000000000LL;
+
 const char* kTimingHeader = "transmitter_id,sweep,receiver_id,t0_ns,t1_ns,t2_ns";
 const char* kTruthHeader = "transmitter_id,sweep,x,y,z,qw,qx,qy,qz";
 
@@ -79,6 +83,11 @@ bool ReadTimingCsv(const std::string& path, std::vector<TimedRevolution>* out, C
         if (!ParseI64(fields[i], &v[i])) what = std::string(names[i]) + " '" + fields[i] + "' is not an integer";
       if (what.empty() && (v[0] < 0 || v[0] > 2147483647)) what = "transmitter_id out of range";
       if (what.empty() && (v[2] < 0 || v[2] > 2147483647)) what = "receiver_id out of range";
+      // Hub times in [0, kMaxTimeNs]: any int64 would let t1 - t0 (and the
+      // solvers' t0 - origin) overflow (found by bench/fuzz).
+      for (int i = 3; i < 6 && what.empty(); ++i)
+        if (v[i] < 0 || v[i] > kMaxTimeNs)
+          what = std::string(names[i]) + " " + fields[i] + " out of range [0, 4e18]";
     }
     if (!what.empty()) {
       ++stats->skipped;
