@@ -4,6 +4,18 @@
 
 find_package(spdlog REQUIRED)
 
+# The solver plugins are Eigen loops: comparison tracing there (trace-cmp,
+# part of -fsanitize=fuzzer-no-link) made a solve ~7 ms and fuzz_sample
+# 22 exec/s, and guides nothing the harnesses' inputs decide. Edge coverage,
+# ASan and UBSan stay on.
+get_property(_plugins GLOBAL PROPERTY LPS_PLUGIN_TARGETS)
+foreach(t IN LISTS _plugins)
+  set_property(TARGET ${t} APPEND PROPERTY COMPILE_OPTIONS -fno-sanitize-coverage=trace-cmp)
+endforeach()
+if(TARGET lps_bearing_svd_core)
+  set_property(TARGET lps_bearing_svd_core APPEND PROPERTY COMPILE_OPTIONS -fno-sanitize-coverage=trace-cmp)
+endif()
+
 set(LPS_FUZZ_CORPUS ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
 
 # lps_add_fuzzer(<name> SOURCES <src>... [LIBS <lib>...] MAX_LEN <n> [DICT <file>])
@@ -31,7 +43,7 @@ function(lps_add_fuzzer name)
   set_tests_properties(${target}_smoke PROPERTIES TIMEOUT 300 LABELS fuzz)
 endfunction()
 
-lps_add_fuzzer(timing_csv SOURCES fuzz_timing_csv.cc MAX_LEN 512)
+lps_add_fuzzer(timing_csv SOURCES fuzz_timing_csv.cc MAX_LEN 1024)
 set(_fuzz_targets fuzz_timing_csv)
 if(TARGET lps::node_core)
   set(_node_core lps::node_core)

@@ -53,8 +53,8 @@ int main(int argc, char** argv) {
   {
     std::ostringstream os;
     lps::WriteTimingHeader(os);
-    for (int i = 0; i < 3; ++i) lps::WriteTimingRows(os, revs[i]);
-    Write(dir / "timing_csv" / "three_revolutions.csv", os.str());
+    for (int i = 0; i < 2; ++i) lps::WriteTimingRows(os, revs[i]);
+    Write(dir / "timing_csv" / "two_revolutions.csv", os.str());
   }
   {
     std::ostringstream os;  // one revolution with bad rows among good ones

@@ -13,8 +13,9 @@
 //     pipeline + health) fed with OnTiming: every sample must give exactly
 //     one published pose (solved or INVALID_INPUT), and the health counters
 //     must count every sample;
-//  3. the Dispatcher alone (no validator in front: defence in depth), in
-//     INLINE or, by flag bit 0, WORKER mode with a wait after each sample.
+//  3. the Dispatcher alone (no validator in front: defence in depth), fed
+//     the samples the validator rejected, in INLINE or, by flag bit 0,
+//     WORKER mode with a wait after each sample.
 // Every published pose is checked: a pose-carrying status has a finite
 // pose and covariance, a failure carries a message.
 #include "fuzz_util.h"
@@ -124,11 +125,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
 
   // 1. Validator.
   std::string why;
-  for (const auto& s : samples) {
+  std::vector<bool> rejected(samples.size());
+  for (size_t i = 0; i < samples.size(); ++i) {
     why.clear();
-    const auto r = env.validator->Check(s, &why);
-    if (r == lps::node::RejectReason::NONE)
-      Oracle(env, s);
+    const auto r = env.validator->Check(samples[i], &why);
+    rejected[i] = r != lps::node::RejectReason::NONE;
+    if (!rejected[i])
+      Oracle(env, samples[i]);
     else
       LPS_FUZZ_CHECK(!why.empty(), "rejected (%s) without a message", lps::node::ToString(r));
   }
@@ -165,8 +168,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
                             worker ? lps::node::DispatchMode::WORKER : lps::node::DispatchMode::INLINE, 0);
     d.SetPipeline(std::move(p));
     uint64_t submitted = 0;
-    for (const auto& s : samples) {
-      if (d.Submit(s)) ++submitted;
+    for (size_t i = 0; i < samples.size(); ++i) {
+      // Only what the validator rejects: accepted samples took this path in 2 already
+      // (and solves are the harness's main cost).
+      if (!rejected[i]) continue;
+      if (d.Submit(samples[i])) ++submitted;
       if (worker) LPS_FUZZ_CHECK(d.WaitIdle(std::chrono::seconds(10)), "dispatcher not idle after 10 s");
     }
     LPS_FUZZ_CHECK(d.WaitIdle(std::chrono::seconds(10)), "dispatcher not idle after 10 s");
