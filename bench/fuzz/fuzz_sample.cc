@@ -10,8 +10,9 @@
 //     against an independent oracle (ids, ranges, periods, strobe spread in
 //     128-bit arithmetic);
 //  2. NodeCore (validator + dispatcher, inline as in config/lps.yaml +
-//     pipeline + health) fed with OnTiming: every sample must give exactly
-//     one published pose (solved or INVALID_INPUT), and the health counters
+//     pipeline + health) fed with OnTiming: every sample of the configured
+//     transmitter must give exactly one published pose (solved or
+//     INVALID_INPUT), every other id none but a health count, and health
 //     must count every sample;
 //  3. the Dispatcher alone (no validator in front: defence in depth), fed
 //     the samples the validator rejected, in INLINE or, by flag bit 0,
@@ -145,12 +146,20 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     for (const auto& s : samples) core.OnTiming(s);
     LPS_FUZZ_CHECK(core.WaitIdle(std::chrono::seconds(10)), "node not idle after 10 s");
     const uint64_t n = samples.size();
-    // Inline dispatch (config/lps.yaml): one pose (solved or INVALID_INPUT) per sample, none lost.
-    LPS_FUZZ_CHECK(sink.published() == n, "%llu samples, %llu poses published",
-                   static_cast<unsigned long long>(n), static_cast<unsigned long long>(sink.published()));
+    uint64_t unknown = 0;
+    for (const auto& s : samples) unknown += s.transmitter_id != env.cfg.transmitters[0].calib.id;
+    // Inline dispatch (config/lps.yaml): one pose (solved or INVALID_INPUT) per sample of the
+    // configured transmitter, none lost; samples of other ids are only counted (issue 14: no
+    // pose, so that a storm of ids cannot use up the pose writer's instances).
+    LPS_FUZZ_CHECK(sink.published() == n - unknown, "%llu samples (%llu of unknown ids), %llu poses published",
+                   static_cast<unsigned long long>(n), static_cast<unsigned long long>(unknown),
+                   static_cast<unsigned long long>(sink.published()));
     const auto h = core.health().Snapshot();
     LPS_FUZZ_CHECK(h.samples_in == n, "health samples_in %llu for %llu samples",
                    static_cast<unsigned long long>(h.samples_in), static_cast<unsigned long long>(n));
+    LPS_FUZZ_CHECK(h.rejected_unknown_transmitter == unknown, "health: %llu unknown-id samples counted for %llu",
+                   static_cast<unsigned long long>(h.rejected_unknown_transmitter),
+                   static_cast<unsigned long long>(unknown));
     core.Stop();
   }
 
