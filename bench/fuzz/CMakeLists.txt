@@ -18,12 +18,15 @@ endif()
 
 set(LPS_FUZZ_CORPUS ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
 
-# lps_add_fuzzer(<name> SOURCES <src>... [LIBS <lib>...] MAX_LEN <n> [DICT <file>])
+# lps_add_fuzzer(<name> SOURCES <src>... [LIBS <lib>...] MAX_LEN <n> [DICT <file>] [SMOKE_RUNS <n>])
 # Builds fuzz_<name> and registers the ctest smoke run fuzz_<name>_smoke:
-# 2000 runs from the seeds in corpus/<name> (read only: new inputs go to the
-# build tree).
+# SMOKE_RUNS (default 2000) inputs from the seeds in corpus/<name> (read
+# only: new inputs go to the build tree).
 function(lps_add_fuzzer name)
-  cmake_parse_arguments(F "" "MAX_LEN;DICT" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(F "" "MAX_LEN;DICT;SMOKE_RUNS" "SOURCES;LIBS" ${ARGN})
+  if(NOT F_SMOKE_RUNS)
+    set(F_SMOKE_RUNS 2000)
+  endif()
   set(target fuzz_${name})
   add_executable(${target} ${F_SOURCES})
   target_link_libraries(${target} PRIVATE lps::core lps::warnings ${F_LIBS})
@@ -35,7 +38,7 @@ function(lps_add_fuzzer name)
   endif()
   set(out ${CMAKE_CURRENT_BINARY_DIR}/smoke_corpus/${name})
   file(MAKE_DIRECTORY ${out})
-  set(args -runs=2000 -max_len=${F_MAX_LEN} -seed=1)
+  set(args -runs=${F_SMOKE_RUNS} -max_len=${F_MAX_LEN} -seed=1)
   if(F_DICT)
     list(APPEND args -dict=${CMAKE_CURRENT_SOURCE_DIR}/${F_DICT})
   endif()
@@ -79,7 +82,8 @@ if(TARGET lps::node_core)
     set(_node_core lps_fuzz_node_core)
   endif()
   lps_add_fuzzer(config SOURCES fuzz_config.cc LIBS ${_node_core} MAX_LEN 4096 DICT yaml.dict)
-  lps_add_fuzzer(sample SOURCES fuzz_sample.cc LIBS ${_node_core} MAX_LEN 2048)
+  # ~7 ms of CPU per input (solves under ASan/UBSan): 300 inputs, not 2000.
+  lps_add_fuzzer(sample SOURCES fuzz_sample.cc LIBS ${_node_core} MAX_LEN 2048 SMOKE_RUNS 300)
   add_executable(fuzz_make_seeds fuzz_make_seeds.cc)
   target_link_libraries(fuzz_make_seeds PRIVATE lps::core ${_node_core} lps::warnings)
   list(APPEND _fuzz_targets fuzz_config fuzz_sample fuzz_make_seeds)

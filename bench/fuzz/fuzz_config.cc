@@ -54,7 +54,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
                    t.calib.omega);
   try {
     const lps::node::NodeOptions o = lps::node::ParseNodeOptions(cfg);
-    LPS_FUZZ_CHECK(o.max_hits >= 1 && o.max_hits <= 64 && o.queue_depth >= 1, "node options out of range");
+    LPS_FUZZ_CHECK(o.max_hits >= 1 && o.max_hits <= lps::node::kMaxHitsLimit && o.queue_depth >= 1, "node options out of range");
   } catch (const lps::ConfigError& e) {
     LPS_FUZZ_CHECK(std::string(e.what()).find("node") != std::string::npos, "node error without field: %s", e.what());
   }
