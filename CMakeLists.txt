@@ -25,6 +25,10 @@ if(LPS_SANITIZE)
     add_compile_options(-fno-sanitize-recover=undefined)
   endif()
 endif()
+# libFuzzer harnesses (bench/fuzz/README.md). Clang only; instruments all the
+# project's code with ASan + UBSan + fuzzer coverage, so use a separate build
+# directory (build-fuzz) for it.
+option(LPS_FUZZ "Build the libFuzzer harnesses in bench/fuzz (clang; ASan+UBSan)" OFF)
 
 # Build-tree layout mirrors the install layout so that tools find their plugins
 # without flags: <prefix>/bin/<tool> and <prefix>/lib/lps/plugins/<plugin>.so
@@ -47,6 +51,17 @@ set(CMAKE_INSTALL_RPATH "$ORIGIN/../lib")
 # alternating runs; a few per cent, near this VM's noise (bench/README.md).
 add_compile_options(-fno-math-errno)
 
+if(LPS_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "LPS_FUZZ needs clang (CC=clang CXX=clang++), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  # Every project target gets fuzzer coverage + ASan + UBSan (UB aborts, so the
+  # fuzzer sees it); the harness executables add -fsanitize=fuzzer (libFuzzer's main).
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 add_library(lps_warnings INTERFACE)
 target_compile_options(lps_warnings INTERFACE -Wall -Wextra -Wpedantic $<$<BOOL:${LPS_WERROR}>:-Werror>)
 add_library(lps::warnings ALIAS lps_warnings)
@@ -64,6 +79,9 @@ endif()
 if(LPS_BUILD_BENCH)
   find_package(benchmark 1.7 REQUIRED)
   add_subdirectory(bench)
+endif()
+if(LPS_FUZZ)
+  add_subdirectory(bench/fuzz)
 endif()
 if(LPS_BUILD_TESTS)
   find_package(GTest 1.12 REQUIRED)

@@ -33,3 +33,4 @@ add_test(NAME lps_sim_scenario_smoke
                  --timing ${CMAKE_CURRENT_BINARY_DIR}/sim_scenario_smoke.csv)
 set_tests_properties(lps_sim_scenario_smoke PROPERTIES TIMEOUT 60
                      PASS_REGULAR_EXPRESSION "lps_sim: 140 revolutions, .* scenario gap_circle_0.5")
+lps_add_test(fuzz_regressions_test SOURCES fuzz_regressions_test.cpp)

@@ -147,7 +147,8 @@ void Dispatcher::Remove(int id) {
     std::unique_lock<std::mutex> wl(w->m);
     w->stop = true;
     w->cv.notify_one();
-    w->idle_cv.wait(wl, [&] { return w->inline_calls == 0; });
+    // Init-capture, not [&]: clang < 16 cannot capture a structured binding (the fuzz build).
+    w->idle_cv.wait(wl, [wp = w.get()] { return wp->inline_calls == 0; });
   }
   if (w->thread.joinable()) w->thread.join();
   std::lock_guard<std::mutex> g(w->warm_m);  // a warm-up of w in flight ends first
@@ -264,7 +265,8 @@ void Dispatcher::Stop() {
     std::unique_lock<std::mutex> wl(w->m);
     w->stop = true;
     w->cv.notify_one();
-    w->idle_cv.wait(wl, [&] { return w->inline_calls == 0; });
+    // Init-capture, not [&]: clang < 16 cannot capture a structured binding (the fuzz build).
+    w->idle_cv.wait(wl, [wp = w.get()] { return wp->inline_calls == 0; });
   }
   for (auto& [id, w] : ws)
     if (w->thread.joinable()) w->thread.join();
