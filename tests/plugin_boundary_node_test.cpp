@@ -35,7 +35,10 @@ class Collector : public PoseSink {
 };
 
 std::string Yaml(const std::string& dispatch) {
+  // estimator chain: the throwing stage's status reaches each pose directly.
   return "plugin_dir: " + std::string(LPS_THROWING_PLUGIN_DIR) + R"(
+tracking:
+  estimator: chain
 transmitters:
   - id: 1
     rev_per_s: 30

@@ -107,6 +107,7 @@ TEST(PluginBoundary, PipelineKeepsServingAfterAThrowingStage) {
   Config cfg = test::ReferenceConfig();
   cfg.transmitters[0].chain = {"test_throwing"};
   cfg.transmitters[0].solver_options.clear();  // options of solvers this host does not have
+  cfg.tracking.estimator = TrackingOptions::Estimator::kChain;  // the chain's stage statuses, one per revolution
   std::string e;
   auto p = Pipeline::Create(ThrowingHost(), cfg.transmitters[0], cfg, &e);
   ASSERT_TRUE(p) << e;

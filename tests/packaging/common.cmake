@@ -49,7 +49,7 @@ endfunction()
 function(lps_solve_chain bin work chain csv)
   lps_run(out ${CMAKE_COMMAND} -E env --unset=LPS_PLUGIN_DIR --unset=LPS_CONFIG
           ${bin}/lps_solve --input ${work}/timing.csv --output ${csv} --truth ${work}/truth.csv
-          --solver ${chain} --quiet)
+          --solver ${chain} --estimator chain --quiet)
 endfunction()
 
 # lps_expect_ok_rows(<csv> <chain> <min_ok>): at least <min_ok> rows OK with
