@@ -579,7 +579,9 @@ int main(int argc, char** argv) {
   // ---- 4. Tracking (issue 13) ----
   {
     md << "\n## Tracking: continuous motion through the default pipeline (issue 13)\n\n"
-       << "The configuration's Pipeline (chain `";
+       << "The configuration's Pipeline (estimator `"
+       << (cfg.tracking.estimator == TrackingOptions::Estimator::kTracker ? "tracker" : "chain")
+       << "`, seeded by the chain `";
     std::string chain_name;
     for (size_t i = 0; i < tx0.chain.size(); ++i) chain_name += (i ? ">" : "") + tx0.chain[i];
     md << chain_name << "`, tracking as configured), built through PluginHost as the node builds it, over each "
@@ -595,9 +597,9 @@ int main(int argc, char** argv) {
           "cold start) to the first OK pose. Issue 13 requires ratio <= 1.5 (1.1 at rest; tests/track_eval_test.cpp asserts both ratios), NEES in [4.5, 8], "
           "gate <= 1 %, 0 wrong, OK >= 98 % (95 % dirty), noise-free <= 0.05 mm, first OK within 3. Hits across the "
           "strobe are simulated (a hit belongs to the latest strobe before it): turning anticlockwise a plane "
-          "now and then hits a receiver twice in one revolution, which is then reported twice, and today's chain "
-          "rejects such a revolution (INVALID_INPUT, duplicate receiver): turn_90 has 30 of its 360 revolutions so, "
-          "circle_1.0 26 of 600. (The sections above simulate without it: SimOptions::hits_across_strobe off.)\n\n"
+          "now and then hits a receiver twice in one revolution, which is then reported twice (turn_90 has 30 of its 360 "
+          "revolutions so, circle_1.0 26 of 600): the tracker uses each hit at its own instant, while the "
+          "single-revolution chain (estimator: chain) rejects such a revolution (INVALID_INPUT, duplicate receiver). (The sections above simulate without it: SimOptions::hits_across_strobe off.)\n\n"
        << "| class | motion | revs | pos ratio | rot ratio | mean NEES | gate % | OK % | wrong | worst (mm) | "
           "noise-free (mm) | first OK (start; events) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     json tr = json::array();

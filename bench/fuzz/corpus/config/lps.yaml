@@ -1,6 +1,6 @@
 # LPS reference configuration: the wMPS paper's hardware (Huang et al., IEEE TIM
 # 2015) as transmitter 1 and its six surveyed landmarks as receivers 1-6
-# (DESIGN.md §1). Every tool uses this file when no --config is given.
+# (docs/model.md). Every tool uses this file when no --config is given.
 #
 # Units: metres, radians unless a key says otherwise (_deg, _arcsec, _s).
 

@@ -1,4 +1,4 @@
-# Two transmitters with the wMPS paper's hardware (DESIGN.md §1) sweeping the
+# Two transmitters with the wMPS paper's hardware (docs/model.md) sweeping the
 # same six landmarks, each with its own solver chain: the live demo's and the
 # node tests' example of many transmitters (keyed instances of lps/timing and
 # lps/pose). Edit a chain and send SIGHUP to lps_node to swap it at run time.
