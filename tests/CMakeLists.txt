@@ -6,3 +6,5 @@ foreach(fragment solvers_tests ml_tests bearing_tests node_tests bench_tests plu
     include(${CMAKE_CURRENT_SOURCE_DIR}/${fragment}.cmake)
   endif()
 endforeach()
+# Last: it sets properties on the tests registered above.
+include(${CMAKE_CURRENT_SOURCE_DIR}/sanitizer_env.cmake)

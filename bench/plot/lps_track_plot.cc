@@ -73,7 +73,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   const double t0 = 0, t1 = recs.back()->t_s;
-  if (title.empty()) title = sc.description + " via " + r.chain;
+  if (title.empty())
+    title = sc.description + " via " +
+            (cfg.tracking.estimator == lps::TrackingOptions::Estimator::kTracker ? "the tracker seeded by " : "") +
+            r.chain;
   char summary[300];
   std::snprintf(summary, sizeof summary,
                 "after the 1 s warm-up: pos RMSE / static CRLB %.2f, mean NEES %.1f (ideal 6), %.1f %% of OK poses "

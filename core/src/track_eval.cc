@@ -46,9 +46,7 @@ bool RunPass(const PluginHost& host, const Config& cfg, const TransmitterConfig&
   const std::vector<SimRevolution> revs = SimulateScenario(sc, cal, cfg.landmarks, &so, opt.revolutions);
   std::unique_ptr<Pipeline> pipe = Pipeline::Create(host, tx, cfg, error);
   if (!pipe) return false;
-  if (chain)
-    *chain = (cfg.tracking.estimator == TrackingOptions::Estimator::kTracker ? "tracker seeded by " : "chain ") +
-             pipe->ChainString();
+  if (chain) *chain = pipe->ChainString();
   OmegaEstimator omega_est(cal.omega, cal.omega_tolerance);
   std::vector<bool> restarted(sc.events.size(), false);
   std::vector<Observation> obs;
