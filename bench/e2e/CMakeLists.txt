@@ -10,6 +10,11 @@ add_executable(lps_bench_echo lps_bench_echo.cc)
 target_link_libraries(lps_bench_echo PRIVATE lps::dds_types lps::warnings CLI11::CLI11)
 
 add_executable(lps_bench_e2e lps_bench_e2e.cc)
+# GCC 12 + ASan: a -Wmaybe-uninitialized false positive inside libstdc++'s <regex>
+# (see tests/bearing_tests.cmake); not an error in sanitizer builds.
+if(LPS_SANITIZE)
+  set_source_files_properties(lps_bench_e2e.cc PROPERTIES COMPILE_OPTIONS -Wno-error=maybe-uninitialized)
+endif()
 target_link_libraries(lps_bench_e2e PRIVATE lps::core lps::dds_types lps::warnings CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 add_dependencies(lps_bench_e2e lps_bench_echo)
