@@ -184,6 +184,18 @@ TEST_F(ValidatorTest, AcceptsASimulatedRevolution) {
   EXPECT_EQ(Check(good_), RejectReason::NONE) << why_;
 }
 
+TEST_F(ValidatorTest, AcceptsAHitCarriedAcrossTheStrobe) {
+  // Motion can carry one plane's hit of a receiver into the same revolution
+  // twice (hits across the strobe): the receiver then appears in two rows that
+  // share the strobe and the other plane's time. That is normal, not a
+  // duplicate; the whole revolution must not be rejected for it.
+  TimingSample s = good_;
+  TimingHit again = s.hits[0];
+  again.t1 += 1000;  // plane 1 once more, 1 us later; plane 2's time repeated
+  s.hits.push_back(again);
+  EXPECT_EQ(Check(s), RejectReason::NONE) << why_;
+}
+
 TEST_F(ValidatorTest, RejectsEachKindWithAMessage) {
   const double period = PeriodNs(60 * kPi);
   struct Case {
@@ -205,6 +217,17 @@ TEST_F(ValidatorTest, RejectsEachKindWithAMessage) {
       {"strobes disagree", [](TimingSample& s) { for (auto* t : {&s.hits[1].t0, &s.hits[1].t1, &s.hits[1].t2}) *t += 5000; },
        RejectReason::BAD_TIMESTAMP},
       {"too many hits", [](TimingSample& s) { s.hits.resize(65, s.hits[0]); }, RejectReason::TOO_MANY_HITS},
+      {"receiver repeated with the same times", [](TimingSample& s) { s.hits.push_back(s.hits[0]); },
+       RejectReason::DUPLICATE_RECEIVER},
+      {"receiver three times",
+       [](TimingSample& s) {
+         TimingHit a = s.hits[0], b = s.hits[0];
+         a.t1 += 1000;
+         b.t1 += 2000;
+         s.hits.push_back(a);
+         s.hits.push_back(b);
+       },
+       RejectReason::DUPLICATE_RECEIVER},
   };
   for (const auto& c : cases) {
     TimingSample s = good_;

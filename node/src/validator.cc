@@ -59,10 +59,20 @@ RejectReason SampleValidator::Check(const TimingSample& s, std::string* why) con
     const TimingHit& h = s.hits[i];
     if (!receivers_.count(h.receiver_id))
       return Reject(RejectReason::UNKNOWN_RECEIVER, why, "receiver %lld is not in the landmark map", h.receiver_id);
-    for (long long j = 0; j < i; ++j)
-      if (s.hits[j].receiver_id == h.receiver_id)
+    // A receiver may appear twice when motion carried one plane's hit across
+    // the strobe (docs/tracking.md): the two rows share the strobe and one
+    // plane time and differ in the other. The tracker uses every hit at its own
+    // instant; anything else (identical rows, both times different, a third
+    // row) is a duplicate.
+    int seen = 0;
+    for (long long j = 0; j < i; ++j) {
+      const TimingHit& o = s.hits[j];
+      if (o.receiver_id != h.receiver_id) continue;
+      const bool crossing = o.t0 == h.t0 && ((o.t1 == h.t1) != (o.t2 == h.t2));
+      if (!crossing || ++seen > 1)
         return Reject(RejectReason::DUPLICATE_RECEIVER, why, "receiver %lld appears at hits %lld and %lld",
                       h.receiver_id, j, i);
+    }
   }
   for (long long i = 0; i < n; ++i) {
     const TimingHit& h = s.hits[i];
