@@ -745,7 +745,8 @@ TEST(Dispatcher, UnknownReceiverIsCountedAsItsOwnReason) {
   s2.hits[0].t1 = s2.hits[0].t0 - 1;
   ASSERT_TRUE(d.Submit(s2));
   ASSERT_TRUE(d.WaitIdle(std::chrono::seconds(10)));
-  const auto* t = health.Snapshot().Find(1);
+  const auto snap = health.Snapshot();  // Find points into it: keep it alive
+  const auto* t = snap.Find(1);
   ASSERT_TRUE(t);
   EXPECT_EQ(t->rejected_for(RejectReason::UNKNOWN_RECEIVER), 1u);
   EXPECT_EQ(t->rejected_for(RejectReason::TIME_OUT_OF_RANGE), 1u);

@@ -29,14 +29,19 @@ GuardedSolver::GuardedSolver(std::unique_ptr<Solver> inner, std::shared_ptr<Plug
     : inner_(std::move(inner)), counters_(std::move(counters)) {}
 
 SolveStatus GuardedSolver::Solve(const SolveInput& in, SolveResult* out) noexcept {
-  const char* what = nullptr;
+  // The message is built inside the handler: the exception object (and the
+  // string its what() points to) is destroyed when the handler ends (ASan
+  // found the read after that).
   try {
     return inner_->Solve(in, out);
   } catch (const std::exception& e) {
-    what = e.what();
+    return Fail(e.what(), out);
   } catch (...) {
-    what = nullptr;
+    return Fail(nullptr, out);
   }
+}
+
+SolveStatus GuardedSolver::Fail(const char* what, SolveResult* out) noexcept {
   exceptions_.fetch_add(1, std::memory_order_relaxed);
   if (counters_) counters_->solve.fetch_add(1, std::memory_order_relaxed);
   g_process_exceptions.fetch_add(1, std::memory_order_relaxed);

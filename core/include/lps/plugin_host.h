@@ -43,6 +43,11 @@ class GuardedSolver final : public Solver {
   GuardedSolver(std::unique_ptr<Solver> inner, std::shared_ptr<PluginExceptionCounters> counters);
   const char* name() const override { return inner_->name(); }
   SolveStatus Solve(const SolveInput& in, SolveResult* out) noexcept override;
+ private:
+  // Counts the exception and sets INTERNAL_ERROR with a message naming it (`what` may be null).
+  SolveStatus Fail(const char* what, SolveResult* out) noexcept;
+
+ public:
 
   uint64_t exceptions() const { return exceptions_.load(std::memory_order_relaxed); }
   Solver* inner() const { return inner_.get(); }
