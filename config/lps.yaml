@@ -17,9 +17,12 @@ tracking:
     q_ang_jerk: 0.015     # rad^2/s^5, the same for rotation
     gate_probability: 0.9999       # per-hit gate (two-sided, 1 dof: 3.9 sigma of the predicted innovation)
     nis_probability: 0.9999        # a revolution whose NIS is above this chi^2 quantile is a manoeuvre or a lost track
-    soft_nis_probability: 0.95     # hits gated and NIS above this quantile: also try the manoeuvre
-    manoeuvre_inflation: 1000      # process-noise factor of the manoeuvre retry
-    manoeuvre_min_gated: 3         # this many gated hits (and >= 25 %) also try the manoeuvre
+    soft_nis_probability: 0.95     # NIS above this quantile: also try the manoeuvre models, kept if more likely
+    manoeuvre_prior: 0.05          # prior probability of a manoeuvre in a revolution (the likelihood-ratio threshold)
+    accel_step_sigma: 0.5          # m/s^2, the acceleration-step manoeuvre: jump of the acceleration at the strobe
+    ang_accel_step_sigma: 0.5      # rad/s^2, the same for the angular acceleration
+    manoeuvre_inflation: 1000      # process-noise factor of the last-resort manoeuvre (neither nominal nor step fits)
+    manoeuvre_min_gated: 3         # this many gated hits (and >= 25 %): the revolution is not explained
     max_gap_s: 0.5                 # a revolution this long after the previous one starts a new track
     max_position_sigma_m: 0.001    # OK only when the pose's per-axis 1-sigma is at most these
     max_rotation_sigma_rad: 0.001
@@ -27,6 +30,7 @@ tracking:
     min_track_revolutions: 3       # OK from the 3rd revolution of a track on (the seeded one is the 1st)
     lost_fraction: 0.5             # more hits than this fraction gated (of >= lost_min_hits) even after the retry: lost
     lost_min_hits: 6
+    lost_unexplained_revolutions: 3  # this many unexplained revolutions in a row (flagged each): lost
     iterations: 3                  # Gauss-Newton iterations per revolution (init_iterations when starting a track)
     init_iterations: 10
     init_position_sigma_m: 0.05    # a new track's prior: the seed pose's 1-sigma, and the motion's (started at zero)

@@ -12,24 +12,14 @@ lps_add_test(tracker_test SOURCES tracker_test.cpp)
 lps_add_test(motion_scenarios_test SOURCES motion_scenarios_test.cpp)
 # Tracking evaluation (issue 13). The harness tests run in track_eval_test;
 # issue 13's "Must hold" acceptance tests (TrackingAcceptance.*, one per motion
-# class, against the default tracker) run as tracking_acceptance. Stop-and-go
-# is a known miss of the tracker today (1.1 % of OK poses outside the gate
-# against <= 1 %, 0.072 mm noise-free against <= 0.05 mm: acceleration steps
-# in mid-revolution; docs/tracking.md): it is registered on its own, only with
-# -DLPS_TRACKING_KNOWN_MISSES=ON, so that the suite stays green and the miss
-# stays visible and runnable.
+# class plus fixed-seed repeats of the hardest classes, against the default
+# tracker) run as tracking_acceptance.
 option(LPS_TRACKING_ACCEPTANCE "Register issue 13's tracking acceptance tests with ctest" ON)
-option(LPS_TRACKING_KNOWN_MISSES "Also register the acceptance classes the tracker misses today (stop-and-go)" OFF)
 lps_add_test(track_eval_test SOURCES track_eval_test.cpp TIMEOUT 120)
 set_tests_properties(track_eval_test PROPERTIES ENVIRONMENT "GTEST_FILTER=-TrackingAcceptance.*")
 if(LPS_TRACKING_ACCEPTANCE)
-  add_test(NAME tracking_acceptance COMMAND track_eval_test
-           --gtest_filter=TrackingAcceptance.*:-TrackingAcceptance.StopAndGo)
+  add_test(NAME tracking_acceptance COMMAND track_eval_test --gtest_filter=TrackingAcceptance.*)
   set_tests_properties(tracking_acceptance PROPERTIES TIMEOUT 300 LABELS tracking_acceptance)
-endif()
-if(LPS_TRACKING_KNOWN_MISSES)
-  add_test(NAME tracking_acceptance_stop_and_go COMMAND track_eval_test --gtest_filter=TrackingAcceptance.StopAndGo)
-  set_tests_properties(tracking_acceptance_stop_and_go PROPERTIES TIMEOUT 300 LABELS tracking_acceptance)
 endif()
 if(TARGET lps_track_plot)
   # The error/envelope plot of a short run: a PNG is written (its content is not checked).

@@ -174,7 +174,7 @@ TEST(TrackingAcceptance, Circle02) { Accept("circle_0.2", 450); }
 TEST(TrackingAcceptance, Circle05) { Accept("circle_0.5", 450); }
 TEST(TrackingAcceptance, Circle10) { Accept("circle_1.0", 450); }
 TEST(TrackingAcceptance, FigureEight) { Accept("figure_eight_0.5", 450); }
-TEST(TrackingAcceptance, StopAndGo) { Accept("stop_and_go", 480); }
+TEST(TrackingAcceptance, StopAndGo) { Accept("stop_and_go", 0); }  // the whole 25 s: 4 cycles of 4 steps
 TEST(TrackingAcceptance, Turn30) { Accept("turn_30", 450); }
 TEST(TrackingAcceptance, Turn90) { Accept("turn_90", 450); }
 TEST(TrackingAcceptance, DirtyCircle) { Accept("dirty_circle_0.5", 450); }
@@ -183,6 +183,68 @@ TEST(TrackingAcceptance, Blocked20) { Accept("blocked20_circle_0.5", 450); }
 TEST(TrackingAcceptance, Gap) { Accept("gap_circle_0.5", 0); }
 TEST(TrackingAcceptance, Jump) { Accept("jump_circle_0.5", 0); }
 TEST(TrackingAcceptance, ColdStart) { Accept("cold_start_circle_0.5", 0); }
+
+// The classes that were hardest to get right, again with 6 other seeds each
+// (the whole scenario): each run on its own within the bounds. Stop-and-go:
+// acceleration steps of 1 m/s^2 (the acceleration-step manoeuvre model);
+// dirty: a seed pose spoiled by an outlier once started a track that followed
+// a wrong pose with a subset of the hits, 0.64 m off (the unexplained-
+// revolution rule); jump: the first poses of a new track were overconfident,
+// 8 of 28 outside the gate (the young-track batch fit).
+TEST(TrackingAcceptance, HardClassesOverSeeds) {
+  for (const char* name : {"stop_and_go", "dirty_circle_0.5", "jump_circle_0.5"}) {
+    for (int k = 1; k <= 6; ++k) {
+      MotionScenario sc = Get(name);
+      sc.sim.seed += 1000 * k;
+      TrackEvalOptions o;
+      o.noise_free_pass = false;
+      TrackEvalResult r;
+      std::string e;
+      ASSERT_TRUE(EvaluateTracking(test::Plugins(), test::ReferenceConfig(), sc, o, &r, &e)) << e;
+      SCOPED_TRACE(std::string(name) + " seed +" + std::to_string(1000 * k));
+      EXPECT_LE(r.gate_fraction, 0.01);
+      EXPECT_GE(r.mean_nees, 4.5);
+      EXPECT_LE(r.mean_nees, 8.0);
+      EXPECT_EQ(r.wrong, 0);
+      EXPECT_GE(r.ok_fraction, sc.dirty ? 0.95 : 0.98);
+      EXPECT_LE(r.pos_ratio_per_rev, 1.5);
+    }
+  }
+}
+
+// After a re-initialisation the first OK poses carry an honest covariance:
+// over 20 seeds of the 1 m jump, the poses 2 and 3 revolutions after the
+// event (the first ones that can be OK) are inside the 99.9 % gate but for
+// chance (expected 0.04 of 40; before the young-track batch fit: 10 of 57).
+TEST(TrackingAcceptance, FirstPosesOfANewTrackAreHonest) {
+  int n = 0, outside = 0;
+  double nees = 0;
+  for (int k = 0; k < 20; ++k) {
+    MotionScenario sc = Get("jump_circle_0.5");
+    sc.sim.seed += 1000 * k;
+    TrackEvalOptions o;
+    o.noise_free_pass = false;
+    o.keep_records = true;
+    TrackEvalResult r;
+    std::string e;
+    ASSERT_TRUE(EvaluateTracking(test::Plugins(), test::ReferenceConfig(), sc, o, &r, &e)) << e;
+    ASSERT_EQ(r.events.size(), 1u);
+    size_t ev = r.records.size();
+    for (size_t i = 0; i < r.records.size(); ++i)
+      if (std::fabs(r.records[i].t_s - r.events[0].t_s) < 1e-6) ev = i;
+    ASSERT_LT(ev + 3, r.records.size());
+    for (size_t d = 2; d <= 3; ++d) {
+      const TrackRecord& x = r.records[ev + d];
+      if (x.status != SolveStatus::OK) continue;
+      ++n;
+      nees += x.nees;
+      outside += x.nees > kChi2Gate6Dof999;
+    }
+  }
+  EXPECT_GE(n, 36);
+  EXPECT_LE(outside, 1);
+  EXPECT_LT(nees / n, 9.0);
+}
 
 }  // namespace
 }  // namespace lps

@@ -287,6 +287,33 @@ TEST(TrackerOptions, ChiSquareQuantile) {
   EXPECT_NEAR(Tracker::ChiSquareQuantile(30, 0.99), 50.892, 1e-3);
 }
 
+TEST(Tracker, ASeedThatDoesNotExplainItsRevolutionStartsNoTrack) {
+  // A seed pose 0.5 m off (a single-revolution solve spoiled by an outlier)
+  // cannot be reconciled with its own revolution under the new track's
+  // prior (5 cm): no track starts from it, the result says why, and the
+  // next revolution seeds again. The true seed starts one.
+  const Pose truth = MakePose(Vec3(2.2, 3.2, 1.2), 0.5);
+  const std::vector<Observation> obs = test::ObservationsAt(truth);
+  SolveInput in;
+  in.calib = &test::RefCal();
+  in.landmarks = &test::RefMap();
+  in.obs = obs.data();
+  in.num_obs = static_cast<int>(obs.size());
+  in.omega = test::RefCal().omega;
+  Tracker tr{TrackerOptions()};
+  Pose bad = truth;
+  bad.T += Vec3(0.3, -0.4, 0);
+  SolveResult r;
+  tr.Initialize(in, 1.0, bad, nullptr, &r);
+  EXPECT_FALSE(tr.initialized());
+  EXPECT_EQ(r.status, SolveStatus::HIGH_RESIDUAL);
+  EXPECT_NE(r.message.find("seed does not explain"), std::string::npos) << r.message;
+  EXPECT_TRUE(tr.NeedsSeed(1.0 + 1 / 30.0));
+  tr.Initialize(in, 1.0, truth, nullptr, &r);
+  EXPECT_TRUE(tr.initialized());
+  EXPECT_EQ(r.status, SolveStatus::NOT_CONVERGED);  // converging: OK from the 3rd revolution
+}
+
 TEST(Tracker, NoiseFreeExactOnMovingPaths) {
   // sigma = 0: the model error of the tracker alone (issue 13: <= 0.05 mm RMS).
   const char* names[] = {"circle 1.0", "figure eight", "stop-and-go", "turn 90"};

@@ -190,6 +190,9 @@ class Parser {
                          {"nis_probability", &o->nis_probability},
                          {"soft_nis_probability", &o->soft_nis_probability},
                          {"manoeuvre_inflation", &o->manoeuvre_inflation},
+                         {"manoeuvre_prior", &o->manoeuvre_prior},
+                         {"accel_step_sigma", &o->accel_step_sigma},
+                         {"ang_accel_step_sigma", &o->ang_accel_step_sigma},
                          {"max_gap_s", &o->max_gap_s},
                          {"max_position_sigma_m", &o->max_position_sigma_m},
                          {"max_rotation_sigma_rad", &o->max_rotation_sigma_rad},
@@ -208,6 +211,7 @@ class Parser {
                       {"min_track_revolutions", &o->min_track_revolutions},
                       {"manoeuvre_min_gated", &o->manoeuvre_min_gated},
                       {"lost_min_hits", &o->lost_min_hits},
+                      {"lost_unexplained_revolutions", &o->lost_unexplained_revolutions},
                       {"iterations", &o->iterations},
                       {"init_iterations", &o->init_iterations}};
     std::set<std::string> allowed;

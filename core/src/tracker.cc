@@ -106,9 +106,14 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(max_rotation_sigma_rad > 0)) return fail("max_rotation_sigma_rad must be > 0");
   if (min_ok_hits < 1) return fail("min_ok_hits must be >= 1");
   if (min_track_revolutions < 1) return fail("min_track_revolutions must be >= 1");
+  if (!(accel_step_sigma > 0 && std::isfinite(accel_step_sigma))) return fail("accel_step_sigma must be > 0");
+  if (!(ang_accel_step_sigma > 0 && std::isfinite(ang_accel_step_sigma)))
+    return fail("ang_accel_step_sigma must be > 0");
+  if (!(manoeuvre_prior > 0 && manoeuvre_prior <= 0.5)) return fail("manoeuvre_prior must be in (0, 0.5]");
   if (manoeuvre_min_gated < 1) return fail("manoeuvre_min_gated must be >= 1");
   if (!(lost_fraction > 0 && lost_fraction <= 1)) return fail("lost_fraction must be in (0, 1]");
   if (lost_min_hits < 1) return fail("lost_min_hits must be >= 1");
+  if (lost_unexplained_revolutions < 1) return fail("lost_unexplained_revolutions must be >= 1");
   if (iterations < 1 || iterations > 50) return fail("iterations must be in [1, 50]");
   if (init_iterations < 1 || init_iterations > 100) return fail("init_iterations must be in [1, 100]");
   const double s[] = {init_position_sigma_m, init_rotation_sigma_rad, init_velocity_sigma,
@@ -157,8 +162,11 @@ Tracker::Tracker(const TrackerOptions& o) : opt_(o) {
   }
   opt_.iterations = std::clamp(opt_.iterations, 1, 50);
   opt_.init_iterations = std::clamp(opt_.init_iterations, 1, 100);
-  hits_.resize(128);
+  hits_.resize(kYoungRevolutions * 128);
+  young_.resize(kYoungRevolutions * 128);
   why_.reserve(256);
+  const double pm = std::clamp(opt_.manoeuvre_prior, 1e-12, 0.5);
+  manoeuvre_penalty_ = 2.0 * std::log((1 - pm) / pm);
 }
 
 bool Tracker::NeedsSeed(double t) const {
@@ -269,7 +277,8 @@ void Tracker::Evaluate(const TransmitterCalibration& cal, const State& x, double
     h.H.segment<3>(15) = t2 * hrJ;
     // Process noise between the strobe and the hit (not in the state): the
     // pose at t_m wanders by q tau^5 / 20 per axis.
-    const double t5 = tau * tau * tau * tau * tau / 20.0;
+    const double at = std::fabs(tau);  // hits of earlier revolutions (young-track batch) have tau < 0
+    const double t5 = at * at * at * at * at / 20.0;
     h.var = s2 + t5 * (ql * hn.squaredNorm() + qa * hr.squaredNorm());
   }
 }
@@ -332,6 +341,19 @@ Tracker::FuseStats Tracker::Fuse(const TransmitterCalibration& cal, const State&
   Eigen::LLT<Mat18, Eigen::Upper> la(A);
   if (la.info() != Eigen::Success) return st;
   const Mat18 Ainv = la.solve(Mat18::Identity());
+  // -2 log of the revolution's marginal likelihood (Laplace approximation at
+  // the optimum, constants dropped): the cost, plus log det(P0 A) =
+  // log det(Corr) + log det(A) in scaled coordinates, plus the hits' log
+  // variances; a gated hit counts as if it had been at the gate.
+  double logdet = 0;
+  for (int i = 0; i < kDim; ++i)
+    logdet += 2.0 * (std::log(llt.matrixL()(i, i)) + std::log(la.matrixU()(i, i)));
+  for (int j = 0; j < nhits_; ++j) {
+    const Hit& h = hits_[j];
+    logdet += std::log(h.var);
+    if (!h.accepted) logdet += gate_chi2_;
+  }
+  st.nll = st.nis + logdet;
   Mat18 Pn = D.asDiagonal() * Ainv * D.asDiagonal();
   *P = 0.5 * (Pn + Pn.transpose());
   *x = xi;
@@ -428,6 +450,8 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
   const double dt = t - t_;
   int invalid = 0;
   CollectHits(in, &invalid, &why_);
+  if (track_revolutions_ < std::min(opt_.min_track_revolutions, kYoungRevolutions) && nyoung_ > 0)
+    return UpdateYoung(cal, t, invalid, out);
   const Vec18 zero = Vec18::Zero();
   State xp = x_, xn;
   Mat18 Pp = P_, Pn;
@@ -443,56 +467,182 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
   // prediction, fuse, and while the revolution's NIS is implausible drop the
   // hit that is itself the most implausible after the fit (an outlier the
   // gate let through while the prediction was loose), at most max_drops.
-  auto attempt = [&](double qs) {
+  auto attempt = [&](double qs, bool step) {
     for (int j = 0; j < nhits_; ++j) hits_[j].accepted = true;
     xp = x_;
     Pp = P_;
     Predict(dt, qs, &xp, &Pp);
+    if (step) {
+      // An acceleration step at the strobe (a motor command): the linear and
+      // angular accelerations jump by N(0, step_sigma^2) per axis.
+      const double sl = opt_.accel_step_sigma, sa = opt_.ang_accel_step_sigma;
+      for (int k = 0; k < 3; ++k) {
+        Pp(12 + k, 12 + k) += sl * sl;
+        Pp(15 + k, 15 + k) += sa * sa;
+      }
+    }
     FuseStats f = Fuse(cal, xp, Pp, zero, true, opt_.iterations, qs, &xn, &Pn);
     for (int k = 0; k < 3 && f.ok && Implausible(f) && DropWorst(Pn); ++k)
       f = Fuse(cal, xp, Pp, zero, false, opt_.iterations, qs, &xn, &Pn);
     return f;
   };
-  FuseStats s = attempt(1.0);
+  auto implausible = [&](const FuseStats& f) { return lost(f) || Implausible(f); };
+  FuseStats s = attempt(1.0, false);
   bool manoeuvre = false;
-  const bool bad = lost(s) || Implausible(s) || suspicious(s);
-  if (bad || (s.rejected > 0 && s.accepted < static_cast<int>(soft_threshold_.size()) &&
-              s.nis > soft_threshold_[s.accepted])) {
-    // Maybe a manoeuvre: the same revolution with the process noise inflated.
-    // Taken when the nominal attempt is implausible, or when hits were gated
-    // and the rest still fit poorly (NIS above the soft_nis_probability
-    // quantile: a prediction lagging a jerk; a gated outlier leaves the rest
-    // fitting well) and the retry explains more hits.
-    const State x1 = xn;
-    const Mat18 P1 = Pn;
-    const FuseStats s1 = s;
-    s = attempt(opt_.manoeuvre_inflation);
-    manoeuvre = true;
-    const bool bad2 = lost(s) || Implausible(s);
-    if (!bad && (bad2 || s.rejected >= s1.rejected)) {
-      s = s1;  // the nominal attempt stands
-      xn = x1;
-      Pn = P1;
-      manoeuvre = false;
-    } else if (bad2) {
+  const bool bad = implausible(s) || suspicious(s);
+  const bool soft = s.accepted > 0 && s.accepted < static_cast<int>(soft_threshold_.size()) &&
+                    s.nis > soft_threshold_[s.accepted];
+  if (bad || soft) {
+    // Maybe a manoeuvre. The candidates are the nominal attempt, an
+    // acceleration step at the strobe, and (when neither explains the
+    // revolution, or many hits were gated) the process noise inflated over
+    // the whole state. A plausible candidate (NIS below the nis_probability
+    // quantile, not lost) replaces the current best when its marginal
+    // likelihood of the revolution, penalised by the prior odds of a
+    // manoeuvre, is higher, or when the best is implausible: a
+    // likelihood-ratio test in which each model's extra freedom costs its
+    // log-determinant and each gated hit costs the gate (each candidate
+    // gates against its own prediction).
+    bool best_ok = !implausible(s);
+    double best_score = s.nll;
+    State xb = xn;
+    Mat18 Pb = Pn;
+    FuseStats sb = s;
+    auto consider = [&](const FuseStats& f) {
+      if (implausible(f) || (best_ok && !(f.nll + manoeuvre_penalty_ < best_score))) return;
+      best_ok = true;
+      best_score = f.nll + manoeuvre_penalty_;
+      xb = xn;
+      Pb = Pn;
+      sb = f;
+      manoeuvre = true;
+    };
+    consider(attempt(1.0, true));
+    if (!best_ok || (!manoeuvre && suspicious(sb))) consider(attempt(opt_.manoeuvre_inflation, false));
+    if (!best_ok) {
       char buf[200];
       std::snprintf(buf, sizeof buf,
-                    "tracker: track lost (%d of %d hits rejected, NIS %.3g over %d hits even with the process noise "
-                    "x%g)",
+                    "tracker: track lost (%d of %d hits rejected, NIS %.3g over %d hits even with the process "
+                    "noise x%g)",
                     s.rejected, nhits_, s.nis, s.accepted, opt_.manoeuvre_inflation);
       out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
       out->hits_rejected = s.rejected + invalid;
       initialized_ = false;
       return Outcome::kLost;
     }
+    s = sb;
+    xn = xb;
+    Pn = Pb;
+  }
+  // Many hits gated even by the best model: the revolution is not explained
+  // (flagged below); several such revolutions in a row is a track that
+  // follows a wrong pose with a subset of the hits (a bad seed): lost.
+  const bool unexplained = suspicious(s);
+  suspicious_run_ = unexplained ? suspicious_run_ + 1 : 0;
+  if (suspicious_run_ >= opt_.lost_unexplained_revolutions) {
+    char buf[200];
+    std::snprintf(buf, sizeof buf, "tracker: track lost (%d revolutions in a row with %d or more of their hits gated)",
+                  suspicious_run_, std::max(opt_.manoeuvre_min_gated, 1));
+    out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
+    out->hits_rejected = s.rejected + invalid;
+    initialized_ = false;
+    return Outcome::kLost;
   }
   x_ = xn;
   P_ = Pn;
   t_ = t;
   ++track_revolutions_;
   Report(s, invalid, why_, out);
+  if (unexplained && out->status == SolveStatus::OK) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "tracker: %d of %d hits gated, the revolution is not explained by the track",
+                  s.rejected, nhits_);
+    out->status = SolveStatus::HIGH_RESIDUAL;
+    out->message = buf;
+  }
   out->manoeuvre = manoeuvre;
   return Outcome::kTracked;
+}
+
+void Tracker::KeepYoung(int n, double t) {
+  for (int j = 0; j < n; ++j) {
+    if (!hits_[j].accepted) continue;
+    if (nyoung_ >= static_cast<int>(young_.size())) young_.resize(young_.size() + 128);  // beyond 64 receivers only
+    young_[nyoung_] = hits_[j];
+    young_[nyoung_].tau += t;  // kept with its absolute time
+    ++nyoung_;
+  }
+}
+
+Tracker::Outcome Tracker::UpdateYoung(const TransmitterCalibration& cal, double t, int invalid, SolveResult* out) {
+  // The first revolutions of a track are fitted again together, from the
+  // new track's prior, rather than filtered: one revolution (2 hits per
+  // receiver) does not determine the 18 states, so the first update's
+  // linearisation point can be far off in its poorly observed directions
+  // (the motion), and a filter would carry that point's Jacobians on as a
+  // confident, biased prior. Their process noise (white jerk over a few
+  // revolutions) is left in the hit variances (|tau|^5 term).
+  const int ncur = nhits_;
+  if (static_cast<int>(hits_.size()) < ncur + nyoung_) hits_.resize(ncur + nyoung_);  // beyond 64 receivers only
+  for (int k = 0; k < nyoung_; ++k) {
+    hits_[ncur + k] = young_[k];
+    hits_[ncur + k].tau = young_[k].tau - t;
+  }
+  nhits_ = ncur + nyoung_;
+  State xp = x_, xn;
+  Mat18 Pp = P_, Pn;
+  Predict(t - t_, 1.0, &xp, &Pp);
+  Mat18 P0 = InitCovariance();
+  // The prior is centred at the prediction (the previous batch's estimate):
+  // its sigmas are orders of magnitude looser than the data.
+  const Vec18 zero = Vec18::Zero();
+  for (int j = 0; j < nhits_; ++j) hits_[j].accepted = true;
+  FuseStats s = Fuse(cal, xp, P0, zero, false, opt_.init_iterations, 1.0, &xn, &Pn);
+  for (int k = 0; k < 3 && s.ok && Implausible(s) && DropWorst(Pn); ++k)
+    s = Fuse(cal, xp, P0, zero, false, opt_.init_iterations, 1.0, &xn, &Pn);
+  // This revolution's share of the statistics.
+  int rejected = 0, receivers = 0;
+  for (int j = 0; j < ncur; ++j) {
+    const Hit& h = hits_[j];
+    if (!h.accepted) {
+      ++rejected;
+      continue;
+    }
+    bool seen = false;
+    for (int k = j - 1; k >= 0 && k >= j - 3; --k)
+      if (hits_[k].accepted && hits_[k].receiver_id == h.receiver_id) seen = true;
+    receivers += !seen;
+  }
+  if (!s.ok || Implausible(s) || (ncur >= opt_.lost_min_hits && rejected > opt_.lost_fraction * ncur)) {
+    char buf[200];
+    std::snprintf(buf, sizeof buf,
+                  "tracker: track lost while young (%d of %d hits of the revolution rejected, NIS %.3g over %d hits "
+                  "of %d revolutions)",
+                  rejected, ncur, s.nis, s.accepted, track_revolutions_ + 1);
+    out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
+    out->hits_rejected = rejected + invalid;
+    initialized_ = false;
+    return Outcome::kLost;
+  }
+  KeepYoung(ncur, t);
+  x_ = xn;
+  P_ = Pn;
+  t_ = t;
+  ++track_revolutions_;
+  s.rejected = rejected;
+  s.receivers = receivers;
+  suspicious_run_ = 0;
+  Report(s, invalid, why_, out);
+  out->manoeuvre = false;
+  return Outcome::kTracked;
+}
+
+Tracker::Mat18 Tracker::InitCovariance() const {
+  Vec18 sd;
+  sd << Vec3::Constant(opt_.init_position_sigma_m), Vec3::Constant(opt_.init_rotation_sigma_rad),
+      Vec3::Constant(opt_.init_velocity_sigma), Vec3::Constant(opt_.init_rate_sigma),
+      Vec3::Constant(opt_.init_accel_sigma), Vec3::Constant(opt_.init_ang_accel_sigma);
+  return sd.cwiseProduct(sd).asDiagonal();
 }
 
 void Tracker::Initialize(const SolveInput& in, double t, const Pose& seed, const Twist* seed_twist,
@@ -505,11 +655,7 @@ void Tracker::Initialize(const SolveInput& in, double t, const Pose& seed, const
   State x0;
   x0.p = seed.T;
   x0.C = seed.C;
-  Vec18 sd;
-  sd << Vec3::Constant(opt_.init_position_sigma_m), Vec3::Constant(opt_.init_rotation_sigma_rad),
-      Vec3::Constant(opt_.init_velocity_sigma), Vec3::Constant(opt_.init_rate_sigma),
-      Vec3::Constant(opt_.init_accel_sigma), Vec3::Constant(opt_.init_ang_accel_sigma);
-  const Mat18 P0 = sd.cwiseProduct(sd).asDiagonal();
+  const Mat18 P0 = InitCovariance();
   Vec18 d0 = Vec18::Zero();
   if (seed_twist) {
     d0.segment<3>(6) = seed_twist->v;
@@ -519,6 +665,7 @@ void Tracker::Initialize(const SolveInput& in, double t, const Pose& seed, const
   CollectHits(in, &invalid, &why_);
   State xn;
   Mat18 Pn;
+  for (int j = 0; j < nhits_; ++j) hits_[j].accepted = true;
   FuseStats s = Fuse(*in.calib, x0, P0, d0, false, opt_.init_iterations, 1.0, &xn, &Pn);
   for (int k = 0; k < 3 && s.ok && Implausible(s) && DropWorst(Pn); ++k)
     s = Fuse(*in.calib, x0, P0, d0, false, opt_.init_iterations, 1.0, &xn, &Pn);
@@ -526,11 +673,24 @@ void Tracker::Initialize(const SolveInput& in, double t, const Pose& seed, const
     out->Fail(SolveStatus::NOT_CONVERGED, "tracker: initialisation failed (information matrix not positive definite)");
     return;
   }
+  if (Implausible(s)) {
+    // The seed does not explain its own revolution (an outlier in the
+    // single-revolution solve): no track; the next revolution seeds again.
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "tracker: the seed does not explain the revolution (NIS %.3g over %d hits), no track",
+                  s.nis, s.accepted);
+    out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
+    out->hits_rejected = s.rejected + invalid;
+    return;
+  }
   x_ = xn;
   P_ = Pn;
   t_ = t;
   initialized_ = true;
+  nyoung_ = 0;
+  KeepYoung(nhits_, t);
   track_revolutions_ = 1;
+  suspicious_run_ = 0;
   Report(s, invalid, why_, out);
   out->manoeuvre = false;
 }

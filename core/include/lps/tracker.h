@@ -60,6 +60,16 @@ struct TrackerOptions {
   // revolution's hits were gated.
   double manoeuvre_inflation = 1000.0;
   int manoeuvre_min_gated = 3;
+  // Prior probability that a revolution is a manoeuvre, for the likelihood
+  // comparison of the nominal and the inflated model when the nominal NIS
+  // is unlikely but not implausible. Larger: switches to the manoeuvre model
+  // on weaker evidence (follows steps sooner, noisier at rest).
+  double manoeuvre_prior = 0.05;
+  // The acceleration-step manoeuvre: 1-sigma jump of the linear (m/s^2) and
+  // angular (rad/s^2) acceleration at the strobe, tried before the full
+  // inflation. Larger: explains harder steps, costs more evidence to take.
+  double accel_step_sigma = 0.5;
+  double ang_accel_step_sigma = 0.5;
   // A revolution this long (s) after the previous one starts a new track.
   double max_gap_s = 0.5;
   // OK only when the reported pose's per-axis 1-sigma is at most these.
@@ -74,6 +84,12 @@ struct TrackerOptions {
   // rejected (and at least lost_min_hits hits came).
   double lost_fraction = 0.5;
   int lost_min_hits = 6;
+  // A revolution in which even the best model gates max(manoeuvre_min_gated,
+  // 25 %) of the hits is not explained: flagged (HIGH_RESIDUAL); this many
+  // in a row and the track is lost (it follows a wrong pose with a subset of
+  // the hits). Smaller: drops a wrong track sooner, and a good one in bursts
+  // of outliers.
+  int lost_unexplained_revolutions = 3;
   // Gauss-Newton iterations of the update, when tracking and when initialising.
   int iterations = 3;
   int init_iterations = 10;
@@ -91,6 +107,8 @@ struct TrackerOptions {
 class Tracker {
  public:
   static constexpr int kDim = 18;
+  // At most this many first revolutions of a track are fitted as a batch.
+  static constexpr int kYoungRevolutions = 4;
   using Vec18 = Eigen::Matrix<double, kDim, 1>;
   using Mat18 = Eigen::Matrix<double, kDim, kDim>;
   using Row18 = Eigen::Matrix<double, 1, kDim>;
@@ -145,6 +163,7 @@ class Tracker {
   struct FuseStats {
     int accepted = 0, rejected = 0, receivers = 0, iterations = 0;
     double nis = 0, ss = 0;
+    double nll = 0;   // -2 log marginal likelihood of the revolution (model selection)
     bool ok = false;  // the information matrix was positive definite
   };
   // Prediction of (x_, P_) by dt with the process noise scaled by `q_scale`.
@@ -157,6 +176,11 @@ class Tracker {
   FuseStats Fuse(const TransmitterCalibration& cal, const State& x0, const Mat18& P0, const Vec18& delta0, bool gate,
                  int max_iterations, double q_scale, State* x, Mat18* P);
   bool Implausible(const FuseStats& f) const;
+  // The first revolutions of a track: a batch fit of all its hits (young_).
+  Outcome UpdateYoung(const TransmitterCalibration& cal, double t, int invalid, SolveResult* out);
+  // Appends the accepted hits among the first n of hits_ to young_ (absolute times).
+  void KeepYoung(int n, double t);
+  Mat18 InitCovariance() const;
   // Marks the accepted hit with the largest normalised residual after the fit
   // (above the gate) rejected; false when there is none.
   bool DropWorst(const Mat18& P_post);
@@ -164,6 +188,7 @@ class Tracker {
 
   TrackerOptions opt_;
   double gate_chi2_ = 0;
+  double manoeuvre_penalty_ = 0;  // 2 log((1 - prior) / prior)
   std::vector<double> nis_threshold_;   // by dof
   std::vector<double> soft_threshold_;  // by dof
   bool initialized_ = false;
@@ -171,8 +196,11 @@ class Tracker {
   State x_;
   Mat18 P_ = Mat18::Identity();
   std::vector<Hit> hits_;
+  std::vector<Hit> young_;  // the hits of a young track's revolutions, tau = absolute time
+  int nyoung_ = 0;
   int nhits_ = 0;
   int track_revolutions_ = 0;
+  int suspicious_run_ = 0;  // revolutions in a row with many hits gated
   std::string why_;
 };
 
