@@ -50,9 +50,10 @@ TEST_F(Tools, SimulateAndSolveWithTruth) {
   test::Csv csv;
   ASSERT_NO_FATAL_FAILURE(test::ReadCsv(P("p.csv"), &csv));
   ASSERT_EQ(csv.rows.size(), 40u);
-  EXPECT_EQ(csv.header.size(), 17u + 36u);
+  EXPECT_EQ(csv.header.size(), 17u + 36u + 1u);
   EXPECT_EQ(csv.header[4], "x");
-  EXPECT_EQ(csv.header.back(), "cov_35");
+  EXPECT_EQ(csv.header[17 + 35], "cov_35");
+  EXPECT_EQ(csv.header.back(), "hits_rejected");
   EXPECT_EQ(csv.rows[0][3], "closed_form_3pt>ml_refine");
 }
 
@@ -86,6 +87,46 @@ TEST_F(Tools, MalformedRowsAreReportedAndSkipped) {
   ASSERT_NO_FATAL_FAILURE(test::ReadCsv(P("p.csv"), &csv));
   ASSERT_GE(csv.rows.size(), 1u);
   EXPECT_EQ(csv.rows[0][2], "OK");
+}
+
+// Angular-rate input offline: lps_sim writes the gyro of the trajectory,
+// lps_solve --gyro feeds it to the tracker. Rotation error drops (the same
+// timings with and without the gyro, fixed seed); a broken gyro row is
+// reported with its line and skipped, the run goes on.
+TEST_F(Tools, GyroCsvImprovesRotationAndBadRowsAreReported) {
+  int st;
+  std::string out = Shell(Bin("lps_sim") + " --scenario circle_0.5 -n 240 --seed 5 --timing " + P("t.csv") +
+                              " --truth " + P("g.csv") + " --gyro " + P("w.csv"),
+                          &st);
+  ASSERT_EQ(st, 0) << out;
+  EXPECT_NE(out.find("gyro samples at 200 Hz"), std::string::npos) << out;
+  {
+    // Two broken rows appended: malformed, and earlier than the last one.
+    std::ofstream f(P("w.csv"), std::ios::app);
+    f << "1700000000000000000,0.1,abc,0\n";
+    f << "1700000000000000000,0.1,0.1,0\n";
+  }
+  auto rot_rms = [](const std::string& o) {
+    const size_t i = o.find("rotation RMS ");
+    return i == std::string::npos ? -1.0 : std::atof(o.c_str() + i + 13);
+  };
+  const std::string base = Bin("lps_solve") + " -q -i " + P("t.csv") + " -o " + P("p.csv") + " --truth " + P("g.csv");
+  const std::string without = Shell(base, &st);
+  ASSERT_EQ(st, 0) << without;
+  const std::string with = Shell(base + " --gyro " + P("w.csv"), &st);
+  ASSERT_EQ(st, 0) << with;
+  EXPECT_NE(with.find("w.csv:" + std::to_string(1 + 1601 + 1) + ": malformed gyro row"), std::string::npos) << with;
+  EXPECT_NE(with.find("not after the previous row's; skipped"), std::string::npos) << with;
+  EXPECT_NE(with.find("gyro: 1601 samples read"), std::string::npos) << with;
+  EXPECT_NE(with.find("2 malformed rows skipped"), std::string::npos) << with;
+  const double r0 = rot_rms(without), r1 = rot_rms(with);
+  ASSERT_GT(r0, 0) << without;
+  ASSERT_GT(r1, 0) << with;
+  EXPECT_LT(r1, 0.9 * r0) << without << with;
+  // A gyro on a transmitter that is not configured is refused at start.
+  const std::string bad = Shell(base + " --gyro " + P("w.csv") + " --gyro-transmitter 99", &st);
+  EXPECT_NE(st, 0);
+  EXPECT_NE(bad.find("--gyro-transmitter 99 is not in the configuration"), std::string::npos) << bad;
 }
 
 TEST_F(Tools, UnknownSolverListsAvailable) {

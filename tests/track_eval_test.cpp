@@ -212,6 +212,41 @@ TEST(TrackingAcceptance, HardClassesOverSeeds) {
   }
 }
 
+// Angular-rate input: a 200 Hz body-frame gyro, 0.002 rad/s white noise,
+// no bias. Rotation error drops by about a fifth (measured: rotation ratio
+// 0.65 -> 0.51 on the circles, docs/tracking.md), position a little, and the
+// covariance stays honest; noise-free, the gyro rows are exact too.
+TEST(TrackingAcceptance, GyroImprovesRotationAndStaysHonest) {
+  for (const char* name : {"circle_0.5", "stop_and_go", "turn_90"}) {
+    double without = 0, with = 0;
+    for (int g = 0; g < 2; ++g) {
+      for (int k = 0; k < 2; ++k) {
+        MotionScenario sc = Get(name);
+        sc.sim.seed += 1000 * k;
+        TrackEvalOptions o;
+        o.noise_free_pass = k == 0;
+        if (g) o.gyro_rate_hz = 200;
+        TrackEvalResult r;
+        std::string e;
+        ASSERT_TRUE(EvaluateTracking(test::Plugins(), test::ReferenceConfig(), sc, o, &r, &e)) << e;
+        SCOPED_TRACE(std::string(name) + (g ? " with" : " without") + " gyro, seed +" + std::to_string(1000 * k));
+        (g ? with : without) += r.rot_ratio_per_rev / 2;
+        if (!g) continue;
+        EXPECT_GE(r.mean_nees, 4.5);
+        EXPECT_LE(r.mean_nees, 8.0);
+        EXPECT_LE(r.gate_fraction, 0.01);
+        EXPECT_EQ(r.wrong, 0);
+        EXPECT_GE(r.ok_fraction, 0.98);
+        if (k == 0) {
+          EXPECT_GE(r.noise_free_pos_rms_mm, 0.0);
+          EXPECT_LE(r.noise_free_pos_rms_mm, 0.05);
+        }
+      }
+    }
+    EXPECT_LT(with, 0.85 * without) << name;
+  }
+}
+
 // After a re-initialisation the first OK poses carry an honest covariance:
 // over 20 seeds of the 1 m jump, the poses 2 and 3 revolutions after the
 // event (the first ones that can be OK) are inside the 99.9 % gate but for

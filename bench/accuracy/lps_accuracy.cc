@@ -653,6 +653,45 @@ int main(int argc, char** argv) {
       std::cerr << "tracking " << name << " done\n";
     }
     report["tracking"] = tr;
+    // ---- 4b. What angular-rate input buys ----
+    md << "\n### With a gyro (angular-rate input)\n\nThe same scenarios and seeds with a body-frame gyro at 200 Hz "
+          "(lps::SimulateGyro: the trajectory's exact rate, white noise 0.002 rad/s per sample and axis, no bias; "
+          "tracking.tracker.gyro_sigma 0.002), against the rows above without it. A gyro bias the tracker does not "
+          "know is not averaged out: docs/tracking.md gives the measured limit.\n\n"
+       << "| class | pos ratio (without) | rot ratio (without) | mean NEES | gate % | OK % | wrong | noise-free (mm) |\n"
+          "|---|---|---|---|---|---|---|---|\n";
+    json trg = json::array();
+    for (size_t i = 0; i < tracking_scenarios.size() && i < tr.size(); ++i) {
+      MotionScenario sc;
+      if (!MakeMotionScenario(tracking_scenarios[i], &sc, &err)) continue;
+      TrackEvalOptions to;
+      to.revolutions = tracking_revs;
+      to.gyro_rate_hz = 200;
+      to.gyro_sigma = 0.002;
+      Config gcfg = cfg;
+      gcfg.tracking.tracker.gyro_sigma = 0.002;
+      TrackEvalResult r;
+      if (!EvaluateTracking(host, gcfg, sc, to, &r, &err)) {
+        notes.push_back("tracking with gyro " + tracking_scenarios[i] + ": " + err);
+        continue;
+      }
+      const json& w = tr[i];
+      md << "| " << tracking_scenarios[i] << " | " << Fmt("%.2f", r.pos_ratio_per_rev) << " ("
+         << Fmt("%.2f", w["pos_ratio_per_rev"].get<double>()) << ") | " << Fmt("%.2f", r.rot_ratio_per_rev) << " ("
+         << Fmt("%.2f", w["rot_ratio_per_rev"].get<double>()) << ") | " << Fmt("%.1f", r.mean_nees) << " | "
+         << Fmt("%.1f", 100 * r.gate_fraction) << " | " << Fmt("%.1f", 100 * r.ok_fraction) << " | " << r.wrong
+         << " of " << r.ok << " | "
+         << (r.noise_free_pos_rms_mm >= 0 ? Fmt("%.3f", r.noise_free_pos_rms_mm) : std::string("-")) << " |\n";
+      trg.push_back({{"class", tracking_scenarios[i]},
+                     {"pos_ratio_per_rev", r.pos_ratio_per_rev},
+                     {"rot_ratio_per_rev", r.rot_ratio_per_rev},
+                     {"mean_nees", r.mean_nees},
+                     {"gate_fraction", r.gate_fraction},
+                     {"ok_fraction", r.ok_fraction},
+                     {"wrong", r.wrong},
+                     {"noise_free_mm", r.noise_free_pos_rms_mm}});
+    }
+    report["tracking_gyro"] = trg;
     md << "\nRegenerated with the whole report (the command at the top; `--tracking-scenarios NAME ...` and "
           "`--tracking-revs N` select and shorten). The error plot of one class with its reported +-3 sigma band: "
           "`build/bin/lps_track_plot --scenario circle_0.5 --out bench/plot/track_error_circle_0.5.png`.\n";

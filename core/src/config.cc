@@ -194,6 +194,7 @@ class Parser {
                          {"accel_step_sigma", &o->accel_step_sigma},
                          {"ang_accel_step_sigma", &o->ang_accel_step_sigma},
                          {"max_gap_s", &o->max_gap_s},
+                         {"gyro_sigma", &o->gyro_sigma},
                          {"max_position_sigma_m", &o->max_position_sigma_m},
                          {"max_rotation_sigma_rad", &o->max_rotation_sigma_rad},
                          {"lost_fraction", &o->lost_fraction},

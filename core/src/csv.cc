@@ -51,6 +51,7 @@ constexpr int64_t kMaxTimeNs = 4000000000000000000LL;
 
 const char* kTimingHeader = "transmitter_id,sweep,receiver_id,t0_ns,t1_ns,t2_ns";
 const char* kTruthHeader = "transmitter_id,sweep,x,y,z,qw,qx,qy,qz";
+const char* kRateHeader = "t_ns,wx,wy,wz";
 
 }  // namespace
 
@@ -142,6 +143,60 @@ bool ReadTruthCsv(const std::string& path, std::map<std::pair<int, int64_t>, Pos
   return true;
 }
 
+bool ReadRateCsv(const std::string& path, std::vector<TimedRate>* out, CsvReadStats* stats,
+                 const std::function<void(const std::string&)>& on_error, std::string* error) {
+  std::ifstream f(path);
+  if (!f) {
+    *error = path + ": cannot open gyro file";
+    return false;
+  }
+  std::string line;
+  if (!std::getline(f, line) || Split(line) != Split(kRateHeader)) {
+    *error = path + ":1: expected header '" + kRateHeader + "'";
+    return false;
+  }
+  int lineno = 1;
+  auto skip = [&](const std::string& what) {
+    ++stats->skipped;
+    if (on_error) on_error(path + ":" + std::to_string(lineno) + ": " + what + "; skipped");
+  };
+  while (std::getline(f, line)) {
+    ++lineno;
+    if (line.empty()) continue;
+    ++stats->rows;
+    const auto fl = Split(line);
+    TimedRate r;
+    bool ok = fl.size() == 4 && ParseI64(fl[0], &r.t_ns);
+    for (int i = 0; ok && i < 3; ++i) ok = ParseF(fl[1 + i], &r.w[i]);
+    if (!ok) {
+      skip("malformed gyro row (expected t_ns,wx,wy,wz)");
+      continue;
+    }
+    if (r.t_ns < 0 || r.t_ns > kMaxTimeNs) {
+      skip("t_ns " + fl[0] + " out of range");
+      continue;
+    }
+    if (r.w.cwiseAbs().maxCoeff() > 100) {
+      skip("rate above 100 rad/s");
+      continue;
+    }
+    if (!out->empty() && r.t_ns <= out->back().t_ns) {
+      skip("t_ns " + fl[0] + " not after the previous row's");
+      continue;
+    }
+    out->push_back(r);
+  }
+  return true;
+}
+
+void WriteRateHeader(std::ostream& os) { os << kRateHeader << '\n'; }
+
+void WriteRateRow(std::ostream& os, const TimedRate& r) {
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "%lld,%.9g,%.9g,%.9g\n", static_cast<long long>(r.t_ns), r.w.x(), r.w.y(), r.w.z());
+  os << buf;
+}
+
 void WriteTimingHeader(std::ostream& os) { os << kTimingHeader << '\n'; }
 
 void WriteTimingRows(std::ostream& os, const SimRevolution& rev) {
@@ -164,14 +219,14 @@ void WritePoseHeader(std::ostream& os) {
   os << "transmitter_id,sweep,status,solver,x,y,z,qw,qx,qy,qz,yaw_deg,pitch_deg,roll_deg,rms_residual_rad,"
         "receivers_used,solve_ns";
   for (int i = 0; i < 36; ++i) os << ",cov_" << i;
-  os << '\n';
+  os << ",hits_rejected\n";  // appended last: the columns before it keep their places
 }
 
 void WritePoseRow(std::ostream& os, int id, int64_t sweep, const SolveResult& r, const std::string& solver) {
   os << id << ',' << sweep << ',' << ToString(r.status) << ',' << solver;
   if (!HasPose(r.status)) {
     for (int i = 0; i < 13 + 36; ++i) os << ',';
-    os << '\n';
+    os << ',' << r.hits_rejected << '\n';
     return;
   }
   const auto q = r.pose.Quaternion();
@@ -189,7 +244,7 @@ void WritePoseRow(std::ostream& os, int id, int64_t sweep, const SolveResult& r,
       os << ',';
     }
   }
-  os << '\n';
+  os << ',' << r.hits_rejected << '\n';
 }
 
 }  // namespace lps

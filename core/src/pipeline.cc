@@ -111,7 +111,7 @@ SolveStatus Pipeline::RunStage(size_t i, const SolveInput& in) {
 }
 
 SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double t, SolveResult* out,
-                            std::string* stages) {
+                            std::string* stages, const RateSample* rates, int num_rates) {
   if (!tracker_) return RunChain(obs, n, omega, t, out, stages);
   const auto start = std::chrono::steady_clock::now();
   auto finish = [&]() {
@@ -125,6 +125,8 @@ SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double 
   in.obs = obs;
   in.num_obs = n;
   in.omega = omega;
+  in.rates = rates;
+  in.num_rates = rates ? num_rates : 0;
   if (stages) stages->clear();
   int lost_rejected = -1;
   std::string lost_why;

@@ -175,4 +175,30 @@ Pose CircleWeave::operator()(double t) const {
   return p;
 }
 
+Vec3 BodyRate(const Trajectory& traj, double t) {
+  const double h = 1e-5;
+  const Mat3 Ca = traj(t - h).C, Cb = traj(t + h).C;
+  const Eigen::AngleAxisd aa(Cb * Ca.transpose());
+  const Vec3 wn = aa.axis() * (aa.angle() / (2 * h));
+  return traj(t).C.transpose() * wn;
+}
+
+std::vector<TimedRate> SimulateGyro(const Trajectory& traj, double t_begin_s, double t_end_s, int64_t start_ns,
+                                    const GyroSimOptions& o) {
+  std::vector<TimedRate> out;
+  if (!(o.rate_hz > 0) || !(t_end_s > t_begin_s)) return out;
+  std::mt19937_64 rng(o.seed * 7919 + 17);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  const Vec3 bias = o.bias * Vec3(2, -1, 2) / 3.0;
+  for (double k = std::ceil(t_begin_s * o.rate_hz - 1e-9); k / o.rate_hz < t_end_s - 1e-12; k += 1) {
+    const double t = k / o.rate_hz;
+    TimedRate r;
+    r.t_ns = start_ns + static_cast<int64_t>(std::llround(t * 1e9));
+    r.w = BodyRate(traj, t) + bias;
+    for (int a = 0; a < 3; ++a) r.w[a] += o.sigma * n01(rng);
+    out.push_back(r);
+  }
+  return out;
+}
+
 }  // namespace lps

@@ -22,6 +22,8 @@ bool TrackEvalOptions::IsValid(std::string* error) const {
   if (!(chi2_gate > 0)) return fail("chi2_gate must be > 0");
   if (!(wrong_pos_m > 0) || !(wrong_rot_rad > 0)) return fail("wrong_pos_m and wrong_rot_rad must be > 0");
   if (transmitter_index < 0) return fail("transmitter_index must be >= 0");
+  if (!(gyro_rate_hz >= 0 && gyro_rate_hz <= 10000)) return fail("gyro_rate_hz must be in [0, 10000]");
+  if (!(gyro_sigma >= 0) || !(std::fabs(gyro_bias) < 1)) return fail("gyro_sigma must be >= 0, |gyro_bias| < 1");
   return true;
 }
 
@@ -51,6 +53,20 @@ bool RunPass(const PluginHost& host, const Config& cfg, const TransmitterConfig&
   std::vector<bool> restarted(sc.events.size(), false);
   std::vector<Observation> obs;
   std::vector<Vec3> pts;
+  std::vector<RateSample> rates;
+  std::vector<TimedRate> gyro;
+  if (opt.gyro_rate_hz > 0 && !revs.empty()) {
+    // Noise-free passes (sigma 0) get an exact gyro too.
+    GyroSimOptions go;
+    go.rate_hz = opt.gyro_rate_hz;
+    go.sigma = so.sigma > 0 ? opt.gyro_sigma : 0.0;
+    go.bias = so.sigma > 0 ? opt.gyro_bias : 0.0;
+    go.seed = so.seed;
+    gyro = SimulateGyro(sc.trajectory, static_cast<double>(revs.front().t0 - so.start_ns) * 1e-9,
+                        static_cast<double>(revs.back().t0 - so.start_ns) * 1e-9 + 2 * kTwoPi / cal.omega,
+                        so.start_ns, go);
+  }
+  size_t next_rate = 0;
   SolveResult r;
   r.message.reserve(256);
   for (const SimRevolution& rev : revs) {
@@ -82,7 +98,20 @@ bool RunPass(const PluginHost& host, const Config& cfg, const TransmitterConfig&
     rec.t_s = t;
     rec.scored = t >= opt.warmup_s - 1e-9;
     rec.receivers = static_cast<int>(obs.size());
-    rec.status = pipe->Solve(obs.data(), static_cast<int>(obs.size()), omega, t, &r, nullptr);
+    rates.clear();
+    {
+      // This revolution's samples: [t0, t0 + one period).
+      const int64_t t_end = rev.t0 + static_cast<int64_t>(std::llround(kTwoPi / cal.omega * 1e9));
+      while (next_rate < gyro.size() && gyro[next_rate].t_ns < rev.t0) ++next_rate;
+      for (size_t k = next_rate; k < gyro.size() && gyro[k].t_ns < t_end; ++k) {
+        RateSample g;
+        g.t = static_cast<double>(gyro[k].t_ns - rev.t0) * 1e-9;
+        g.w = gyro[k].w;
+        rates.push_back(g);
+      }
+    }
+    rec.status = pipe->Solve(obs.data(), static_cast<int>(obs.size()), omega, t, &r, nullptr,
+                             rates.empty() ? nullptr : rates.data(), static_cast<int>(rates.size()));
     rec.nees = std::numeric_limits<double>::quiet_NaN();
     if (HasPose(rec.status)) {
       rec.error = PoseError(r.pose, rev.truth);

@@ -102,6 +102,7 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(manoeuvre_inflation >= 1 && std::isfinite(manoeuvre_inflation)))
     return fail("manoeuvre_inflation must be >= 1");
   if (!(max_gap_s > 0 && std::isfinite(max_gap_s))) return fail("max_gap_s must be > 0");
+  if (!(gyro_sigma > 0 && std::isfinite(gyro_sigma))) return fail("gyro_sigma must be > 0");
   if (!(max_position_sigma_m > 0)) return fail("max_position_sigma_m must be > 0");
   if (!(max_rotation_sigma_rad > 0)) return fail("max_rotation_sigma_rad must be > 0");
   if (min_ok_hits < 1) return fail("min_ok_hits must be >= 1");
@@ -233,12 +234,38 @@ int Tracker::CollectHits(const SolveInput& in, int* invalid, std::string* why) {
       h.landmark = o.landmark;
       h.receiver_id = o.receiver_id;
       h.plane = m;
+      h.axis = -1;
       h.tau = o.theta[m] / in.omega;
       h.theta = o.theta[m];
       h.accepted = true;
     }
   }
-  return nhits_;
+  nangle_ = nhits_;
+  const int nr = in.rates ? std::max(in.num_rates, 0) : 0;
+  if (static_cast<int>(hits_.size()) < nhits_ + 3 * nr) hits_.resize(nhits_ + 3 * nr);  // beyond the reserve only
+  for (int i = 0; i < nr; ++i) {
+    const RateSample& g = in.rates[i];
+    if (!std::isfinite(g.t) || !g.w.allFinite() || std::fabs(g.t) > opt_.max_gap_s) {
+      if (*invalid == 0 && why) {
+        char buf[160];
+        std::snprintf(buf, sizeof buf, "gyro sample %d (t %g s after the strobe) is invalid and skipped", i, g.t);
+        *why = buf;
+      }
+      ++*invalid;
+      continue;
+    }
+    for (int k = 0; k < 3; ++k) {
+      Hit& h = hits_[nhits_++];
+      h.landmark.setZero();
+      h.receiver_id = -1;
+      h.plane = 0;
+      h.axis = k;
+      h.tau = g.t;
+      h.theta = g.w[k];
+      h.accepted = true;
+    }
+  }
+  return nangle_;
 }
 
 void Tracker::Evaluate(const TransmitterCalibration& cal, const State& x, double q_scale) {
@@ -250,6 +277,24 @@ void Tracker::Evaluate(const TransmitterCalibration& cal, const State& x, double
     const Vec3 phi = x.w * tau + x.alpha * t2;
     const Mat3 R = ExpSO3(phi);
     const Mat3 Ct = R * x.C;
+    if (h.axis >= 0) {
+      // Gyro row: z = (C(t)^T w(t))[axis], w(t) = w + alpha tau. With the
+      // left perturbation C(t)' = Exp(e) C(t), e = R dr + J_l (tau dw +
+      // tau^2/2 dalpha): dz/de = C(t)^T [w(t)]x.
+      const Vec3 wt = x.w + x.alpha * tau;
+      const Eigen::RowVector3d row = Ct.col(h.axis).transpose();  // e_axis^T C(t)^T
+      const Eigen::RowVector3d de = row * Skew(wt);
+      const Mat3 Jl = LeftJacobian(phi);
+      h.r = h.theta - row.dot(wt);
+      h.H.setZero();
+      h.H.segment<3>(3) = de * R;
+      h.H.segment<3>(9) = row + tau * de * Jl;
+      h.H.segment<3>(15) = tau * row + t2 * de * Jl;
+      // The rate wanders by q tau^3 / 3 between the strobe and the sample.
+      const double at = std::fabs(tau);
+      h.var = opt_.gyro_sigma * opt_.gyro_sigma + qa * at * at * at / 3.0;
+      continue;
+    }
     const Vec3 T = x.p + x.v * tau + x.a * t2;
     const Vec3 rr = h.landmark - T;
     const Vec3 pb = Ct.transpose() * rr;
@@ -312,8 +357,8 @@ Tracker::FuseStats Tracker::Fuse(const TransmitterCalibration& cal, const State&
     }
     A = Cinv;
     Vec18 b = Vec18::Zero();
-    double cost = ds.dot(Cinv * ds), ss = 0;
-    int acc = 0;
+    double cost = ds.dot(Cinv * ds), ss = 0, row_cost = 0;
+    int acc = 0, rows = 0;
     for (int j = 0; j < nhits_; ++j) {
       const Hit& h = hits_[j];
       if (!h.accepted) continue;
@@ -322,10 +367,17 @@ Tracker::FuseStats Tracker::Fuse(const TransmitterCalibration& cal, const State&
       A.selfadjointView<Eigen::Upper>().rankUpdate(Hs.transpose(), wgt);
       b.noalias() += (wgt * (h.r + Hs.dot(ds))) * Hs.transpose();
       cost += h.r * h.r * wgt;
+      if (h.axis >= 0) {
+        ++rows;
+        row_cost += h.r * h.r * wgt;
+        continue;
+      }
       ss += h.r * h.r;
       ++acc;
     }
     st.accepted = acc;
+    st.rate_rows = rows;
+    st.nis_hits = cost - row_cost;
     st.nis = cost;
     st.ss = ss;
     if (it >= max_iterations || converged) break;
@@ -361,6 +413,7 @@ Tracker::FuseStats Tracker::Fuse(const TransmitterCalibration& cal, const State&
   int receivers = 0;
   for (int j = 0; j < nhits_; ++j) {
     const Hit& h = hits_[j];
+    if (h.axis >= 0) continue;  // gyro rows: neither hits nor receivers
     if (!h.accepted) {
       ++st.rejected;
       continue;
@@ -389,7 +442,7 @@ void Tracker::Report(const FuseStats& s, int invalid, const std::string& why, So
   out->iterations = s.iterations;
   out->hits_rejected = s.rejected + invalid;
   out->nis = s.nis;
-  out->nis_dof = s.accepted;
+  out->nis_dof = s.accepted + s.rate_rows;
   out->candidates = 0;
   const double sp = std::sqrt(P_.diagonal().segment<3>(0).maxCoeff());
   const double sr = std::sqrt(P_.diagonal().segment<3>(3).maxCoeff());
@@ -414,10 +467,10 @@ void Tracker::Report(const FuseStats& s, int invalid, const std::string& why, So
 }
 
 bool Tracker::Implausible(const FuseStats& f) const {
-  if (f.accepted <= 0) return false;
-  const double thr = f.accepted < static_cast<int>(nis_threshold_.size())
-                         ? nis_threshold_[f.accepted]
-                         : ChiSquareQuantile(f.accepted, opt_.nis_probability);
+  const int dof = f.accepted + f.rate_rows;
+  if (dof <= 0) return false;
+  const double thr = dof < static_cast<int>(nis_threshold_.size()) ? nis_threshold_[dof]
+                                                                    : ChiSquareQuantile(dof, opt_.nis_probability);
   return f.nis > thr;
 }
 
@@ -456,12 +509,12 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
   State xp = x_, xn;
   Mat18 Pp = P_, Pn;
   auto lost = [&](const FuseStats& f) {
-    return !f.ok || (nhits_ >= opt_.lost_min_hits && f.rejected > opt_.lost_fraction * nhits_);
+    return !f.ok || (nangle_ >= opt_.lost_min_hits && f.rejected > opt_.lost_fraction * nangle_);
   };
   // Many hits gated at once is a manoeuvre more likely than outliers (the
   // gate would otherwise hide it from the NIS).
   auto suspicious = [&](const FuseStats& f) {
-    return f.rejected >= std::max(opt_.manoeuvre_min_gated, static_cast<int>(0.25 * nhits_ + 0.5));
+    return f.rejected >= std::max(opt_.manoeuvre_min_gated, static_cast<int>(0.25 * nangle_ + 0.5));
   };
   // One attempt with the process noise scaled by qs: gate against the
   // prediction, fuse, and while the revolution's NIS is implausible drop the
@@ -490,8 +543,12 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
   FuseStats s = attempt(1.0, false);
   bool manoeuvre = false;
   const bool bad = implausible(s) || suspicious(s);
-  const bool soft = s.accepted > 0 && s.accepted < static_cast<int>(soft_threshold_.size()) &&
-                    s.nis > soft_threshold_[s.accepted];
+  // Unlikely overall, or without its gyro rows (many good gyro rows would
+  // otherwise dilute the evidence of a step in the hits).
+  auto unlikely = [&](double nis, int dof) {
+    return dof > 0 && dof < static_cast<int>(soft_threshold_.size()) && nis > soft_threshold_[dof];
+  };
+  const bool soft = unlikely(s.nis, s.accepted + s.rate_rows) || (s.rate_rows > 0 && unlikely(s.nis_hits, s.accepted));
   if (bad || soft) {
     // Maybe a manoeuvre. The candidates are the nominal attempt, an
     // acceleration step at the strobe, and (when neither explains the
@@ -524,7 +581,7 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
       std::snprintf(buf, sizeof buf,
                     "tracker: track lost (%d of %d hits rejected, NIS %.3g over %d hits even with the process "
                     "noise x%g)",
-                    s.rejected, nhits_, s.nis, s.accepted, opt_.manoeuvre_inflation);
+                    s.rejected, nangle_, s.nis, s.accepted, opt_.manoeuvre_inflation);
       out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
       out->hits_rejected = s.rejected + invalid;
       initialized_ = false;
@@ -556,7 +613,7 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
   if (unexplained && out->status == SolveStatus::OK) {
     char buf[160];
     std::snprintf(buf, sizeof buf, "tracker: %d of %d hits gated, the revolution is not explained by the track",
-                  s.rejected, nhits_);
+                  s.rejected, nangle_);
     out->status = SolveStatus::HIGH_RESIDUAL;
     out->message = buf;
   }
@@ -604,6 +661,7 @@ Tracker::Outcome Tracker::UpdateYoung(const TransmitterCalibration& cal, double 
   int rejected = 0, receivers = 0;
   for (int j = 0; j < ncur; ++j) {
     const Hit& h = hits_[j];
+    if (h.axis >= 0) continue;
     if (!h.accepted) {
       ++rejected;
       continue;
@@ -613,12 +671,12 @@ Tracker::Outcome Tracker::UpdateYoung(const TransmitterCalibration& cal, double 
       if (hits_[k].accepted && hits_[k].receiver_id == h.receiver_id) seen = true;
     receivers += !seen;
   }
-  if (!s.ok || Implausible(s) || (ncur >= opt_.lost_min_hits && rejected > opt_.lost_fraction * ncur)) {
+  if (!s.ok || Implausible(s) || (nangle_ >= opt_.lost_min_hits && rejected > opt_.lost_fraction * nangle_)) {
     char buf[200];
     std::snprintf(buf, sizeof buf,
                   "tracker: track lost while young (%d of %d hits of the revolution rejected, NIS %.3g over %d hits "
                   "of %d revolutions)",
-                  rejected, ncur, s.nis, s.accepted, track_revolutions_ + 1);
+                  rejected, nangle_, s.nis, s.accepted, track_revolutions_ + 1);
     out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
     out->hits_rejected = rejected + invalid;
     initialized_ = false;

@@ -18,7 +18,8 @@ int main(int argc, char** argv) {
   double sigma_arcsec = -1, dropout = 0, speed = 0.2, spacing = 0;
   uint64_t seed = 1;
   bool freeze = false, list_scenarios = false;
-  std::string scenario_name;
+  std::string scenario_name, gyro_path;
+  lps::GyroSimOptions gyro;
   app.add_option("--config", config, "configuration YAML (default: the reference configuration)");
   app.add_option("--transmitter", tx_id, "transmitter id (default: the first in the configuration)");
   app.add_option("--scenario", scenario_name,
@@ -37,6 +38,10 @@ int main(int argc, char** argv) {
   app.add_flag("--freeze", freeze, "freeze the pose over each revolution (no motion within a revolution)");
   auto* timing_opt = app.add_option("--timing", timing_path, "output timing CSV");
   app.add_option("--truth", truth_path, "output truth CSV");
+  app.add_option("--gyro", gyro_path, "output gyro CSV (t_ns,wx,wy,wz, body frame) of the trajectory (not with --poses/random)");
+  app.add_option("--gyro-rate-hz", gyro.rate_hz, "gyro samples per second")->check(CLI::Range(1.0, 10000.0));
+  app.add_option("--gyro-sigma", gyro.sigma, "gyro white noise per sample and axis, rad/s")->check(CLI::Range(0.0, 1.0));
+  app.add_option("--gyro-bias", gyro.bias, "gyro constant bias, rad/s")->check(CLI::Range(-1.0, 1.0));
   CLI11_PARSE(app, argc, argv);
   if (list_scenarios) {
     for (const auto& n : lps::MotionScenarioNames()) {
@@ -65,6 +70,7 @@ int main(int argc, char** argv) {
   so.seed = seed;
   so.revolution_spacing_s = spacing;
   std::vector<lps::SimRevolution> revs;
+  lps::Trajectory moving;  // the trajectory, when there is one (for --gyro)
   if (!scenario_name.empty()) {
     lps::MotionScenario sc;
     std::string err;
@@ -79,6 +85,7 @@ int main(int argc, char** argv) {
     sso.freeze_pose = freeze;
     so = sso;
     revs = lps::SimulateScenario(sc, tx->calib, cfg.landmarks, &sso, app.count("--revolutions") ? revolutions : 0);
+    moving = sc.trajectory;
     seed = sso.seed;
     for (const auto& e : sc.events) {
       std::cerr << "lps_sim: scenario event " << lps::ToString(e.type) << " at t = " << e.t_s << " s";
@@ -111,6 +118,25 @@ int main(int argc, char** argv) {
     traj.speed = speed;
     lps::Simulator sim(tx->calib, cfg.landmarks, so);
     revs = sim.Run(traj, revolutions);
+    moving = traj;
+  }
+  if (!gyro_path.empty()) {
+    if (!moving) {
+      std::cerr << "error: --gyro needs a trajectory (--scenario or --trajectory circle), not independent poses\n";
+      return 2;
+    }
+    std::ofstream gf(gyro_path);
+    if (!gf) {
+      std::cerr << "error: cannot write " << gyro_path << "\n";
+      return 2;
+    }
+    gyro.seed = seed + 1;
+    const double t_end = revs.empty() ? 0.0 : (revs.back().t0 - so.start_ns) * 1e-9 + lps::kTwoPi / tx->calib.omega;
+    const auto samples = lps::SimulateGyro(moving, 0.0, t_end, so.start_ns, gyro);
+    lps::WriteRateHeader(gf);
+    for (const auto& r : samples) lps::WriteRateRow(gf, r);
+    std::cerr << "lps_sim: " << samples.size() << " gyro samples at " << gyro.rate_hz << " Hz, sigma " << gyro.sigma
+              << " rad/s, bias " << gyro.bias << " rad/s -> " << gyro_path << "\n";
   }
   std::ofstream tf(timing_path);
   if (!tf) {

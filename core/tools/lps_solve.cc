@@ -30,7 +30,8 @@ double Percentile(std::vector<double> v, double p) {
 
 int main(int argc, char** argv) {
   CLI::App app{"lps_solve: solve timing CSV revolutions offline"};
-  std::string config, input, output, solver, plugin_dir, truth_path, estimator;
+  std::string config, input, output, solver, plugin_dir, truth_path, estimator, gyro_path;
+  int gyro_tx = -1;
   bool list = false, quiet = false;
   app.add_option("--config", config, "configuration YAML (default: the reference configuration)");
   app.add_option("--input,-i", input, "timing CSV");
@@ -40,6 +41,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"tracker", "chain"}));
   app.add_option("--plugin-dir", plugin_dir, "solver plugin directory (default: configuration, then next to the binary)");
   app.add_option("--truth", truth_path, "truth CSV: print errors against it");
+  app.add_option("--gyro", gyro_path, "gyro CSV t_ns,wx,wy,wz (hub clock, body frame, rad/s): angular-rate input of the tracker");
+  app.add_option("--gyro-transmitter", gyro_tx, "transmitter the gyro is mounted on (default: the first configured)");
   app.add_flag("--list-solvers", list, "list the available solvers and exit");
   app.add_flag("--quiet,-q", quiet, "print only the summary");
   CLI11_PARSE(app, argc, argv);
@@ -109,6 +112,22 @@ int main(int argc, char** argv) {
     }
   }
 
+  std::vector<lps::TimedRate> gyro;
+  lps::CsvReadStats gs;
+  if (!gyro_path.empty()) {
+    if (gyro_tx < 0 && !cfg.transmitters.empty()) gyro_tx = cfg.transmitters.front().calib.id;
+    if (!txs.count(gyro_tx)) {
+      std::cerr << "error: --gyro-transmitter " << gyro_tx << " is not in the configuration\n";
+      return 2;
+    }
+    if (!lps::ReadRateCsv(gyro_path, &gyro, &gs, warn, &err)) {
+      std::cerr << "error: " << err << "\n";
+      return 2;
+    }
+    if (!quiet) std::cerr << "gyro: " << gyro.size() << " samples for transmitter " << gyro_tx << "\n";
+  }
+  std::vector<lps::RateSample> rates;
+
   std::ofstream out(output);
   if (!out) {
     std::cerr << "error: cannot write " << output << "\n";
@@ -161,17 +180,34 @@ int main(int argc, char** argv) {
         ++skipped_hits;
         continue;
       }
-      bool dup = false;
-      for (const auto& x : obs) dup |= x.receiver_id == o.receiver_id;
-      if (dup) {
-        warn(where + ": receiver appears twice in the revolution; second hit skipped");
+      // Moving, a hit near the strobe can fall into the next revolution, so a
+      // receiver can be reported twice; the tracker uses each hit at its own
+      // instant (the chain alone cannot, and a third report is an error).
+      int seen = 0;
+      for (const auto& x : obs) seen += x.receiver_id == o.receiver_id;
+      if (seen >= (tx.pipeline->tracker() ? 2 : 1)) {
+        warn(where + ": receiver appears " + std::to_string(seen + 1) + " times in the revolution; hit skipped");
         ++skipped_hits;
         continue;
       }
       obs.push_back(o);
     }
+    rates.clear();
+    if (rev.transmitter_id == gyro_tx && !gyro.empty()) {
+      // This revolution's samples: [t0, t0 + one period).
+      const int64_t t_end = t0 + static_cast<int64_t>(std::llround(lps::kTwoPi / omega * 1e9));
+      auto g = std::lower_bound(gyro.begin(), gyro.end(), t0,
+                                [](const lps::TimedRate& r, int64_t t) { return r.t_ns < t; });
+      for (; g != gyro.end() && g->t_ns < t_end; ++g) {
+        lps::RateSample r;
+        r.t = (g->t_ns - t0) * 1e-9;
+        r.w = g->w;
+        rates.push_back(r);
+      }
+    }
     (void)cal;
-    tx.pipeline->Solve(obs.data(), static_cast<int>(obs.size()), omega, (t0 - t_origin) * 1e-9, &res, &stages);
+    tx.pipeline->Solve(obs.data(), static_cast<int>(obs.size()), omega, (t0 - t_origin) * 1e-9, &res, &stages,
+                       rates.empty() ? nullptr : rates.data(), static_cast<int>(rates.size()));
     lps::WritePoseRow(out, rev.transmitter_id, rev.sweep, res, stages);
     by_status[lps::ToString(res.status)]++;
     solve_us.push_back(res.solve_ns * 1e-3);
@@ -189,6 +225,8 @@ int main(int argc, char** argv) {
   std::printf("  statuses:");
   for (const auto& [s, n] : by_status) std::printf(" %s=%d", s.c_str(), n);
   std::printf("\n  skipped: %d malformed rows, %d hits, %d revolutions\n", st.skipped, skipped_hits, skipped_revs);
+  if (!gyro_path.empty())
+    std::printf("  gyro: %zu samples read from %s, %d malformed rows skipped\n", gyro.size(), gyro_path.c_str(), gs.skipped);
   if (!solve_us.empty())
     std::printf("  solve time: median %.1f us, p99 %.1f us\n", Percentile(solve_us, 0.5), Percentile(solve_us, 0.99));
   if (!pos_err.empty()) {

@@ -1,8 +1,9 @@
 // The CSV formats of the offline tools (documented in README.md):
 //   timing: transmitter_id,sweep,receiver_id,t0_ns,t1_ns,t2_ns
 //   truth:  transmitter_id,sweep,x,y,z,qw,qx,qy,qz
+//   gyro:   t_ns,wx,wy,wz (hub clock; body-frame angular rate, rad/s)
 //   pose:   transmitter_id,sweep,status,solver,x,y,z,qw,qx,qy,qz,yaw_deg,pitch_deg,roll_deg,
-//           rms_residual_rad,receivers_used,solve_ns,cov_0..cov_35
+//           rms_residual_rad,receivers_used,solve_ns,cov_0..cov_35,hits_rejected
 #pragma once
 
 #include <lps/simulator.h>
@@ -44,6 +45,16 @@ struct TruthRow {
 };
 bool ReadTruthCsv(const std::string& path, std::map<std::pair<int, int64_t>, Pose>* out, CsvReadStats* stats,
                   const std::function<void(const std::string&)>& on_error, std::string* error);
+
+// Reads a gyro CSV (header t_ns,wx,wy,wz). A malformed row (wrong field
+// count, a non-number, a time out of range, a rate above 100 rad/s) or a row
+// earlier than the one before is reported as "file:line: what" and skipped;
+// the rows are returned in time order. False only if the file cannot be
+// opened or its header is wrong.
+bool ReadRateCsv(const std::string& path, std::vector<TimedRate>* out, CsvReadStats* stats,
+                 const std::function<void(const std::string&)>& on_error, std::string* error);
+void WriteRateHeader(std::ostream& os);
+void WriteRateRow(std::ostream& os, const TimedRate& r);
 
 void WriteTimingHeader(std::ostream& os);
 void WriteTimingRows(std::ostream& os, const SimRevolution& rev);

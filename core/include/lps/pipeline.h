@@ -48,8 +48,10 @@ class Pipeline {
   // Hot path. `t_strobe_s` is the strobe time of the revolution in seconds
   // (any monotonic origin) for tracking. `stages` receives which stages ran,
   // e.g. "closed_form_3pt>ml_refine" or "closed_form_3pt!NOT_CONVERGED>ml_refine".
+  // `rates`: optional gyro samples of the revolution (times after the strobe;
+  // used by the tracker, ignored by the chain).
   SolveStatus Solve(const Observation* obs, int n, double omega, double t_strobe_s, SolveResult* out,
-                    std::string* stages);
+                    std::string* stages, const RateSample* rates = nullptr, int num_rates = 0);
 
   void ResetTracking() {
     history_.clear();

@@ -117,4 +117,25 @@ struct CircleWeave {
   Pose operator()(double t) const;
 };
 
+// A gyro sample: hub time and body-frame angular rate (rad/s).
+struct TimedRate {
+  int64_t t_ns = 0;
+  Vec3 w = Vec3::Zero();
+};
+
+// The exact body-frame angular rate of a trajectory at t (s): C(t)^T w_N(t),
+// w_N from a central difference of C (h = 10 us).
+Vec3 BodyRate(const Trajectory& traj, double t);
+
+struct GyroSimOptions {
+  double rate_hz = 200;   // samples per second, on the grid k / rate_hz of trajectory time
+  double sigma = 0.002;   // white noise per sample and axis, rad/s
+  double bias = 0;        // constant bias, rad/s, along the fixed unit axis (2, -1, 2) / 3
+  uint64_t seed = 1;
+};
+// Gyro samples of `traj` for trajectory times [t_begin_s, t_end_s); hub time
+// t_ns = start_ns + t * 1e9 (the simulator's convention).
+std::vector<TimedRate> SimulateGyro(const Trajectory& traj, double t_begin_s, double t_end_s, int64_t start_ns,
+                                    const GyroSimOptions& o);
+
 }  // namespace lps

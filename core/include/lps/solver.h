@@ -27,6 +27,13 @@ struct Observation {
   // Time of each hit after the strobe is theta[m] / omega.
 };
 
+// One angular-rate (gyro) sample: body-frame rate in rad/s, at t seconds
+// after this revolution's strobe (hub clock). Used by the tracker only.
+struct RateSample {
+  double t = 0;
+  Vec3 w = Vec3::Zero();
+};
+
 struct SolveInput {
   const TransmitterCalibration* calib = nullptr;
   const LandmarkMap* landmarks = nullptr;
@@ -35,6 +42,8 @@ struct SolveInput {
   double omega = 0;              // speed used to turn timings into angles (nominal or measured)
   const Pose* prior = nullptr;   // optional: previous stage's pose, or the tracked pose (wMPS eq. 30)
   const Twist* twist = nullptr;  // optional: motion over the revolution from tracking history
+  const RateSample* rates = nullptr;  // optional: gyro samples of this revolution (tracker only)
+  int num_rates = 0;
 };
 
 struct SolveResult {

@@ -47,6 +47,12 @@ struct TrackEvalOptions {
   double wrong_rot_rad = 0.01;
   int transmitter_index = 0;       // which transmitter of the configuration runs the scenario
   bool keep_records = false;       // fill TrackEvalResult::records (plots)
+  // Angular-rate input: a body-frame gyro sampled at gyro_rate_hz (0: none)
+  // from the scenario's exact trajectory, with white noise gyro_sigma and a
+  // constant bias of gyro_bias (rad/s, along a fixed unit axis) per run.
+  double gyro_rate_hz = 0;
+  double gyro_sigma = 0.002;
+  double gyro_bias = 0;
   bool IsValid(std::string* error) const;
 };
 

@@ -70,6 +70,10 @@ struct TrackerOptions {
   // inflation. Larger: explains harder steps, costs more evidence to take.
   double accel_step_sigma = 0.5;
   double ang_accel_step_sigma = 0.5;
+  // Angular-rate input (SolveInput::rates): 1-sigma white noise of one gyro
+  // sample per axis, rad/s, including what is left of its bias (the bias is
+  // not estimated: calibrate it at rest). Smaller: the rate is trusted more.
+  double gyro_sigma = 0.002;
   // A revolution this long (s) after the previous one starts a new track.
   double max_gap_s = 0.5;
   // OK only when the reported pose's per-axis 1-sigma is at most these.
@@ -153,6 +157,7 @@ class Tracker {
     Vec3 landmark;
     int receiver_id;
     int plane;
+    int axis;      // >= 0: a gyro sample's body axis (theta is then the rate, rad/s); -1: a hit angle
     double tau;    // s after the strobe
     double theta;  // measured
     double r;      // residual at the current iterate
@@ -161,8 +166,10 @@ class Tracker {
     Row18 H;
   };
   struct FuseStats {
-    int accepted = 0, rejected = 0, receivers = 0, iterations = 0;
+    int accepted = 0, rejected = 0, receivers = 0, iterations = 0;  // hits (angles)
+    int rate_rows = 0;  // accepted gyro rows (also in the NIS and its dof)
     double nis = 0, ss = 0;
+    double nis_hits = 0;  // the NIS without the gyro rows (prior and hits)
     double nll = 0;   // -2 log marginal likelihood of the revolution (model selection)
     bool ok = false;  // the information matrix was positive definite
   };
@@ -198,7 +205,8 @@ class Tracker {
   std::vector<Hit> hits_;
   std::vector<Hit> young_;  // the hits of a young track's revolutions, tau = absolute time
   int nyoung_ = 0;
-  int nhits_ = 0;
+  int nhits_ = 0;   // rows in hits_: angles, then gyro rows
+  int nangle_ = 0;  // of which hit angles
   int track_revolutions_ = 0;
   int suspicious_run_ = 0;  // revolutions in a row with many hits gated
   std::string why_;
