@@ -39,6 +39,9 @@ struct Store {
   std::map<std::string, uint64_t> by_status;
   std::map<int, std::map<std::string, uint64_t>> by_tx_status;
   std::map<int, std::string> chain;
+  // Hits the node's tracker left out (Pose.hits_rejected), summed, and the
+  // poses with at least one, per transmitter.
+  std::map<int, uint64_t> hits_rejected, revolutions_with_rejected_hits;
   std::vector<double> pos_err, ang_err, latency_ms;
   uint64_t poses = 0;
   int64_t first_ns = 0, last_ns = 0;
@@ -80,6 +83,10 @@ class PoseListener : public fdds::DataReaderListener {
       ++s_->by_status[st];
       ++s_->by_tx_status[m_.transmitter_id()][st];
       s_->chain[m_.transmitter_id()] = m_.chain().to_string();
+      if (m_.hits_rejected() > 0) {
+        s_->hits_rejected[m_.transmitter_id()] += static_cast<uint64_t>(m_.hits_rejected());
+        ++s_->revolutions_with_rejected_hits[m_.transmitter_id()];
+      }
       const double lat = m_.source_stamp_ns() > 0 ? 1e-6 * static_cast<double>(now - m_.source_stamp_ns()) : -1;
       if (lat >= 0) s_->latency_ms.push_back(lat);
       const bool has_pose = m_.status() == msg::OK || m_.status() == msg::HIGH_RESIDUAL;
@@ -99,17 +106,18 @@ class PoseListener : public fdds::DataReaderListener {
       }
       if (s_->live) {
         if (has_pose)
-          std::printf("tx %d sweep %lld %s  p = (%.4f, %.4f, %.4f) m  q = (%.5f, %.5f, %.5f, %.5f)  err %s  latency %.2f ms  [%s]\n",
+          std::printf("tx %d sweep %lld %s  p = (%.4f, %.4f, %.4f) m  q = (%.5f, %.5f, %.5f, %.5f)  err %s  latency %.2f ms  hits rejected %d  [%s]\n",
                       m_.transmitter_id(), static_cast<long long>(m_.sweep()), st.c_str(), m_.position().x(),
                       m_.position().y(), m_.position().z(), m_.orientation().w(), m_.orientation().x(),
                       m_.orientation().y(), m_.orientation().z(),
                       pe >= 0 ? (std::to_string(pe * 1e3).substr(0, 6) + " mm " +
                                  std::to_string(ae / kArcsec).substr(0, 6) + "\"").c_str()
                               : "(no truth)",
-                      lat, m_.chain().c_str());
+                      lat, static_cast<int>(m_.hits_rejected()), m_.chain().c_str());
         else
-          std::printf("tx %d sweep %lld %s: %s  [%s]\n", m_.transmitter_id(), static_cast<long long>(m_.sweep()),
-                      st.c_str(), m_.message().c_str(), m_.chain().c_str());
+          std::printf("tx %d sweep %lld %s: %s  hits rejected %d  [%s]\n", m_.transmitter_id(),
+                      static_cast<long long>(m_.sweep()), st.c_str(), m_.message().c_str(),
+                      static_cast<int>(m_.hits_rejected()), m_.chain().c_str());
       }
     }
   }
@@ -262,11 +270,17 @@ int main(int argc, char** argv) {
     j["rejected"] = h.rejected();
     j["dropped_stale"] = h.dropped_stale();
     j["sweeps_missed"] = h.sweeps_missed();
+    j["health_hits_rejected"] = h.hits_rejected();
   }
+  uint64_t hits_rejected = 0;
+  for (const auto& [id, n] : store.hits_rejected) hits_rejected += n;
+  j["hits_rejected"] = hits_rejected;  // summed over the poses received
   for (const auto& [id, st] : store.by_tx_status) {
     nlohmann::json t;
     t["by_status"] = st;
     t["chain"] = store.chain[id];
+    t["hits_rejected"] = store.hits_rejected[id];
+    t["revolutions_with_rejected_hits"] = store.revolutions_with_rejected_hits[id];
     j["transmitters"][std::to_string(id)] = t;
   }
   if (json) {
@@ -277,7 +291,10 @@ int main(int argc, char** argv) {
   std::printf("  poses            %llu (%.1f poses/s)", static_cast<unsigned long long>(store.poses), j["poses_per_s"].get<double>());
   for (const auto& [s, n] : store.by_status) std::printf("  %s %llu", s.c_str(), static_cast<unsigned long long>(n));
   std::printf("\n");
-  for (const auto& [id, c] : store.chain) std::printf("  transmitter %d    chain %s\n", id, c.c_str());
+  for (const auto& [id, c] : store.chain)
+    std::printf("  transmitter %d    chain %s, hits rejected by the tracker %llu (in %llu poses)\n", id, c.c_str(),
+                static_cast<unsigned long long>(store.hits_rejected[id]),
+                static_cast<unsigned long long>(store.revolutions_with_rejected_hits[id]));
   std::printf("  position error   median %.3f mm, worst %.3f mm (%zu matched to truth)\n",
               j["pos_err_median_mm"].get<double>(), j["pos_err_max_mm"].get<double>(), store.pos_err.size());
   std::printf("  angle error      median %.2f arcsec, worst %.2f arcsec\n", j["ang_err_median_arcsec"].get<double>(),
@@ -296,10 +313,11 @@ int main(int argc, char** argv) {
                 static_cast<unsigned long long>(store.health.requested_deadline_missed()),
                 static_cast<unsigned long long>(store.health.offered_deadline_missed()));
   if (store.have_health)
-    std::printf("  node health      rejected %llu, dropped %llu, sweeps missing %llu\n",
+    std::printf("  node health      rejected %llu, dropped %llu, sweeps missing %llu, hits rejected %llu\n",
                 static_cast<unsigned long long>(store.health.rejected()),
                 static_cast<unsigned long long>(store.health.dropped_stale()),
-                static_cast<unsigned long long>(store.health.sweeps_missed()));
+                static_cast<unsigned long long>(store.health.sweeps_missed()),
+                static_cast<unsigned long long>(store.health.hits_rejected()));
   else
     std::printf("  deadline misses  (no health sample received)\n");
   if (!own_deadline)

@@ -16,6 +16,7 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <set>
 #include <thread>
 
 namespace lps::node {
@@ -27,12 +28,14 @@ const char* kPlanes = R"(
       - {a: -0.81989998, b: 0.00766409,  c: 0.57245549, d: 0.0027458}
 )";
 
-std::string Yaml(const std::string& chain1, const std::string& chain2, const std::string& node = "") {
-  // The dispatcher tests count poses per revolution as the single-revolution
+std::string Yaml(const std::string& chain1, const std::string& chain2, const std::string& node = "",
+                 const std::string& estimator = "chain") {
+  // Most dispatcher tests count poses per revolution as the single-revolution
   // chain gives them (OK from the first revolution, independent revolutions):
   // estimator chain. (With the default tracker the first two revolutions of a
-  // track are not OK.)
-  std::string y = "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntracking:\n  estimator: chain\ntransmitters:\n";
+  // track are not OK.) The tracker tests pass estimator "tracker".
+  std::string y = "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntracking:\n  estimator: " + estimator +
+                  "\ntransmitters:\n";
   y += "  - id: 1\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain1 + "\n";
   y += "  - id: 2\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain2 + "\n";
   y += R"(landmarks:
@@ -723,6 +726,63 @@ TEST(NodeCore, MoreTransmittersThanTheInstanceLimitAreAConfigurationError) {
   std::string e;
   EXPECT_FALSE(core.Start(Cfg(y), &e));
   EXPECT_NE(e.find("257 configured, at most 256"), std::string::npos) << e;
+}
+
+// Issue 13: a hit the tracker's gate leaves out is counted per pose
+// (PoseOut::hits_rejected) and per transmitter in health (hits_rejected,
+// revolutions_with_rejected_hits), over both dispatch modes. Two revolutions
+// of a moving transmitter get one hit each shifted by 50 us (~32 arcmin at
+// 30 rev/s): the tracker leaves it out, the pose stays right.
+TEST_P(NodeCoreTest, TrackerCountsAnOutlierHitInThePoseAndInHealth) {
+  Collector sink;
+  NodeCore core(&sink);
+  std::string e;
+  const std::string y = Yaml(kChainA, kChainB, "node:\n  dispatch: " + GetParam() + "\n", "tracker");
+  ASSERT_TRUE(core.Start(Cfg(y), &e)) << e;
+  SimSourceOptions so;
+  so.seed = 5;
+  SimSource src(Cfg(y), {1}, so);
+  std::map<int64_t, SimRevolution> truth;
+  const std::set<int64_t> outliers = {8, 14};
+  for (int k = 0; k < 20; ++k) {
+    SimRevolution r = src.Next(0);
+    TimingSample s = ToSample(r);
+    if (outliers.count(r.sweep)) {
+      TimingHit& h = s.hits[2];
+      const int64_t period = static_cast<int64_t>(1e9 / 30);
+      h.t1 += (h.t1 - h.t0 < period / 2) ? 50'000 : -50'000;  // stays inside the revolution
+    }
+    truth[r.sweep] = r;
+    core.OnTiming(s);
+    ASSERT_TRUE(core.WaitIdle(std::chrono::seconds(10)));  // offline pace: no drops
+  }
+  const auto poses = sink.poses();
+  ASSERT_EQ(poses.size(), 20u);
+  uint64_t sum = 0, revs = 0;
+  for (const auto& p : poses) {
+    EXPECT_NE(p.chain.find("tracker"), std::string::npos) << p.chain;  // the tracker ran (stages)
+    sum += static_cast<uint64_t>(p.hits_rejected);
+    revs += p.hits_rejected > 0;
+    if (outliers.count(p.sweep)) {
+      EXPECT_GE(p.hits_rejected, 1) << "sweep " << p.sweep << " " << p.message;
+      EXPECT_EQ(p.status, SolveStatus::OK) << "sweep " << p.sweep << " " << p.message;
+    } else {
+      EXPECT_EQ(p.hits_rejected, 0) << "sweep " << p.sweep;
+    }
+    if (p.status == SolveStatus::OK) {
+      EXPECT_LT((p.pose.T - truth.at(p.sweep).truth.T).norm(), 0.01) << "sweep " << p.sweep;
+    }
+    if (p.sweep >= 2) {
+      EXPECT_EQ(p.status, SolveStatus::OK) << "sweep " << p.sweep << " " << p.message;
+    }
+  }
+  EXPECT_GE(sum, 2u);
+  const auto h = core.health().Snapshot();
+  ASSERT_TRUE(h.Find(1));
+  EXPECT_EQ(h.Find(1)->hits_rejected, sum);
+  EXPECT_EQ(h.Find(1)->revolutions_with_rejected_hits, revs);
+  EXPECT_EQ(h.hits_rejected, sum);
+  EXPECT_EQ(revs, 2u);
 }
 
 // A receiver missing from the transmitter's landmark map at solve time (the

@@ -158,6 +158,7 @@ void ToMsg(const PoseOut& p, int64_t stamp_ns, msg::Pose* m) {
     for (int c = 0; c < 6; ++c) m->covariance()[static_cast<size_t>(6 * r + c)] = p.covariance(r, c);
   m->residual_rms_rad(p.residual_rms_rad);
   m->receivers_used(p.receivers_used);
+  m->hits_rejected(p.hits_rejected);
   m->solve_ns(p.solve_ns);
 }
 
@@ -187,6 +188,7 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
   m->samples_rejected_in_dds(h.samples_rejected_in_dds);
   m->dropped_stale(h.dropped_stale);
   m->sweeps_missed(h.sweeps_missed);
+  m->hits_rejected(h.hits_rejected);
   m->requested_deadline_missed(h.requested_deadline_missed);
   m->offered_deadline_missed(h.offered_deadline_missed);
   m->liveliness_lost(h.liveliness_lost);
@@ -226,6 +228,8 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
     o.duplicate_sources(t.duplicate_sources);
     o.requested_deadline_missed(t.requested_deadline_missed);
     o.offered_deadline_missed(t.offered_deadline_missed);
+    o.hits_rejected(t.hits_rejected);
+    o.revolutions_with_rejected_hits(t.revolutions_with_rejected_hits);
     o.solve_ns_p50(t.solve_ns_p50);
     o.solve_ns_p90(t.solve_ns_p90);
     o.solve_ns_p99(t.solve_ns_p99);

@@ -332,6 +332,7 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
   out.pose = Pose();
   out.residual_rms_rad = 0;
   out.receivers_used = 0;
+  out.hits_rejected = 0;
   out.solve_ns = 0;
   out.message.clear();
 
@@ -378,6 +379,7 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
   }
   const double t_s = w->have_origin ? 1e-9 * static_cast<double>(out.t0_ns - w->origin_ns) : 0.0;
   w->stages.clear();
+  result.hits_rejected = 0;  // set by the tracker; a chain leaves it alone
   const SolveStatus st = p.Solve(obs.data(), static_cast<int>(obs.size()), om, t_s, &result, &w->stages);
   out.status = st;
   out.chain = w->stages.empty() ? p.ChainString() : w->stages;
@@ -388,9 +390,10 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
     out.residual_rms_rad = result.rms_residual_rad;
     out.receivers_used = result.receivers_used;
   }
+  out.hits_rejected = result.hits_rejected;
   out.solve_ns = result.solve_ns;
   sink_->Publish(out);
-  health_->OnPose(work.transmitter_id, st, result.solve_ns, true);
+  health_->OnPose(work.transmitter_id, st, result.solve_ns, true, result.hits_rejected);
   if (lead_ns_ > 0) {
     // The input of the next warm-up (the twin follows this revolution).
     w->last_solve_ns.store(result.solve_ns, std::memory_order_relaxed);

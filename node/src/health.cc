@@ -107,12 +107,16 @@ uint64_t HealthRegistry::OnDdsSampleRejected(uint64_t n) {
   return node_.samples_rejected_in_dds += n;
 }
 
-void HealthRegistry::OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved) {
+void HealthRegistry::OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved, int hits_rejected) {
   std::lock_guard<std::mutex> l(m_);
   ++node_.poses_out;
+  const uint64_t rej = hits_rejected > 0 ? static_cast<uint64_t>(hits_rejected) : 0;
+  node_.hits_rejected += rej;
   Tx* t = FindLocked(id);
   if (!t) return;
   ++t->c.poses_out;
+  t->c.hits_rejected += rej;
+  if (rej > 0) ++t->c.revolutions_with_rejected_hits;
   const auto k = static_cast<size_t>(s);
   if (k < t->c.poses_by_status.size()) ++t->c.poses_by_status[k];
   if (solved) {

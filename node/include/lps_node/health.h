@@ -60,6 +60,9 @@ struct TransmitterHealthSnapshot {
   uint64_t duplicate_source_samples = 0, duplicate_sources = 0;
   uint64_t requested_deadline_missed = 0;
   uint64_t offered_deadline_missed = 0;
+  // Hits the tracker's χ² gate left out (SolveResult::hits_rejected, summed
+  // over the poses), and the poses that left at least one out (issue 13).
+  uint64_t hits_rejected = 0, revolutions_with_rejected_hits = 0;
   int64_t solve_ns_p50 = 0, solve_ns_p90 = 0, solve_ns_p99 = 0, solve_ns_max = 0;
   std::string last_reject;
 
@@ -75,6 +78,7 @@ struct HealthSnapshot {
   uint64_t duplicate_source_samples = 0;
   uint64_t samples_lost_in_dds = 0, samples_rejected_in_dds = 0;  // timing reader's DDS statuses
   uint64_t sweeps_missed = 0;
+  uint64_t hits_rejected = 0;  // all transmitters
   uint64_t requested_deadline_missed = 0, offered_deadline_missed = 0;
   uint64_t liveliness_lost = 0, liveliness_changes = 0;
   int alive_timing_writers = 0;
@@ -115,7 +119,8 @@ class HealthRegistry {
   uint64_t OnDuplicateSource(int id, bool new_source);
   uint64_t OnDdsSampleLost(uint64_t n);
   uint64_t OnDdsSampleRejected(uint64_t n);
-  void OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved);  // solved: solve_ns is a real solve
+  // solved: solve_ns is a real solve; hits_rejected: the pose's SolveResult::hits_rejected.
+  void OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved, int hits_rejected = 0);
   uint64_t OnDropped(int id, uint64_t n = 1);
   uint64_t OnRequestedDeadlineMissed(int id, uint64_t n);  // id < 0: instance unknown
   uint64_t OnOfferedDeadlineMissed(int id, uint64_t n);

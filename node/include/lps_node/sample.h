@@ -34,6 +34,7 @@ struct PoseOut {
   Mat6 covariance = Mat6::Zero();
   double residual_rms_rad = 0;
   int receivers_used = 0;
+  int hits_rejected = 0;  // SolveResult::hits_rejected: hits the tracker's gate left out (0 for the chain)
   int64_t solve_ns = 0;
 };
 
