@@ -403,6 +403,78 @@ TEST_P(PrewarmTest, RunsTheTwinBetweenRevolutionsAndChangesNoPose) {
   EXPECT_FALSE(warm.Submit(ToSample(src.Next(0))));
 }
 
+// The same with the default estimator, the tracker (issue 13): the twin runs
+// its own tracker one revolution behind the real one. Mid-stream the
+// pipeline and its twin are replaced (a reload): the track restarts, the
+// first OK pose after the switch comes within 3 revolutions, no OK pose is
+// off by more than 1 cm, and the poses are exactly those of a dispatcher
+// without pre-warming given the same samples and the same switch.
+TEST_P(PrewarmTest, TrackerTwinFollowsAndAReloadGivesNoWrongPose) {
+  const DispatchMode mode = GetParam();
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, "", "tracker"));
+  Collector warm_sink, cold_sink;
+  HealthRegistry health;
+  health.SetTransmitter(1, "closed_form_3pt>ml_refine");
+  Dispatcher warm(&warm_sink, &health, 2, 64, mode, 0.005);
+  Dispatcher cold(&cold_sink, &health, 2, 64, mode);
+  auto install = [&] {
+    std::string e;
+    auto p1 = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+    auto twin = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+    auto p2 = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+    ASSERT_TRUE(p1 && twin && p2) << e;
+    warm.SetPipeline(std::move(p1), std::move(twin));
+    cold.SetPipeline(std::move(p2));
+  };
+  install();
+  SimSourceOptions so;  // moving, 0.5 m/s: the twin's track must follow it
+  so.seed = 12;
+  so.speed = 0.5;
+  SimSource src(cfg, {1}, so);
+  constexpr int kRevs = 24, kSwitch = 12;
+  std::map<int64_t, SimRevolution> truth;
+  const auto period = std::chrono::duration<double>(1.0 / 30);
+  const auto start = std::chrono::steady_clock::now();
+  for (int k = 0; k < kRevs; ++k) {
+    std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(k * period));
+    if (k == kSwitch) {
+      ASSERT_TRUE(warm.WaitIdle(std::chrono::seconds(10)));  // the switch lands between the same two revolutions
+      ASSERT_TRUE(cold.WaitIdle(std::chrono::seconds(10)));
+      install();
+    }
+    const SimRevolution r = src.Next(0);
+    truth[r.sweep] = r;
+    const TimingSample s = ToSample(r);
+    ASSERT_TRUE(warm.Submit(s));
+    ASSERT_TRUE(cold.Submit(s));
+  }
+  ASSERT_TRUE(warm.WaitIdle(std::chrono::seconds(10)));
+  ASSERT_TRUE(cold.WaitIdle(std::chrono::seconds(10)));
+  EXPECT_GE(warm.prewarm_solves(), 5u);
+  const auto a = warm_sink.poses(), b = cold_sink.poses();
+  ASSERT_EQ(a.size(), static_cast<size_t>(kRevs));
+  ASSERT_EQ(b.size(), a.size());
+  int first_ok_after_switch = -1, ok = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].sweep, b[i].sweep);
+    EXPECT_EQ(a[i].status, b[i].status) << i;
+    EXPECT_EQ(a[i].pose.T, b[i].pose.T) << i;
+    EXPECT_EQ(a[i].pose.C, b[i].pose.C) << i;
+    EXPECT_EQ(a[i].chain, b[i].chain) << i;
+    EXPECT_NE(a[i].chain.find("tracker"), std::string::npos) << a[i].chain;
+    if (a[i].status != SolveStatus::OK) continue;
+    ++ok;
+    const SimRevolution& r = truth.at(a[i].sweep);
+    EXPECT_LT((a[i].pose.T - r.truth.T).norm(), 0.01) << "sweep " << a[i].sweep;
+    EXPECT_LT(RotationDistance(a[i].pose.C, r.truth.C), 0.01) << "sweep " << a[i].sweep;
+    if (static_cast<int>(i) >= kSwitch && first_ok_after_switch < 0) first_ok_after_switch = static_cast<int>(i) - kSwitch;
+  }
+  EXPECT_GE(first_ok_after_switch, 0);
+  EXPECT_LE(first_ok_after_switch, 2) << "the first OK pose comes within 3 revolutions of the switch";
+  EXPECT_GE(ok, kRevs - 2 * 3);  // at most the first 3 of each track are not OK
+  warm.Remove(1);
+}
+
 INSTANTIATE_TEST_SUITE_P(Dispatch, PrewarmTest, ::testing::Values(DispatchMode::INLINE, DispatchMode::WORKER),
                          [](const ::testing::TestParamInfo<DispatchMode>& i) {
                            return std::string(DispatchModeName(i.param));

@@ -41,12 +41,14 @@ const char* kPlanes = R"(
 )";
 
 std::string Yaml(const std::string& chain1, const std::string& chain2, int domain, const std::string& extra2 = "",
-                 const std::string& top = "") {
-  // These tests compare the node with the single-revolution chain (stage
-  // names, OK from the first revolution, reloads that swap chains):
-  // estimator chain. The default tracker is exercised offline
-  // (tests/tracker_test.cpp, tests/track_eval_test.cpp).
-  std::string y = top + "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntracking:\n  estimator: chain\ntransmitters:\n";
+                 const std::string& top = "", const std::string& estimator = "") {
+  // estimator "" leaves tracking: out, so the node serves with the default
+  // estimator, the tracker (issue 13): the first OK pose of a track is its
+  // third revolution. The tests that check which chain served each pose
+  // (reloads that swap chains) pass "chain", the single-revolution chain.
+  std::string y = top + "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\n" +
+                  (estimator.empty() ? std::string() : "tracking:\n  estimator: " + estimator + "\n") +
+                  "transmitters:\n";
   y += "  - id: 1\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain1 + "\n";
   y += "  - id: 2\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain2 + "\n" + extra2;
   y += R"(landmarks:
@@ -67,6 +69,9 @@ node:
 )";
   return y;
 }
+
+// With the tracker, revolutions 0 and 1 of a track are not OK (converging).
+constexpr int kTrackStart = 2;
 
 // Chains that solve every revolution of these tests (the closed form alone is
 // a seed: it flags most poses HIGH_RESIDUAL).
@@ -290,8 +295,9 @@ std::vector<SimRevolution> PublishRealTime(Peer& peer, SimSource& src, int n) {
 
 // ------------------------------------------------------------------------
 TEST(NodeDds, EndToEndTwoTransmittersTwoChainsMatchOffline) {
-  // Moving transmitters (CircleWeave, 0.2 m/s), the refinement estimating the
-  // motion jointly; transmitter 2 runs an extra Levenberg-Marquardt stage.
+  // Moving transmitters (CircleWeave, 0.2 m/s), served by the default
+  // tracker, seeded by two chains (the refinement estimating the motion
+  // jointly; transmitter 2 runs an extra Levenberg-Marquardt stage).
   const std::string chain1 = "[closed_form_3pt, ml_refine]", chain2 = "[closed_form_3pt, penalty_lm, ml_refine]";
   const Config cfg = Cfg(Yaml(chain1, chain2, kDomainBase + 0, "", "solver_options:\n  ml_refine: {motion: joint}\n"));
   InProcessNode node(cfg);
@@ -352,7 +358,10 @@ TEST(NodeDds, EndToEndTwoTransmittersTwoChainsMatchOffline) {
     // Within the accuracy the chain achieves offline on the same data.
     EXPECT_LE((p.T - r.truth.T).norm(), worst_offline[r.transmitter_id] * (1 + 1e-6) + 1e-9)
         << "tx " << r.transmitter_id << " sweep " << r.sweep;
-    EXPECT_EQ(StripStatuses(m.chain().to_string()), ChainString(r.transmitter_id == 1 ? chain1 : chain2));
+    // Served by the tracker (the default estimator); the chains only seed it.
+    EXPECT_EQ(StripStatuses(m.chain().to_string()), "tracker") << "tx " << r.transmitter_id << " sweep " << r.sweep;
+    EXPECT_EQ(m.hits_rejected(), (off[{r.transmitter_id, r.sweep}].hits_rejected))
+        << "tx " << r.transmitter_id << " sweep " << r.sweep;
     EXPECT_GT(m.solve_ns(), 0);
     EXPECT_GE(m.receivers_used(), 3);
     EXPECT_GT(m.covariance()[0], 0.0);
@@ -422,7 +431,9 @@ TEST(NodeDds, BadSamplesGiveInvalidInputPosesAndHealthWhileTheOtherTransmitterWo
   std::lock_guard<std::mutex> l(peer.rx.m);
   for (int64_t k = 0; k < n; ++k) {
     ASSERT_TRUE(peer.rx.poses.count({1, k})) << "tx 1 sweep " << k;
-    EXPECT_EQ((peer.rx.poses[{1, k}].status()), msg::OK) << "tx 1 sweep " << k;
+    if (k >= kTrackStart) {
+      EXPECT_EQ((peer.rx.poses[{1, k}].status()), msg::OK) << "tx 1 sweep " << k;
+    }
     auto b = broken.find(k);
     if (b != broken.end() && b->second == "UNKNOWN_TRANSMITTER") {
       // Counted only: no pose (and so no pose instance) for an unconfigured id.
@@ -434,7 +445,9 @@ TEST(NodeDds, BadSamplesGiveInvalidInputPosesAndHealthWhileTheOtherTransmitterWo
     ASSERT_TRUE(peer.rx.poses.count({tx, k})) << "tx " << tx << " sweep " << k;
     const msg::Pose& p = peer.rx.poses[{tx, k}];
     if (b == broken.end()) {
-      EXPECT_EQ(p.status(), msg::OK) << "tx 2 sweep " << k << ": " << p.message();
+      if (k >= kTrackStart) {
+        EXPECT_EQ(p.status(), msg::OK) << "tx 2 sweep " << k << ": " << p.message();
+      }
     } else {
       EXPECT_EQ(p.status(), msg::INVALID_INPUT) << b->second;
       EXPECT_NE(p.message().to_string().find(b->second), std::string::npos) << p.message();
@@ -488,15 +501,24 @@ TEST(NodeDds, PausingThePublisherCountsDeadlineMissesAndResumingRestoresPoses) {
   const auto revs = PublishRealTime(peer, src, 15);
   ASSERT_TRUE(peer.WaitPose(1, revs.back().sweep));
   ASSERT_TRUE(peer.WaitPose(2, revs.back().sweep));
+  // 0.5 s without data is a gap for the tracker (max_gap_s): it may start a
+  // new track, whose first OK pose is its third revolution; no wrong OK pose.
   std::lock_guard<std::mutex> l(peer.rx.m);
+  std::map<int, int> index;
   for (const auto& r : revs) {
     ASSERT_TRUE(peer.rx.poses.count({r.transmitter_id, r.sweep}));
-    EXPECT_EQ((peer.rx.poses[{r.transmitter_id, r.sweep}].status()), msg::OK) << r.sweep;
+    const msg::Pose& p = peer.rx.poses[{r.transmitter_id, r.sweep}];
+    if (index[r.transmitter_id]++ >= kTrackStart) {
+      EXPECT_EQ(p.status(), msg::OK) << r.sweep << " " << p.message();
+    }
+    if (p.status() == msg::OK) {
+      EXPECT_LT((PoseOf(p).T - r.truth.T).norm(), 0.01) << r.sweep;
+    }
   }
 }
 
 TEST(NodeDds, RuntimeChainSwapTakesEffectOnTheNextRevolutionAndBadConfigKeepsTheOld) {
-  const Config cfg = Cfg(Yaml(kChainA, kChainB, kDomainBase + 3));
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, kDomainBase + 3, "", "", "chain"));
   InProcessNode node(cfg);
   ASSERT_TRUE(node.core);
   Peer peer(node.opt);
@@ -511,9 +533,9 @@ TEST(NodeDds, RuntimeChainSwapTakesEffectOnTheNextRevolutionAndBadConfigKeepsThe
   const std::string second = kChainC;
   phase(10);
   std::string e;
-  ASSERT_TRUE(node.core->Reload(Cfg(Yaml(kChainA, second, kDomainBase + 3)), &e)) << e;
+  ASSERT_TRUE(node.core->Reload(Cfg(Yaml(kChainA, second, kDomainBase + 3, "", "", "chain")), &e)) << e;
   const auto after_swap = phase(10);
-  EXPECT_FALSE(node.core->Reload(Cfg(Yaml(kChainA, "[not_a_solver]", kDomainBase + 3)), &e));
+  EXPECT_FALSE(node.core->Reload(Cfg(Yaml(kChainA, "[not_a_solver]", kDomainBase + 3, "", "", "chain")), &e));
   EXPECT_NE(e.find("not_a_solver"), std::string::npos) << e;
   const auto after_bad = phase(10);
   std::lock_guard<std::mutex> l(peer.rx.m);
@@ -533,7 +555,7 @@ TEST(NodeDds, LpsNodeProcessReloadsOnSighupAndExitsOnSigterm) {
   const int domain = kDomainBase + 4;
   const std::string path = ::testing::TempDir() + "/lps_node_process_test.yaml";
   const std::string second = kChainC;
-  std::ofstream(path) << Yaml(kChainA, kChainB, domain);
+  std::ofstream(path) << Yaml(kChainA, kChainB, domain, "", "", "chain");
   const Config cfg = LoadConfig(path);
   const pid_t pid = fork();
   ASSERT_GE(pid, 0);
@@ -560,7 +582,7 @@ TEST(NodeDds, LpsNodeProcessReloadsOnSighupAndExitsOnSigterm) {
     return revs.back().sweep;
   };
   phase(5);
-  std::ofstream(path) << Yaml(kChainA, second, domain);
+  std::ofstream(path) << Yaml(kChainA, second, domain, "", "", "chain");
   ASSERT_EQ(kill(pid, SIGHUP), 0);
   // The reload is asynchronous: wait (bounded) until health reports it.
   ASSERT_TRUE(peer.WaitHealth([](const msg::Health& h) { return h.reloads_ok() >= 1; }));
@@ -569,11 +591,16 @@ TEST(NodeDds, LpsNodeProcessReloadsOnSighupAndExitsOnSigterm) {
   ASSERT_EQ(kill(pid, SIGHUP), 0);
   ASSERT_TRUE(peer.WaitHealth([](const msg::Health& h) { return h.reloads_failed() >= 1; }));
   // Files that aborted lps_node on SIGHUP (issue 14): each is rejected, counted, and the node runs on.
-  const std::string good = Yaml(kChainA, second, domain);
+  const std::string good = Yaml(kChainA, second, domain, "", "", "chain");
   const std::vector<std::string> malformed = {
       good.substr(0, good.find("node:")) + "node: 5\n",
       "{k: v}: 1\n" + good,
-      "tracking: {twist_window: 2000000000}\n" + good,
+      // (the same twist_window as the original probe's, inside this file's tracking: section)
+      [&good] {
+        std::string y = good;
+        const std::string key = "  estimator: chain\n";
+        return y.insert(y.find(key) + key.size(), "  twist_window: 2000000000\n");
+      }(),
       good.substr(0, good.find("node:")) + "node:\n  {a: 1}: 2\n",
   };
   for (size_t i = 0; i < malformed.size(); ++i) {
@@ -767,7 +794,7 @@ TEST(NodeDds, StormOfUnknownIdsNeitherDeadlocksNorStarvesTheConfiguredTransmitte
   // or the old instance exhaustion loses them all.
   EXPECT_GE(ok_during, 120 * 95 / 100);
   EXPECT_GE(ok_after, 30 * 99 / 100);
-  EXPECT_GE(ok2, 30 * 99 / 100);
+  EXPECT_GE(ok2, 30 - kTrackStart);  // transmitter 2's track starts after the storm
   EXPECT_GT(h.rejected_unknown_transmitter, 0u);
   EXPECT_EQ(h.transmitters.size(), 2u);
   // Stops cleanly (the watchdog bounds it).
