@@ -62,6 +62,7 @@ struct Options {
   std::vector<std::string> cases, searches;
   std::string qos, recv = "listener", config, chain, out, md, logdir = ".", node_exe, echo_exe, prefix = "lps/";
   std::string dispatch;  // node.dispatch override ("" = the configuration's)
+  std::string estimator;  // tracking.estimator override: tracker | chain ("" = the configuration's)
   double prewarm = -1;   // node.prewarm_lead_s override (< 0 = the configuration's)
   std::string label;
   int domain = 77;
@@ -251,6 +252,11 @@ std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& 
     txs.push_back(t);
   }
   root["transmitters"] = txs;
+  if (!o.estimator.empty()) {
+    YAML::Node tr = root["tracking"] ? root["tracking"] : YAML::Node(YAML::NodeType::Map);
+    tr["estimator"] = o.estimator;
+    root["tracking"] = tr;
+  }
   YAML::Node node = root["node"] ? root["node"] : YAML::Node(YAML::NodeType::Map);
   if (!o.qos.empty())
     node["qos_file"] = o.qos;
@@ -610,6 +616,8 @@ int main(int argc, char** argv) {
   app.add_option("--prewarm", o.prewarm, "node.prewarm_lead_s override in seconds, 0 = off (default: the configuration's)");
   app.add_option("--dispatch", o.dispatch, "node.dispatch override: worker | inline (default: the configuration's)")
       ->check(CLI::IsMember({"worker", "inline"}));
+  app.add_option("--estimator", o.estimator, "tracking.estimator override: tracker | chain (default: the configuration's)")
+      ->check(CLI::IsMember({"tracker", "chain"}));
   app.add_option("--chain", o.chain, "node chain override, comma-separated (default: the configuration's)");
   bool frozen = false;
   app.add_flag("--frozen", frozen,
@@ -711,7 +719,7 @@ int main(int argc, char** argv) {
   }
 
   json j = {{"cpu", CpuModel()}, {"qos", o.qos.empty() ? "(Fast DDS defaults)" : o.qos}, {"recv", o.recv},
-            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"dispatch", o.dispatch}, {"prewarm", o.prewarm}, {"cases", json::array()},
+            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"dispatch", o.dispatch}, {"estimator", o.estimator}, {"prewarm", o.prewarm}, {"cases", json::array()},
             {"searches", searches}};
   for (const auto& r : results) j["cases"].push_back(ToJson(r));
   if (!o.out.empty()) std::ofstream(o.out) << j.dump(2) << "\n";
