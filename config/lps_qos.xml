@@ -42,9 +42,24 @@ the fastest same-host variant, within run-to-run spread at the median.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
+    <!-- Discovery (bench/e2e/RESTART.md): a restarted node must be found
+         within a fraction of a second. Fast DDS's defaults (5 initial
+         announcements 100 ms apart, then one every 3 s, 20 s lease) left a
+         restarted node undiscovered for up to 3 s when its initial
+         announcements went unanswered, and its killed predecessor known for
+         20 s. Here: 10 initial announcements 20 ms apart, then one every
+         250 ms (a few hundred bytes each), and a 2 s lease, so a vanished
+         participant is dropped within 2 s. -->
     <participant profile_name="lps_participant">
       <rtps>
         <name>lps</name>
+        <builtin>
+          <discovery_config>
+            <leaseDuration><sec>2</sec><nanosec>0</nanosec></leaseDuration>
+            <leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>
+            <initialAnnouncements><count>10</count><period><sec>0</sec><nanosec>20000000</nanosec></period></initialAnnouncements>
+          </discovery_config>
+        </builtin>
       </rtps>
     </participant>
 

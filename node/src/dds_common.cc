@@ -4,6 +4,9 @@
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 #include <fastrtps/xmlparser/XMLProfileManager.h>
 
+#include <spdlog/spdlog.h>
+
+#include <chrono>
 #include <mutex>
 #include <set>
 
@@ -30,6 +33,22 @@ bool LoadQosProfiles(const std::string& file, std::string* error) {
   return true;
 }
 
+class LpsParticipant::DiscoveryLog : public dds::DomainParticipantListener {
+ public:
+  void on_participant_discovery(dds::DomainParticipant*, eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override {
+    using S = eprosima::fastrtps::rtps::ParticipantDiscoveryInfo;
+    const char* what = info.status == S::DISCOVERED_PARTICIPANT  ? "discovered"
+                       : info.status == S::CHANGED_QOS_PARTICIPANT ? "changed"
+                       : info.status == S::REMOVED_PARTICIPANT     ? "removed"
+                       : info.status == S::DROPPED_PARTICIPANT     ? "dropped (lease expired)"
+                                                                   : "ignored";
+    if (info.status == S::CHANGED_QOS_PARTICIPANT) return;
+    spdlog::debug("DDS participant {} {}, {:.1f} ms after ours was created", info.info.m_participantName.c_str(), what,
+                  1e-6 * static_cast<double>((std::chrono::steady_clock::now() - created_).count()));
+  }
+  std::chrono::steady_clock::time_point created_ = std::chrono::steady_clock::now();
+};
+
 std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, const std::string& name,
                                                        std::string* error) {
   if (!LoadQosProfiles(opt.qos_file, error)) return nullptr;
@@ -39,7 +58,9 @@ std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, c
   if (f->get_participant_qos_from_profile(opt.profiles.participant, pq) != ReturnCode_t::RETCODE_OK)
     pq = dds::PARTICIPANT_QOS_DEFAULT;
   pq.name(name);
-  p->participant_ = f->create_participant(static_cast<dds::DomainId_t>(opt.domain_id), pq);
+  p->discovery_log_ = std::make_unique<DiscoveryLog>();
+  p->participant_ = f->create_participant(static_cast<dds::DomainId_t>(opt.domain_id), pq, p->discovery_log_.get(),
+                                          dds::StatusMask::none());
   if (!p->participant_) {
     *error = "cannot create a DDS participant on domain " + std::to_string(opt.domain_id);
     return nullptr;
@@ -76,7 +97,7 @@ std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, c
 LpsParticipant::~LpsParticipant() {
   if (!participant_) return;
   participant_->delete_contained_entities();
-  dds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
+  dds::DomainParticipantFactory::get_instance()->delete_participant(participant_);  // before discovery_log_ goes
 }
 
 dds::DataWriter* LpsParticipant::CreateWriter(dds::Topic* topic, const std::string& profile,

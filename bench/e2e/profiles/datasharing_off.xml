@@ -3,7 +3,7 @@
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
     <participant profile_name="lps_participant">
-      <rtps><name>lps</name></rtps>
+      <rtps><name>lps</name><builtin><discovery_config><leaseDuration><sec>2</sec><nanosec>0</nanosec></leaseDuration><leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement><initialAnnouncements><count>10</count><period><sec>0</sec><nanosec>20000000</nanosec></period></initialAnnouncements></discovery_config></builtin></rtps>
     </participant>
     <data_writer profile_name="lps_timing_writer">
       <topic><historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos><resourceLimitsQos><max_samples>1024</max_samples><max_instances>256</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>

@@ -3,7 +3,8 @@
 benchmark (bench/README.md). Every variant defines the profile names lps_node
 uses (config/lps_qos.xml) with the same reliability, history, deadline and
 liveliness, plus resource limits for up to 256 transmitters (instances) per
-keyed topic (Fast DDS defaults to max_instances = 10); each variant changes one
+keyed topic (Fast DDS defaults to max_instances = 10) and the shipped
+participant discovery settings (DISCOVERY below); each variant changes one
 Fast DDS setting:
 
   baseline.xml        node semantics (config/lps_qos.xml: RELIABLE writers,
@@ -32,6 +33,13 @@ Fast DDS setting:
 
 Run from this directory: python3 make_profiles.py
 """
+
+# The shipped participant discovery settings (config/lps_qos.xml, bench/e2e/RESTART.md), in every variant.
+DISCOVERY = ("<builtin><discovery_config>"
+             "<leaseDuration><sec>2</sec><nanosec>0</nanosec></leaseDuration>"
+             "<leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>"
+             "<initialAnnouncements><count>10</count><period><sec>0</sec><nanosec>20000000</nanosec></period></initialAnnouncements>"
+             "</discovery_config></builtin>")
 
 DL50 = "<deadline><period><sec>0</sec><nanosec>50000000</nanosec></period></deadline>"
 DL100 = "<deadline><period><sec>0</sec><nanosec>100000000</nanosec></period></deadline>"
@@ -98,7 +106,7 @@ def profile(transport=None, data_sharing=None, publish_mode=None, reliability="R
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
 {tr_desc}    <participant profile_name="lps_participant">
-      <rtps><name>lps</name>{part_tr}</rtps>
+      <rtps><name>lps</name>{part_tr}{DISCOVERY}</rtps>
     </participant>
 """
     out += endpoint("data_writer", "lps_timing_writer", 4, reliability, dl50 + lv(1, 250000000) + w)

@@ -6,7 +6,7 @@
       <transport_descriptor><transport_id>lps_shm</transport_id><type>SHM</type></transport_descriptor>
     </transport_descriptors>
     <participant profile_name="lps_participant">
-      <rtps><name>lps</name><userTransports><transport_id>lps_shm</transport_id></userTransports><useBuiltinTransports>false</useBuiltinTransports></rtps>
+      <rtps><name>lps</name><userTransports><transport_id>lps_shm</transport_id></userTransports><useBuiltinTransports>false</useBuiltinTransports><builtin><discovery_config><leaseDuration><sec>2</sec><nanosec>0</nanosec></leaseDuration><leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement><initialAnnouncements><count>10</count><period><sec>0</sec><nanosec>20000000</nanosec></period></initialAnnouncements></discovery_config></builtin></rtps>
     </participant>
     <data_writer profile_name="lps_timing_writer">
       <topic><historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos><resourceLimitsQos><max_samples>1024</max_samples><max_instances>256</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>

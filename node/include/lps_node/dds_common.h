@@ -11,6 +11,7 @@
 #include <fastdds/dds/core/status/StatusMask.hpp>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/DataWriterListener.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
@@ -27,6 +28,7 @@
 #include <lps.h>
 #include <lpsPubSubTypes.h>
 
+#include <memory>
 #include <string>
 
 namespace lps::node {
@@ -61,6 +63,10 @@ class LpsParticipant {
 
  private:
   LpsParticipant() = default;
+  // Logs (debug level, with the time since the participant was created) each
+  // remote participant discovered or lost: where a start-up's time goes.
+  class DiscoveryLog;
+  std::unique_ptr<DiscoveryLog> discovery_log_;
   dds::DomainParticipant* participant_ = nullptr;
   dds::Publisher* pub_ = nullptr;
   dds::Subscriber* sub_ = nullptr;
