@@ -92,4 +92,11 @@ node:
   # warm anyway (many transmitters) and for chains slower than half the lead.
   # 0 = off.
   prewarm_lead_s: 0.001
+  # Flood guard: a transmitter's samples arriving faster than this many times
+  # its revolution rate, sustained (bursts of 8 pass), are dropped before any
+  # work and counted (health dropped_over_rate): a source replaying or
+  # flooding one id costs the other transmitters nothing (tests/node_fault_flood.sh:
+  # without it, a 10 kHz flood on one id cost another transmitter 5 % of its
+  # revolutions in inline dispatch). 0 = off.
+  max_rate_factor: 3
   log_level: info

@@ -271,6 +271,24 @@ int main(int argc, char** argv) {
     j["dropped_stale"] = h.dropped_stale();
     j["sweeps_missed"] = h.sweeps_missed();
     j["health_hits_rejected"] = h.hits_rejected();
+    j["samples_lost_in_dds"] = h.samples_lost_in_dds();
+    j["rejected_unknown_transmitter"] = h.rejected_unknown_transmitter();
+    for (const auto& t : h.transmitters()) {  // the node's own per-transmitter counters
+      nlohmann::json x;
+      x["samples_in"] = t.samples_in();
+      x["poses_out"] = t.poses_out();
+      x["poses_ok"] = t.poses_ok();
+      x["dropped_stale"] = t.dropped_stale();
+      x["dropped_over_rate"] = t.dropped_over_rate();
+      x["sweeps_missed"] = t.sweeps_missed();
+      x["sweeps_backwards"] = t.sweeps_backwards();
+      x["sweep_jumps"] = t.sweep_jumps();
+      x["duplicate_source_samples"] = t.duplicate_source_samples();
+      x["hits_rejected"] = t.hits_rejected();
+      x["solve_ns_p50"] = t.solve_ns_p50();
+      x["solve_ns_p99"] = t.solve_ns_p99();
+      j["health_transmitters"][std::to_string(t.transmitter_id())] = x;
+    }
   }
   uint64_t hits_rejected = 0;
   for (const auto& [id, n] : store.hits_rejected) hits_rejected += n;

@@ -54,6 +54,11 @@ int main(int argc, char** argv) {
   app.add_option("--pause-after", pause_after, "pause publishing after this many seconds");
   app.add_option("--pause-for", pause_for, "pause length, seconds");
   app.add_option("--wait-match", wait_match, "seconds to wait for a timing reader before starting");
+  double speedup = 1;
+  app.add_option("--speedup", speedup,
+                 "publish this many times faster than real time (the hub clock in the samples still advances one "
+                 "period per revolution: a flood of valid revolutions, e.g. 333 = 10 kHz at 30 rev/s)")
+      ->check(CLI::PositiveNumber);
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   CLI11_PARSE(app, argc, argv);
 
@@ -138,7 +143,7 @@ int main(int argc, char** argv) {
     if (g_stop) break;
     const size_t i = src->Earliest();
     const double t = src->NextTime(i);
-    if (duration > 0 && t >= duration) break;
+    if (duration > 0 && t / speedup >= duration) break;
     if (count > 0) {
       bool all = true;
       for (auto p : published) all &= (p >= count);
@@ -150,7 +155,7 @@ int main(int argc, char** argv) {
     }
     // A revolution is complete (and published) one period after its strobe.
     std::this_thread::sleep_until(t_start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                                std::chrono::duration<double>(t + src->period_s(i))));
+                                                std::chrono::duration<double>((t + src->period_s(i)) / speedup)));
     SimRevolution r = src->Next(i);
     const bool timed_pause = pause_after >= 0 && t >= pause_after && t < pause_after + pause_for;
     if (g_toggle_pause != last_toggle) {

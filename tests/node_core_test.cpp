@@ -517,7 +517,8 @@ TEST(Dispatcher, InlineSolvesBeforeSubmitReturnsAndSerialisesConcurrentCallers) 
 class NodeCoreTest : public ::testing::TestWithParam<std::string> {
  protected:
   std::string Y(const std::string& c1, const std::string& c2) const {
-    return Yaml(c1, c2, "node:\n  dispatch: " + GetParam() + "\n");
+    // Offline pace (as fast as each solve): no flood guard.
+    return Yaml(c1, c2, "node:\n  dispatch: " + GetParam() + "\n  max_rate_factor: 0\n");
   }
 };
 INSTANTIATE_TEST_SUITE_P(Dispatch, NodeCoreTest, ::testing::Values("worker", "inline"),
@@ -800,6 +801,70 @@ TEST(NodeCore, MoreTransmittersThanTheInstanceLimitAreAConfigurationError) {
   EXPECT_NE(e.find("257 configured, at most 256"), std::string::npos) << e;
 }
 
+// The flood guard (issue 14, node.max_rate_factor): 200 revolutions of
+// transmitter 1 submitted back to back (thousands per second against 30 rev/s)
+// pass only as a burst of kRateBurst, the rest are dropped unprocessed and
+// counted; transmitter 2, submitted in between, has its own bucket and loses
+// nothing. Without the guard (factor 0) every one is processed (or, in worker
+// mode, dropped as stale by the bounded queue).
+class FloodGuardTest : public ::testing::TestWithParam<DispatchMode> {};
+
+TEST_P(FloodGuardTest, AFloodOnOneTransmitterIsDroppedAndCountedAndSparesTheOthers) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB));
+  for (const double factor : {3.0, 0.0}) {
+    Collector sink;
+    HealthRegistry health;
+    health.SetTransmitter(1, "a");
+    health.SetTransmitter(2, "b");
+    Dispatcher d(&sink, &health, 2, 64, GetParam(), 0, factor);
+    for (int i = 0; i < 2; ++i) {
+      std::string e;
+      auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[static_cast<size_t>(i)], cfg, &e);
+      ASSERT_TRUE(p) << e;
+      d.SetPipeline(std::move(p));
+    }
+    SimSource src(cfg, {}, Static());
+    int tx2 = 0;
+    for (int k = 0; k < 200; ++k) {
+      ASSERT_TRUE(d.Submit(ToSample(src.Next(0))));
+      if (k % 40 == 0) {
+        ASSERT_TRUE(d.Submit(ToSample(src.Next(1))));
+        ++tx2;
+      }
+    }
+    ASSERT_TRUE(d.WaitIdle(std::chrono::seconds(10)));
+    const auto snap = health.Snapshot();
+    const auto* h1 = snap.Find(1);
+    const auto* h2 = snap.Find(2);
+    ASSERT_TRUE(h1 && h2);
+    uint64_t poses1 = 0, poses2 = 0;
+    for (const auto& q : sink.poses()) (q.transmitter_id == 1 ? poses1 : poses2)++;
+    EXPECT_EQ(poses1 + h1->dropped_over_rate + h1->dropped_stale, 200u) << "every sample accounted for";
+    // Transmitter 2 loses nothing to the guard (in worker mode its own queue
+    // may drop a stale one: 5 samples within a millisecond).
+    EXPECT_EQ(poses2 + h2->dropped_stale, static_cast<uint64_t>(tx2));
+    if (GetParam() == DispatchMode::INLINE) {
+      EXPECT_EQ(poses2, static_cast<uint64_t>(tx2));
+    }
+    EXPECT_EQ(h2->dropped_over_rate, 0u);
+    if (factor > 0) {
+      EXPECT_LE(poses1, static_cast<uint64_t>(Dispatcher::kRateBurst) + 2);  // the burst, plus what refills meanwhile
+      EXPECT_GE(h1->dropped_over_rate, 200u - static_cast<uint64_t>(Dispatcher::kRateBurst) - 2);
+      EXPECT_EQ(snap.dropped_over_rate, h1->dropped_over_rate);
+    } else {
+      EXPECT_EQ(h1->dropped_over_rate, 0u);
+      if (GetParam() == DispatchMode::INLINE) {
+        EXPECT_EQ(poses1, 200u);
+      }
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Dispatch, FloodGuardTest, ::testing::Values(DispatchMode::INLINE, DispatchMode::WORKER),
+                         [](const ::testing::TestParamInfo<DispatchMode>& i) {
+                           return std::string(DispatchModeName(i.param));
+                         });
+
 // Issue 13: a hit the tracker's gate leaves out is counted per pose
 // (PoseOut::hits_rejected) and per transmitter in health (hits_rejected,
 // revolutions_with_rejected_hits), over both dispatch modes. Two revolutions
@@ -809,7 +874,8 @@ TEST_P(NodeCoreTest, TrackerCountsAnOutlierHitInThePoseAndInHealth) {
   Collector sink;
   NodeCore core(&sink);
   std::string e;
-  const std::string y = Yaml(kChainA, kChainB, "node:\n  dispatch: " + GetParam() + "\n", "tracker");
+  const std::string y =
+      Yaml(kChainA, kChainB, "node:\n  dispatch: " + GetParam() + "\n  max_rate_factor: 0\n", "tracker");
   ASSERT_TRUE(core.Start(Cfg(y), &e)) << e;
   SimSourceOptions so;
   so.seed = 5;

@@ -208,6 +208,7 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
   m->samples_lost_in_dds(h.samples_lost_in_dds);
   m->samples_rejected_in_dds(h.samples_rejected_in_dds);
   m->dropped_stale(h.dropped_stale);
+  m->dropped_over_rate(h.dropped_over_rate);
   m->sweeps_missed(h.sweeps_missed);
   m->hits_rejected(h.hits_rejected);
   m->requested_deadline_missed(h.requested_deadline_missed);
@@ -241,6 +242,7 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
     o.rejected_bad_timestamp(t.rejected_for(RejectReason::BAD_TIMESTAMP));
     o.rejected_too_many_hits(t.rejected_for(RejectReason::TOO_MANY_HITS));
     o.dropped_stale(t.dropped_stale);
+    o.dropped_over_rate(t.dropped_over_rate);
     o.sweeps_missed(t.sweeps_missed);
     o.sweeps_repeated(t.sweeps_repeated);
     o.sweeps_backwards(t.sweeps_backwards);

@@ -21,6 +21,8 @@ struct Dispatcher::Worker {
   size_t head = 0, count = 0;
   bool busy = false, stop = false;
   int inline_calls = 0;                // inline mode: Submit calls inside Process (guards destruction)
+  double tokens = Dispatcher::kRateBurst;  // flood guard (under `m`)
+  int64_t tokens_ns = -1;                  // steady time of the last refill
   std::unique_ptr<Pipeline> pipeline;  // used by the processing thread only (outside `m`)
   std::unique_ptr<Pipeline> pending;   // installed at the next revolution
   std::string chain;                   // of the newest installed pipeline
@@ -80,13 +82,14 @@ struct Dispatcher::Worker {
 };
 
 Dispatcher::Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits, DispatchMode mode,
-                       double prewarm_lead_s)
+                       double prewarm_lead_s, double max_rate_factor)
     : sink_(sink),
       health_(health),
       depth_(queue_depth < 1 ? 1 : queue_depth),
       max_hits_(max_hits),
       mode_(mode),
-      lead_ns_(prewarm_lead_s > 0 ? static_cast<int64_t>(prewarm_lead_s * 1e9 + 0.5) : 0) {
+      lead_ns_(prewarm_lead_s > 0 ? static_cast<int64_t>(prewarm_lead_s * 1e9 + 0.5) : 0),
+      rate_factor_(max_rate_factor > 0 ? max_rate_factor : 0) {
   // Inline: a warmer thread. Worker mode: each worker warms up itself while
   // it waits for its next revolution (same thread, most likely same CPU).
   if (lead_ns_ > 0 && mode_ == DispatchMode::INLINE) warm_thread_ = std::thread([this] { WarmLoop(); });
@@ -167,8 +170,30 @@ std::string Dispatcher::ChainOf(int id) const {
   return it->second->chain;
 }
 
+bool Dispatcher::Admit(Worker* w, int64_t now) const {
+  if (rate_factor_ <= 0) return true;
+  const int64_t p = w->period_ns.load(std::memory_order_relaxed);
+  if (p <= 0) return true;
+  if (w->tokens_ns >= 0 && now > w->tokens_ns)
+    w->tokens = std::min(kRateBurst, w->tokens + rate_factor_ * static_cast<double>(now - w->tokens_ns) /
+                                                     static_cast<double>(p));
+  w->tokens_ns = now;
+  if (w->tokens < 1) return false;
+  w->tokens -= 1;
+  return true;
+}
+
+void Dispatcher::CountOverRate(int id) {
+  const uint64_t n = health_->OnDroppedOverRate(id);
+  if (n <= 5 || n % 1000 == 0)
+    spdlog::warn("transmitter {}: samples arrive faster than {} x its revolution rate; dropped one unprocessed "
+                 "({} so far; node.max_rate_factor)",
+                 id, rate_factor_, n);
+}
+
 bool Dispatcher::Submit(const TimingSample& s) {
   if (mode_ == DispatchMode::INLINE) return SubmitInline(s);
+  const int64_t now = rate_factor_ > 0 ? SteadyNowNs() : 0;
   std::lock_guard<std::mutex> l(m_);
   auto it = workers_.find(s.transmitter_id);
   if (it == workers_.end()) return false;
@@ -177,6 +202,10 @@ bool Dispatcher::Submit(const TimingSample& s) {
   {
     std::lock_guard<std::mutex> wl(w->m);
     if (w->stop) return false;
+    if (!Admit(w, now)) {
+      CountOverRate(s.transmitter_id);  // health has its own lock; never takes ours
+      return true;
+    }
     const size_t cap = w->ring.size();
     if (w->count == cap) {  // fallen behind: the oldest queued revolution is stale
       w->head = (w->head + 1) % cap;
@@ -203,6 +232,7 @@ bool Dispatcher::Submit(const TimingSample& s) {
 
 bool Dispatcher::SubmitInline(const TimingSample& s) {
   Worker* w = nullptr;
+  const int64_t now = rate_factor_ > 0 ? SteadyNowNs() : 0;
   {
     std::lock_guard<std::mutex> l(m_);
     auto it = workers_.find(s.transmitter_id);
@@ -210,6 +240,10 @@ bool Dispatcher::SubmitInline(const TimingSample& s) {
     w = it->second.get();
     std::lock_guard<std::mutex> wl(w->m);
     if (w->stop) return false;
+    if (!Admit(w, now)) {
+      CountOverRate(s.transmitter_id);
+      return true;
+    }
     ++w->inline_calls;  // Remove/Stop wait for this to return to 0 before destroying w
   }
   std::unique_ptr<Pipeline> retired;

@@ -133,6 +133,13 @@ uint64_t HealthRegistry::OnDropped(int id, uint64_t n) {
   return t ? (t->c.dropped_stale += n) : node_.dropped_stale;
 }
 
+uint64_t HealthRegistry::OnDroppedOverRate(int id) {
+  std::lock_guard<std::mutex> l(m_);
+  ++node_.dropped_over_rate;
+  Tx* t = FindLocked(id);
+  return t ? ++t->c.dropped_over_rate : node_.dropped_over_rate;
+}
+
 uint64_t HealthRegistry::OnRequestedDeadlineMissed(int id, uint64_t n) {
   std::lock_guard<std::mutex> l(m_);
   node_.requested_deadline_missed += n;

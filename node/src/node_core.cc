@@ -166,7 +166,7 @@ bool NodeCore::Start(const Config& cfg, std::string* error) {
   hosts_.push_back(host);
   const DispatchMode mode = opts.dispatch;
   dispatcher_ = std::make_unique<Dispatcher>(sink_, &health_, opts.queue_depth, opts.max_hits, mode,
-                                             opts.prewarm_lead_s);
+                                             opts.prewarm_lead_s, opts.max_rate_factor);
   if (opts.prewarm_lead_s > 0)
     spdlog::info("pre-warming: each transmitter's chain runs on its previous revolution {} ms before the next "
                  "(node.prewarm_lead_s)", opts.prewarm_lead_s * 1e3);

@@ -107,7 +107,8 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
     }
     CheckKeys(cfg, n, "",
               {"name", "domain_id", "topic_prefix", "qos_file", "profiles", "dispatch", "queue_depth", "max_hits",
-               "max_strobe_spread_ns", "health_period_s", "timing_deadline_s", "prewarm_lead_s", "log_level"});
+               "max_strobe_spread_ns", "health_period_s", "timing_deadline_s", "prewarm_lead_s", "max_rate_factor",
+               "log_level"});
     if (n["name"]) {
       o.name = Str(cfg, n["name"], "name");
       if (o.name.empty() || o.name.size() > 63) Fail(cfg, n["name"], "name", "must be 1-63 characters");
@@ -156,6 +157,8 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
     if (n["timing_deadline_s"])
       o.timing_deadline_s = Double(cfg, n["timing_deadline_s"], "timing_deadline_s", 0, 3600);
     if (n["prewarm_lead_s"]) o.prewarm_lead_s = Double(cfg, n["prewarm_lead_s"], "prewarm_lead_s", 0, 0.1);
+    if (n["max_rate_factor"])
+      o.max_rate_factor = Double(cfg, n["max_rate_factor"], "max_rate_factor", 0, 1000);
     if (n["log_level"]) {
       o.log_level = Str(cfg, n["log_level"], "log_level");
       static const std::set<std::string> levels = {"trace", "debug", "info", "warn", "error", "critical", "off"};

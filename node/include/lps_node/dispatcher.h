@@ -47,8 +47,12 @@ namespace lps::node {
 
 class Dispatcher {
  public:
+  // max_rate_factor > 0: the flood guard (NodeOptions::max_rate_factor).
   Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits,
-             DispatchMode mode = DispatchMode::WORKER, double prewarm_lead_s = 0);
+             DispatchMode mode = DispatchMode::WORKER, double prewarm_lead_s = 0, double max_rate_factor = 0);
+  // Flood guard: a token bucket per transmitter, refilled at max_rate_factor
+  // x its revolution rate, holding at most this many samples.
+  static constexpr double kRateBurst = 8;
   ~Dispatcher();
   Dispatcher(const Dispatcher&) = delete;
   Dispatcher& operator=(const Dispatcher&) = delete;
@@ -86,6 +90,9 @@ class Dispatcher {
   // Runs w's twin on its last revolution unless skipped (dispatcher.h);
   // the caller holds w->warm_m. True if it ran.
   bool WarmUp(Worker* w, int64_t now_ns);
+  // Under w->m: whether the flood guard lets this sample through (takes a token).
+  bool Admit(Worker* w, int64_t now_ns) const;
+  void CountOverRate(int id);
 
   PoseSink* sink_;
   HealthRegistry* health_;
@@ -95,6 +102,7 @@ class Dispatcher {
   std::map<int, std::unique_ptr<Worker>> workers_;
 
   const int64_t lead_ns_;
+  const double rate_factor_;
   std::atomic<int64_t> last_solve_end_ns_{0};
   std::atomic<uint64_t> warm_solves_{0};
   std::mutex warm_cv_m_;

@@ -44,6 +44,7 @@ struct TransmitterHealthSnapshot {
   uint64_t rejected = 0;
   std::array<uint64_t, static_cast<size_t>(RejectReason::kCount)> rejected_by{};  // index = RejectReason
   uint64_t dropped_stale = 0;
+  uint64_t dropped_over_rate = 0;  // dropped unprocessed by the flood guard (NodeOptions::max_rate_factor)
   // Sweep numbers skipped between consecutive received samples: revolutions
   // lost before the node (transmitter hub, network, or the DDS reader history
   // overwritten while the node was busy). Sweep numbers come from the wire
@@ -74,6 +75,7 @@ struct HealthSnapshot {
   std::string node_name;
   int64_t uptime_ns = 0;
   uint64_t samples_in = 0, poses_out = 0, rejected = 0, rejected_unknown_transmitter = 0, dropped_stale = 0;
+  uint64_t dropped_over_rate = 0;
   int last_unknown_transmitter = -1;  // id of the last sample of an unconfigured transmitter
   uint64_t duplicate_source_samples = 0;
   uint64_t samples_lost_in_dds = 0, samples_rejected_in_dds = 0;  // timing reader's DDS statuses
@@ -122,6 +124,7 @@ class HealthRegistry {
   // solved: solve_ns is a real solve; hits_rejected: the pose's SolveResult::hits_rejected.
   void OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved, int hits_rejected = 0);
   uint64_t OnDropped(int id, uint64_t n = 1);
+  uint64_t OnDroppedOverRate(int id);  // returns the transmitter's count
   uint64_t OnRequestedDeadlineMissed(int id, uint64_t n);  // id < 0: instance unknown
   uint64_t OnOfferedDeadlineMissed(int id, uint64_t n);
   void OnLivelinessLost(uint64_t n);

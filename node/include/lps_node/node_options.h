@@ -71,6 +71,13 @@ struct NodeOptions {
   // twin pipeline, on its previous revolution this long before the next one
   // is due, so the real solve finds warm caches. 0 = off.
   double prewarm_lead_s = 0.001;
+  // Flood guard (issue 14): a transmitter's samples arriving faster than
+  // this many times its revolution rate, sustained (a burst of
+  // Dispatcher::kRateBurst passes), are dropped before any work and counted
+  // (health dropped_over_rate), so that one flooding source costs the others
+  // neither CPU nor, in inline dispatch, their place on the receive thread.
+  // 0 = off.
+  double max_rate_factor = 3;
   std::string log_level = "info";
 
   std::string TimingTopic() const { return topic_prefix + "timing"; }
