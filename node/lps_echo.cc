@@ -215,6 +215,11 @@ int main(int argc, char** argv) {
   if (domain >= 0) opt.domain_id = domain;
   Store store;
   store.live = !quiet && (!summary || live);
+  // Live lines are for a terminal or a pipe (tests/node_fault_*.sh stamp each
+  // line as it arrives): line-buffered, so that a line is not held back in a
+  // block buffer until later poses fill it (it was, for seconds after a
+  // publisher stopped).
+  if (store.live) std::setvbuf(stdout, nullptr, _IOLBF, 0);
   std::string err;
   auto part = LpsParticipant::Create(opt, "lps_echo", &err);
   if (!part) {
