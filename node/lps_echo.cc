@@ -278,6 +278,8 @@ int main(int argc, char** argv) {
     j["health_hits_rejected"] = h.hits_rejected();
     j["samples_lost_in_dds"] = h.samples_lost_in_dds();
     j["rejected_unknown_transmitter"] = h.rejected_unknown_transmitter();
+    j["reloads_ok"] = h.reloads_ok();
+    j["reloads_failed"] = h.reloads_failed();
     for (const auto& t : h.transmitters()) {  // the node's own per-transmitter counters
       nlohmann::json x;
       x["samples_in"] = t.samples_in();

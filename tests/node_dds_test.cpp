@@ -789,10 +789,12 @@ TEST(NodeDds, StormOfUnknownIdsNeitherDeadlocksNorStarvesTheConfiguredTransmitte
   RecordProperty("storm_written", static_cast<int>(storm_written.load()));
   RecordProperty("unknown_counted", static_cast<int>(h.rejected_unknown_transmitter));
   EXPECT_GE(storm_written.load(), 3000u);
-  // >= 99 % in 5 of 6 runs here; 117/120 once with the machine at load 12 on
-  // 2 cores (best-effort reader): the bound leaves room for that, a deadlock
-  // or the old instance exhaustion loses them all.
-  EXPECT_GE(ok_during, 120 * 95 / 100);
+  // Issue 14's bound, >= 99 %, of the revolutions the tracker can make OK
+  // (its track starts with transmitter 1, 0.3 s before the storm: the first
+  // kTrackStart converge). 118/118 in the runs here; the 60 s storm against
+  // the lps_node process gives 100 % too (tests/node_fault_storm.sh,
+  // bench/FAULTS.md). A deadlock or the old instance exhaustion loses them all.
+  EXPECT_GE(ok_during, (120 - kTrackStart) * 99 / 100);
   EXPECT_GE(ok_after, 30 * 99 / 100);
   EXPECT_GE(ok2, 30 - kTrackStart);  // transmitter 2's track starts after the storm
   EXPECT_GT(h.rejected_unknown_transmitter, 0u);
