@@ -93,8 +93,10 @@ node:
   # 0 = off.
   prewarm_lead_s: 0.001
   # Flood guard: a transmitter's samples arriving faster than this many times
-  # its revolution rate, sustained (bursts of 8 pass), are dropped before any
-  # work and counted (health dropped_over_rate): a source replaying or
+  # its revolution rate, sustained, are dropped before any work
+  # (bursts of 32 pass: a publisher catching up after a 1 s stall; with 8,
+  # the overloaded 100-transmitter soak lost 442 of 1.77 M). Counted in
+  # health as dropped_over_rate: a source replaying or
   # flooding one id costs the other transmitters nothing (tests/node_fault_flood.sh:
   # without it, a 10 kHz flood on one id cost another transmitter 5 % of its
   # revolutions in inline dispatch). 0 = off.

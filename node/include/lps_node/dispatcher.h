@@ -52,7 +52,7 @@ class Dispatcher {
              DispatchMode mode = DispatchMode::WORKER, double prewarm_lead_s = 0, double max_rate_factor = 0);
   // Flood guard: a token bucket per transmitter, refilled at max_rate_factor
   // x its revolution rate, holding at most this many samples.
-  static constexpr double kRateBurst = 8;
+  static constexpr double kRateBurst = 32;
   ~Dispatcher();
   Dispatcher(const Dispatcher&) = delete;
   Dispatcher& operator=(const Dispatcher&) = delete;
