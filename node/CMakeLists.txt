@@ -14,6 +14,9 @@ add_library(lps_node_core SHARED
   src/validator.cc
   src/health.cc
   src/dispatcher.cc
+  src/dispatcher_queue.cc
+  src/dispatcher_process.cc
+  src/dispatcher_prewarm.cc
   src/node_core.cc
   src/sim_source.cc)
 add_library(lps::node_core ALIAS lps_node_core)

@@ -1,0 +1,106 @@
+// Dispatcher: processing one revolution (timings to angles, the pipeline,
+// the published pose, health).
+#include "dispatcher_worker.h"
+
+#include <sched.h>
+
+#include <cmath>
+#include <string>
+
+namespace lps::node {
+
+void Dispatcher::Process(Worker* w, const TimingSample& work) {
+  const int64_t t_in = lead_ns_ > 0 ? SteadyNowNs() : 0;
+  Pipeline& p = *w->pipeline;
+  PoseOut& out = w->out;
+  SolveResult& result = w->result;
+  std::vector<Observation>& obs = w->obs;
+  std::string& why = w->why;
+  out.transmitter_id = work.transmitter_id;
+  out.sweep = work.sweep;
+  out.source_stamp_ns = work.source_stamp_ns;
+  out.taken_ns = work.taken_ns;
+  out.t0_ns = work.hits.empty() ? 0 : work.hits[0].t0;
+  out.covariance.setZero();
+  out.pose = Pose();
+  out.residual_rms_rad = 0;
+  out.receivers_used = 0;
+  out.hits_rejected = 0;
+  out.solve_ns = 0;
+  out.message.clear();
+
+  const double om = work.hits.empty() ? p.calib().omega : w->omega->Update(work.hits[0].t0);
+  obs.clear();
+  RejectReason bad = RejectReason::NONE;
+  // The solvers divide by omega: it must be finite, > 0 and within the
+  // calibration's tolerance of nominal (OmegaEstimator guarantees it from a
+  // valid calibration; checked here so that no solver ever sees another).
+  const double nominal = p.calib().omega;
+  if (!(std::isfinite(om) && om > 0 && std::fabs(om / nominal - 1.0) <= p.calib().omega_tolerance + 1e-12)) {
+    why = "rotor speed " + std::to_string(om) + " rad/s is not finite, not > 0 or outside the tolerance of nominal";
+    bad = RejectReason::BAD_TIMESTAMP;
+  }
+  for (size_t i = 0; bad == RejectReason::NONE && i < work.hits.size(); ++i) {
+    const TimingHit& h = work.hits[i];
+    Observation o;
+    o.receiver_id = h.receiver_id;
+    const Landmark* lm = p.landmarks().Find(h.receiver_id);
+    if (!lm) {
+      why = "UNKNOWN_RECEIVER: receiver " + std::to_string(h.receiver_id) + " is not in the landmark map";
+      bad = RejectReason::UNKNOWN_RECEIVER;
+      break;
+    }
+    o.landmark = lm->p;
+    if (!TimingToAngles(h, om, &o.theta[0], &o.theta[1], &why)) {
+      bad = RejectReason::TIME_OUT_OF_RANGE;
+      break;
+    }
+    obs.push_back(o);
+  }
+  if (bad != RejectReason::NONE) {
+    out.status = SolveStatus::INVALID_INPUT;
+    out.message = why;
+    out.chain = p.ChainString();
+    sink_->Publish(out);
+    health_->OnReject(work.transmitter_id, bad, why);
+    health_->OnPose(work.transmitter_id, out.status, 0, false);
+    return;
+  }
+  if (!w->have_origin && !work.hits.empty()) {
+    w->origin_ns = work.hits[0].t0;
+    w->have_origin = true;
+  }
+  const double t_s = w->have_origin ? 1e-9 * static_cast<double>(out.t0_ns - w->origin_ns) : 0.0;
+  w->stages.clear();
+  result.hits_rejected = 0;  // set by the tracker; a chain leaves it alone
+  const SolveStatus st = p.Solve(obs.data(), static_cast<int>(obs.size()), om, t_s, &result, &w->stages);
+  out.status = st;
+  out.chain = w->stages.empty() ? p.ChainString() : w->stages;
+  if (st != SolveStatus::OK) out.message = result.message;
+  if (HasPose(st)) {
+    out.pose = result.pose;
+    if (result.has_covariance) out.covariance = result.covariance;
+    out.residual_rms_rad = result.rms_residual_rad;
+    out.receivers_used = result.receivers_used;
+  }
+  out.hits_rejected = result.hits_rejected;
+  out.solve_ns = result.solve_ns;
+  sink_->Publish(out);
+  health_->OnPose(work.transmitter_id, st, result.solve_ns, true, result.hits_rejected);
+  if (lead_ns_ > 0) {
+    // The input of the next warm-up (the twin follows this revolution).
+    w->last_solve_ns.store(result.solve_ns, std::memory_order_relaxed);
+    w->last_cpu.store(sched_getcpu(), std::memory_order_relaxed);
+    if (w->warm_m.try_lock()) {
+      w->warm_obs.assign(obs.begin(), obs.end());
+      w->warm_omega = om;
+      w->warm_t = t_s;
+      w->have_warm = true;
+      w->warm_m.unlock();
+    }
+    w->last_arrival_ns.store(t_in, std::memory_order_release);
+    last_solve_end_ns_.store(SteadyNowNs(), std::memory_order_relaxed);
+  }
+}
+
+}  // namespace lps::node
