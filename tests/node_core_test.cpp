@@ -16,6 +16,7 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <set>
 #include <thread>
 
 namespace lps::node {
@@ -27,12 +28,14 @@ const char* kPlanes = R"(
       - {a: -0.81989998, b: 0.00766409,  c: 0.57245549, d: 0.0027458}
 )";
 
-std::string Yaml(const std::string& chain1, const std::string& chain2, const std::string& node = "") {
-  // The dispatcher tests count poses per revolution as the single-revolution
+std::string Yaml(const std::string& chain1, const std::string& chain2, const std::string& node = "",
+                 const std::string& estimator = "chain") {
+  // Most dispatcher tests count poses per revolution as the single-revolution
   // chain gives them (OK from the first revolution, independent revolutions):
   // estimator chain. (With the default tracker the first two revolutions of a
-  // track are not OK.)
-  std::string y = "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntracking:\n  estimator: chain\ntransmitters:\n";
+  // track are not OK.) The tracker tests pass estimator "tracker".
+  std::string y = "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\ntracking:\n  estimator: " + estimator +
+                  "\ntransmitters:\n";
   y += "  - id: 1\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain1 + "\n";
   y += "  - id: 2\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + chain2 + "\n";
   y += R"(landmarks:
@@ -400,6 +403,78 @@ TEST_P(PrewarmTest, RunsTheTwinBetweenRevolutionsAndChangesNoPose) {
   EXPECT_FALSE(warm.Submit(ToSample(src.Next(0))));
 }
 
+// The same with the default estimator, the tracker (issue 13): the twin runs
+// its own tracker one revolution behind the real one. Mid-stream the
+// pipeline and its twin are replaced (a reload): the track restarts, the
+// first OK pose after the switch comes within 3 revolutions, no OK pose is
+// off by more than 1 cm, and the poses are exactly those of a dispatcher
+// without pre-warming given the same samples and the same switch.
+TEST_P(PrewarmTest, TrackerTwinFollowsAndAReloadGivesNoWrongPose) {
+  const DispatchMode mode = GetParam();
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, "", "tracker"));
+  Collector warm_sink, cold_sink;
+  HealthRegistry health;
+  health.SetTransmitter(1, "closed_form_3pt>ml_refine");
+  Dispatcher warm(&warm_sink, &health, 2, 64, mode, 0.005);
+  Dispatcher cold(&cold_sink, &health, 2, 64, mode);
+  auto install = [&] {
+    std::string e;
+    auto p1 = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+    auto twin = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+    auto p2 = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
+    ASSERT_TRUE(p1 && twin && p2) << e;
+    warm.SetPipeline(std::move(p1), std::move(twin));
+    cold.SetPipeline(std::move(p2));
+  };
+  install();
+  SimSourceOptions so;  // moving, 0.5 m/s: the twin's track must follow it
+  so.seed = 12;
+  so.speed = 0.5;
+  SimSource src(cfg, {1}, so);
+  constexpr int kRevs = 24, kSwitch = 12;
+  std::map<int64_t, SimRevolution> truth;
+  const auto period = std::chrono::duration<double>(1.0 / 30);
+  const auto start = std::chrono::steady_clock::now();
+  for (int k = 0; k < kRevs; ++k) {
+    std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(k * period));
+    if (k == kSwitch) {
+      ASSERT_TRUE(warm.WaitIdle(std::chrono::seconds(10)));  // the switch lands between the same two revolutions
+      ASSERT_TRUE(cold.WaitIdle(std::chrono::seconds(10)));
+      install();
+    }
+    const SimRevolution r = src.Next(0);
+    truth[r.sweep] = r;
+    const TimingSample s = ToSample(r);
+    ASSERT_TRUE(warm.Submit(s));
+    ASSERT_TRUE(cold.Submit(s));
+  }
+  ASSERT_TRUE(warm.WaitIdle(std::chrono::seconds(10)));
+  ASSERT_TRUE(cold.WaitIdle(std::chrono::seconds(10)));
+  EXPECT_GE(warm.prewarm_solves(), 5u);
+  const auto a = warm_sink.poses(), b = cold_sink.poses();
+  ASSERT_EQ(a.size(), static_cast<size_t>(kRevs));
+  ASSERT_EQ(b.size(), a.size());
+  int first_ok_after_switch = -1, ok = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].sweep, b[i].sweep);
+    EXPECT_EQ(a[i].status, b[i].status) << i;
+    EXPECT_EQ(a[i].pose.T, b[i].pose.T) << i;
+    EXPECT_EQ(a[i].pose.C, b[i].pose.C) << i;
+    EXPECT_EQ(a[i].chain, b[i].chain) << i;
+    EXPECT_NE(a[i].chain.find("tracker"), std::string::npos) << a[i].chain;
+    if (a[i].status != SolveStatus::OK) continue;
+    ++ok;
+    const SimRevolution& r = truth.at(a[i].sweep);
+    EXPECT_LT((a[i].pose.T - r.truth.T).norm(), 0.01) << "sweep " << a[i].sweep;
+    EXPECT_LT(RotationDistance(a[i].pose.C, r.truth.C), 0.01) << "sweep " << a[i].sweep;
+    if (static_cast<int>(i) >= kSwitch && first_ok_after_switch < 0) first_ok_after_switch = static_cast<int>(i) - kSwitch;
+  }
+  EXPECT_GE(first_ok_after_switch, 0);
+  EXPECT_LE(first_ok_after_switch, 2) << "the first OK pose comes within 3 revolutions of the switch";
+  EXPECT_GE(ok, kRevs - 2 * 3);  // at most the first 3 of each track are not OK
+  warm.Remove(1);
+}
+
 INSTANTIATE_TEST_SUITE_P(Dispatch, PrewarmTest, ::testing::Values(DispatchMode::INLINE, DispatchMode::WORKER),
                          [](const ::testing::TestParamInfo<DispatchMode>& i) {
                            return std::string(DispatchModeName(i.param));
@@ -442,7 +517,8 @@ TEST(Dispatcher, InlineSolvesBeforeSubmitReturnsAndSerialisesConcurrentCallers) 
 class NodeCoreTest : public ::testing::TestWithParam<std::string> {
  protected:
   std::string Y(const std::string& c1, const std::string& c2) const {
-    return Yaml(c1, c2, "node:\n  dispatch: " + GetParam() + "\n");
+    // Offline pace (as fast as each solve): no flood guard.
+    return Yaml(c1, c2, "node:\n  dispatch: " + GetParam() + "\n  max_rate_factor: 0\n");
   }
 };
 INSTANTIATE_TEST_SUITE_P(Dispatch, NodeCoreTest, ::testing::Values("worker", "inline"),
@@ -723,6 +799,128 @@ TEST(NodeCore, MoreTransmittersThanTheInstanceLimitAreAConfigurationError) {
   std::string e;
   EXPECT_FALSE(core.Start(Cfg(y), &e));
   EXPECT_NE(e.find("257 configured, at most 256"), std::string::npos) << e;
+}
+
+// The flood guard (issue 14, node.max_rate_factor): 200 revolutions of
+// transmitter 1 submitted back to back (thousands per second against 30 rev/s)
+// pass only as a burst of kRateBurst, the rest are dropped unprocessed and
+// counted; transmitter 2, submitted in between, has its own bucket and loses
+// nothing. Without the guard (factor 0) every one is processed (or, in worker
+// mode, dropped as stale by the bounded queue).
+class FloodGuardTest : public ::testing::TestWithParam<DispatchMode> {};
+
+TEST_P(FloodGuardTest, AFloodOnOneTransmitterIsDroppedAndCountedAndSparesTheOthers) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB));
+  for (const double factor : {3.0, 0.0}) {
+    Collector sink;
+    HealthRegistry health;
+    health.SetTransmitter(1, "a");
+    health.SetTransmitter(2, "b");
+    Dispatcher d(&sink, &health, 2, 64, GetParam(), 0, factor);
+    for (int i = 0; i < 2; ++i) {
+      std::string e;
+      auto p = Pipeline::Create(test::Plugins(), cfg.transmitters[static_cast<size_t>(i)], cfg, &e);
+      ASSERT_TRUE(p) << e;
+      d.SetPipeline(std::move(p));
+    }
+    SimSource src(cfg, {}, Static());
+    int tx2 = 0;
+    for (int k = 0; k < 200; ++k) {
+      ASSERT_TRUE(d.Submit(ToSample(src.Next(0))));
+      if (k % 40 == 0) {
+        ASSERT_TRUE(d.Submit(ToSample(src.Next(1))));
+        ++tx2;
+      }
+    }
+    ASSERT_TRUE(d.WaitIdle(std::chrono::seconds(10)));
+    const auto snap = health.Snapshot();
+    const auto* h1 = snap.Find(1);
+    const auto* h2 = snap.Find(2);
+    ASSERT_TRUE(h1 && h2);
+    uint64_t poses1 = 0, poses2 = 0;
+    for (const auto& q : sink.poses()) (q.transmitter_id == 1 ? poses1 : poses2)++;
+    EXPECT_EQ(poses1 + h1->dropped_over_rate + h1->dropped_stale, 200u) << "every sample accounted for";
+    // Transmitter 2 loses nothing to the guard (in worker mode its own queue
+    // may drop a stale one: 5 samples within a millisecond).
+    EXPECT_EQ(poses2 + h2->dropped_stale, static_cast<uint64_t>(tx2));
+    if (GetParam() == DispatchMode::INLINE) {
+      EXPECT_EQ(poses2, static_cast<uint64_t>(tx2));
+    }
+    EXPECT_EQ(h2->dropped_over_rate, 0u);
+    if (factor > 0) {
+      EXPECT_LE(poses1, static_cast<uint64_t>(Dispatcher::kRateBurst) + 2);  // the burst, plus what refills meanwhile
+      EXPECT_GE(h1->dropped_over_rate, 200u - static_cast<uint64_t>(Dispatcher::kRateBurst) - 2);
+      EXPECT_EQ(snap.dropped_over_rate, h1->dropped_over_rate);
+    } else {
+      EXPECT_EQ(h1->dropped_over_rate, 0u);
+      if (GetParam() == DispatchMode::INLINE) {
+        EXPECT_EQ(poses1, 200u);
+      }
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Dispatch, FloodGuardTest, ::testing::Values(DispatchMode::INLINE, DispatchMode::WORKER),
+                         [](const ::testing::TestParamInfo<DispatchMode>& i) {
+                           return std::string(DispatchModeName(i.param));
+                         });
+
+// Issue 13: a hit the tracker's gate leaves out is counted per pose
+// (PoseOut::hits_rejected) and per transmitter in health (hits_rejected,
+// revolutions_with_rejected_hits), over both dispatch modes. Two revolutions
+// of a moving transmitter get one hit each shifted by 50 us (~32 arcmin at
+// 30 rev/s): the tracker leaves it out, the pose stays right.
+TEST_P(NodeCoreTest, TrackerCountsAnOutlierHitInThePoseAndInHealth) {
+  Collector sink;
+  NodeCore core(&sink);
+  std::string e;
+  const std::string y =
+      Yaml(kChainA, kChainB, "node:\n  dispatch: " + GetParam() + "\n  max_rate_factor: 0\n", "tracker");
+  ASSERT_TRUE(core.Start(Cfg(y), &e)) << e;
+  SimSourceOptions so;
+  so.seed = 5;
+  SimSource src(Cfg(y), {1}, so);
+  std::map<int64_t, SimRevolution> truth;
+  const std::set<int64_t> outliers = {8, 14};
+  for (int k = 0; k < 20; ++k) {
+    SimRevolution r = src.Next(0);
+    TimingSample s = ToSample(r);
+    if (outliers.count(r.sweep)) {
+      TimingHit& h = s.hits[2];
+      const int64_t period = static_cast<int64_t>(1e9 / 30);
+      h.t1 += (h.t1 - h.t0 < period / 2) ? 50'000 : -50'000;  // stays inside the revolution
+    }
+    truth[r.sweep] = r;
+    core.OnTiming(s);
+    ASSERT_TRUE(core.WaitIdle(std::chrono::seconds(10)));  // offline pace: no drops
+  }
+  const auto poses = sink.poses();
+  ASSERT_EQ(poses.size(), 20u);
+  uint64_t sum = 0, revs = 0;
+  for (const auto& p : poses) {
+    EXPECT_NE(p.chain.find("tracker"), std::string::npos) << p.chain;  // the tracker ran (stages)
+    sum += static_cast<uint64_t>(p.hits_rejected);
+    revs += p.hits_rejected > 0;
+    if (outliers.count(p.sweep)) {
+      EXPECT_GE(p.hits_rejected, 1) << "sweep " << p.sweep << " " << p.message;
+      EXPECT_EQ(p.status, SolveStatus::OK) << "sweep " << p.sweep << " " << p.message;
+    } else {
+      EXPECT_EQ(p.hits_rejected, 0) << "sweep " << p.sweep;
+    }
+    if (p.status == SolveStatus::OK) {
+      EXPECT_LT((p.pose.T - truth.at(p.sweep).truth.T).norm(), 0.01) << "sweep " << p.sweep;
+    }
+    if (p.sweep >= 2) {
+      EXPECT_EQ(p.status, SolveStatus::OK) << "sweep " << p.sweep << " " << p.message;
+    }
+  }
+  EXPECT_GE(sum, 2u);
+  const auto h = core.health().Snapshot();
+  ASSERT_TRUE(h.Find(1));
+  EXPECT_EQ(h.Find(1)->hits_rejected, sum);
+  EXPECT_EQ(h.Find(1)->revolutions_with_rejected_hits, revs);
+  EXPECT_EQ(h.hits_rejected, sum);
+  EXPECT_EQ(revs, 2u);
 }
 
 // A receiver missing from the transmitter's landmark map at solve time (the

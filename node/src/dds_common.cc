@@ -4,6 +4,9 @@
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 #include <fastrtps/xmlparser/XMLProfileManager.h>
 
+#include <spdlog/spdlog.h>
+
+#include <chrono>
 #include <mutex>
 #include <set>
 
@@ -30,6 +33,22 @@ bool LoadQosProfiles(const std::string& file, std::string* error) {
   return true;
 }
 
+class LpsParticipant::DiscoveryLog : public dds::DomainParticipantListener {
+ public:
+  void on_participant_discovery(dds::DomainParticipant*, eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override {
+    using S = eprosima::fastrtps::rtps::ParticipantDiscoveryInfo;
+    const char* what = info.status == S::DISCOVERED_PARTICIPANT  ? "discovered"
+                       : info.status == S::CHANGED_QOS_PARTICIPANT ? "changed"
+                       : info.status == S::REMOVED_PARTICIPANT     ? "removed"
+                       : info.status == S::DROPPED_PARTICIPANT     ? "dropped (lease expired)"
+                                                                   : "ignored";
+    if (info.status == S::CHANGED_QOS_PARTICIPANT) return;
+    spdlog::debug("DDS participant {} {}, {:.1f} ms after ours was created", info.info.m_participantName.c_str(), what,
+                  1e-6 * static_cast<double>((std::chrono::steady_clock::now() - created_).count()));
+  }
+  std::chrono::steady_clock::time_point created_ = std::chrono::steady_clock::now();
+};
+
 std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, const std::string& name,
                                                        std::string* error) {
   if (!LoadQosProfiles(opt.qos_file, error)) return nullptr;
@@ -39,7 +58,9 @@ std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, c
   if (f->get_participant_qos_from_profile(opt.profiles.participant, pq) != ReturnCode_t::RETCODE_OK)
     pq = dds::PARTICIPANT_QOS_DEFAULT;
   pq.name(name);
-  p->participant_ = f->create_participant(static_cast<dds::DomainId_t>(opt.domain_id), pq);
+  p->discovery_log_ = std::make_unique<DiscoveryLog>();
+  p->participant_ = f->create_participant(static_cast<dds::DomainId_t>(opt.domain_id), pq, p->discovery_log_.get(),
+                                          dds::StatusMask::none());
   if (!p->participant_) {
     *error = "cannot create a DDS participant on domain " + std::to_string(opt.domain_id);
     return nullptr;
@@ -76,7 +97,7 @@ std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, c
 LpsParticipant::~LpsParticipant() {
   if (!participant_) return;
   participant_->delete_contained_entities();
-  dds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
+  dds::DomainParticipantFactory::get_instance()->delete_participant(participant_);  // before discovery_log_ goes
 }
 
 dds::DataWriter* LpsParticipant::CreateWriter(dds::Topic* topic, const std::string& profile,
@@ -158,6 +179,7 @@ void ToMsg(const PoseOut& p, int64_t stamp_ns, msg::Pose* m) {
     for (int c = 0; c < 6; ++c) m->covariance()[static_cast<size_t>(6 * r + c)] = p.covariance(r, c);
   m->residual_rms_rad(p.residual_rms_rad);
   m->receivers_used(p.receivers_used);
+  m->hits_rejected(p.hits_rejected);
   m->solve_ns(p.solve_ns);
 }
 
@@ -186,7 +208,9 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
   m->samples_lost_in_dds(h.samples_lost_in_dds);
   m->samples_rejected_in_dds(h.samples_rejected_in_dds);
   m->dropped_stale(h.dropped_stale);
+  m->dropped_over_rate(h.dropped_over_rate);
   m->sweeps_missed(h.sweeps_missed);
+  m->hits_rejected(h.hits_rejected);
   m->requested_deadline_missed(h.requested_deadline_missed);
   m->offered_deadline_missed(h.offered_deadline_missed);
   m->liveliness_lost(h.liveliness_lost);
@@ -218,6 +242,7 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
     o.rejected_bad_timestamp(t.rejected_for(RejectReason::BAD_TIMESTAMP));
     o.rejected_too_many_hits(t.rejected_for(RejectReason::TOO_MANY_HITS));
     o.dropped_stale(t.dropped_stale);
+    o.dropped_over_rate(t.dropped_over_rate);
     o.sweeps_missed(t.sweeps_missed);
     o.sweeps_repeated(t.sweeps_repeated);
     o.sweeps_backwards(t.sweeps_backwards);
@@ -226,6 +251,8 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
     o.duplicate_sources(t.duplicate_sources);
     o.requested_deadline_missed(t.requested_deadline_missed);
     o.offered_deadline_missed(t.offered_deadline_missed);
+    o.hits_rejected(t.hits_rejected);
+    o.revolutions_with_rejected_hits(t.revolutions_with_rejected_hits);
     o.solve_ns_p50(t.solve_ns_p50);
     o.solve_ns_p90(t.solve_ns_p90);
     o.solve_ns_p99(t.solve_ns_p99);
