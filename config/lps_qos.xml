@@ -36,9 +36,15 @@ with 256 transmitters) use DYNAMIC_REUSABLE payloads sized by the data, not
 preallocated at the bound. More keys than this on the timing topic are
 rejected by the node's reader (counted: Health samples_rejected_in_dds). Fast
 DDS's default of 10 instances lost 90 % of the poses with 100 transmitters
-(bench/README.md). Transports: Fast DDS defaults (SHM + UDPv4), so that
-subscribers on other hosts match; bench/e2e/profiles/shm.xml (SHM only) was
-the fastest same-host variant, within run-to-run spread at the median.
+(bench/README.md). Transport: UDPv4 only (any DDS on any host matches it). With
+Fast DDS's default SHM + UDPv4, a node restarted after a SIGKILL got its first
+pose 1.1-2.8 s after its start (median 2.3 s; issue 14 asks for 1 s): the new
+process reuses the dead one's shared-memory ports, whose files a SIGKILL leaves
+behind, and endpoint matching over them stalls. UDPv4 only: 0.18-0.39 s
+(median 0.22 s), for about 0.1 ms more end-to-end latency on one host
+(bench/e2e/RESTART.md). For the lowest same-host latency, a deployment that
+never restarts hard can use bench/e2e/profiles/baseline.xml's participant
+(SHM + UDPv4) or shm.xml (SHM only).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -50,9 +56,14 @@ the fastest same-host variant, within run-to-run spread at the median.
          20 s. Here: 10 initial announcements 20 ms apart, then one every
          250 ms (a few hundred bytes each), and a 2 s lease, so a vanished
          participant is dropped within 2 s. -->
+    <transport_descriptors>
+      <transport_descriptor><transport_id>lps_udp</transport_id><type>UDPv4</type></transport_descriptor>
+    </transport_descriptors>
     <participant profile_name="lps_participant">
       <rtps>
         <name>lps</name>
+        <userTransports><transport_id>lps_udp</transport_id></userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
         <builtin>
           <discovery_config>
             <leaseDuration><sec>2</sec><nanosec>0</nanosec></leaseDuration>
