@@ -1,5 +1,6 @@
 lps_add_test(model_test SOURCES model_test.cpp)
 lps_add_test(p3p_test SOURCES p3p_test.cpp)
+lps_add_test(tiny_lm_test SOURCES tiny_lm_test.cpp)
 lps_add_test(closed_form_3pt_test SOURCES closed_form_3pt_test.cpp)
 lps_add_test(config_test SOURCES config_test.cpp)
 lps_add_test(timing_test SOURCES timing_test.cpp)

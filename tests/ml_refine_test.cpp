@@ -741,7 +741,7 @@ TEST(MlRefineBackends, AgreeOnNoiseFreeRoundTrips) {
 TEST(MlRefineBackends, AgreeOnNoisyInput) {
   // sigma = 2" (and one 200" outlier with the Cauchy loss): the same optimum.
   // Ceres stops anywhere within the cost's rounding noise (~1e-7 m, see
-  // NativeLm::Polish), far below the Cramer-Rao bound (~3e-4 m).
+  // TinyLm's polish), far below the Cramer-Rao bound (~3e-4 m).
   struct Case {
     const char* motion;
     const char* loss;

@@ -20,6 +20,9 @@
 //                    covariance is the pose block of the joint model's
 //                    (marginalised over the rate).
 //
+// Files: ml_refine.cc (options, Solve, covariance), hit_model.h (the
+// residuals and their derivatives), native_backend.cc, ceres_backend.cc.
+//
 // Starting pose: in.prior (the previous chain stage's pose, or the tracked pose).
 // ml_refine depends on no other plugin: without a prior it returns INVALID_INPUT
 // ("ml_refine must follow another stage ...").
@@ -46,9 +49,10 @@
 //   function_tolerance, gradient_tolerance, parameter_tolerance: > 0 (Ceres' meanings, both backends)
 //   backend: native|ceres                  (default native)
 //
-// Backends. `ceres`: ceres::Solve on a cached ceres::Problem (DENSE_QR,
-// the quaternion on ceres::EigenQuaternionManifold). `native` (default): the
-// same Levenberg-Marquardt trust-region loop as Ceres 2.1 with its default
+// Backends. `ceres` (ceres_backend.cc): ceres::Solve on a cached
+// ceres::Problem (DENSE_QR, the quaternion on ceres::EigenQuaternionManifold).
+// `native` (default, native_backend.cc): lps::TinyLm (core/include/lps/tiny_lm.h),
+// the same Levenberg-Marquardt trust-region loop as Ceres 2.1 with its default
 // constants (initial radius 1e4, Jacobi scaling from iteration 0, LM diagonal
 // clamped to [1e-6, 1e32], min relative decrease 1e-3, 5 consecutive invalid
 // steps) and the same function / gradient / parameter tolerance tests on the
