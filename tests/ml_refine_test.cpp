@@ -81,19 +81,6 @@ Pose Perturb(const Pose& p, std::mt19937_64& rng, double dt_m, double dr_rad) {
   return q;
 }
 
-std::vector<Observation> ToObservations(const std::vector<TimingHit>& hits, double omega) {
-  std::vector<Observation> obs;
-  for (const auto& h : hits) {
-    Observation o;
-    o.receiver_id = h.receiver_id;
-    o.landmark = RefMap().Find(h.receiver_id)->p;
-    std::string e;
-    EXPECT_TRUE(TimingToAngles(h, omega, &o.theta[0], &o.theta[1], &e)) << e;
-    obs.push_back(o);
-  }
-  return obs;
-}
-
 double PositionBound(const Mat6& cov) { return cov.topLeftCorner<3, 3>().trace(); }
 
 // Position block of the Cramér–Rao bound of the joint model (pose + yaw rate
@@ -222,18 +209,16 @@ TEST_P(MlRefine, AnalyticAndAutomaticDerivativesAgree) {
 }
 
 TEST_P(MlRefine, GoldenStaticRevolutionsAfterClosedForm) {
-  std::vector<TimedRevolution> revs;
-  CsvReadStats st;
-  std::string err;
-  ASSERT_TRUE(ReadTimingCsv(test::VectorsDir() + "/static/timing.csv", &revs, &st, nullptr, &err)) << err;
-  std::map<std::pair<int, int64_t>, Pose> truth;
-  ASSERT_TRUE(ReadTruthCsv(test::VectorsDir() + "/static/truth.csv", &truth, &st, nullptr, &err)) << err;
+  test::GoldenRun golden;
+  ASSERT_NO_FATAL_FAILURE(test::ReadGoldenRun("static", &golden));
+  const auto& revs = golden.revs;
+  const auto& truth = golden.truth;
   ASSERT_EQ(revs.size(), 20u);
   auto cf = test::MakeSolver("closed_form_3pt");
   auto ml = test::MakeSolver("ml_refine", Ml("none"));
   double worst_cf = 0, worst_ml = 0, worst_r = 0;
   for (const auto& rev : revs) {
-    const auto obs = ToObservations(rev.hits, RefCal().omega);
+    const auto obs = test::ObservationsFromHits(rev.hits, RefCal().omega);
     auto in = test::InputFor(obs);
     SolveResult r0, r1;
     ASSERT_EQ(cf->Solve(in, &r0), SolveStatus::OK) << r0.message;
@@ -357,7 +342,7 @@ MovingRun RunMoving(const std::string& backend, const std::string& motion, const
   double se = 0, bj = 0, bs = 0;
   const double period = tx.calib.PeriodSeconds();
   for (size_t k = 0; k < run.size(); ++k) {
-    const auto obs = ToObservations(run[k].hits, tx.calib.omega);
+    const auto obs = test::ObservationsFromHits(run[k].hits, tx.calib.omega);
     SolveResult r;
     std::string stages;
     const double t = k * period;
@@ -413,13 +398,12 @@ TEST_P(MlRefine, MovingTransmitterReachesJointBound) {
 }
 
 TEST_P(MlRefine, GoldenMovingVectors) {
-  std::vector<TimedRevolution> revs;
-  CsvReadStats st;
-  std::string err;
-  ASSERT_TRUE(ReadTimingCsv(test::VectorsDir() + "/moving/timing.csv", &revs, &st, nullptr, &err)) << err;
-  std::map<std::pair<int, int64_t>, Pose> truth;
-  ASSERT_TRUE(ReadTruthCsv(test::VectorsDir() + "/moving/truth.csv", &truth, &st, nullptr, &err)) << err;
+  test::GoldenRun golden;
+  ASSERT_NO_FATAL_FAILURE(test::ReadGoldenRun("moving", &golden));
+  const auto& revs = golden.revs;
+  const auto& truth = golden.truth;
   ASSERT_EQ(revs.size(), 60u);
+  std::string err;
   std::map<std::string, double> worst, rms;
   for (const std::string motion : {"none", "history", "joint"}) {
     Config cfg = test::ReferenceConfig();
@@ -433,7 +417,7 @@ TEST_P(MlRefine, GoldenMovingVectors) {
     double ss = 0;
     int n = 0;
     for (const auto& rev : revs) {
-      const auto obs = ToObservations(rev.hits, tx.calib.omega);
+      const auto obs = test::ObservationsFromHits(rev.hits, tx.calib.omega);
       SolveResult r;
       const double t = 1e-9 * static_cast<double>(rev.hits.at(0).t0 - 1700000000000000000LL);
       const SolveStatus s = pipe->Solve(obs.data(), static_cast<int>(obs.size()), tx.calib.omega, t, &r, nullptr);
@@ -463,7 +447,7 @@ TEST_P(MlRefine, GoldenMovingVectors) {
       tw.v = (b.T - a.T) / dt;
       const Eigen::AngleAxisd aa(b.C * a.C.transpose());
       tw.w = aa.axis() * aa.angle() / dt;
-      const auto obs = ToObservations(revs[k].hits, RefCal().omega);
+      const auto obs = test::ObservationsFromHits(revs[k].hits, RefCal().omega);
       auto in = test::InputFor(obs);
       in.prior = &t;
       in.twist = &tw;

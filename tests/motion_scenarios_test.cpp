@@ -10,12 +10,7 @@
 namespace lps {
 namespace {
 
-MotionScenario Get(const std::string& name) {
-  MotionScenario sc;
-  std::string e;
-  EXPECT_TRUE(MakeMotionScenario(name, &sc, &e)) << e;
-  return sc;
-}
+MotionScenario Get(const std::string& name) { return test::MotionScenarioByName(name); }
 
 bool NearJump(const MotionScenario& sc, double t, double h) {
   for (const auto& e : sc.events)

@@ -18,18 +18,7 @@ std::unique_ptr<Pipeline> Make(const std::vector<std::string>& chain, Config* cf
   return p;
 }
 
-std::vector<Observation> ToObs(const SimRevolution& rev) {
-  std::vector<Observation> obs;
-  for (const auto& h : rev.hits) {
-    Observation o;
-    o.receiver_id = h.receiver_id;
-    o.landmark = test::RefMap().Find(h.receiver_id)->p;
-    std::string e;
-    EXPECT_TRUE(TimingToAngles(h, test::RefCal().omega, &o.theta[0], &o.theta[1], &e)) << e;
-    obs.push_back(o);
-  }
-  return obs;
-}
+std::vector<Observation> ToObs(const SimRevolution& rev) { return test::ObservationsFromHits(rev.hits); }
 
 TEST(Pipeline, ChainStringAndStagesRun) {
   auto p = Make({"closed_form_3pt", "closed_form_3pt"});

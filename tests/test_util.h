@@ -1,19 +1,24 @@
 // Shared helpers for the test suites: the reference configuration, golden
-// vectors, and plugin loading.
+// vectors, plugin loading, observations from simulated hits, motion scenarios.
 #pragma once
 
 #include <lps/config.h>
+#include <lps/csv.h>
+#include <lps/motion_scenarios.h>
 #include <lps/pipeline.h>
 #include <lps/plugin_host.h>
 #include <lps/simulator.h>
 #include <lps/solver.h>
+#include <lps/timing.h>
 
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <cstdint>
 #include <map>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace lps::test {
@@ -69,6 +74,58 @@ inline SolveInput InputFor(const std::vector<Observation>& obs, const Transmitte
   in.num_obs = static_cast<int>(obs.size());
   in.omega = cal.omega;
   return in;
+}
+
+// Observations of timed hits (a simulated or golden revolution) at rotor
+// speed omega, landmarks from `map`. A hit whose timing does not convert, or
+// whose receiver is not in the map, is a test failure naming it and is left
+// out.
+inline std::vector<Observation> ObservationsFromHits(const std::vector<TimingHit>& hits, double omega = RefCal().omega,
+                                                     const LandmarkMap& map = RefMap()) {
+  std::vector<Observation> obs;
+  for (const auto& h : hits) {
+    Observation o;
+    o.receiver_id = h.receiver_id;
+    const auto* lm = map.Find(h.receiver_id);
+    if (!lm) {
+      ADD_FAILURE() << "receiver " << h.receiver_id << " is not in the landmark map";
+      continue;
+    }
+    o.landmark = lm->p;
+    std::string e;
+    if (!TimingToAngles(h, omega, &o.theta[0], &o.theta[1], &e)) {
+      ADD_FAILURE() << "receiver " << h.receiver_id << ": " << e;
+      continue;
+    }
+    obs.push_back(o);
+  }
+  return obs;
+}
+
+// A golden run of tests/data/vectors/<set>/ (timing.csv and truth.csv; both
+// files' rows counted in `stats`).
+struct GoldenRun {
+  std::vector<TimedRevolution> revs;
+  std::map<std::pair<int, int64_t>, Pose> truth;  // by (transmitter id, sweep)
+  CsvReadStats stats;
+};
+// Reads set `set` ("static", "moving") into *g; a missing or unreadable file
+// is a fatal failure naming it (wrap the call in ASSERT_NO_FATAL_FAILURE).
+inline void ReadGoldenRun(const std::string& set, GoldenRun* g) {
+  *g = GoldenRun{};
+  std::string err;
+  const std::string dir = VectorsDir() + "/" + set;
+  ASSERT_TRUE(ReadTimingCsv(dir + "/timing.csv", &g->revs, &g->stats, nullptr, &err)) << err;
+  ASSERT_TRUE(ReadTruthCsv(dir + "/truth.csv", &g->truth, &g->stats, nullptr, &err)) << err;
+}
+
+// The motion scenario `name` (lps/motion_scenarios.h); an unknown name is a
+// test failure.
+inline MotionScenario MotionScenarioByName(const std::string& name) {
+  MotionScenario sc;
+  std::string e;
+  EXPECT_TRUE(MakeMotionScenario(name, &sc, &e)) << e;
+  return sc;
 }
 
 // Minimal CSV reader for the golden vectors: header -> column index.

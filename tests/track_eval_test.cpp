@@ -17,12 +17,7 @@
 namespace lps {
 namespace {
 
-MotionScenario Get(const std::string& name) {
-  MotionScenario sc;
-  std::string e;
-  EXPECT_TRUE(MakeMotionScenario(name, &sc, &e)) << e;
-  return sc;
-}
+MotionScenario Get(const std::string& name) { return test::MotionScenarioByName(name); }
 
 TrackEvalResult Eval(const std::string& name, int revolutions, bool noise_free = true, bool records = false) {
   TrackEvalOptions o;

@@ -191,12 +191,10 @@ TEST_P(WmpsSolver, SubsetsOfFourAndFiveReceivers) {
 
 TEST_P(WmpsSolver, GoldenStaticRevolutions) {
   const SolverCase& c = GetParam();
-  std::vector<TimedRevolution> revs;
-  CsvReadStats st;
-  std::string err;
-  ASSERT_TRUE(ReadTimingCsv(test::VectorsDir() + "/static/timing.csv", &revs, &st, nullptr, &err)) << err;
-  std::map<std::pair<int, int64_t>, Pose> truth;
-  ASSERT_TRUE(ReadTruthCsv(test::VectorsDir() + "/static/truth.csv", &truth, &st, nullptr, &err)) << err;
+  test::GoldenRun golden;
+  ASSERT_NO_FATAL_FAILURE(test::ReadGoldenRun("static", &golden));
+  const auto& revs = golden.revs;
+  const auto& truth = golden.truth;
   ASSERT_EQ(revs.size(), 20u);
   auto solver = test::MakeSolver(c.name);
   ASSERT_TRUE(solver);
@@ -211,14 +209,8 @@ TEST_P(WmpsSolver, GoldenStaticRevolutions) {
   const double sigma_round = RefCal().omega * 1e-9 / std::sqrt(6.0);
   double worst_t = 0, worst_rel = 0;
   for (const auto& rev : revs) {
-    std::vector<Observation> obs;
-    for (const auto& h : rev.hits) {
-      Observation o;
-      o.receiver_id = h.receiver_id;
-      o.landmark = RefMap().Find(h.receiver_id)->p;
-      ASSERT_TRUE(TimingToAngles(h, RefCal().omega, &o.theta[0], &o.theta[1], &err)) << err;
-      obs.push_back(o);
-    }
+    const std::vector<Observation> obs = test::ObservationsFromHits(rev.hits);
+    ASSERT_EQ(obs.size(), rev.hits.size());
     ASSERT_GE(obs.size(), 4u);
     SolveResult r;
     ASSERT_EQ(solver->Solve(test::InputFor(obs), &r), SolveStatus::OK) << r.message;
