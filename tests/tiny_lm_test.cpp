@@ -145,19 +145,13 @@ struct Flat {
 // A gradient so large against the curvature that every LM step overflows
 // (not finite): each is an invalid step, and after
 // max_num_consecutive_invalid_steps of them the solve fails.
-struct Overflowing {
-  static constexpr int kNumParameters = 1;
-  using Parameters = Eigen::Matrix<double, 1, 1>;
+struct Overflowing : TinyLmEuclidean<1> {
   bool Evaluate(const Parameters&, TinyLmEvaluation<1>* e) const {
     e->cost = 1;
     e->hessian(0, 0) = 1e-300;
     e->gradient(0) = 1e300;
     return true;
   }
-  void Plus(const Parameters& x, const Parameters& d, Parameters* out) const { *out = x + d; }
-  double Norm(const Parameters& x) const { return x.norm(); }
-  double Distance(const Parameters& a, const Parameters& b) const { return (a - b).norm(); }
-  double GradientMaxNorm(const Parameters&, const Parameters& g) const { return g.cwiseAbs().maxCoeff(); }
 };
 
 TEST(TinyLm, ConsecutiveInvalidStepsAreFailure) {
@@ -186,9 +180,7 @@ TEST(TinyLm, ZeroGradientAtTheStartConverges) {
 // The curve fit on noisy data with the cost's rounding noise reported: the
 // noise-floor stop and the polish reach the least-squares solution (the
 // normal equations' solution, computed directly) to ~1e-12.
-struct NoisyExpFit {
-  static constexpr int kNumParameters = 3;
-  using Parameters = Eigen::Vector3d;
+struct NoisyExpFit : TinyLmEuclidean<3> {
   ExpFit fit{2.5, -0.7, 0.3};
   NoisyExpFit() {
     std::mt19937_64 rng(7);
@@ -205,10 +197,6 @@ struct NoisyExpFit {
     e->cost_noise = 4 * std::numeric_limits<double>::epsilon() * r.cwiseAbs().sum();
     return std::isfinite(e->cost);
   }
-  void Plus(const Parameters& x, const Parameters& d, Parameters* out) const { *out = x + d; }
-  double Norm(const Parameters& x) const { return x.norm(); }
-  double Distance(const Parameters& a, const Parameters& b) const { return (a - b).norm(); }
-  double GradientMaxNorm(const Parameters&, const Parameters& g) const { return g.cwiseAbs().maxCoeff(); }
 };
 
 TEST(TinyLm, NoiseFloorStopAndPolishReachTheStationaryPoint) {

@@ -31,7 +31,8 @@
 //   };
 //
 // TinyLmResiduals<Functor> makes such a problem from a TinySolver-style
-// functor on R^P with a fixed number of residuals (R^P, no loss).
+// functor on R^P with a fixed number of residuals (no loss);
+// TinyLmEuclidean<D> is the manifold part of any problem on R^D.
 //
 // Beyond Ceres (both off by default, so the loop is Ceres' own): near the
 // optimum a cost computed in floating point cannot measure progress smaller
@@ -299,25 +300,37 @@ class TinyLm {
   TinyLmOptions o_;
 };
 
+// The manifold part of a problem on R^D (derive from it and add Evaluate):
+// Plus is addition, the norms Euclidean, GradientMaxNorm |g|_inf.
+template <int D>
+struct TinyLmEuclidean {
+  static constexpr int kNumParameters = D;
+  using Parameters = Eigen::Matrix<double, D, 1>;
+  void Plus(const Parameters& x, const Parameters& delta, Parameters* out) const { *out = x + delta; }
+  double Norm(const Parameters& x) const { return x.norm(); }
+  double Distance(const Parameters& a, const Parameters& b) const { return (a - b).norm(); }
+  double GradientMaxNorm(const Parameters&, const Parameters& g) const { return g.cwiseAbs().maxCoeff(); }
+};
+
 // A TinyLm problem from a ceres::TinySolver-style functor on R^P:
 //   struct Functor {
 //     static constexpr int kNumResiduals = R, kNumParameters = P;
 //     // residuals[R]; jacobian (may be null): R x P, column-major (Eigen's default)
 //     bool operator()(const double* parameters, double* residuals, double* jacobian) const;
 //   };
-// cost = 1/2 |f|^2 (no loss); Plus is addition; GradientMaxNorm |g|_inf.
+// cost = 1/2 |f|^2 (no loss, cost_noise 0). The functor must outlive the problem.
 template <typename Functor>
-class TinyLmResiduals {
+class TinyLmResiduals : public TinyLmEuclidean<Functor::kNumParameters> {
  public:
   static constexpr int R = Functor::kNumResiduals;
-  static constexpr int kNumParameters = Functor::kNumParameters;
-  using Parameters = Eigen::Matrix<double, kNumParameters, 1>;
+  static constexpr int P = Functor::kNumParameters;
+  using Parameters = Eigen::Matrix<double, P, 1>;
 
   explicit TinyLmResiduals(const Functor& functor) : functor_(functor) {}
 
-  bool Evaluate(const Parameters& x, TinyLmEvaluation<kNumParameters>* e) const {
+  bool Evaluate(const Parameters& x, TinyLmEvaluation<P>* e) const {
     Eigen::Matrix<double, R, 1> res;
-    Eigen::Matrix<double, R, kNumParameters> jac;
+    Eigen::Matrix<double, R, P> jac;
     if (!functor_(x.data(), res.data(), jac.data())) return false;
     e->cost = 0.5 * res.squaredNorm();
     e->hessian.noalias() = jac.transpose() * jac;
@@ -325,10 +338,6 @@ class TinyLmResiduals {
     e->cost_noise = 0;
     return std::isfinite(e->cost) && e->hessian.allFinite() && e->gradient.allFinite();
   }
-  void Plus(const Parameters& x, const Parameters& delta, Parameters* out) const { *out = x + delta; }
-  double Norm(const Parameters& x) const { return x.norm(); }
-  double Distance(const Parameters& a, const Parameters& b) const { return (a - b).norm(); }
-  double GradientMaxNorm(const Parameters&, const Parameters& g) const { return g.cwiseAbs().maxCoeff(); }
 
  private:
   const Functor& functor_;
