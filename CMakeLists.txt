@@ -15,10 +15,15 @@ option(LPS_BUILD_BENCH "Build the benchmarks" ON)
 option(LPS_WERROR "Treat compiler warnings in LPS's own code as errors" ON)
 # Sanitizers for everything LPS compiles (the Debian libraries it links are not
 # instrumented): "" (off), "address,undefined" or "thread". .ci/run builds
-# the suite once with each (build-asan/, build-tsan/).
+# the whole suite with ASan + UBSan in build-asan/ (scripts/sanitize.sh, docs/ci.md).
 set(LPS_SANITIZE "" CACHE STRING "Sanitizers: '', 'address,undefined' or 'thread'")
 if(LPS_SANITIZE)
-  add_compile_options(-fsanitize=${LPS_SANITIZE} -fno-omit-frame-pointer -g)
+  add_compile_options(-fsanitize=${LPS_SANITIZE} -fno-omit-frame-pointer)
+  if(NOT CMAKE_BUILD_TYPE MATCHES "^(Debug|RelWithDebInfo)$")
+    # Line tables are all a sanitizer report needs for file:line stacks.
+    # (scripts/sanitize.sh: RelWithDebInfo with -O1 -g1, docs/ci.md "Time".)
+    add_compile_options(-g1)
+  endif()
   add_link_options(-fsanitize=${LPS_SANITIZE})
   if(LPS_SANITIZE MATCHES undefined)
     # A UBSan finding fails the test that hits it instead of only printing.

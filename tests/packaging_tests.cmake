@@ -16,6 +16,7 @@ endif()
 add_test(NAME packaging_deb
   COMMAND ${CMAKE_COMMAND}
     -DLPS_BUILD_DIR=${CMAKE_BINARY_DIR} -DSCRATCH=${_lps_pkg}/deb -DCPACK=${CMAKE_CPACK_COMMAND}
+    -DLPS_VERSION=${PROJECT_VERSION}
     -DLPS_WITH_NODE=${_lps_with_node}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/packaging/deb_test.cmake)
 set_tests_properties(packaging_out_of_tree_plugin packaging_deb PROPERTIES

@@ -1,16 +1,31 @@
-# Sanitizer environment of particular tests (scripts/sanitize.sh sets the
-# defaults for the rest). Third-party findings only, each named.
+# Sanitizer run-time options of every test in a sanitizer build
+# (-DLPS_SANITIZE=..., scripts/sanitize.sh), so that plain `ctest` in the
+# build directory runs with them too. A finding fails the test that hits it.
+# Suppressions: third-party code only, each named (tests/sanitizers/*.supp
+# and below).
+get_property(_lps_tests DIRECTORY PROPERTY TESTS)
+set(_lps_supp ${CMAKE_CURRENT_SOURCE_DIR}/sanitizers)
 if(LPS_SANITIZE MATCHES address)
+  set(_lps_asan "detect_leaks=1:strict_string_checks=1:check_initialization_order=1:detect_stack_use_after_return=1")
+  set(_lps_env "LSAN_OPTIONS=suppressions=${_lps_supp}/lsan.supp:print_suppressions=0"
+               "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:suppressions=${_lps_supp}/ubsan.supp")
   # Fast DDS 2.9 (Debian's libfastrtps, not instrumented) deletes its
   # RTPSReader through a base pointer of another size (new-delete-type-mismatch
   # in eprosima::fastrtps::rtps::RTPSReader::~RTPSReader, reached from every
   # DataReader's deletion). ASan cannot suppress that check by function, so it
   # is turned off for the tests that create DDS readers, and only for them.
-  set(_lps_dds_asan "ASAN_OPTIONS=detect_leaks=1:new_delete_type_mismatch=0")
-  foreach(t node_dds_test node_live_demo bench_e2e_echo_smoke bench_e2e_node_smoke bench_e2e_paired_smoke
-            bench_pingpong_smoke)
-    if(TEST ${t})
-      set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT "${_lps_dds_asan}")
+  set(_lps_dds_readers node_dds_test node_live_demo bench_e2e_echo_smoke bench_e2e_node_smoke bench_e2e_paired_smoke
+                       bench_pingpong_smoke)
+  foreach(t ${_lps_tests})
+    if(t IN_LIST _lps_dds_readers)
+      set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT "ASAN_OPTIONS=${_lps_asan}:new_delete_type_mismatch=0" ${_lps_env})
+    else()
+      set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT "ASAN_OPTIONS=${_lps_asan}" ${_lps_env})
     endif()
+  endforeach()
+elseif(LPS_SANITIZE MATCHES thread)
+  foreach(t ${_lps_tests})
+    set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT
+                 "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1:suppressions=${_lps_supp}/tsan.supp")
   endforeach()
 endif()

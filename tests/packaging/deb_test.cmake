@@ -3,15 +3,18 @@
 # binaries run from there (their plugins and configuration found relative to
 # their own location).
 #
-# cmake -DLPS_BUILD_DIR=... -DSCRATCH=... -DCPACK=... -P deb_test.cmake
+# cmake -DLPS_BUILD_DIR=... -DSCRATCH=... -DCPACK=... -DLPS_VERSION=... -P deb_test.cmake
 include(${CMAKE_CURRENT_LIST_DIR}/common.cmake)
 
 file(REMOVE_RECURSE ${SCRATCH})
 lps_run(out ${CPACK} -G DEB -B ${SCRATCH}/pkg --config ${LPS_BUILD_DIR}/CPackConfig.cmake)
-file(GLOB debs ${SCRATCH}/pkg/*.deb)
-list(LENGTH debs n)
-if(NOT n EQUAL 1)
-  message(FATAL_ERROR "expected one .deb in ${SCRATCH}/pkg, found ${n}: ${debs}\n${out}")
+# The exact name (CPACK_DEBIAN_FILE_NAME DEB-DEFAULT, cmake/LpsPackaging.cmake):
+# <name>_<version>_<Debian architecture>.deb, no Debian revision.
+lps_run(arch dpkg --print-architecture)
+string(STRIP "${arch}" arch)
+set(debs ${SCRATCH}/pkg/lps_${LPS_VERSION}_${arch}.deb)
+if(NOT EXISTS ${debs})
+  message(FATAL_ERROR "cpack did not write ${debs}\n${out}")
 endif()
 lps_run(info dpkg-deb --info ${debs})
 message(STATUS "${debs}:\n${info}")
