@@ -5,6 +5,19 @@
 # and below).
 get_property(_lps_tests DIRECTORY PROPERTY TESTS)
 set(_lps_supp ${CMAKE_CURRENT_SOURCE_DIR}/sanitizers)
+if(LPS_SANITIZE)
+  # Instrumented code runs several times slower (measured under ASan at -O1:
+  # ml_refine_test 2.4 s -> over 120 s, wmps_solvers_test 6 s -> 120 s on a
+  # loaded 2-core machine). A timeout is not what a test asserts, so it is
+  # scaled (x5) in sanitizer builds only; every assertion stays as it is.
+  foreach(t ${_lps_tests})
+    get_test_property(${t} TIMEOUT _lps_to)
+    if(_lps_to)
+      math(EXPR _lps_to "${_lps_to} * 5")
+      set_tests_properties(${t} PROPERTIES TIMEOUT ${_lps_to})
+    endif()
+  endforeach()
+endif()
 if(LPS_SANITIZE MATCHES address)
   set(_lps_asan "detect_leaks=1:strict_string_checks=1:check_initialization_order=1:detect_stack_use_after_return=1")
   set(_lps_env "LSAN_OPTIONS=suppressions=${_lps_supp}/lsan.supp:print_suppressions=0"
