@@ -5,6 +5,7 @@
 #include <lps_node/node_core.h>
 #include <lps_node/sim_source.h>
 
+#include "sanitizer_build.h"
 #include "test_util.h"
 
 #include <gtest/gtest.h>
@@ -383,7 +384,10 @@ TEST_P(PrewarmTest, RunsTheTwinBetweenRevolutionsAndChangesNoPose) {
   // One warm-up is due 5 ms before each of revolutions 1..11. Inline, the
   // warmer polls every 100 ms before the first sample and may find the first
   // ~3 overdue; a loaded machine may make it late for a few more (skipped).
-  EXPECT_GE(warm.prewarm_solves(), 5u);
+  // Under a sanitizer each warm-up solve is several times slower (ASan and
+  // TSan on a loaded 2-core machine: 3 of 11 in time), so there at least one
+  // must run; the poses' equality below is asserted the same in every build.
+  EXPECT_GE(warm.prewarm_solves(), test::kSanitizerBuild ? 1u : 5u);
   EXPECT_LE(warm.prewarm_solves(), static_cast<uint64_t>(kRevs - 1));
   const auto a = warm_sink.poses(), b = cold_sink.poses();
   ASSERT_EQ(a.size(), static_cast<size_t>(kRevs));
