@@ -7,8 +7,8 @@ get_property(_lps_tests DIRECTORY PROPERTY TESTS)
 set(_lps_supp ${CMAKE_CURRENT_SOURCE_DIR}/sanitizers)
 if(LPS_SANITIZE)
   # Instrumented code runs several times slower (measured under ASan at -O1:
-  # ml_refine_test 2.4 s -> over 120 s, wmps_solvers_test 6 s -> 120 s on a
-  # loaded 2-core machine). A timeout is not what a test asserts, so it is
+  # ml_refine_test 2.4 s -> 53 s alone and over 120 s on a loaded 2-core
+  # machine, wmps_solvers_test 6 s -> 120 s loaded). A timeout is not what a test asserts, so it is
   # scaled (x5) in sanitizer builds only; every assertion stays as it is.
   foreach(t ${_lps_tests})
     get_test_property(${t} TIMEOUT _lps_to)
