@@ -2,6 +2,7 @@
 #include "test_util.h"
 
 #include <lps/model.h>
+#include <lps/so3.h>
 #include <lps/timing.h>
 
 #include <Eigen/Eigenvalues>
@@ -13,6 +14,28 @@ namespace {
 
 using test::RefCal;
 using test::RefMap;
+
+// lps/so3.h: the one SO(3) convention (left perturbation about N).
+TEST(So3, ExpLogRoundTripHatAndLeftJacobian) {
+  std::mt19937_64 rng(31);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int i = 0; i < 200; ++i) {
+    const Vec3 phi = Vec3(u(rng), u(rng), u(rng)) * (i < 100 ? 3.0 : 1e-7);  // up to ~3 rad, and tiny
+    if (phi.norm() >= kPi) continue;
+    const Mat3 R = so3::Exp(phi);
+    EXPECT_LT((R.transpose() * R - Mat3::Identity()).norm(), 1e-14);
+    EXPECT_NEAR(R.determinant(), 1.0, 1e-14);
+    EXPECT_LT((so3::Log(R) - phi).norm(), 1e-12 * std::max(1.0, phi.norm()));
+    const Vec3 b(u(rng), u(rng), u(rng));
+    EXPECT_LT((so3::Hat(phi) * b - phi.cross(b)).norm(), 1e-15);
+    // Exp(phi + d) = Exp(J_l d) Exp(phi) to first order: the residual is O(|d|^2).
+    const Vec3 d = Vec3(u(rng), u(rng), u(rng)) * 1e-6;
+    const Mat3 lhs = so3::Exp(phi + d), rhs = so3::Exp(so3::LeftJacobian(phi) * d) * R;
+    EXPECT_LT((lhs - rhs).norm(), 1e-11);
+  }
+  EXPECT_EQ(so3::Exp(Vec3::Zero()), Mat3::Identity());
+  EXPECT_EQ(so3::Log(Mat3::Identity()), Vec3::Zero());
+}
 
 TEST(Model, HitAnglesSatisfyRotatedPlaneAndFanSide) {
   std::mt19937_64 rng(7);

@@ -852,8 +852,11 @@ TEST_P(FloodGuardTest, AFloodOnOneTransmitterIsDroppedAndCountedAndSparesTheOthe
     }
     EXPECT_EQ(h2->dropped_over_rate, 0u);
     if (factor > 0) {
-      EXPECT_LE(poses1, static_cast<uint64_t>(Dispatcher::kRateBurst) + 2);  // the burst, plus what refills meanwhile
-      EXPECT_GE(h1->dropped_over_rate, 200u - static_cast<uint64_t>(Dispatcher::kRateBurst) - 2);
+      // The burst, plus what refills meanwhile (3 x 30 Hz of the time the
+      // 200 samples take: longer under a sanitizer, several times slower).
+      const uint64_t refill = test::kSanitizerBuild ? 24 : 2;
+      EXPECT_LE(poses1, static_cast<uint64_t>(Dispatcher::kRateBurst) + refill);
+      EXPECT_GE(h1->dropped_over_rate, 200u - static_cast<uint64_t>(Dispatcher::kRateBurst) - refill);
       EXPECT_EQ(snap.dropped_over_rate, h1->dropped_over_rate);
     } else {
       EXPECT_EQ(h1->dropped_over_rate, 0u);

@@ -8,6 +8,7 @@
 
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
 
+#include "sanitizer_build.h"
 #include "test_util.h"
 
 #include <gtest/gtest.h>
@@ -372,8 +373,12 @@ TEST(NodeDds, EndToEndTwoTransmittersTwoChainsMatchOffline) {
     for (const auto& [n, c] : node_status[id]) st += " " + n + "=" + std::to_string(c);
     st += "; offline:";
     for (const auto& [n, c] : offline_status[id]) st += " " + n + "=" + std::to_string(c);
-    EXPECT_GE(ok[id], kRevs * 99 / 100) << "transmitter " << id << ":" << st;
-    EXPECT_GE(same_status[id], kRevs * 99 / 100) << "transmitter " << id << ":" << st;
+    // Under a sanitizer the node runs several times slower and a few
+    // revolutions arrive late or not at all (lost to DDS, counted); what is
+    // received must still match the offline result.
+    const int need = test::kSanitizerBuild ? kRevs * 95 / 100 : kRevs * 99 / 100;
+    EXPECT_GE(ok[id], need) << "transmitter " << id << ":" << st;
+    EXPECT_GE(same_status[id], need) << "transmitter " << id << ":" << st;
     RecordProperty("ok_poses_tx" + std::to_string(id), ok[id]);
   }
   const auto h = node.core->health().Snapshot();
@@ -539,12 +544,21 @@ TEST(NodeDds, RuntimeChainSwapTakesEffectOnTheNextRevolutionAndBadConfigKeepsThe
   EXPECT_NE(e.find("not_a_solver"), std::string::npos) << e;
   const auto after_bad = phase(10);
   std::lock_guard<std::mutex> l(peer.rx.m);
+  int missing = 0;
   for (int64_t k = 0; k < 30; ++k) {
+    // Under a sanitizer a pose can be lost to the slowed-down DDS path (at
+    // most 3 of the 60): a missing pose is counted, a received one must
+    // carry the right chain.
+    if (test::kSanitizerBuild && (!peer.rx.poses.count({1, k}) || !peer.rx.poses.count({2, k}))) {
+      ++missing;
+      continue;
+    }
     EXPECT_EQ((peer.rx.poses[{1, k}].chain().to_string()), ChainString(kChainA)) << k;
     const std::string want = k < 10 ? ChainString(kChainB) : ChainString(second);
     EXPECT_EQ((peer.rx.poses[{2, k}].chain().to_string()), want) << "tx 2 sweep " << k;
     EXPECT_EQ((peer.rx.poses[{2, k}].status()), msg::OK) << k;
   }
+  EXPECT_LE(missing, 3);
   EXPECT_EQ(after_swap.front().sweep, 10);
   EXPECT_EQ(after_bad.front().sweep, 20);
 }

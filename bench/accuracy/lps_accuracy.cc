@@ -510,13 +510,11 @@ int main(int argc, char** argv) {
       const Pose pa = path(t - hstep), pb = path(t + hstep);
       Twist tw;
       tw.v = (pb.T - pa.T) / (2 * hstep);
-      const Eigen::AngleAxisd aa(pb.C * pa.C.transpose());
-      tw.w = aa.axis() * aa.angle() / (2 * hstep);
+      tw.w = so3::Log(pb.C * pa.C.transpose()) / (2 * hstep);
       const Pose p0 = path(t), p1 = path(t + period);
       Twist mean_tw;
       mean_tw.v = (p1.T - p0.T) / period;
-      const Eigen::AngleAxisd ab(p1.C * p0.C.transpose());
-      mean_tw.w = ab.axis() * ab.angle() / period;
+      mean_tw.w = so3::Log(p1.C * p0.C.transpose()) / period;
       SolveInput in;
       in.calib = &cal;
       in.landmarks = &map;

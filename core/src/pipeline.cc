@@ -78,8 +78,7 @@ bool Pipeline::TrackedPrior(double t, Pose* prior, Twist* twist) const {
     for (int i = 0; i < m && i < 64; ++i) {
       const Tracked& h = history_[first + i];
       x[i] = h.t - last.t;
-      const Eigen::AngleAxisd aa(h.pose.C * last.pose.C.transpose());
-      r[i] = aa.axis() * aa.angle();
+      r[i] = so3::Log(h.pose.C * last.pose.C.transpose());
       xm += x[i];
     }
     const int k = std::min(m, 64);

@@ -178,8 +178,7 @@ Pose CircleWeave::operator()(double t) const {
 Vec3 BodyRate(const Trajectory& traj, double t) {
   const double h = 1e-5;
   const Mat3 Ca = traj(t - h).C, Cb = traj(t + h).C;
-  const Eigen::AngleAxisd aa(Cb * Ca.transpose());
-  const Vec3 wn = aa.axis() * (aa.angle() / (2 * h));
+  const Vec3 wn = so3::Log(Cb * Ca.transpose()) / (2 * h);
   return traj(t).C.transpose() * wn;
 }
 

@@ -30,8 +30,7 @@ bool TrackEvalOptions::IsValid(std::string* error) const {
 Vec6 PoseError(const Pose& est, const Pose& truth) {
   Vec6 e;
   e.head<3>() = est.T - truth.T;
-  const Eigen::AngleAxisd aa(est.C * truth.C.transpose());
-  e.tail<3>() = aa.axis() * aa.angle();
+  e.tail<3>() = so3::Log(est.C * truth.C.transpose());
   return e;
 }
 

@@ -1,4 +1,5 @@
 #include <lps/model.h>
+#include <lps/so3.h>
 #include <lps/tracker.h>
 
 #include <Eigen/Cholesky>
@@ -9,27 +10,6 @@
 namespace lps {
 
 namespace {
-
-Mat3 Skew(const Vec3& v) {
-  Mat3 m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
-Mat3 ExpSO3(const Vec3& phi) {
-  const double a = phi.norm();
-  if (a < 1e-12) return Mat3::Identity() + Skew(phi);
-  return Eigen::AngleAxisd(a, phi / a).toRotationMatrix();
-}
-
-// Left Jacobian of SO(3): Exp(phi + d) ~ Exp(J_l(phi) d) Exp(phi).
-Mat3 LeftJacobian(const Vec3& phi) {
-  const double a2 = phi.squaredNorm();
-  const Mat3 K = Skew(phi);
-  if (a2 < 1e-12) return Mat3::Identity() + 0.5 * K + K * K / 6.0;
-  const double a = std::sqrt(a2);
-  return Mat3::Identity() + (1 - std::cos(a)) / a2 * K + (a - std::sin(a)) / (a2 * a) * K * K;
-}
 
 // Inverse standard normal CDF by bisection (set-up only).
 double NormalQuantile(double p) {
@@ -140,7 +120,7 @@ double Tracker::ChiSquareQuantile(int k, double p) {
 Tracker::State BoxPlus(const Tracker::State& x, const Tracker::Vec18& d) {
   Tracker::State y;
   y.p = x.p + d.segment<3>(0);
-  y.C = ExpSO3(d.segment<3>(3)) * x.C;
+  y.C = so3::Exp(d.segment<3>(3)) * x.C;
   y.v = x.v + d.segment<3>(6);
   y.w = x.w + d.segment<3>(9);
   y.a = x.a + d.segment<3>(12);
@@ -178,8 +158,8 @@ bool Tracker::NeedsSeed(double t) const {
 
 void Tracker::Predict(double dt, double q_scale, State* x, Mat18* P) const {
   const Vec3 phi = x->w * dt + x->alpha * (0.5 * dt * dt);
-  const Mat3 R = ExpSO3(phi);
-  const Mat3 Jl = LeftJacobian(phi);
+  const Mat3 R = so3::Exp(phi);
+  const Mat3 Jl = so3::LeftJacobian(phi);
   Mat18 F = Mat18::Identity();
   const Mat3 I = Mat3::Identity();
   // Translation: p' = p + v dt + a dt^2/2, v' = v + a dt.
@@ -275,7 +255,7 @@ void Tracker::Evaluate(const TransmitterCalibration& cal, const State& x, double
     Hit& h = hits_[j];
     const double tau = h.tau, t2 = 0.5 * tau * tau;
     const Vec3 phi = x.w * tau + x.alpha * t2;
-    const Mat3 R = ExpSO3(phi);
+    const Mat3 R = so3::Exp(phi);
     const Mat3 Ct = R * x.C;
     if (h.axis >= 0) {
       // Gyro row: z = (C(t)^T w(t))[axis], w(t) = w + alpha tau. With the
@@ -283,8 +263,8 @@ void Tracker::Evaluate(const TransmitterCalibration& cal, const State& x, double
       // tau^2/2 dalpha): dz/de = C(t)^T [w(t)]x.
       const Vec3 wt = x.w + x.alpha * tau;
       const Eigen::RowVector3d row = Ct.col(h.axis).transpose();  // e_axis^T C(t)^T
-      const Eigen::RowVector3d de = row * Skew(wt);
-      const Mat3 Jl = LeftJacobian(phi);
+      const Eigen::RowVector3d de = row * so3::Hat(wt);
+      const Mat3 Jl = so3::LeftJacobian(phi);
       h.r = h.theta - row.dot(wt);
       h.H.setZero();
       h.H.segment<3>(3) = de * R;
@@ -312,7 +292,7 @@ void Tracker::Evaluate(const TransmitterCalibration& cal, const State& x, double
     const Eigen::RowVector3d g = HitAngleGradient(pl, pb);
     const Vec3 hn = Ct * g.transpose();  // gradient w.r.t. the nav point, in N axes
     const Vec3 hr = hn.cross(rr);        // w.r.t. the left rotation perturbation at t_m
-    const Mat3 Jl = LeftJacobian(phi);
+    const Mat3 Jl = so3::LeftJacobian(phi);
     const Eigen::RowVector3d hrJ = hr.transpose() * Jl;
     h.H.segment<3>(0) = -hn.transpose();
     h.H.segment<3>(3) = hr.transpose() * R;

@@ -14,7 +14,7 @@ bool HitAnalytic::Evaluate(double const* const* params, double* res, double** ja
     const double tm = slot_->t[m];
     const Vec3 y = slot_->L - p - v * tm;
     const Vec3 phi = -w * tm;
-    const Mat3 Rt = ExpSO3(phi);  // Exp(-[w t]x)
+    const Mat3 Rt = so3::Exp(phi);  // Exp(-[w t]x)
     const Vec3 y2 = Rt * y;
     const Vec3 pb = Ct * y2;
     const double th = HitAngleExtended(ctx_->planes[m], pb.x(), pb.y(), pb.z());
@@ -27,7 +27,7 @@ bool HitAnalytic::Evaluate(double const* const* params, double* res, double** ja
       // manifold's tangent delta is half the rotation vector (q_delta =
       // (cos|d|, sin|d| d/|d|)), and its Plus Jacobian P has orthonormal
       // columns, so the ambient Jacobian J_t P^T gives back J_t through P.
-      const Eigen::RowVector3d jt = 2.0 * g * Ct * Skew(y2);
+      const Eigen::RowVector3d jt = 2.0 * g * Ct * so3::Hat(y2);
       Eigen::Map<Eigen::Matrix<double, 2, 4, Eigen::RowMajor>> J(jac[0]);
       J.row(m) = jt * P.transpose();
     }
@@ -38,7 +38,7 @@ bool HitAnalytic::Evaluate(double const* const* params, double* res, double** ja
     if (jac[2]) {
       // y2 = Exp([phi]x) y, phi = -w t: d y2 / d w = t [y2]x J_l(phi).
       Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> J(jac[2]);
-      J.row(m) = g * Ct * (tm * Skew(y2) * LeftJacobian(phi));
+      J.row(m) = g * Ct * (tm * so3::Hat(y2) * so3::LeftJacobian(phi));
     }
     if (jac[3]) {
       Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> J(jac[3]);

@@ -6,6 +6,7 @@
 
 #include "ml_refine.h"
 
+#include <lps/so3.h>
 #include <lps/model.h>
 #include <lps/tiny_lm.h>
 
@@ -52,25 +53,7 @@ T WrapResidual(const T& r) {
   return r + T(w - a);
 }
 
-inline Mat3 Skew(const Vec3& v) {
-  Mat3 m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
-// Left Jacobian of SO(3): Exp(phi + d) ~ Exp([J_l(phi) d]x) Exp(phi).
-inline Mat3 LeftJacobian(const Vec3& phi) {
-  const double a2 = phi.squaredNorm();
-  const Mat3 K = Skew(phi);
-  if (a2 < 1e-12) return Mat3::Identity() + 0.5 * K + K * K / 6.0;
-  const double a = std::sqrt(a2);
-  return Mat3::Identity() + (1 - std::cos(a)) / a2 * K + (a - std::sin(a)) / (a2 * a) * K * K;
-}
-
-inline Mat3 ExpSO3(const Vec3& phi) {
-  const double a = phi.norm();
-  return a > 0 ? Eigen::AngleAxisd(a, phi / a).toRotationMatrix() : Mat3::Identity();
-}
+// SO(3): lps/so3.h (one convention: left perturbation about the N axes).
 
 // lps::HitAngleT, continued beyond the fan's reach (|c z + d| >= rho) with
 // acos held at its boundary value (0 or pi, continuous there) so that a start

@@ -101,17 +101,13 @@ MlRefine::~MlRefine() = default;
 
 namespace {
 
-using ml_refine::ExpSO3;
-using ml_refine::LeftJacobian;
-using ml_refine::Skew;
-
 // Row m of lps::HitAngleJacobian (the same arithmetic, one plane).
 Eigen::Matrix<double, 1, 6> HitAngleJacobianRow(const Plane& pl, const Pose& pose, const Vec3& L) {
   const Vec3 r = L - pose.T;
   const Vec3 pb = pose.C.transpose() * r;
   Eigen::Matrix<double, 3, 6> dP;
   dP.leftCols<3>() = -pose.C.transpose();
-  dP.rightCols<3>() = pose.C.transpose() * Skew(r);
+  dP.rightCols<3>() = pose.C.transpose() * so3::Hat(r);
   return HitAngleGradient(pl, pb) * dP;
 }
 
@@ -255,8 +251,8 @@ SolveStatus MlRefine::Solve(const SolveInput& in, SolveResult* out) {
         Eigen::Matrix<double, 1, 7> j;
         j.head<3>() = j6.head<3>();
         const Vec3 phi = tw.w * tm;
-        j.segment<3>(3) = j6.tail<3>() * ExpSO3(phi);
-        j(6) = (j6.tail<3>() * LeftJacobian(phi) * Vec3::UnitZ())(0) * tm;
+        j.segment<3>(3) = j6.tail<3>() * so3::Exp(phi);
+        j(6) = (j6.tail<3>() * so3::LeftJacobian(phi) * Vec3::UnitZ())(0) * tm;
         info.noalias() += j.transpose() * j;
       }
     }

@@ -13,6 +13,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <lps/so3.h>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -60,10 +61,7 @@ struct Twist {
 // Pose of a transmitter moving with a constant twist, dt seconds after `p0`.
 inline Pose Propagate(const Pose& p0, const Twist& tw, double dt) {
   Pose p;
-  const Vec3 rv = tw.w * dt;
-  const double a = rv.norm();
-  const Mat3 R = a > 0 ? Eigen::AngleAxisd(a, rv / a).toRotationMatrix() : Mat3::Identity();
-  p.C = R * p0.C;
+  p.C = so3::Exp(tw.w * dt) * p0.C;
   p.T = p0.T + tw.v * dt;
   return p;
 }
