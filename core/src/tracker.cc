@@ -389,24 +389,34 @@ Tracker::FuseStats Tracker::Fuse(const TransmitterCalibration& cal, const State&
   Mat18 Pn = D.asDiagonal() * Ainv * D.asDiagonal();
   *P = 0.5 * (Pn + Pn.transpose());
   *x = xi;
-  st.rejected = 0;
-  int receivers = 0;
-  for (int j = 0; j < nhits_; ++j) {
+  CountHits(nhits_, &st.rejected, &st.receivers);
+  st.ok = true;
+  return st;
+}
+
+void Tracker::CountHits(int n, int* rejected, int* receivers) const {
+  *rejected = 0;
+  *receivers = 0;
+  for (int j = 0; j < n; ++j) {
     const Hit& h = hits_[j];
     if (h.axis >= 0) continue;  // gyro rows: neither hits nor receivers
     if (!h.accepted) {
-      ++st.rejected;
+      ++*rejected;
       continue;
     }
     // A receiver counts once however many of its hits were accepted.
     bool seen = false;
     for (int k = j - 1; k >= 0 && k >= j - 3; --k)
       if (hits_[k].accepted && hits_[k].receiver_id == h.receiver_id) seen = true;
-    receivers += !seen;
+    *receivers += !seen;
   }
-  st.receivers = receivers;
-  st.ok = true;
-  return st;
+}
+
+Tracker::Outcome Tracker::Lose(const char* why, int hits_rejected, SolveResult* out) {
+  out->Fail(SolveStatus::HIGH_RESIDUAL, why);
+  out->hits_rejected = hits_rejected;
+  initialized_ = false;
+  return Outcome::kLost;
 }
 
 void Tracker::Report(const FuseStats& s, int invalid, const std::string& why, SolveResult* out) const {
@@ -562,10 +572,7 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
                     "tracker: track lost (%d of %d hits rejected, NIS %.3g over %d hits even with the process "
                     "noise x%g)",
                     s.rejected, nangle_, s.nis, s.accepted, opt_.manoeuvre_inflation);
-      out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
-      out->hits_rejected = s.rejected + invalid;
-      initialized_ = false;
-      return Outcome::kLost;
+      return Lose(buf, s.rejected + invalid, out);
     }
     s = sb;
     xn = xb;
@@ -580,10 +587,7 @@ Tracker::Outcome Tracker::Update(const SolveInput& in, double t, SolveResult* ou
     char buf[200];
     std::snprintf(buf, sizeof buf, "tracker: track lost (%d revolutions in a row with %d or more of their hits gated)",
                   suspicious_run_, std::max(opt_.manoeuvre_min_gated, 1));
-    out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
-    out->hits_rejected = s.rejected + invalid;
-    initialized_ = false;
-    return Outcome::kLost;
+    return Lose(buf, s.rejected + invalid, out);
   }
   x_ = xn;
   P_ = Pn;
@@ -639,28 +643,14 @@ Tracker::Outcome Tracker::UpdateYoung(const TransmitterCalibration& cal, double 
     s = Fuse(cal, xp, P0, zero, false, opt_.init_iterations, 1.0, &xn, &Pn);
   // This revolution's share of the statistics.
   int rejected = 0, receivers = 0;
-  for (int j = 0; j < ncur; ++j) {
-    const Hit& h = hits_[j];
-    if (h.axis >= 0) continue;
-    if (!h.accepted) {
-      ++rejected;
-      continue;
-    }
-    bool seen = false;
-    for (int k = j - 1; k >= 0 && k >= j - 3; --k)
-      if (hits_[k].accepted && hits_[k].receiver_id == h.receiver_id) seen = true;
-    receivers += !seen;
-  }
+  CountHits(ncur, &rejected, &receivers);
   if (!s.ok || Implausible(s) || (nangle_ >= opt_.lost_min_hits && rejected > opt_.lost_fraction * nangle_)) {
     char buf[200];
     std::snprintf(buf, sizeof buf,
                   "tracker: track lost while young (%d of %d hits of the revolution rejected, NIS %.3g over %d hits "
                   "of %d revolutions)",
                   rejected, nangle_, s.nis, s.accepted, track_revolutions_ + 1);
-    out->Fail(SolveStatus::HIGH_RESIDUAL, buf);
-    out->hits_rejected = rejected + invalid;
-    initialized_ = false;
-    return Outcome::kLost;
+    return Lose(buf, rejected + invalid, out);
   }
   KeepYoung(ncur, t);
   x_ = xn;

@@ -191,6 +191,10 @@ class Tracker {
   // Marks the accepted hit with the largest normalised residual after the fit
   // (above the gate) rejected; false when there is none.
   bool DropWorst(const Mat18& P_post);
+  // Rejected hits and distinct receivers among the first n rows (angles only).
+  void CountHits(int n, int* rejected, int* receivers) const;
+  // Drops the track: *out HIGH_RESIDUAL with `why`, kLost.
+  Outcome Lose(const char* why, int hits_rejected, SolveResult* out);
   void Report(const FuseStats& s, int invalid, const std::string& why, SolveResult* out) const;
 
   TrackerOptions opt_;
