@@ -162,6 +162,31 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
       </qos>
     </data_reader>
 
+    <!-- Gyro on the transmitter (robot -> node), optional: the tracker's
+         angular-rate input. Several Rate samples may arrive per revolution;
+         the reader keeps 16 per transmitter until its listener takes them.
+         No liveliness requirement (a gyro that stops only costs accuracy). -->
+    <data_writer profile_name="lps_rate_writer">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos>
+          <resourceLimitsQos><max_samples>4096</max_samples><max_instances>256</max_instances><max_samples_per_instance>16</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
+      </topic>
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
+    </data_writer>
+    <data_reader profile_name="lps_rate_reader">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos>
+          <resourceLimitsQos><max_samples>4096</max_samples><max_instances>256</max_instances><max_samples_per_instance>16</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
+      </topic>
+      <qos>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
+    </data_reader>
+
     <!-- Simulated truth (lps_sim_pub -> lps_echo, tests) -->
     <data_writer profile_name="lps_truth_writer">
       <topic>

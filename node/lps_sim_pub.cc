@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <climits>
 #include <csignal>
 #include <cstdio>
 #include <thread>
@@ -59,6 +60,12 @@ int main(int argc, char** argv) {
                  "publish this many times faster than real time (the hub clock in the samples still advances one "
                  "period per revolution: a flood of valid revolutions, e.g. 333 = 10 kHz at 30 rev/s)")
       ->check(CLI::PositiveNumber);
+  bool gyro = false;
+  GyroSimOptions go;
+  app.add_flag("--gyro", gyro, "also publish each transmitter's gyro on <prefix>rate, each revolution's before its timing");
+  app.add_option("--gyro-rate-hz", go.rate_hz, "gyro samples per second")->check(CLI::Range(1.0, 100000.0));
+  app.add_option("--gyro-sigma", go.sigma, "gyro white noise per sample and axis, rad/s")->check(CLI::NonNegativeNumber);
+  app.add_option("--gyro-bias", go.bias, "constant gyro bias, rad/s (along (2, -1, 2) / 3)");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   CLI11_PARSE(app, argc, argv);
 
@@ -84,7 +91,8 @@ int main(int argc, char** argv) {
   }
   fdds::DataWriter* tw = part->CreateWriter(part->timing(), opt.profiles.timing_writer, nullptr, fdds::StatusMask::none(), &err);
   fdds::DataWriter* uw = tw ? part->CreateWriter(part->truth(), opt.profiles.truth_writer, nullptr, fdds::StatusMask::none(), &err) : nullptr;
-  if (!tw || !uw) {
+  fdds::DataWriter* gw = tw && uw && gyro ? part->CreateRateWriter(opt.profiles.rate_writer, &err) : nullptr;
+  if (!tw || !uw || (gyro && !gw)) {
     std::fprintf(stderr, "lps_sim_pub: %s\n", err.c_str());
     return 1;
   }
@@ -134,8 +142,11 @@ int main(int argc, char** argv) {
   const auto t_start = std::chrono::steady_clock::now();
   msg::Timing tm;
   msg::Truth truth;
+  msg::Rate rm;
+  RateBatch rb;
   TimingSample ts;
   std::vector<int64_t> published(src->size(), 0);
+  std::vector<int64_t> gyro_last(src->size(), INT64_MIN);
   int64_t total = 0, skipped = 0;
   bool paused = false;
   int last_toggle = 0;
@@ -184,6 +195,26 @@ int main(int argc, char** argv) {
     truth.orientation().y(q.y());
     truth.orientation().z(q.z());
     uw->write(&truth);
+    if (gw) {
+      // This revolution's gyro, [strobe, strobe + period), before its timing
+      // (in messages of at most MAX_RATE_SAMPLES); the noise seed per revolution.
+      GyroSimOptions g = go;
+      g.seed = so.seed * 1000003ULL + static_cast<uint64_t>(r.transmitter_id) * 7919ULL + static_cast<uint64_t>(r.sweep);
+      std::vector<TimedRate> all = SimulateGyro(src->trajectory(i), t, t + src->period_s(i), so.start_ns, g);
+      // Consecutive windows in floating point can share a boundary sample: publish each once.
+      int64_t& last = gyro_last[i];
+      all.erase(std::remove_if(all.begin(), all.end(), [last](const TimedRate& x) { return x.t_ns <= last; }),
+                all.end());
+      if (!all.empty()) last = all.back().t_ns;
+      rb.transmitter_id = r.transmitter_id;
+      rb.source_stamp_ns = now;
+      for (size_t k = 0; k < all.size(); k += msg::MAX_RATE_SAMPLES) {
+        rb.samples.assign(all.begin() + static_cast<long>(k),
+                          all.begin() + static_cast<long>(std::min<size_t>(all.size(), k + msg::MAX_RATE_SAMPLES)));
+        ToMsg(rb, &rm);
+        gw->write(&rm);
+      }
+    }
     ts.transmitter_id = r.transmitter_id;
     ts.sweep = r.sweep;
     ts.source_stamp_ns = now;

@@ -960,5 +960,158 @@ TEST(Dispatcher, UnknownReceiverIsCountedAsItsOwnReason) {
   EXPECT_NE(poses[0].message.find("UNKNOWN_RECEIVER: receiver 42"), std::string::npos) << poses[0].message;
 }
 
+// Issue 13, the gyro in the node: a transmitter's gyro samples (NodeCore::OnRate,
+// the <prefix>rate topic) reach its tracker with the revolution they fall in,
+// [t0, t0 + one period), exactly as Pipeline::Solve gets them offline
+// (lps_solve --gyro): the node's poses equal the offline ones, and differ from
+// those of the same revolutions without the gyro. Moving at 0.5 m/s, 200 Hz.
+TEST_P(NodeCoreTest, GyroSamplesReachTheTrackerAsOffline) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB,
+                              "node:\n  dispatch: " + GetParam() + "\n  max_rate_factor: 0\n  prewarm_lead_s: 0\n",
+                              "tracker"));
+  Collector sink;
+  NodeCore core(&sink);
+  std::string e;
+  ASSERT_TRUE(core.Start(cfg, &e)) << e;
+  const TransmitterConfig& tx = *cfg.FindTransmitter(1);
+  auto with = Pipeline::Create(test::Plugins(), tx, cfg, &e);
+  auto without = Pipeline::Create(test::Plugins(), tx, cfg, &e);
+  ASSERT_TRUE(with && without) << e;
+  SimSourceOptions so;
+  so.seed = 7;
+  so.speed = 0.5;
+  SimSource src(cfg, {1}, so);
+  OmegaEstimator omega(tx.calib.omega, tx.calib.omega_tolerance);
+  std::vector<SolveResult> offline, plain;
+  int64_t origin = 0, rates_sent = 0, last_sent = INT64_MIN;
+  const int kRevs = 40;
+  for (int k = 0; k < kRevs; ++k) {
+    const double t = src.NextTime(0);
+    const SimRevolution r = src.Next(0);
+    GyroSimOptions go;
+    go.seed = 100 + static_cast<uint64_t>(k);
+    RateBatch b;
+    b.transmitter_id = 1;
+    b.samples = SimulateGyro(src.trajectory(0), t, t + src.period_s(0), so.start_ns, go);
+    // Consecutive windows in floating point can share their boundary sample:
+    // each sample once (the node would reject the repeat as not after the
+    // previous one).
+    b.samples.erase(std::remove_if(b.samples.begin(), b.samples.end(),
+                                   [&](const TimedRate& g) { return g.t_ns <= last_sent; }),
+                    b.samples.end());
+    if (!b.samples.empty()) last_sent = b.samples.back().t_ns;
+    rates_sent += static_cast<int64_t>(b.samples.size());
+    core.OnRate(b);
+    core.OnTiming(ToSample(r));
+    ASSERT_TRUE(core.WaitIdle(std::chrono::seconds(10)));
+    // Offline, as the dispatcher does it (angles, speed, time origin).
+    const int64_t t0 = r.hits.at(0).t0;
+    const double om = omega.Update(t0);
+    if (k == 0) origin = t0;
+    std::vector<Observation> obs;
+    for (const auto& h : r.hits) {
+      Observation o;
+      o.receiver_id = h.receiver_id;
+      o.landmark = cfg.landmarks.Find(h.receiver_id)->p;
+      ASSERT_TRUE(TimingToAngles(h, om, &o.theta[0], &o.theta[1], &e)) << e;
+      obs.push_back(o);
+    }
+    std::vector<RateSample> rs;
+    const int64_t t_end = t0 + static_cast<int64_t>(std::llround(kTwoPi / om * 1e9));
+    for (const auto& g : b.samples) {
+      EXPECT_TRUE(g.t_ns >= t0 && g.t_ns < t_end) << "revolution " << k << ": a gyro sample outside it";
+      RateSample x;
+      x.t = 1e-9 * static_cast<double>(g.t_ns - t0);
+      x.w = g.w;
+      rs.push_back(x);
+    }
+    SolveResult a, c;
+    std::string st;
+    with->Solve(obs.data(), static_cast<int>(obs.size()), om, 1e-9 * static_cast<double>(t0 - origin), &a, &st,
+                rs.data(), static_cast<int>(rs.size()));
+    without->Solve(obs.data(), static_cast<int>(obs.size()), om, 1e-9 * static_cast<double>(t0 - origin), &c, &st);
+    offline.push_back(a);
+    plain.push_back(c);
+  }
+  const auto poses = sink.poses();
+  ASSERT_EQ(poses.size(), static_cast<size_t>(kRevs));
+  int ok = 0, differ = 0;
+  for (int k = 0; k < kRevs; ++k) {
+    const PoseOut& p = poses[static_cast<size_t>(k)];
+    ASSERT_EQ(p.status, offline[static_cast<size_t>(k)].status) << "revolution " << k << " " << p.message;
+    if (!HasPose(p.status)) continue;
+    ok += p.status == SolveStatus::OK;
+    EXPECT_LT((p.pose.T - offline[static_cast<size_t>(k)].pose.T).norm(), 1e-12) << "revolution " << k;
+    EXPECT_LT((p.pose.C - offline[static_cast<size_t>(k)].pose.C).norm(), 1e-12) << "revolution " << k;
+    EXPECT_LT((p.covariance - offline[static_cast<size_t>(k)].covariance).norm(),
+              1e-9 * offline[static_cast<size_t>(k)].covariance.norm())
+        << "revolution " << k;
+    if (HasPose(plain[static_cast<size_t>(k)].status))
+      differ += (p.pose.C - plain[static_cast<size_t>(k)].pose.C).norm() > 1e-9;
+  }
+  EXPECT_GE(ok, kRevs - 3);
+  EXPECT_GE(differ, kRevs / 2) << "the gyro changed too few poses: were the rates used at all?";
+  const auto h = core.health().Snapshot();
+  const auto* t1 = h.Find(1);
+  ASSERT_TRUE(t1);
+  EXPECT_EQ(t1->rate_samples_in, static_cast<uint64_t>(rates_sent));
+  EXPECT_EQ(t1->rate_samples_used, static_cast<uint64_t>(rates_sent));
+  EXPECT_EQ(t1->rate_samples_rejected + t1->rate_samples_late + t1->rate_samples_unused, 0u);
+  EXPECT_EQ(h.rate_samples_in, static_cast<uint64_t>(rates_sent));
+}
+
+// Every gyro sample is accounted for: invalid ones (not finite, over 100
+// rad/s, outside the hub time range, not after the previous one) are
+// rejected; one older than the last solved revolution is late; one before the
+// first revolution is unused; those of an unconfigured transmitter are
+// rejected at node level. in = rejected + used + late + unused.
+TEST(NodeCore, GyroSamplesAreCheckedAndEveryOneCounted) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, "node:\n  dispatch: inline\n  prewarm_lead_s: 0\n", "tracker"));
+  Collector sink;
+  NodeCore core(&sink);
+  std::string e;
+  ASSERT_TRUE(core.Start(cfg, &e)) << e;
+  SimSource src(cfg, {1}, SimSourceOptions());
+  const SimRevolution r0 = src.Next(0), r1 = src.Next(0);
+  const int64_t t0 = r0.hits.at(0).t0, ms = 1'000'000;
+  const auto rate = [](int64_t t, double w) {
+    TimedRate g;
+    g.t_ns = t;
+    g.w = Vec3(0.01, -0.02, w);
+    return g;
+  };
+  RateBatch unknown;
+  unknown.transmitter_id = 9;
+  unknown.samples = {rate(t0, 0.1), rate(t0 + ms, 0.1), rate(t0 + 2 * ms, 0.1)};
+  core.OnRate(unknown);
+  RateBatch b;
+  b.transmitter_id = 1;
+  b.samples = {rate(t0 - ms, 0.1),                                      // before the first revolution: unused
+               rate(t0, std::numeric_limits<double>::quiet_NaN()),      // rejected
+               rate(t0 + ms / 2, 200),                                  // rejected: over 100 rad/s
+               rate(-5, 0.1),                                           // rejected: hub time range
+               rate(t0 + ms, 0.1),                                      // used (revolution 0)
+               rate(t0 + ms, 0.1),                                      // rejected: not after the previous one
+               rate(t0 + 2 * ms, 0.1)};                                 // used
+  core.OnRate(b);
+  core.OnTiming(ToSample(r0));
+  b.samples = {rate(t0 + 3 * ms, 0.1),                                  // late: revolution 0 is solved
+               rate(r1.hits.at(0).t0 + ms, 0.1)};                       // used (revolution 1)
+  core.OnRate(b);
+  core.OnTiming(ToSample(r1));
+  ASSERT_TRUE(core.WaitIdle(std::chrono::seconds(10)));
+  const auto h = core.health().Snapshot();
+  const auto* t = h.Find(1);
+  ASSERT_TRUE(t);
+  EXPECT_EQ(t->rate_samples_in, 9u);
+  EXPECT_EQ(t->rate_samples_rejected, 4u);
+  EXPECT_EQ(t->rate_samples_used, 3u);
+  EXPECT_EQ(t->rate_samples_late, 1u);
+  EXPECT_EQ(t->rate_samples_unused, 1u);
+  EXPECT_EQ(h.rate_samples_in, 12u);
+  EXPECT_EQ(h.rate_samples_rejected, 7u);
+  EXPECT_EQ(sink.poses().size(), 2u);
+}
+
 }  // namespace
 }  // namespace lps::node

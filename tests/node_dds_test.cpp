@@ -173,6 +173,7 @@ class Peer {
   }
   ~Peer() {
     if (!part_) return;
+    part_->Delete(rate_writer_);
     part_->Delete(pose_reader_);
     part_->Delete(health_reader_);
   }
@@ -202,6 +203,26 @@ class Peer {
     ToMsg(s, &m_);
     EXPECT_TRUE(writer->write(&m_));
   }
+  // A gyro writer on <prefix>rate (created on first use), matched with the
+  // node's gyro reader (bounded wait).
+  bool WaitRateMatched(DdsNode* node, const NodeOptions& opt) {
+    std::string e;
+    if (!rate_writer_) rate_writer_ = part_->CreateRateWriter(opt.profiles.rate_writer, &e);
+    if (!rate_writer_ || !node->rate_reader()) return false;
+    for (int i = 0; i < 500; ++i) {
+      dds::PublicationMatchedStatus pm;
+      dds::SubscriptionMatchedStatus sm;
+      rate_writer_->get_publication_matched_status(pm);
+      node->rate_reader()->get_subscription_matched_status(sm);
+      if (pm.current_count > 0 && sm.current_count > 0) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  }
+  void WriteRate(const RateBatch& b) {
+    ToMsg(b, &rm_);
+    EXPECT_TRUE(rate_writer_->write(&rm_));
+  }
   // Waits (bounded) for a pose of (tx, sweep).
   bool WaitPose(int tx, int64_t sweep, double seconds = 5) {
     std::unique_lock<std::mutex> l(rx.m);
@@ -223,7 +244,9 @@ class Peer {
   std::unique_ptr<LpsParticipant> part_;
   dds::DataReader* pose_reader_ = nullptr;
   dds::DataReader* health_reader_ = nullptr;
+  dds::DataWriter* rate_writer_ = nullptr;
   msg::Timing m_;
+  msg::Rate rm_;
 };
 
 // lps_node in this process.
@@ -905,6 +928,86 @@ TEST(NodeDds, HealthCoversMoreThan64Transmitters) {
   for (const auto& t : peer.rx.health.transmitters()) ids.insert(t.transmitter_id());
   EXPECT_EQ(ids.size(), 100u);
   EXPECT_EQ(*ids.rbegin(), 100);
+}
+
+// Issue 13, the gyro over DDS: Rate samples on <prefix>rate reach the
+// tracker of their transmitter. A moving transmitter (0.5 m/s), 200 Hz gyro;
+// each revolution's gyro is written first and seen by the node before its
+// timing, so that the poses are reproducible: they must equal, to the bit,
+// those of a NodeCore fed the same samples directly (node_core_test compares
+// that one with Pipeline::Solve offline), and every gyro sample is used.
+TEST(NodeDds, GyroSamplesOverDdsReachTheTracker) {
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, kDomainBase + 8));
+  InProcessNode node(cfg);
+  ASSERT_TRUE(node.core);
+  Peer peer(node.opt);
+  ASSERT_TRUE(peer.WaitMatched(node.dds()));
+  ASSERT_TRUE(peer.WaitRateMatched(node.dds(), node.opt));
+  struct Sink : PoseSink {
+    std::mutex m;
+    std::vector<PoseOut> poses;
+    void Publish(const PoseOut& p) override {
+      std::lock_guard<std::mutex> l(m);
+      poses.push_back(p);
+    }
+  } sink;
+  NodeCore reference(&sink);
+  std::string e;
+  ASSERT_TRUE(reference.Start(cfg, &e)) << e;
+  SimSourceOptions so;
+  so.seed = 11;
+  so.speed = 0.5;
+  SimSource src(cfg, {1}, so);
+  const int kRevs = 20;
+  uint64_t sent = 0;
+  int64_t last = INT64_MIN;
+  std::vector<int64_t> sweeps;
+  for (int k = 0; k < kRevs; ++k) {
+    const double t = src.NextTime(0);
+    const SimRevolution r = src.Next(0);
+    GyroSimOptions go;
+    go.seed = 500 + static_cast<uint64_t>(k);
+    RateBatch b;
+    b.transmitter_id = 1;
+    for (const auto& g : SimulateGyro(src.trajectory(0), t, t + src.period_s(0), so.start_ns, go))
+      if (g.t_ns > last) b.samples.push_back(g);  // a boundary sample once
+    last = b.samples.back().t_ns;
+    sent += b.samples.size();
+    peer.WriteRate(b);
+    reference.OnRate(b);
+    bool seen = false;
+    for (int i = 0; i < 500 && !seen; ++i) {
+      seen = node.core->health().Snapshot().rate_samples_in >= sent;
+      if (!seen) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    ASSERT_TRUE(seen) << "revolution " << k << ": the node did not get its gyro samples";
+    const TimingSample s = ToSample(r);
+    peer.Write(s);
+    reference.OnTiming(s);
+    ASSERT_TRUE(peer.WaitPose(1, r.sweep)) << "revolution " << k;
+    sweeps.push_back(r.sweep);
+  }
+  ASSERT_TRUE(reference.WaitIdle(std::chrono::seconds(10)));
+  std::lock_guard<std::mutex> l(peer.rx.m);
+  ASSERT_EQ(sink.poses.size(), static_cast<size_t>(kRevs));
+  int ok = 0;
+  for (int k = 0; k < kRevs; ++k) {
+    const msg::Pose& p = peer.rx.poses.at({1, sweeps[static_cast<size_t>(k)]});
+    const PoseOut& want = sink.poses[static_cast<size_t>(k)];
+    ASSERT_EQ(static_cast<int>(p.status()), static_cast<int>(want.status)) << "revolution " << k << " " << p.message();
+    if (!HasPose(want.status)) continue;
+    ok += want.status == SolveStatus::OK;
+    EXPECT_EQ(p.position().x(), want.pose.T.x()) << "revolution " << k;
+    EXPECT_EQ(p.position().y(), want.pose.T.y()) << "revolution " << k;
+    EXPECT_EQ(p.position().z(), want.pose.T.z()) << "revolution " << k;
+    for (int i = 0; i < 36; ++i) EXPECT_EQ(p.covariance()[static_cast<size_t>(i)], want.covariance(i / 6, i % 6));
+  }
+  EXPECT_GE(ok, kRevs - kTrackStart - 1);
+  const auto h = node.core->health().Snapshot();
+  ASSERT_TRUE(h.Find(1));
+  EXPECT_EQ(h.Find(1)->rate_samples_used, sent);
+  EXPECT_EQ(h.Find(1)->rate_samples_rejected + h.Find(1)->rate_samples_late + h.Find(1)->rate_samples_unused, 0u);
+  reference.Stop();
 }
 
 }  // namespace

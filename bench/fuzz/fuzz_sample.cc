@@ -37,6 +37,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <set>
 #include <string>
 #include <vector>
@@ -143,7 +144,29 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     lps::node::NodeCore core(&sink);
     std::string err;
     LPS_FUZZ_CHECK(core.Start(env.cfg, &err), "NodeCore::Start: %s", err.c_str());
-    for (const auto& s : samples) core.OnTiming(s);
+    // flags bit 1: gyro samples too (NodeCore::OnRate, before each timing
+    // sample), one per hit, made of its fuzzed values: t_ns = t1, wx = the
+    // bits of t2 as a double (NaN, inf, huge, denormal), wy and wz small.
+    const bool gyro = flags & 2;
+    uint64_t rates = 0;
+    lps::node::RateBatch b;
+    for (const auto& s : samples) {
+      if (gyro) {
+        b.transmitter_id = s.transmitter_id;
+        b.samples.clear();
+        for (const auto& hit : s.hits) {
+          lps::TimedRate g;
+          g.t_ns = hit.t1;
+          std::memcpy(&g.w[0], &hit.t2, sizeof(double));
+          g.w[1] = static_cast<double>(hit.t0 % 1000) * 1e-3;
+          g.w[2] = static_cast<double>(hit.receiver_id % 1000) * 1e-2;
+          b.samples.push_back(g);
+        }
+        rates += b.samples.size();
+        core.OnRate(b);
+      }
+      core.OnTiming(s);
+    }
     LPS_FUZZ_CHECK(core.WaitIdle(std::chrono::seconds(10)), "node not idle after 10 s");
     const uint64_t n = samples.size();
     uint64_t unknown = 0;
@@ -160,6 +183,16 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     LPS_FUZZ_CHECK(h.rejected_unknown_transmitter == unknown, "health: %llu unknown-id samples counted for %llu",
                    static_cast<unsigned long long>(h.rejected_unknown_transmitter),
                    static_cast<unsigned long long>(unknown));
+    // Every gyro sample accounted for: in = rejected + used + late + unused
+    // + still buffered (at most Dispatcher::kRateBuffer).
+    LPS_FUZZ_CHECK(h.rate_samples_in == rates, "health rate_samples_in %llu for %llu gyro samples",
+                   static_cast<unsigned long long>(h.rate_samples_in), static_cast<unsigned long long>(rates));
+    for (const auto& t : h.transmitters) {
+      const uint64_t out = t.rate_samples_rejected + t.rate_samples_used + t.rate_samples_late + t.rate_samples_unused;
+      LPS_FUZZ_CHECK(out <= t.rate_samples_in && t.rate_samples_in - out <= lps::node::Dispatcher::kRateBuffer,
+                     "transmitter %d: %llu gyro samples in, %llu accounted for", t.transmitter_id,
+                     static_cast<unsigned long long>(t.rate_samples_in), static_cast<unsigned long long>(out));
+    }
     core.Stop();
   }
 

@@ -1,7 +1,8 @@
 // Binary encoding of TimingSamples in the inputs of fuzz_sample (and the seed
 // generator fuzz_make_seeds). Little-endian, no padding:
 //
-//   uint8 flags                                    (bit 0: direct dispatcher in WORKER mode, else INLINE)
+//   uint8 flags                                    (bit 0: direct dispatcher in WORKER mode, else INLINE;
+//                                                   bit 1: gyro samples made of each sample's hits, fuzz_sample.cc)
 //   then samples until the input ends:
 //     int32 transmitter_id, int64 sweep, uint8 nhits,
 //     nhits x { int32 receiver_id, int64 t0, int64 t1, int64 t2 }

@@ -47,7 +47,7 @@ bool ParseF(const std::string& s, double* v) {
 
 // Largest hub time accepted, ns (the year 2096; the node's validator uses
 // the same bound, lps_node/validator.h).
-constexpr int64_t kMaxTimeNs = 4000000000000000000LL;
+constexpr int64_t kMaxTimeNs = kMaxHubTimeNs;
 
 const char* kTimingHeader = "transmitter_id,sweep,receiver_id,t0_ns,t1_ns,t2_ns";
 const char* kTruthHeader = "transmitter_id,sweep,x,y,z,qw,qx,qy,qz";
@@ -172,12 +172,8 @@ bool ReadRateCsv(const std::string& path, std::vector<TimedRate>* out, CsvReadSt
       skip("malformed gyro row (expected t_ns,wx,wy,wz)");
       continue;
     }
-    if (r.t_ns < 0 || r.t_ns > kMaxTimeNs) {
-      skip("t_ns " + fl[0] + " out of range");
-      continue;
-    }
-    if (r.w.cwiseAbs().maxCoeff() > 100) {
-      skip("rate above 100 rad/s");
+    if (std::string why; !lps::CheckRateSample(r, &why)) {
+      skip(why);
       continue;
     }
     if (!out->empty() && r.t_ns <= out->back().t_ns) {

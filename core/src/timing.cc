@@ -70,4 +70,23 @@ double OmegaEstimator::Update(int64_t t0) {
   return nominal_;
 }
 
+bool CheckRateSample(const TimedRate& r, std::string* why) {
+  if (r.t_ns < 0 || r.t_ns > kMaxHubTimeNs) {
+    if (why) *why = "t_ns " + std::to_string(r.t_ns) + " outside the hub time range [0, 4e18]";
+    return false;
+  }
+  static const char* axis[3] = {"wx", "wy", "wz"};
+  for (int i = 0; i < 3; ++i) {
+    if (!std::isfinite(r.w[i])) {
+      if (why) *why = std::string(axis[i]) + " is not finite";
+      return false;
+    }
+    if (std::fabs(r.w[i]) > kMaxGyroRate) {
+      if (why) *why = std::string(axis[i]) + " " + std::to_string(r.w[i]) + " rad/s is above 100 rad/s";
+      return false;
+    }
+  }
+  return true;
+}
+
 }  // namespace lps

@@ -73,7 +73,8 @@ std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, c
   T types[] = {{dds::TypeSupport(new msg::TimingPubSubType()), opt.TimingTopic(), &p->timing_},
                {dds::TypeSupport(new msg::PosePubSubType()), opt.PoseTopic(), &p->pose_},
                {dds::TypeSupport(new msg::HealthPubSubType()), opt.HealthTopic(), &p->health_},
-               {dds::TypeSupport(new msg::TruthPubSubType()), opt.TruthTopic(), &p->truth_}};
+               {dds::TypeSupport(new msg::TruthPubSubType()), opt.TruthTopic(), &p->truth_},
+               {dds::TypeSupport(new msg::RatePubSubType()), opt.RateTopic(), &p->rate_}};
   for (auto& t : types) {
     if (t.ts.register_type(p->participant_) != ReturnCode_t::RETCODE_OK) {
       *error = "cannot register type " + t.ts.get_type_name();
@@ -126,6 +127,35 @@ dds::DataReader* LpsParticipant::CreateReader(dds::TopicDescription* topic, cons
   return r;
 }
 
+dds::DataWriter* LpsParticipant::CreateRateWriter(const std::string& profile, std::string* error) {
+  dds::DataWriterQos q;
+  if (pub_->get_datawriter_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK) {
+    spdlog::info("QoS file has no data_writer profile '{}': the gyro writer uses RELIABLE, KEEP_LAST 16", profile);
+    q = dds::DATAWRITER_QOS_DEFAULT;
+    q.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+    q.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+    q.history().depth = 16;
+  }
+  dds::DataWriter* w = pub_->create_datawriter(rate_, q, nullptr, dds::StatusMask::none());
+  if (!w) *error = "cannot create a writer on " + rate_->get_name();
+  return w;
+}
+
+dds::DataReader* LpsParticipant::CreateRateReader(dds::TopicDescription* topic, const std::string& profile,
+                                                  dds::DataReaderListener* l, std::string* error) {
+  dds::DataReaderQos q;
+  if (sub_->get_datareader_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK) {
+    spdlog::info("QoS file has no data_reader profile '{}': the gyro reader uses BEST_EFFORT, KEEP_LAST 16", profile);
+    q = dds::DATAREADER_QOS_DEFAULT;
+    q.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
+    q.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+    q.history().depth = 16;
+  }
+  dds::DataReader* r = sub_->create_datareader(topic, q, l, dds::StatusMask::all());
+  if (!r) *error = "cannot create a reader on " + topic->get_name();
+  return r;
+}
+
 void LpsParticipant::Delete(dds::DataReader* r) {
   if (r) sub_->delete_datareader(r);
 }
@@ -155,6 +185,30 @@ void ToMsg(const TimingSample& s, msg::Timing* m) {
     h.t0(s.hits[i].t0);
     h.t1(s.hits[i].t1);
     h.t2(s.hits[i].t2);
+  }
+}
+
+void FromMsg(const msg::Rate& m, RateBatch* b) {
+  b->transmitter_id = m.transmitter_id();
+  b->source_stamp_ns = m.source_stamp_ns();
+  b->samples.resize(m.samples().size());  // reserved to MAX_RATE_SAMPLES by the listener
+  for (size_t i = 0; i < m.samples().size(); ++i) {
+    const msg::RateSample& r = m.samples()[i];
+    b->samples[i].t_ns = r.t_ns();
+    b->samples[i].w = Vec3(r.w().x(), r.w().y(), r.w().z());
+  }
+}
+
+void ToMsg(const RateBatch& b, msg::Rate* m) {
+  m->transmitter_id(b.transmitter_id);
+  m->source_stamp_ns(b.source_stamp_ns);
+  m->samples().resize(std::min<size_t>(b.samples.size(), msg::MAX_RATE_SAMPLES));
+  for (size_t i = 0; i < m->samples().size(); ++i) {
+    msg::RateSample& r = m->samples()[i];
+    r.t_ns(b.samples[i].t_ns);
+    r.w().x(b.samples[i].w.x());
+    r.w().y(b.samples[i].w.y());
+    r.w().z(b.samples[i].w.z());
   }
 }
 
@@ -211,6 +265,8 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
   m->dropped_over_rate(h.dropped_over_rate);
   m->sweeps_missed(h.sweeps_missed);
   m->hits_rejected(h.hits_rejected);
+  m->rate_samples_in(h.rate_samples_in);
+  m->rate_samples_rejected(h.rate_samples_rejected);
   m->requested_deadline_missed(h.requested_deadline_missed);
   m->offered_deadline_missed(h.offered_deadline_missed);
   m->liveliness_lost(h.liveliness_lost);
@@ -253,6 +309,11 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
     o.offered_deadline_missed(t.offered_deadline_missed);
     o.hits_rejected(t.hits_rejected);
     o.revolutions_with_rejected_hits(t.revolutions_with_rejected_hits);
+    o.rate_samples_in(t.rate_samples_in);
+    o.rate_samples_rejected(t.rate_samples_rejected);
+    o.rate_samples_used(t.rate_samples_used);
+    o.rate_samples_late(t.rate_samples_late);
+    o.rate_samples_unused(t.rate_samples_unused);
     o.solve_ns_p50(t.solve_ns_p50);
     o.solve_ns_p90(t.solve_ns_p90);
     o.solve_ns_p99(t.solve_ns_p99);

@@ -163,6 +163,36 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
   LogRateLimit lost_log_, rejected_log_, dup_log_;
 };
 
+// The gyro reader: converts and hands each Rate sample to NodeCore::OnRate
+// (checks, buffers; the revolution it falls in uses it). No allocation after
+// the first samples (the message's and the batch's sequences are reserved).
+class DdsNode::RateListener : public dds::DataReaderListener {
+ public:
+  explicit RateListener(NodeCore* core) : core_(core) {
+    msg_.samples().reserve(msg::MAX_RATE_SAMPLES);
+    batch_.samples.reserve(msg::MAX_RATE_SAMPLES);
+  }
+  void on_data_available(dds::DataReader* r) override {
+    dds::SampleInfo info;
+    while (r->take_next_sample(&msg_, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      FromMsg(msg_, &batch_);
+      core_->OnRate(batch_);
+    }
+  }
+  void on_subscription_matched(dds::DataReader*, const dds::SubscriptionMatchedStatus& st) override {
+    spdlog::info("gyro reader: {} writer(s) matched", st.current_count);
+  }
+  void on_requested_incompatible_qos(dds::DataReader*, const dds::RequestedIncompatibleQosStatus& st) override {
+    spdlog::warn("gyro reader: a writer has incompatible QoS (policy id {})", st.last_policy_id);
+  }
+
+ private:
+  NodeCore* core_;
+  msg::Rate msg_;
+  RateBatch batch_;
+};
+
 // The timing reader reads a content-filtered topic whose filter (this class)
 // passes only configured transmitter ids. It runs inside Fast DDS before a
 // sample enters the reader's history, so an unconfigured id never creates a
@@ -170,10 +200,16 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
 // instances and lock out a configured transmitter that starts later (Fast
 // DDS frees an instance only once it is not alive). The samples it drops are
 // counted as unknown transmitters (NodeCore::OnUnknownTransmitter).
+//
+// The gyro reader has its own (kRateClass): Rate's first member is also the
+// key transmitter_id. A Rate sample of an unconfigured id is dropped there
+// undecoded and counted as one rejected gyro sample (NodeCore::OnRate with
+// no samples cannot say how many it carried).
 class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilterFactory {
  public:
   static constexpr const char* kClass = "LPS_CONFIGURED_TRANSMITTERS";
-  explicit IdFilter(NodeCore* core) : core_(core) {}
+  static constexpr const char* kRateClass = "LPS_CONFIGURED_GYROS";
+  IdFilter(NodeCore* core, bool rate) : core_(core), rate_(rate) {}
 
   bool evaluate(const SerializedPayload& p, const FilterSampleInfo&, const GUID_t&) const override {
     // CDR: a 4-byte encapsulation header (byte 1 bit 0: little endian), then
@@ -185,7 +221,10 @@ class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilter
     if (!(p.data[1] & 1)) u = __builtin_bswap32(u);
     const int id = static_cast<int>(u);
     if (core_->KnowsTransmitter(id)) return true;
-    core_->OnUnknownTransmitter(id, -1);
+    if (rate_)
+      core_->health().OnRates(id, 1, 1);
+    else
+      core_->OnUnknownTransmitter(id, -1);
     return false;
   }
   ReturnCode_t create_content_filter(const char*, const char*, const eprosima::fastdds::dds::TopicDataType*,
@@ -197,6 +236,7 @@ class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilter
 
  private:
   NodeCore* core_;
+  bool rate_;
 };
 
 class DdsNode::WriterListener : public dds::DataWriterListener {
@@ -254,7 +294,7 @@ DdsNode::~DdsNode() {
 bool DdsNode::StartInput(NodeCore* core, std::string* error) {
   core_ = core;
   reader_listener_ = std::make_unique<ReaderListener>(core);
-  id_filter_ = std::make_unique<IdFilter>(core);
+  id_filter_ = std::make_unique<IdFilter>(core, false);
   auto* dp = part_->participant();
   if (dp->register_content_filter_factory(IdFilter::kClass, id_filter_.get()) != ReturnCode_t::RETCODE_OK) {
     *error = "cannot register the transmitter id filter";
@@ -269,6 +309,24 @@ bool DdsNode::StartInput(NodeCore* core, std::string* error) {
   timing_reader_ = part_->CreateReader(timing_filtered_, opt_.profiles.timing_reader, reader_listener_.get(),
                                        dds::StatusMask::all(), error);
   if (!timing_reader_) return false;
+  if (opt_.rate_input) {
+    rate_listener_ = std::make_unique<RateListener>(core);
+    rate_filter_ = std::make_unique<IdFilter>(core, true);
+    if (dp->register_content_filter_factory(IdFilter::kRateClass, rate_filter_.get()) != ReturnCode_t::RETCODE_OK) {
+      *error = "cannot register the gyro id filter";
+      return false;
+    }
+    rate_filtered_ = dp->create_contentfilteredtopic(opt_.RateTopic() + "_configured", part_->rate(),
+                                                     "transmitter_id configured", {}, IdFilter::kRateClass);
+    if (!rate_filtered_) {
+      *error = "cannot create the content-filtered gyro topic";
+      return false;
+    }
+    rate_reader_ = part_->CreateRateReader(rate_filtered_, opt_.profiles.rate_reader, rate_listener_.get(), error);
+    if (!rate_reader_) return false;
+    spdlog::info("subscribed to {} (gyro samples: the tracker's angular-rate input; node.rate_input)",
+                 opt_.RateTopic());
+  }
   const auto& dl = timing_reader_->get_qos().deadline().period;
   if (dl == eprosima::fastrtps::c_TimeInfinite)
     spdlog::info("subscribed to {}; timing deadline checked by the node (node.timing_deadline_s), none in DDS",
@@ -284,6 +342,15 @@ bool DdsNode::StartInput(NodeCore* core, std::string* error) {
 }
 
 void DdsNode::StopInput() {
+  if (rate_reader_) {
+    part_->Delete(rate_reader_);
+    rate_reader_ = nullptr;
+  }
+  if (rate_filtered_) {
+    part_->participant()->delete_contentfilteredtopic(rate_filtered_);
+    part_->participant()->unregister_content_filter_factory(IdFilter::kRateClass);
+    rate_filtered_ = nullptr;
+  }
   if (timing_reader_) {
     part_->Delete(timing_reader_);  // waits for a running listener callback
     timing_reader_ = nullptr;

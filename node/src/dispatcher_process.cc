@@ -4,10 +4,40 @@
 
 #include <sched.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
 namespace lps::node {
+
+void Dispatcher::TakeRates(Worker* w, int64_t t0, int64_t t_end, bool use) {
+  w->rates.clear();
+  uint64_t used = 0, unused = 0;
+  {
+    std::lock_guard<std::mutex> rl(w->rate_m);
+    const size_t cap = w->rate_ring.size();
+    while (w->rate_count > 0) {
+      const TimedRate& g = w->rate_ring[w->rate_head];
+      if (g.t_ns >= t_end) break;  // a later revolution's
+      if (g.t_ns >= t0 && use) {
+        RateSample r;
+        r.t = 1e-9 * static_cast<double>(g.t_ns - t0);
+        r.w = g.w;
+        w->rates.push_back(r);  // reserved: kRateBuffer
+        ++used;
+      } else {
+        ++unused;  // before this revolution (none solved then), or a chain (no rate input)
+      }
+      w->rate_head = (w->rate_head + 1) % cap;
+      --w->rate_count;
+    }
+    // Late from now on: what falls before this revolution's end, less 1 us
+    // (the end is t0 + the measured period, which can pass the next strobe by
+    // a nanosecond of rounding: a sample at that strobe is the next one's).
+    w->rate_solved_to = std::max(w->rate_solved_to, t_end - 1000);
+  }
+  if (used || unused) health_->OnRatesConsumed(w->id, used, 0, unused);
+}
 
 void Dispatcher::Process(Worker* w, const TimingSample& work) {
   const int64_t t_in = lead_ns_ > 0 ? SteadyNowNs() : 0;
@@ -71,9 +101,11 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
     w->have_origin = true;
   }
   const double t_s = w->have_origin ? 1e-9 * static_cast<double>(out.t0_ns - w->origin_ns) : 0.0;
+  TakeRates(w, out.t0_ns, out.t0_ns + static_cast<int64_t>(std::llround(kTwoPi / om * 1e9)), p.tracker() != nullptr);
   w->stages.clear();
   result.hits_rejected = 0;  // set by the tracker; a chain leaves it alone
-  const SolveStatus st = p.Solve(obs.data(), static_cast<int>(obs.size()), om, t_s, &result, &w->stages);
+  const SolveStatus st = p.Solve(obs.data(), static_cast<int>(obs.size()), om, t_s, &result, &w->stages,
+                                 w->rates.empty() ? nullptr : w->rates.data(), static_cast<int>(w->rates.size()));
   out.status = st;
   out.chain = w->stages.empty() ? p.ChainString() : w->stages;
   if (st != SolveStatus::OK) out.message = result.message;

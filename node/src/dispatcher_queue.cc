@@ -68,6 +68,39 @@ bool Dispatcher::Submit(const TimingSample& s) {
   return true;
 }
 
+bool Dispatcher::SubmitRates(int id, const TimedRate* r, size_t n) {
+  uint64_t not_after = 0, late = 0, overflow = 0;
+  {
+    std::lock_guard<std::mutex> l(m_);  // held: Remove/Stop cannot destroy the worker meanwhile
+    auto it = workers_.find(id);
+    if (it == workers_.end()) return false;
+    Worker* w = it->second.get();
+    std::lock_guard<std::mutex> rl(w->rate_m);
+    const size_t cap = w->rate_ring.size();
+    for (size_t i = 0; i < n; ++i) {
+      if (r[i].t_ns <= w->rate_last_ns) {
+        ++not_after;
+        continue;
+      }
+      w->rate_last_ns = r[i].t_ns;
+      if (r[i].t_ns < w->rate_solved_to) {
+        ++late;
+        continue;
+      }
+      if (w->rate_count == cap) {  // nothing solved for a while: the oldest goes
+        w->rate_head = (w->rate_head + 1) % cap;
+        --w->rate_count;
+        ++overflow;
+      }
+      w->rate_ring[(w->rate_head + w->rate_count) % cap] = r[i];
+      ++w->rate_count;
+    }
+  }
+  if (not_after) health_->OnRates(id, 0, not_after);
+  if (late || overflow) health_->OnRatesConsumed(id, 0, late, overflow);
+  return true;
+}
+
 bool Dispatcher::SubmitInline(const TimingSample& s) {
   Worker* w = nullptr;
   const int64_t now = rate_factor_ > 0 ? SteadyNowNs() : 0;

@@ -10,6 +10,7 @@
 #include <lps_node/dispatcher.h>
 
 #include <atomic>
+#include <climits>
 #include <condition_variable>
 #include <memory>
 #include <mutex>
@@ -46,6 +47,16 @@ struct Dispatcher::Worker {
   std::unique_ptr<OmegaEstimator> omega;
   bool have_origin = false;
   int64_t origin_ns = 0;
+  std::vector<RateSample> rates;  // this revolution's gyro samples (reserved: kRateBuffer)
+
+  // Gyro buffer (Dispatcher::SubmitRates), guarded by `rate_m` (any thread
+  // pushes, the processing thread pops): a ring of kRateBuffer samples in
+  // increasing time.
+  std::mutex rate_m;
+  std::vector<TimedRate> rate_ring;
+  size_t rate_head = 0, rate_count = 0;
+  int64_t rate_last_ns = INT64_MIN;     // newest sample accepted
+  int64_t rate_solved_to = INT64_MIN;   // end of the last revolution solved: older samples are late
 
   // Pre-warming (dispatcher.h). `warm_m` guards the twin and its input; the
   // processing thread only try_locks it, so a warm-up never delays a solve.
@@ -74,6 +85,8 @@ struct Dispatcher::Worker {
     result.message.reserve(256);
     stages.reserve(256);
     why.reserve(256);
+    rates.reserve(Dispatcher::kRateBuffer);
+    rate_ring.resize(Dispatcher::kRateBuffer);
   }
   // Under `m`: the pending pipeline (if any) becomes current; returns the
   // retired one, to be destroyed outside the lock.

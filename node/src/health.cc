@@ -133,6 +133,25 @@ uint64_t HealthRegistry::OnDropped(int id, uint64_t n) {
   return t ? (t->c.dropped_stale += n) : node_.dropped_stale;
 }
 
+uint64_t HealthRegistry::OnRates(int id, uint64_t n, uint64_t rejected) {
+  std::lock_guard<std::mutex> l(m_);
+  node_.rate_samples_in += n;
+  node_.rate_samples_rejected += rejected;
+  Tx* t = FindLocked(id);
+  if (!t) return node_.rate_samples_rejected;
+  t->c.rate_samples_in += n;
+  return t->c.rate_samples_rejected += rejected;
+}
+
+void HealthRegistry::OnRatesConsumed(int id, uint64_t used, uint64_t late, uint64_t unused) {
+  std::lock_guard<std::mutex> l(m_);
+  Tx* t = FindLocked(id);
+  if (!t) return;
+  t->c.rate_samples_used += used;
+  t->c.rate_samples_late += late;
+  t->c.rate_samples_unused += unused;
+}
+
 uint64_t HealthRegistry::OnDroppedOverRate(int id) {
   std::lock_guard<std::mutex> l(m_);
   ++node_.dropped_over_rate;

@@ -305,6 +305,39 @@ void NodeCore::OnUnknownTransmitter(int id, int64_t sweep) {
                  id, sweep, n);
 }
 
+void NodeCore::OnRate(const RateBatch& b) {
+  if (!started_) return;
+  const size_t n = b.samples.size();
+  if (!KnowsTransmitter(b.transmitter_id)) {
+    const uint64_t k = health_.OnRates(b.transmitter_id, n, n);
+    if (rate_log_.Allow(SteadyNowNs()))
+      spdlog::warn("gyro samples of transmitter {}: not configured, ignored ({} invalid or unconfigured gyro samples "
+                   "so far; this line at most once a second)",
+                   b.transmitter_id, k);
+    return;
+  }
+  // In chunks on the stack: no allocation, any thread.
+  constexpr size_t kChunk = 64;
+  TimedRate ok[kChunk];
+  uint64_t bad = 0;
+  std::string why;
+  size_t first_bad = n;
+  for (size_t i = 0; i < n;) {
+    size_t m = 0;
+    for (; i < n && m < kChunk; ++i) {
+      if (CheckRateSample(b.samples[i], first_bad == n ? &why : nullptr))
+        ok[m++] = b.samples[i];
+      else if (++bad == 1)
+        first_bad = i;
+    }
+    dispatcher_->SubmitRates(b.transmitter_id, ok, m);
+  }
+  const uint64_t k = health_.OnRates(b.transmitter_id, n, bad);
+  if (bad && rate_log_.Allow(SteadyNowNs()))
+    spdlog::warn("transmitter {}: {} of {} gyro samples rejected ({} so far); sample {}: {}", b.transmitter_id, bad, n,
+                 k, first_bad, why);
+}
+
 void NodeCore::Stop() {
   {
     std::lock_guard<std::mutex> l(dl_m_);

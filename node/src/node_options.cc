@@ -51,6 +51,17 @@ double Double(const Config& cfg, const YAML::Node& n, const std::string& f, doub
   return v;
 }
 
+bool Bool(const Config& cfg, const YAML::Node& n, const std::string& f) {
+  if (!n.IsScalar()) Fail(cfg, n, f, "expected true or false");
+  bool v = false;
+  try {
+    v = n.as<bool>();
+  } catch (const YAML::BadConversion&) {
+    Fail(cfg, n, f, "expected true or false, got '" + n.Scalar() + "'");
+  }
+  return v;
+}
+
 void CheckKeys(const Config& cfg, const YAML::Node& map, const std::string& field, const std::set<std::string>& ok) {
   if (!map.IsMap()) Fail(cfg, map, field, "expected a mapping");
   for (const auto& kv : map) {
@@ -108,7 +119,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
     CheckKeys(cfg, n, "",
               {"name", "domain_id", "topic_prefix", "qos_file", "profiles", "dispatch", "queue_depth", "max_hits",
                "max_strobe_spread_ns", "health_period_s", "timing_deadline_s", "prewarm_lead_s", "max_rate_factor",
-               "log_level"});
+               "rate_input", "log_level"});
     if (n["name"]) {
       o.name = Str(cfg, n["name"], "name");
       if (o.name.empty() || o.name.size() > 63) Fail(cfg, n["name"], "name", "must be 1-63 characters");
@@ -130,7 +141,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
       const YAML::Node p = n["profiles"];
       CheckKeys(cfg, p, "profiles",
                 {"participant", "timing_reader", "timing_writer", "pose_writer", "pose_reader", "health_writer",
-                 "health_reader", "truth_writer", "truth_reader"});
+                 "health_reader", "truth_writer", "truth_reader", "rate_writer", "rate_reader"});
       auto get = [&](const char* k, std::string* v) {
         if (p[k]) *v = Str(cfg, p[k], std::string("profiles.") + k);
       };
@@ -143,6 +154,8 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
       get("health_reader", &o.profiles.health_reader);
       get("truth_writer", &o.profiles.truth_writer);
       get("truth_reader", &o.profiles.truth_reader);
+      get("rate_writer", &o.profiles.rate_writer);
+      get("rate_reader", &o.profiles.rate_reader);
     }
     if (n["dispatch"]) {
       const std::string d = Str(cfg, n["dispatch"], "dispatch");
@@ -159,6 +172,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
     if (n["prewarm_lead_s"]) o.prewarm_lead_s = Double(cfg, n["prewarm_lead_s"], "prewarm_lead_s", 0, 0.1);
     if (n["max_rate_factor"])
       o.max_rate_factor = Double(cfg, n["max_rate_factor"], "max_rate_factor", 0, 1000);
+    if (n["rate_input"]) o.rate_input = Bool(cfg, n["rate_input"], "rate_input");
     if (n["log_level"]) {
       o.log_level = Str(cfg, n["log_level"], "log_level");
       static const std::set<std::string> levels = {"trace", "debug", "info", "warn", "error", "critical", "off"};

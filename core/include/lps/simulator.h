@@ -117,12 +117,6 @@ struct CircleWeave {
   Pose operator()(double t) const;
 };
 
-// A gyro sample: hub time and body-frame angular rate (rad/s).
-struct TimedRate {
-  int64_t t_ns = 0;
-  Vec3 w = Vec3::Zero();
-};
-
 // The exact body-frame angular rate of a trajectory at t (s): C(t)^T w_N(t),
 // w_N from a central difference of C (h = 10 us).
 Vec3 BodyRate(const Trajectory& traj, double t);

@@ -2,6 +2,8 @@
 // docs/model.md "Timing to angle".
 #pragma once
 
+#include <lps/types.h>
+
 #include <cstdint>
 #include <string>
 
@@ -14,6 +16,21 @@ struct TimingHit {
   int64_t t1 = 0;  // plane 1, ns
   int64_t t2 = 0;  // plane 2, ns
 };
+
+// A gyro sample: hub time (ns, the clock of t0) and body-frame angular rate
+// (rad/s). lps_solve --gyro, lps_sim --gyro, the node's rate topic.
+struct TimedRate {
+  int64_t t_ns = 0;
+  Vec3 w = Vec3::Zero();
+};
+
+// A gyro sample every input path accepts (CSV, the node's rate topic): t_ns
+// in [0, kMaxHubTimeNs] (4e18 ns, the year 2096) and every component finite
+// and at most kMaxGyroRate rad/s in magnitude. Otherwise false and, in *why,
+// what is wrong (the field named).
+constexpr int64_t kMaxHubTimeNs = 4000000000000000000LL;
+constexpr double kMaxGyroRate = 100;
+bool CheckRateSample(const TimedRate& r, std::string* why);
 
 // Rotor period in nanoseconds (not rounded) for speed omega (rad/s).
 double PeriodNs(double omega);

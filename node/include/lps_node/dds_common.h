@@ -1,6 +1,6 @@
 // Fast DDS plumbing shared by lps_node, lps_sim_pub, lps_echo and the tests:
 // XML QoS profiles (loaded explicitly), a participant with the four LPS
-// topics, entity creation by profile, and conversions between the wire types
+// topics (and the gyro's), entity creation by profile, and conversions between the wire types
 // (idl/lps.idl) and the node's plain types.
 #pragma once
 
@@ -51,6 +51,10 @@ class LpsParticipant {
                                 const dds::StatusMask& mask, std::string* error);
   dds::DataReader* CreateReader(dds::TopicDescription* topic, const std::string& profile, dds::DataReaderListener* l,
                                 const dds::StatusMask& mask, std::string* error);
+  // The gyro topic's entities: with the profile when the QoS file has it,
+  // otherwise (an older QoS file) with the QoS named in the log line.
+  dds::DataWriter* CreateRateWriter(const std::string& profile, std::string* error);
+  dds::DataReader* CreateRateReader(dds::TopicDescription* topic, const std::string& profile, dds::DataReaderListener* l, std::string* error);
   // Deletes one entity early (listeners stop before the caller's state goes).
   void Delete(dds::DataReader* r);
   void Delete(dds::DataWriter* w);
@@ -60,6 +64,7 @@ class LpsParticipant {
   dds::Topic* pose() { return pose_; }
   dds::Topic* health() { return health_; }
   dds::Topic* truth() { return truth_; }
+  dds::Topic* rate() { return rate_; }
 
  private:
   LpsParticipant() = default;
@@ -70,13 +75,15 @@ class LpsParticipant {
   dds::DomainParticipant* participant_ = nullptr;
   dds::Publisher* pub_ = nullptr;
   dds::Subscriber* sub_ = nullptr;
-  dds::Topic *timing_ = nullptr, *pose_ = nullptr, *health_ = nullptr, *truth_ = nullptr;
+  dds::Topic *timing_ = nullptr, *pose_ = nullptr, *health_ = nullptr, *truth_ = nullptr, *rate_ = nullptr;
 };
 
 // Conversions.
 void FromMsg(const msg::Timing& m, TimingSample* s);
 void ToMsg(const TimingSample& s, msg::Timing* m);
 void ToMsg(const PoseOut& p, int64_t stamp_ns, msg::Pose* m);
+void FromMsg(const msg::Rate& m, RateBatch* b);
+void ToMsg(const RateBatch& b, msg::Rate* m);  // at most MAX_RATE_SAMPLES of b.samples
 Pose PoseOf(const msg::Pose& m);
 Pose PoseOf(const msg::Truth& m);
 void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m);

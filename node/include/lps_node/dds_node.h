@@ -1,5 +1,6 @@
 // DDS glue of lps_node: the timing reader (its listener only converts and
-// hands samples to NodeCore::OnTiming, which never solves there), the pose
+// hands samples to NodeCore::OnTiming, which never solves there), the gyro
+// reader (node.rate_input: NodeCore::OnRate), the pose
 // writer (a PoseSink), the periodic health writer, and the QoS status
 // callbacks (deadline misses, liveliness) feeding health and the log.
 //
@@ -45,9 +46,11 @@ class DdsNode : public PoseSink {
 
   dds::DataWriter* pose_writer() { return pose_writer_; }
   dds::DataReader* timing_reader() { return timing_reader_; }
+  dds::DataReader* rate_reader() { return rate_reader_; }  // nullptr unless node.rate_input
 
  private:
   class ReaderListener;
+  class RateListener;
   class WriterListener;
   class IdFilter;
   DdsNode() = default;
@@ -60,6 +63,10 @@ class DdsNode : public PoseSink {
   NodeOptions opt_;
   std::unique_ptr<LpsParticipant> part_;
   std::unique_ptr<ReaderListener> reader_listener_;
+  std::unique_ptr<RateListener> rate_listener_;
+  dds::DataReader* rate_reader_ = nullptr;  // node.rate_input
+  std::unique_ptr<IdFilter> rate_filter_;
+  dds::ContentFilteredTopic* rate_filtered_ = nullptr;
   std::unique_ptr<WriterListener> writer_listener_;
   std::unique_ptr<IdFilter> id_filter_;
   dds::ContentFilteredTopic* timing_filtered_ = nullptr;

@@ -76,6 +76,16 @@ class Dispatcher {
   // transmitter has no pipeline.
   bool Submit(const TimingSample& s);
 
+  // Gyro samples of a transmitter (NodeCore::OnRate has checked each one:
+  // finite, plausible, inside the hub time range). Kept in a bounded buffer
+  // (kRateBuffer, oldest out first) until the revolution they fall in,
+  // [t0, t0 + one period), is solved: Process hands them to the pipeline.
+  // Counted in health: a sample not after the transmitter's previous one as
+  // rejected, one older than the end of the last solved revolution as late.
+  // Any thread; no allocation. False when the transmitter has no pipeline.
+  static constexpr size_t kRateBuffer = 512;
+  bool SubmitRates(int transmitter_id, const TimedRate* r, size_t n);
+
   // Waits until every queue is empty and no worker is busy (tests, shutdown).
   bool WaitIdle(std::chrono::milliseconds timeout) const;
   // Stops and joins every worker (queued revolutions are discarded).
@@ -86,6 +96,9 @@ class Dispatcher {
   void Run(Worker* w);
   void Process(Worker* w, const TimingSample& s);
   bool SubmitInline(const TimingSample& s);
+  // Moves the buffered gyro samples of [t0, t_end) into w->rates (when `use`:
+  // the pipeline tracks) and drops older ones; counts them in health.
+  void TakeRates(Worker* w, int64_t t0, int64_t t_end, bool use);
   void WarmLoop();
   // Runs w's twin on its last revolution unless skipped (dispatcher.h);
   // the caller holds w->warm_m. True if it ran.

@@ -64,6 +64,12 @@ struct TransmitterHealthSnapshot {
   // Hits the tracker's χ² gate left out (SolveResult::hits_rejected, summed
   // over the poses), and the poses that left at least one out (issue 13).
   uint64_t hits_rejected = 0, revolutions_with_rejected_hits = 0;
+  // Gyro samples (topic <prefix>rate, NodeCore::OnRate): received, invalid,
+  // given to the tracker with their revolution, arrived after it was solved,
+  // and fallen in no solved revolution (before the first, between two, or
+  // pushed out of the buffer). in = rejected + used + late + unused + buffered.
+  uint64_t rate_samples_in = 0, rate_samples_rejected = 0, rate_samples_used = 0, rate_samples_late = 0,
+           rate_samples_unused = 0;
   int64_t solve_ns_p50 = 0, solve_ns_p90 = 0, solve_ns_p99 = 0, solve_ns_max = 0;
   std::string last_reject;
 
@@ -81,6 +87,7 @@ struct HealthSnapshot {
   uint64_t samples_lost_in_dds = 0, samples_rejected_in_dds = 0;  // timing reader's DDS statuses
   uint64_t sweeps_missed = 0;
   uint64_t hits_rejected = 0;  // all transmitters
+  uint64_t rate_samples_in = 0, rate_samples_rejected = 0;  // all gyro samples; invalid or of unknown transmitters
   uint64_t requested_deadline_missed = 0, offered_deadline_missed = 0;
   uint64_t liveliness_lost = 0, liveliness_changes = 0;
   int alive_timing_writers = 0;
@@ -125,6 +132,11 @@ class HealthRegistry {
   void OnPose(int id, SolveStatus s, int64_t solve_ns, bool solved, int hits_rejected = 0);
   uint64_t OnDropped(int id, uint64_t n = 1);
   uint64_t OnDroppedOverRate(int id);  // returns the transmitter's count
+  // Gyro samples of `id` (unknown id: node level only): n received, of which
+  // `rejected` invalid. Returns the id's (or the node's) rejected count.
+  uint64_t OnRates(int id, uint64_t n, uint64_t rejected);
+  // The dispatcher's accounting of the accepted ones (any of them may be 0).
+  void OnRatesConsumed(int id, uint64_t used, uint64_t late, uint64_t unused);
   uint64_t OnRequestedDeadlineMissed(int id, uint64_t n);  // id < 0: instance unknown
   uint64_t OnOfferedDeadlineMissed(int id, uint64_t n);
   void OnLivelinessLost(uint64_t n);

@@ -46,6 +46,13 @@ class NodeCore {
   // (rejected_unknown_transmitter, last_unknown_transmitter) and logged at
   // most once a second; no pose. Any thread; allocation-free.
   void OnUnknownTransmitter(int id, int64_t sweep);
+  // Gyro samples (topic <prefix>rate; the rate listener thread, or any
+  // thread): each is checked (lps::CheckRateSample) and the valid ones go to
+  // the transmitter's buffer (Dispatcher::SubmitRates), where the revolution
+  // they fall in picks them up; invalid ones, and all of an unconfigured
+  // transmitter, are counted in health and logged (rate-limited). No
+  // allocation.
+  void OnRate(const RateBatch& b);
 
   void Stop();
   bool WaitIdle(std::chrono::milliseconds t) const { return !dispatcher_ || dispatcher_->WaitIdle(t); }
@@ -81,6 +88,7 @@ class NodeCore {
   std::atomic<double> health_period_s_{1.0};
   bool allow_plugin_dir_ = false;
   LogRateLimit unknown_log_{1'000'000'000, 5};
+  LogRateLimit rate_log_{1'000'000'000, 5};
   std::vector<std::shared_ptr<PluginHost>> hosts_;  // kept alive: solvers' code lives there
   mutable std::mutex vm_;
   std::shared_ptr<const SampleValidator> validator_;

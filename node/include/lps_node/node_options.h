@@ -15,6 +15,7 @@
 //     health_period_s: 1.0
 //     timing_deadline_s: 0.05        # a transmitter silent this long misses a deadline (health); 0 = off
 //     prewarm_lead_s: 0.001          # warm each chain this long before its next revolution; 0 = off
+//     rate_input: true               # subscribe to <prefix>rate (gyro samples, the tracker's input)
 //     log_level: info                # trace, debug, info, warn, error
 //     profiles: {participant: lps_participant, timing_reader: lps_timing_reader, ...}
 #pragma once
@@ -45,6 +46,8 @@ struct QosProfiles {
   std::string health_reader = "lps_health_reader";
   std::string truth_writer = "lps_truth_writer";
   std::string truth_reader = "lps_truth_reader";
+  std::string rate_writer = "lps_rate_writer";  // optional in the QoS file: default QoS when absent
+  std::string rate_reader = "lps_rate_reader";
 };
 
 // Where solving runs (node.dispatch; lps_node/dispatcher.h).
@@ -78,12 +81,16 @@ struct NodeOptions {
   // neither CPU nor, in inline dispatch, their place on the receive thread.
   // 0 = off.
   double max_rate_factor = 3;
+  // Subscribe to <prefix>rate, the gyro on the transmitter (idl/lps.idl
+  // Rate): the tracker's angular-rate input (docs/tracking.md).
+  bool rate_input = true;
   std::string log_level = "info";
 
   std::string TimingTopic() const { return topic_prefix + "timing"; }
   std::string PoseTopic() const { return topic_prefix + "pose"; }
   std::string HealthTopic() const { return topic_prefix + "health"; }
   std::string TruthTopic() const { return topic_prefix + "truth"; }
+  std::string RateTopic() const { return topic_prefix + "rate"; }
 };
 
 // Throws ConfigError. A missing section gives the defaults; qos_file, when

@@ -20,6 +20,14 @@ struct TimingSample {
   std::vector<TimingHit> hits;
 };
 
+// One Rate sample: gyro samples of one transmitter (topic <prefix>rate),
+// hub clock, body frame (idl/lps.idl).
+struct RateBatch {
+  int transmitter_id = 0;
+  int64_t source_stamp_ns = 0;
+  std::vector<TimedRate> samples;
+};
+
 // One pose to publish (solved, failed, or rejected input).
 struct PoseOut {
   int transmitter_id = 0;
