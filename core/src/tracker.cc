@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <mutex>
 
 namespace lps {
 
@@ -128,19 +129,29 @@ Tracker::State BoxPlus(const Tracker::State& x, const Tracker::Vec18& d) {
   return y;
 }
 
+// chi-square quantiles at p for 0..128 degrees of freedom (0 at 0): 256
+// bisections of GammaQ took 2.4 ms per Tracker (Release), i.e. two trackers
+// per transmitter (the node's twin) at every start and reload; computed once
+// per probability and process.
+std::vector<double> Tracker::QuantileTable(double p) {
+  static std::mutex m;
+  static std::vector<std::pair<double, std::vector<double>>> cache;
+  std::lock_guard<std::mutex> l(m);
+  for (const auto& [q, t] : cache)
+    if (q == p) return t;
+  std::vector<double> t(129, 0.0);
+  for (int k = 1; k < 129; ++k) t[k] = ChiSquareQuantile(k, p);
+  if (cache.size() < 64) cache.emplace_back(p, t);
+  return t;
+}
+
 Tracker::Tracker(const TrackerOptions& o) : opt_(o) {
   const double zg = NormalQuantile(0.5 * (1 + std::clamp(opt_.gate_probability, 0.51, 1 - 1e-15)));
   gate_chi2_ = zg * zg;
   opt_.nis_probability = std::clamp(opt_.nis_probability, 0.51, 1 - 1e-15);
   // Thresholds for the revolution NIS by degrees of freedom.
-  nis_threshold_.resize(129);
-  nis_threshold_[0] = 0;
-  soft_threshold_.resize(129);
-  soft_threshold_[0] = 0;
-  for (int k = 1; k < 129; ++k) {
-    nis_threshold_[k] = ChiSquareQuantile(k, opt_.nis_probability);
-    soft_threshold_[k] = ChiSquareQuantile(k, std::clamp(opt_.soft_nis_probability, 0.51, 1 - 1e-15));
-  }
+  nis_threshold_ = QuantileTable(opt_.nis_probability);
+  soft_threshold_ = QuantileTable(std::clamp(opt_.soft_nis_probability, 0.51, 1 - 1e-15));
   opt_.iterations = std::clamp(opt_.iterations, 1, 50);
   opt_.init_iterations = std::clamp(opt_.init_iterations, 1, 100);
   hits_.resize(kYoungRevolutions * 128);

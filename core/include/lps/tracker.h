@@ -151,6 +151,8 @@ class Tracker {
 
   // chi^2 quantile for k dof at probability p; exposed for tests.
   static double ChiSquareQuantile(int k, double p);
+  // ChiSquareQuantile(k, p) for k = 0..128 (0 at k = 0), cached per p.
+  static std::vector<double> QuantileTable(double p);
 
  private:
   struct Hit {
