@@ -292,6 +292,11 @@ int main(int argc, char** argv) {
       x["sweep_jumps"] = t.sweep_jumps();
       x["duplicate_source_samples"] = t.duplicate_source_samples();
       x["hits_rejected"] = t.hits_rejected();
+      x["rate_samples_in"] = t.rate_samples_in();
+      x["rate_samples_used"] = t.rate_samples_used();
+      x["rate_samples_late"] = t.rate_samples_late();
+      x["rate_samples_rejected"] = t.rate_samples_rejected();
+      x["rate_samples_unused"] = t.rate_samples_unused();
       x["solve_ns_p50"] = t.solve_ns_p50();
       x["solve_ns_p99"] = t.solve_ns_p99();
       j["health_transmitters"][std::to_string(t.transmitter_id())] = x;
