@@ -54,6 +54,20 @@ TEST(Config, GoodMinimalConfigParses) {
   EXPECT_EQ(cfg.transmitters[0].chain, std::vector<std::string>{"closed_form_3pt"});
 }
 
+// TransmitterConfig::fingerprint (the node keeps a pipeline whose inputs did
+// not change across a reload): comments, layout and the node: section do not
+// change it; the transmitter's own entry and the shared sections do.
+TEST(Config, FingerprintFollowsWhatBuildsThePipeline) {
+  const std::string fp = ParseConfig(kGood, "test.yaml").transmitters[0].fingerprint;
+  EXPECT_FALSE(fp.empty());
+  const std::string flow = Replace(kGood, "chain: [closed_form_3pt]", "chain:\n      - closed_form_3pt  # block style");
+  EXPECT_EQ(ParseConfig("# comment\n" + flow + "node: {log_level: debug}\n", "other.yaml").transmitters[0].fingerprint, fp);
+  EXPECT_NE(ParseConfig(Replace(kGood, "rev_per_s: 30", "rev_per_s: 31"), "test.yaml").transmitters[0].fingerprint, fp);
+  EXPECT_NE(ParseConfig(Replace(kGood, "y: 0.129120", "y: 0.129121"), "test.yaml").transmitters[0].fingerprint, fp);
+  EXPECT_NE(ParseConfig(std::string(kGood) + "tracking: {estimator: chain}\n", "test.yaml").transmitters[0].fingerprint,
+            fp);
+}
+
 TEST(Config, NormalFarFromUnitLengthNamesPlaneAndLine) {
   const std::string e = ErrorOf(Replace(kGood, "b: -0.79452674", "b: -0.89452674"));
   EXPECT_NE(e.find("test.yaml:6"), std::string::npos) << e;

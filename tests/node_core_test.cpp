@@ -1113,5 +1113,64 @@ TEST(NodeCore, GyroSamplesAreCheckedAndEveryOneCounted) {
   EXPECT_EQ(sink.poses().size(), 2u);
 }
 
+// Issue 14: a reload keeps the running pipeline (and its track) of every
+// transmitter whose configuration did not change (TransmitterConfig::
+// fingerprint: comments and layout of the file do not count). Reloading the
+// same text mid-stream changes no pose (equal to a node never reloaded);
+// reloading with only transmitter 2's chain changed restarts transmitter 2's
+// track alone.
+TEST(NodeCore, ReloadKeepsTheTracksOfUnchangedTransmitters) {
+  const std::string node = "node:\n  dispatch: inline\n  prewarm_lead_s: 0\n";
+  const std::string y = Yaml(kChainA, kChainA, node, "tracker");
+  const std::string y_commented = "# reloaded, reformatted\n" + y + "\n# end\n";
+  const std::string y_changed = Yaml(kChainA, kChainC, node, "tracker");  // transmitter 2 only
+  Collector sink, ref_sink;
+  NodeCore core(&sink), ref(&ref_sink);
+  std::string e;
+  ASSERT_TRUE(core.Start(Cfg(y), &e)) << e;
+  ASSERT_TRUE(ref.Start(Cfg(y), &e)) << e;
+  SimSourceOptions so;
+  so.seed = 21;
+  so.speed = 0.5;
+  SimSource src(Cfg(y), {1, 2}, so);
+  constexpr int kRevs = 30, kSame = 10, kChanged = 20;
+  for (int k = 0; k < kRevs; ++k) {
+    if (k == kSame) {
+      ASSERT_TRUE(core.Reload(Cfg(y_commented), &e)) << e;
+    }
+    if (k == kChanged) {
+      ASSERT_TRUE(core.Reload(Cfg(y_changed), &e)) << e;
+    }
+    for (size_t i = 0; i < 2; ++i) {
+      const TimingSample s = ToSample(src.Next(i));
+      core.OnTiming(s);
+      ref.OnTiming(s);
+    }
+  }
+  ASSERT_TRUE(core.WaitIdle(std::chrono::seconds(10)));
+  ASSERT_TRUE(ref.WaitIdle(std::chrono::seconds(10)));
+  const auto a = sink.poses(), b = ref_sink.poses();
+  ASSERT_EQ(a.size(), 2u * kRevs);
+  ASSERT_EQ(b.size(), a.size());
+  int tx2_not_ok_after_change = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const int k = static_cast<int>(i / 2);
+    ASSERT_EQ(a[i].transmitter_id, b[i].transmitter_id);
+    if (k < kChanged || a[i].transmitter_id == 1) {
+      // Same pipeline and track as the node never reloaded.
+      EXPECT_EQ(a[i].status, b[i].status) << "revolution " << k << " transmitter " << a[i].transmitter_id;
+      EXPECT_EQ(a[i].pose.T, b[i].pose.T) << "revolution " << k << " transmitter " << a[i].transmitter_id;
+      if (k >= 3) {
+        EXPECT_EQ(a[i].status, SolveStatus::OK) << "revolution " << k << " " << a[i].message;
+      }
+    } else {
+      EXPECT_NE(a[i].chain.find("penalty_lm"), std::string::npos) << a[i].chain;  // the new chain from here on
+      tx2_not_ok_after_change += a[i].status != SolveStatus::OK;
+    }
+  }
+  EXPECT_GE(tx2_not_ok_after_change, 1) << "transmitter 2's track did not restart with its new chain";
+  EXPECT_EQ(core.health().Snapshot().reloads_ok, 2u);
+}
+
 }  // namespace
 }  // namespace lps::node

@@ -13,6 +13,22 @@ namespace lps {
 
 namespace {
 
+// YAML text of `n` in block style throughout (flow [a, b] and block lists
+// emit alike). Modifies n: pass a clone.
+std::string Canonical(YAML::Node n) {
+  struct Walk {
+    static void Block(YAML::Node x) {
+      if (x.IsMap() || x.IsSequence()) x.SetStyle(YAML::EmitterStyle::Block);
+      if (x.IsMap())
+        for (auto kv : x) Block(kv.second);
+      else if (x.IsSequence())
+        for (auto e : x) Block(e);
+    }
+  };
+  Walk::Block(n);
+  return YAML::Dump(n);
+}
+
 namespace fs = std::filesystem;
 
 class Parser {
@@ -292,6 +308,15 @@ class Parser {
       cfg.transmitters.push_back(std::move(t));
     }
     if (root["node"]) cfg.node = root["node"];
+    // What a transmitter's pipeline is built from: its own entry and every
+    // section but node: and the other transmitters, re-emitted (comments and
+    // layout of the text do not matter; key order does), and the resolved
+    // plugin directory.
+    YAML::Node rest = YAML::Clone(root);
+    rest.remove("node");
+    rest.remove("transmitters");
+    const std::string common = Canonical(rest) + "\n---\nplugin_dir: " + cfg.plugin_dir + "\n---\n";
+    for (size_t i = 0; i < txs.size(); ++i) cfg.transmitters[i].fingerprint = common + Canonical(YAML::Clone(txs[i]));
     return cfg;
   }
 

@@ -107,6 +107,14 @@ void NodeCore::Apply(const Config& cfg, std::vector<std::unique_ptr<Pipeline>> p
     ids.insert(id);
     const std::string chain = p->ChainString();
     const std::string old = dispatcher_->ChainOf(id);
+    const TransmitterConfig* tc = cfg.FindTransmitter(id);
+    const std::string fp = tc ? tc->fingerprint : std::string();
+    if (!old.empty() && !fp.empty() && fingerprints_[id] == fp) {
+      // Nothing its pipeline is built from changed: keep it, and its track.
+      spdlog::info("transmitter {}: chain {} unchanged; tracking continues", id, chain);
+      continue;
+    }
+    fingerprints_[id] = fp;
     health_.SetTransmitter(id, chain);
     if (old.empty())
       spdlog::info("transmitter {}: chain {} ({:.2f} rev/s)", id, chain, p->calib().omega / kTwoPi);
@@ -137,6 +145,7 @@ void NodeCore::Apply(const Config& cfg, std::vector<std::unique_ptr<Pipeline>> p
        }())) {
     spdlog::info("transmitter {}: removed from the configuration", id);
     dispatcher_->Remove(id);
+    fingerprints_.erase(id);
     health_.RemoveTransmitter(id);
   }
 }

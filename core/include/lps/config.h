@@ -55,6 +55,13 @@ struct TransmitterConfig {
   std::vector<std::string> chain;                      // solver names, first stage first
   std::map<std::string, SolverOptions> solver_options;  // per solver name (global defaults merged in)
   int line = 0;                                        // where it was declared
+  // Everything its pipeline is built from (ParseConfig: this entry, every
+  // section but node: and the other transmitters, the plugin directory),
+  // canonically re-emitted: equal fingerprints build equal pipelines from
+  // the same plugins. The node keeps a running pipeline, and its tracks,
+  // across a reload that leaves its fingerprint unchanged. "" = unknown
+  // (built in code): always rebuilt.
+  std::string fingerprint;
 };
 
 struct Config {

@@ -13,6 +13,7 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -34,7 +35,9 @@ class NodeCore {
   // Re-reads the configuration and validates all of it (parses, builds every
   // new pipeline) before applying anything; on error the running chains stay
   // and *error says why. Changes to the `node:` section other than
-  // log_level need a restart (logged). Counted in health.
+  // log_level need a restart (logged). A transmitter whose pipeline inputs
+  // are unchanged (TransmitterConfig::fingerprint) keeps its running
+  // pipeline and its track. Counted in health.
   bool Reload(const std::string& config_path, std::string* error);
   bool Reload(const Config& cfg, std::string* error);
 
@@ -90,6 +93,7 @@ class NodeCore {
   LogRateLimit unknown_log_{1'000'000'000, 5};
   LogRateLimit rate_log_{1'000'000'000, 5};
   std::vector<std::shared_ptr<PluginHost>> hosts_;  // kept alive: solvers' code lives there
+  std::map<int, std::string> fingerprints_;  // TransmitterConfig::fingerprint of each running pipeline (Apply)
   mutable std::mutex vm_;
   std::shared_ptr<const SampleValidator> validator_;
   bool started_ = false;
