@@ -984,6 +984,7 @@ TEST(NodeDds, GyroSamplesOverDdsReachTheTracker) {
     const TimingSample s = ToSample(r);
     peer.Write(s);
     reference.OnTiming(s);
+    ASSERT_TRUE(reference.WaitIdle(std::chrono::seconds(10)));  // offline pace: its queue never drops
     ASSERT_TRUE(peer.WaitPose(1, r.sweep)) << "revolution " << k;
     sweeps.push_back(r.sweep);
   }

@@ -88,6 +88,11 @@ struct Result {
   bool ok = false;
   std::string error;
   uint64_t published = 0, received = 0, lost = 0, late = 0, deadline_missed = 0, driver_late = 0;
+  // Per transmitter (issue 18, an honest driver): revolutions published in
+  // the measured window and never answered, summed and worst; the
+  // transmitters that got no pose at all (their ids, the first 20).
+  uint64_t unanswered = 0, unanswered_worst = 0, silent_transmitters = 0;
+  std::vector<int> silent_ids;
   uint64_t status_ok = 0, status_flagged = 0, status_failed = 0;
   std::string chain;
   double p50 = 0, p90 = 0, p99 = 0, p999 = 0, max = 0, mean = 0, cpu_pct = 0;
@@ -281,6 +286,7 @@ constexpr int64_t kPoseDeadlineNs = 100'000'000;
 struct Rx : public fdds::DataReaderListener {
   static constexpr int kRing = 256;
   std::vector<int64_t> last_rx;  // per transmitter: receive time of its last pose (Drain's thread only)
+  std::vector<uint64_t> rx_count;  // per transmitter: measured poses received (Drain's thread only)
   int64_t measure_start_ns = 0;  // written before first_measured is set
   int ntx = 1;
   std::vector<std::atomic<int64_t>> sweep_of, written_at;  // [tx * kRing + sweep % kRing]
@@ -293,7 +299,7 @@ struct Rx : public fdds::DataReaderListener {
   lps::msg::Pose p;
 
   explicit Rx(int n, size_t cap)
-      : last_rx(n, 0), ntx(n), sweep_of(n * kRing), written_at(n * kRing), lat(cap), in_leg(cap), out_leg(cap), solve(cap) {
+      : last_rx(n, 0), rx_count(n, 0), ntx(n), sweep_of(n * kRing), written_at(n * kRing), lat(cap), in_leg(cap), out_leg(cap), solve(cap) {
     for (auto& s : sweep_of) s = -1;
   }
   void Written(int tx, int64_t sweep, int64_t t) {
@@ -324,6 +330,7 @@ struct Rx : public fdds::DataReaderListener {
       const int64_t from = last > 0 ? last : measure_start_ns;
       if (now > from) deadline_missed += static_cast<uint64_t>((now - from) / kPoseDeadlineNs);
       last = now;
+      ++rx_count[static_cast<size_t>(tx - 1)];
       const size_t i = nlat.fetch_add(1);
       if (i < lat.size()) {
         lat[i] = now - w;
@@ -462,7 +469,8 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
       if (k >= warm_revs) ++res.published;
     }
   }
-  const double wall = static_cast<double>(MonoNs() - wall0) * 1e-9;
+  const int64_t publish_end_ns = MonoNs();
+  const double wall = static_cast<double>(publish_end_ns - wall0) * 1e-9;
   const double cpu1 = CpuSeconds(pid);
   // Drain.
   const int64_t t_drain = MonoNs();
@@ -470,8 +478,25 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   stop_rx = true;
   if (ws_thread.joinable()) ws_thread.join();
   const bool alive = Alive(pid);
-  d.sub->delete_datareader(r);
+  d.sub->delete_datareader(r);  // waits for a running listener: Rx's per-transmitter state is ours now
   Stop(pid);
+  // Per transmitter: the deadline misses of one that went silent (or never
+  // delivered) up to the end of publishing, which Drain, counting only when a
+  // pose arrives, cannot see; and its unanswered revolutions.
+  const uint64_t per_tx = static_cast<uint64_t>(total_revs - warm_revs);
+  for (int i = 0; i < s.ntx; ++i) {
+    const int64_t last = rx.last_rx[static_cast<size_t>(i)];
+    const int64_t from = last > 0 ? last : rx.measure_start_ns;
+    if (publish_end_ns > from) rx.deadline_missed += static_cast<uint64_t>((publish_end_ns - from) / kPoseDeadlineNs);
+    const uint64_t got = rx.rx_count[static_cast<size_t>(i)];
+    const uint64_t missing = per_tx > got ? per_tx - got : 0;
+    res.unanswered += missing;
+    res.unanswered_worst = std::max(res.unanswered_worst, missing);
+    if (got == 0 && per_tx > 0) {
+      ++res.silent_transmitters;
+      if (res.silent_ids.size() < 20) res.silent_ids.push_back(i + 1);
+    }
+  }
   if (!alive) res.error = "target died during the run (log " + log + ")";
   ParseNodeLatency(log, &res);
 
@@ -520,7 +545,8 @@ json ToJson(const Result& r) {
           {"duration_s", r.spec.duration}, {"ok", r.ok},             {"error", r.error},
           {"published", r.published},  {"received", r.received},     {"lost", r.lost},
           {"late", r.late},            {"deadline_missed", r.deadline_missed},
-          {"driver_late", r.driver_late}, {"status_ok", r.status_ok}, {"status_high_residual", r.status_flagged},
+          {"driver_late", r.driver_late}, {"unanswered", r.unanswered}, {"unanswered_worst_transmitter", r.unanswered_worst},
+          {"silent_transmitters", r.silent_transmitters}, {"silent_ids", r.silent_ids}, {"status_ok", r.status_ok}, {"status_high_residual", r.status_flagged},
           {"status_failed", r.status_failed}, {"chain", r.chain},
           {"latency_us", {{"p50", r.p50}, {"p90", r.p90}, {"p99", r.p99}, {"p99.9", r.p999}, {"max", r.max},
                           {"mean", r.mean}}},
@@ -545,6 +571,14 @@ std::string Markdown(const Options& o, const std::vector<Result>& rs) {
                   r.p50, r.p90, r.p99, r.p999, r.max, r.cpu_pct);
     s << b;
   }
+  for (const auto& r : rs)
+    if (r.unanswered > 0) {
+      std::snprintf(b, sizeof b,
+                    "\n%s: %llu revolutions never answered (worst transmitter %llu); %llu of %d transmitters got no pose.\n",
+                    r.spec.Name().c_str(), (unsigned long long)r.unanswered, (unsigned long long)r.unanswered_worst,
+                    (unsigned long long)r.silent_transmitters, r.spec.ntx);
+      s << b;
+    }
   // Node overhead over the echo baseline of the same (transmitters, rate).
   bool header = false;
   for (const auto& n : rs) {
@@ -681,6 +715,13 @@ int main(int argc, char** argv) {
                  r.ok ? "ok" : r.error.c_str(), (unsigned long long)r.published, (unsigned long long)r.received,
                  (unsigned long long)r.lost, (unsigned long long)r.late, (unsigned long long)r.deadline_missed, r.p50,
                  r.p90, r.p99, r.p999, r.max, r.cpu_pct, r.chain.c_str());
+    if (r.unanswered > 0) {
+      std::string ids;
+      for (int id : r.silent_ids) ids += (ids.empty() ? "" : ",") + std::to_string(id);
+      std::fprintf(stderr, "  unanswered revolutions %llu (worst transmitter %llu); %llu transmitter(s) got no pose%s%s\n",
+                   (unsigned long long)r.unanswered, (unsigned long long)r.unanswered_worst,
+                   (unsigned long long)r.silent_transmitters, ids.empty() ? "" : ": ", ids.c_str());
+    }
     if (r.inside_p50 >= 0)
       std::fprintf(stderr, "  node's own split: source stamp -> taken p50 %.0f p99 %.0f us, inside the node p50 %.0f p99 %.0f us\n",
                    r.before_p50, r.before_p99, r.inside_p50, r.inside_p99);
