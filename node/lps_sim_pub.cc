@@ -13,7 +13,6 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
-#include <climits>
 #include <csignal>
 #include <cstdio>
 #include <thread>
@@ -146,7 +145,7 @@ int main(int argc, char** argv) {
   RateBatch rb;
   TimingSample ts;
   std::vector<int64_t> published(src->size(), 0);
-  std::vector<int64_t> gyro_last(src->size(), INT64_MIN);
+  std::vector<std::vector<TimedRate>> gyro_of(src->size());  // of the revolution about to be generated
   int64_t total = 0, skipped = 0;
   bool paused = false;
   int last_toggle = 0;
@@ -167,6 +166,7 @@ int main(int argc, char** argv) {
     // A revolution is complete (and published) one period after its strobe.
     std::this_thread::sleep_until(t_start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                                                 std::chrono::duration<double>((t + src->period_s(i)) / speedup)));
+    if (gw) gyro_of[i] = src->GyroOfNext(i, go);
     SimRevolution r = src->Next(i);
     const bool timed_pause = pause_after >= 0 && t >= pause_after && t < pause_after + pause_for;
     if (g_toggle_pause != last_toggle) {
@@ -196,16 +196,8 @@ int main(int argc, char** argv) {
     truth.orientation().z(q.z());
     uw->write(&truth);
     if (gw) {
-      // This revolution's gyro, [strobe, strobe + period), before its timing
-      // (in messages of at most MAX_RATE_SAMPLES); the noise seed per revolution.
-      GyroSimOptions g = go;
-      g.seed = so.seed * 1000003ULL + static_cast<uint64_t>(r.transmitter_id) * 7919ULL + static_cast<uint64_t>(r.sweep);
-      std::vector<TimedRate> all = SimulateGyro(src->trajectory(i), t, t + src->period_s(i), so.start_ns, g);
-      // Consecutive windows in floating point can share a boundary sample: publish each once.
-      int64_t& last = gyro_last[i];
-      all.erase(std::remove_if(all.begin(), all.end(), [last](const TimedRate& x) { return x.t_ns <= last; }),
-                all.end());
-      if (!all.empty()) last = all.back().t_ns;
+      // This revolution's gyro, before its timing, in messages of at most MAX_RATE_SAMPLES.
+      const std::vector<TimedRate>& all = gyro_of[i];
       rb.transmitter_id = r.transmitter_id;
       rb.source_stamp_ns = now;
       for (size_t k = 0; k < all.size(); k += msg::MAX_RATE_SAMPLES) {

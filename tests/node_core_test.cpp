@@ -983,23 +983,13 @@ TEST_P(NodeCoreTest, GyroSamplesReachTheTrackerAsOffline) {
   SimSource src(cfg, {1}, so);
   OmegaEstimator omega(tx.calib.omega, tx.calib.omega_tolerance);
   std::vector<SolveResult> offline, plain;
-  int64_t origin = 0, rates_sent = 0, last_sent = INT64_MIN;
+  int64_t origin = 0, rates_sent = 0;
   const int kRevs = 40;
   for (int k = 0; k < kRevs; ++k) {
-    const double t = src.NextTime(0);
-    const SimRevolution r = src.Next(0);
-    GyroSimOptions go;
-    go.seed = 100 + static_cast<uint64_t>(k);
     RateBatch b;
     b.transmitter_id = 1;
-    b.samples = SimulateGyro(src.trajectory(0), t, t + src.period_s(0), so.start_ns, go);
-    // Consecutive windows in floating point can share their boundary sample:
-    // each sample once (the node would reject the repeat as not after the
-    // previous one).
-    b.samples.erase(std::remove_if(b.samples.begin(), b.samples.end(),
-                                   [&](const TimedRate& g) { return g.t_ns <= last_sent; }),
-                    b.samples.end());
-    if (!b.samples.empty()) last_sent = b.samples.back().t_ns;
+    b.samples = src.GyroOfNext(0, GyroSimOptions());  // 200 Hz, 0.002 rad/s
+    const SimRevolution r = src.Next(0);
     rates_sent += static_cast<int64_t>(b.samples.size());
     core.OnRate(b);
     core.OnTiming(ToSample(r));

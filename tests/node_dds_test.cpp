@@ -960,18 +960,12 @@ TEST(NodeDds, GyroSamplesOverDdsReachTheTracker) {
   SimSource src(cfg, {1}, so);
   const int kRevs = 20;
   uint64_t sent = 0;
-  int64_t last = INT64_MIN;
   std::vector<int64_t> sweeps;
   for (int k = 0; k < kRevs; ++k) {
-    const double t = src.NextTime(0);
-    const SimRevolution r = src.Next(0);
-    GyroSimOptions go;
-    go.seed = 500 + static_cast<uint64_t>(k);
     RateBatch b;
     b.transmitter_id = 1;
-    for (const auto& g : SimulateGyro(src.trajectory(0), t, t + src.period_s(0), so.start_ns, go))
-      if (g.t_ns > last) b.samples.push_back(g);  // a boundary sample once
-    last = b.samples.back().t_ns;
+    b.samples = src.GyroOfNext(0, GyroSimOptions());  // 200 Hz, 0.002 rad/s
+    const SimRevolution r = src.Next(0);
     sent += b.samples.size();
     peer.WriteRate(b);
     reference.OnRate(b);

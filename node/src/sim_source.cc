@@ -1,5 +1,6 @@
 #include <lps_node/sim_source.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -42,6 +43,18 @@ size_t SimSource::Earliest() const {
   for (size_t i = 1; i < tx_.size(); ++i)
     if (NextTime(i) < NextTime(best)) best = i;
   return best;
+}
+
+std::vector<TimedRate> SimSource::GyroOfNext(size_t i, const GyroSimOptions& o) {
+  Tx& t = tx_[i];
+  const double tk = NextTime(i);
+  GyroSimOptions g = o;
+  g.seed = o.seed * 1000003ULL + static_cast<uint64_t>(t.id) * 7919ULL + static_cast<uint64_t>(t.k);
+  std::vector<TimedRate> out = SimulateGyro(t.traj, tk, tk + t.period, opt_.start_ns, g);
+  const int64_t last = t.gyro_last_ns;
+  out.erase(std::remove_if(out.begin(), out.end(), [last](const TimedRate& r) { return r.t_ns <= last; }), out.end());
+  if (!out.empty()) t.gyro_last_ns = out.back().t_ns;
+  return out;
 }
 
 SimRevolution SimSource::Next(size_t i) {

@@ -6,6 +6,7 @@
 #include <lps/config.h>
 #include <lps/simulator.h>
 
+#include <climits>
 #include <memory>
 #include <vector>
 
@@ -34,6 +35,11 @@ class SimSource {
   size_t Earliest() const;
   // Generates transmitter i's next revolution and advances it.
   SimRevolution Next(size_t i);
+  // The gyro of transmitter i's next revolution (call before Next(i)):
+  // samples on o.rate_hz's grid in [its strobe, the next strobe), each
+  // sample once across consecutive calls (floating-point windows can share
+  // their boundary sample); noise seeded by o.seed, the id and the revolution.
+  std::vector<TimedRate> GyroOfNext(size_t i, const GyroSimOptions& o);
   const Trajectory& trajectory(size_t i) const { return tx_[i].traj; }
 
  private:
@@ -41,6 +47,7 @@ class SimSource {
     int id;
     double period;
     int64_t k = 0;
+    int64_t gyro_last_ns = INT64_MIN;  // newest gyro sample given out (GyroOfNext)
     Trajectory traj;
     std::unique_ptr<Simulator> sim;
   };
