@@ -47,6 +47,16 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
 (SHM + UDPv4) or shm.xml (SHM only).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <!-- Intra-process delivery off: two participants of one process (the
+       in-process DDS tests: node and peer) talk over the transport as two
+       processes do. With Fast DDS 2.9's default (FULL) their liveliness
+       announcements took each other's PDP mutex in opposite orders and a
+       writer's deletion then hung for ever (node_dds_test, 2026-12-15; an
+       ABBA deadlock in WLP that upstream fixed after 2.9, Fast-DDS pull
+       request 3115). lps_node has one participant: nothing changes for it. -->
+  <library_settings>
+    <intraprocess_delivery>OFF</intraprocess_delivery>
+  </library_settings>
   <profiles>
     <!-- Discovery (bench/e2e/RESTART.md): a restarted node must be found
          within a fraction of a second. Fast DDS's defaults (5 initial

@@ -68,6 +68,10 @@ int main(int argc, char** argv) {
     spdlog::critical("DDS: {}", err);
     return 1;
   }
+  if (const std::string e = dds->LimitsError(cfg.transmitters.size()); !e.empty()) {
+    spdlog::critical("{}: {}", config, e);
+    return 2;
+  }
   lps::node::NodeCore core(dds.get());
   core.AllowConfiguredPluginDir(allow_plugin_dir);
   if (!core.Start(cfg, &err)) {
@@ -88,6 +92,11 @@ int main(int argc, char** argv) {
       try {
         lps::Config next = lps::LoadConfig(config);
         overrides(&next);
+        if (const std::string e = dds->LimitsError(next.transmitters.size()); !e.empty()) {
+          core.health().OnReload(false, e);
+          spdlog::error("reload rejected, keeping the running chains: {}: {}", config, e);
+          continue;
+        }
         if (core.Reload(next, &err)) spdlog::info("reload applied");
       } catch (const std::exception& e) {  // whatever the file holds, the running chains stay
         err = e.what();

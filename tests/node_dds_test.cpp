@@ -7,6 +7,7 @@
 #include <lps_node/sim_source.h>
 
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
+#include <fastrtps/xmlparser/XMLProfileManager.h>
 
 #include "sanitizer_build.h"
 #include "test_util.h"
@@ -21,8 +22,10 @@
 #include <condition_variable>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <set>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <mutex>
 #include <thread>
@@ -1003,6 +1006,45 @@ TEST(NodeDds, GyroSamplesOverDdsReachTheTracker) {
   EXPECT_EQ(h.Find(1)->rate_samples_used, sent);
   EXPECT_EQ(h.Find(1)->rate_samples_rejected + h.Find(1)->rate_samples_late + h.Find(1)->rate_samples_unused, 0u);
   reference.Stop();
+}
+
+// Issue 18 (limits that speak): a configuration with more transmitters than
+// a QoS profile's max_instances is refused by name (lps_node checks it at
+// start and before a reload), instead of DDS dropping the extra ones.
+TEST(NodeDds, TransmittersBeyondTheQosInstanceLimitAreNamed) {
+  std::string e0;
+  std::ifstream in(std::string(LPS_SOURCE_DIR) + "/config/lps_qos.xml");
+  std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string tag = "<data_writer profile_name=\"lps_pose_writer\">";
+  const size_t at = xml.find(tag);
+  ASSERT_NE(at, std::string::npos);
+  const size_t lim = xml.find("<max_instances>256</max_instances>", at);
+  ASSERT_NE(lim, std::string::npos);
+  xml.replace(lim, std::string("<max_instances>256</max_instances>").size(), "<max_instances>2</max_instances>");
+  // Its own profile names: Fast DDS loads a profiles file once per process.
+  for (const char* name : {"lps_pose_writer", "lps_participant"}) {
+    for (size_t p = xml.find(std::string("\"") + name + "\""); p != std::string::npos;
+         p = xml.find(std::string("\"") + name + "\"", p + 1))
+      xml.replace(p + 1, std::strlen(name), std::string(name) + "_limit2");
+  }
+  const std::string path = ::testing::TempDir() + "/lps_qos_limit2.xml";
+  std::ofstream(path) << xml;
+  NodeOptions opt = ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, kDomainBase + 9)));
+  ASSERT_TRUE(LoadQosProfiles(opt.qos_file, &e0)) << e0;  // config/lps_qos.xml
+  // Its library settings took effect: no intra-process delivery (the file says why).
+  EXPECT_EQ(eprosima::fastrtps::xmlparser::XMLProfileManager::library_settings().intraprocess_delivery,
+            eprosima::fastrtps::INTRAPROCESS_OFF);
+  opt.qos_file = path;
+  opt.profiles.pose_writer = "lps_pose_writer_limit2";
+  opt.profiles.participant = "lps_participant_limit2";
+  std::string e;
+  auto node = DdsNode::Create(opt, &e);
+  ASSERT_TRUE(node) << e;
+  EXPECT_EQ(node->LimitsError(2), "");
+  const std::string err = node->LimitsError(3);
+  EXPECT_NE(err.find("3 transmitters configured"), std::string::npos) << err;
+  EXPECT_NE(err.find("pose writer's QoS profile 'lps_pose_writer_limit2'"), std::string::npos) << err;
+  EXPECT_NE(err.find("allows 2 instances"), std::string::npos) << err;
 }
 
 }  // namespace

@@ -450,4 +450,26 @@ void DdsNode::HealthLoop() {
   }
 }
 
+std::string DdsNode::LimitsError(size_t n) const {
+  struct E {
+    const char* what;
+    const std::string& profile;
+    int32_t max_instances;
+  };
+  std::vector<E> es;
+  es.push_back({"pose writer", opt_.profiles.pose_writer, pose_writer_->get_qos().resource_limits().max_instances});
+  if (timing_reader_)
+    es.push_back({"timing reader", opt_.profiles.timing_reader,
+                  timing_reader_->get_qos().resource_limits().max_instances});
+  if (rate_reader_)
+    es.push_back({"gyro reader", opt_.profiles.rate_reader, rate_reader_->get_qos().resource_limits().max_instances});
+  for (const auto& e : es)
+    if (e.max_instances > 0 && static_cast<size_t>(e.max_instances) < n)
+      return fmt::format("{} transmitters configured, but the {}'s QoS profile '{}' ({}) allows {} instances "
+                         "(resource_limits max_instances): raise it to at least {}",
+                         n, e.what, e.profile, opt_.qos_file.empty() ? "Fast DDS defaults" : opt_.qos_file,
+                         e.max_instances, n);
+  return {};
+}
+
 }  // namespace lps::node

@@ -44,6 +44,14 @@ class DdsNode : public PoseSink {
   static constexpr size_t kLatencyWindow = 4096;
   std::string LatencySummary() const;
 
+  // "" when `transmitters` keyed instances fit the resource limits of the
+  // pose writer's profile (and, once StartInput ran, of the timing and gyro
+  // readers'); otherwise which profile's max_instances is too small. Checked
+  // by lps_node at start and before a reload is applied: beyond the limit
+  // DDS would drop a transmitter's samples or poses with no more than a
+  // rate-limited log line.
+  std::string LimitsError(size_t transmitters) const;
+
   dds::DataWriter* pose_writer() { return pose_writer_; }
   dds::DataReader* timing_reader() { return timing_reader_; }
   dds::DataReader* rate_reader() { return rate_reader_; }  // nullptr unless node.rate_input
