@@ -38,6 +38,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
+#include <map>
 #include <set>
 #include <string>
 #include <vector>
@@ -79,10 +80,19 @@ const Env& GetEnv() {
 void Oracle(const Env& env, const TimingSample& s) {
   LPS_FUZZ_CHECK(s.transmitter_id == env.cfg.transmitters[0].calib.id, "accepted transmitter %d", s.transmitter_id);
   LPS_FUZZ_CHECK(static_cast<int>(s.hits.size()) <= env.limits.max_hits, "accepted %zu hits", s.hits.size());
-  std::set<int> seen;
+  // A receiver at most twice, and then as a hit carried across the strobe:
+  // both rows share t0 and exactly one of t1, t2 (validator.cc, issue 13).
+  std::map<int, const lps::TimingHit*> seen;
+  std::set<int> twice;
   for (const auto& h : s.hits) {
     LPS_FUZZ_CHECK(env.receivers.count(h.receiver_id), "accepted unknown receiver %d", h.receiver_id);
-    LPS_FUZZ_CHECK(seen.insert(h.receiver_id).second, "accepted duplicate receiver %d", h.receiver_id);
+    auto [it, first] = seen.emplace(h.receiver_id, &h);
+    if (!first) {
+      const lps::TimingHit& o = *it->second;
+      LPS_FUZZ_CHECK(twice.insert(h.receiver_id).second, "accepted receiver %d three times", h.receiver_id);
+      LPS_FUZZ_CHECK(o.t0 == h.t0 && ((o.t1 == h.t1) != (o.t2 == h.t2)),
+                     "accepted receiver %d twice, not as a hit carried across the strobe", h.receiver_id);
+    }
     for (int64_t t : {h.t0, h.t1, h.t2})
       LPS_FUZZ_CHECK(t >= env.limits.min_time_ns && t <= env.limits.max_time_ns, "accepted time %lld",
                      static_cast<long long>(t));
