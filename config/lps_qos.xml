@@ -27,7 +27,24 @@
   reliable_readers). A deployment that logs every revolution should log the
   timing topic with its own RELIABLE reader, or set this one to RELIABLE.
   History KEEP_LAST (per instance = per transmitter). Liveliness AUTOMATIC with
-  a finite lease (1 s) so a vanished node or hub is noticed.
+  a finite lease (1 s) offered by LPS's writers so a vanished node or hub is
+  noticed.
+
+  Any sane writer matches the timing reader (issue 16, docs/ros2.md): it
+  requests BEST_EFFORT, VOLATILE, AUTOMATIC liveliness with an INFINITE lease
+  and no deadline, the weakest of each, so default-QoS writers of Fast DDS
+  and Cyclone DDS (RELIABLE, infinite lease) and best-effort ones all match.
+  A writer's own finite lease is still tracked (timing writers alive in
+  health), and the node's timing deadline finds a silent hub. The one thing
+  it cannot accept is XCDR2: Fast DDS 2.9 with Fast CDR 1.0 reads XCDR1
+  only, so an XCDR2 writer is refused (logged as DATA_REPRESENTATION,
+  counted in health incompatible_qos_data_representation).
+
+  ROS 2 (node.ros2, docs/ros2.md): lps_ros2_writer is what rclcpp's default
+  publisher offers (RELIABLE, VOLATILE, KEEP_LAST 10), so both ROS 2
+  subscriber profiles match: default (reliable, keep last 10) and sensor
+  data (best effort, keep last 5). lps_ros2_tf_writer mirrors tf2's
+  broadcaster (KEEP_LAST 100).
 
 Resource limits: up to 256 instances (transmitters) per keyed topic (the
 node's limit, lps_node/node_options.h kMaxTransmitters, and the Health
@@ -98,9 +115,11 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
       <qos>
         <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
+        <!-- Infinite lease (the default): a reader's lease is the longest it
+             accepts, and default-QoS writers offer an infinite one. -->
         <liveliness>
           <kind>AUTOMATIC</kind>
-          <lease_duration><sec>2</sec><nanosec>0</nanosec></lease_duration>
+          <lease_duration><sec>DURATION_INFINITY</sec><nanosec>DURATION_INFINITY</nanosec></lease_duration>
         </liveliness>
       </qos>
     </data_reader>
@@ -161,6 +180,27 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
       </qos>
     </data_reader>
+
+    <!-- ROS 2 output (node.ros2): rclcpp's default publisher QoS. Keyless
+         topics, one per transmitter: KEEP_LAST 10 is per topic. -->
+    <data_writer profile_name="lps_ros2_writer">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>10</depth></historyQos>
+      </topic>
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
+    </data_writer>
+    <data_writer profile_name="lps_ros2_tf_writer">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>100</depth></historyQos>
+      </topic>
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
+    </data_writer>
 
     <!-- Simulated truth (lps_sim_pub -> lps_echo, tests) -->
     <data_writer profile_name="lps_truth_writer">

@@ -18,7 +18,9 @@ add_library(lps_node_core SHARED
   src/dispatcher_process.cc
   src/dispatcher_prewarm.cc
   src/node_core.cc
-  src/sim_source.cc)
+  src/sim_source.cc
+  src/qos_watch.cc
+  src/hub_clock.cc)
 add_library(lps::node_core ALIAS lps_node_core)
 target_include_directories(lps_node_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(lps_node_core PUBLIC lps::core spdlog::spdlog Threads::Threads PRIVATE lps::warnings)
@@ -27,7 +29,9 @@ install(TARGETS lps_node_core LIBRARY DESTINATION lib)
 # DDS glue: participant, topics, QoS profiles, listeners, conversions.
 add_library(lps_node_dds SHARED
   src/dds_common.cc
-  src/dds_node.cc)
+  src/dds_node.cc
+  src/dds_qos.cc
+  src/ros2_output.cc)
 add_library(lps::node_dds ALIAS lps_node_dds)
 target_link_libraries(lps_node_dds PUBLIC lps::node_core lps::dds_types PRIVATE lps::warnings)
 install(TARGETS lps_node_dds LIBRARY DESTINATION lib)

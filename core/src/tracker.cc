@@ -427,6 +427,7 @@ void Tracker::Report(const FuseStats& s, int invalid, const std::string& why, So
   out->has_twist = true;
   out->twist.v = x_.v;
   out->twist.w = x_.w;
+  out->twist_covariance = P_.block<6, 6>(6, 6);  // (v, w): state order p, r, v, w, a, alpha
   out->rms_residual_rad = s.accepted ? std::sqrt(s.ss / s.accepted) : 0.0;
   out->receivers_used = s.receivers;
   out->iterations = s.iterations;

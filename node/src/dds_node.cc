@@ -1,4 +1,6 @@
 #include <lps_node/dds_node.h>
+#include <lps_node/dds_qos.h>
+#include <lps_node/ros2_output.h>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -32,12 +34,15 @@ std::string HandleString(const dds::InstanceHandle_t& h) {
 // lock-order inversion: it deadlocked the node under a storm of ids.
 class DdsNode::ReaderListener : public dds::DataReaderListener {
  public:
-  explicit ReaderListener(NodeCore* core) : core_(core) { sample_.hits.reserve(msg::MAX_HITS); }
+  ReaderListener(NodeCore* core, QosWatch* qos, std::string topic) : core_(core), qos_(qos), topic_(std::move(topic)) {
+    sample_.hits.reserve(msg::MAX_HITS);
+  }
 
   void on_data_available(dds::DataReader* r) override {
     dds::SampleInfo info;
     while (r->take_next_sample(&msg_, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
+      qos_->Delivered(ToHandle(info.publication_handle), SteadyNowNs());
       FromMsg(msg_, &sample_);
       sample_.taken_ns = HostNowNs();
       if (!AcceptSource(sample_.transmitter_id, info.publication_handle, info.instance_handle)) continue;
@@ -67,12 +72,13 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
 
   void on_subscription_matched(dds::DataReader*, const dds::SubscriptionMatchedStatus& st) override {
     if (st.current_count_change < 0) Gone(st.last_publication_handle);
+    if (st.current_count_change > 0) qos_->WriterMatched(ToHandle(st.last_publication_handle), SteadyNowNs());
+    if (st.current_count_change < 0) qos_->WriterUnmatched(ToHandle(st.last_publication_handle));
     spdlog::info("timing reader: {} writer(s) matched", st.current_count);
   }
 
   void on_requested_incompatible_qos(dds::DataReader*, const dds::RequestedIncompatibleQosStatus& st) override {
-    spdlog::warn("timing reader: a writer has incompatible QoS (policy id {}); check its deadline <= ours",
-                 st.last_policy_id);
+    ReportIncompatibleQos(qos_, topic_ + " reader", true, st);
   }
 
   // Samples DDS dropped before they reached us: counted in health, logged.
@@ -156,6 +162,8 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
   }
 
   NodeCore* core_;
+  QosWatch* qos_;
+  std::string topic_;
   msg::Timing msg_;
   TimingSample sample_;
   std::mutex m_;  // guards sources_; never held across a DDS call
@@ -173,13 +181,27 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
 class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilterFactory {
  public:
   static constexpr const char* kClass = "LPS_CONFIGURED_TRANSMITTERS";
-  explicit IdFilter(NodeCore* core) : core_(core) {}
+  IdFilter(NodeCore* core, QosWatch* qos) : core_(core), qos_(qos) {}
 
-  bool evaluate(const SerializedPayload& p, const FilterSampleInfo&, const GUID_t&) const override {
+  bool evaluate(const SerializedPayload& p, const FilterSampleInfo&, const GUID_t& writer) const override {
     // CDR: a 4-byte encapsulation header (byte 1 bit 0: little endian), then
     // Timing's first member, the key transmitter_id (int32). Anything shorter
     // goes on to the normal path (and its deserialisation).
     if (!p.data || p.length < 8) return true;
+    // Fast CDR 1.0 decodes only plain XCDR1 (CDR_BE 0x0000, CDR_LE 0x0001):
+    // an XCDR2 payload (0x0006-0x000b, 0x0010-0x0015) from a writer that
+    // matched anyway would decode into wrong numbers. Dropped and counted.
+    if (p.data[0] != 0 || p.data[1] > 1) {
+      const uint64_t n = qos_->OnRejectedEncoding();
+      if (encoding_log_.Allow(SteadyNowNs())) {
+        std::string w;
+        for (auto b : writer.guidPrefix.value) w += fmt::format("{:02x}", b);
+        spdlog::error("timing reader: a sample in encoding 0x{:02x}{:02x} from writer {}, not XCDR1 (CDR): Fast DDS "
+                      "2.9 reads only XCDR1; dropped ({} so far, health rejected_encoding)",
+                      p.data[0], p.data[1], w, n);
+      }
+      return false;
+    }
     uint32_t u;
     std::memcpy(&u, p.data + 4, 4);
     if (!(p.data[1] & 1)) u = __builtin_bswap32(u);
@@ -197,6 +219,8 @@ class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilter
 
  private:
   NodeCore* core_;
+  QosWatch* qos_;
+  mutable LogRateLimit encoding_log_;
 };
 
 class DdsNode::WriterListener : public dds::DataWriterListener {
@@ -218,7 +242,7 @@ class DdsNode::WriterListener : public dds::DataWriterListener {
     spdlog::info("pose writer: {} reader(s) matched", st.current_count);
   }
   void on_offered_incompatible_qos(dds::DataWriter*, const dds::OfferedIncompatibleQosStatus& st) override {
-    spdlog::warn("pose writer: a reader requested incompatible QoS (policy id {})", st.last_policy_id);
+    ReportIncompatibleQos(&node_->qos_, node_->opt_.PoseTopic() + " writer", false, st);
   }
 
  private:
@@ -236,9 +260,14 @@ std::unique_ptr<DdsNode> DdsNode::Create(const NodeOptions& opt, std::string* er
   n->pose_writer_ = n->part_->CreateWriter(n->part_->pose(), opt.profiles.pose_writer, n->writer_listener_.get(),
                                            dds::StatusMask::all(), error);
   if (!n->pose_writer_) return nullptr;
-  n->health_writer_ =
-      n->part_->CreateWriter(n->part_->health(), opt.profiles.health_writer, nullptr, dds::StatusMask::none(), error);
+  n->health_listener_ = std::make_unique<QosWriterListener>(&n->qos_, opt.HealthTopic() + " writer");
+  n->health_writer_ = n->part_->CreateWriter(n->part_->health(), opt.profiles.health_writer, n->health_listener_.get(),
+                                             dds::StatusMask::offered_incompatible_qos(), error);
   if (!n->health_writer_) return nullptr;
+  if (opt.ros2.enabled) {
+    n->ros2_ = Ros2Output::Create(n->part_.get(), opt, &n->qos_, error);
+    if (!n->ros2_) return nullptr;
+  }
   const auto& dl = n->pose_writer_->get_qos().deadline().period;
   spdlog::info("DDS domain {}: publishing {} and {}; pose deadline {} ms (profiles from {})", opt.domain_id,
                opt.PoseTopic(), opt.HealthTopic(), dl.seconds * 1e3 + dl.nanosec * 1e-6,
@@ -253,8 +282,8 @@ DdsNode::~DdsNode() {
 
 bool DdsNode::StartInput(NodeCore* core, std::string* error) {
   core_ = core;
-  reader_listener_ = std::make_unique<ReaderListener>(core);
-  id_filter_ = std::make_unique<IdFilter>(core);
+  reader_listener_ = std::make_unique<ReaderListener>(core, &qos_, opt_.TimingTopic());
+  id_filter_ = std::make_unique<IdFilter>(core, &qos_);
   auto* dp = part_->participant();
   if (dp->register_content_filter_factory(IdFilter::kClass, id_filter_.get()) != ReturnCode_t::RETCODE_OK) {
     *error = "cannot register the transmitter id filter";
@@ -358,6 +387,7 @@ void DdsNode::Publish(const PoseOut& p) {
   const dds::InstanceHandle_t h = PoseHandle(p.transmitter_id, &m);
   if (pose_writer_->write(&m, h) != ReturnCode_t::RETCODE_OK && write_fail_log_.Allow(SteadyNowNs()))
     spdlog::warn("transmitter {} sweep {}: pose write failed", p.transmitter_id, p.sweep);
+  if (ros2_) ros2_->Publish(p);
 }
 
 void DdsNode::PublishHealth() {
@@ -365,11 +395,28 @@ void DdsNode::PublishHealth() {
   const HealthSnapshot s = core_->health().Snapshot();
   msg::Health m;
   ToMsg(s, HostNowNs(), &m);
+  CheckSilentWriters();
+  ToMsg(qos_.Snapshot(), &m);
   health_writer_->write(&m);
   for (const auto& t : s.transmitters)
     spdlog::debug("health tx {}: in {} ok {} rejected {} dropped {} deadline missed {}/{} solve p50 {} us p99 {} us",
                   t.transmitter_id, t.samples_in, t.poses(SolveStatus::OK), t.rejected, t.dropped_stale,
                   t.requested_deadline_missed, t.offered_deadline_missed, t.solve_ns_p50 / 1000, t.solve_ns_p99 / 1000);
+}
+
+// A matched timing writer that delivered nothing the node took for
+// kSilentDeadlines timing deadlines (node.timing_deadline_s; off when 0):
+// matched at the DDS level, yet no data flows (an encoding the node cannot
+// read, only unconfigured transmitter ids, or a writer that never writes).
+void DdsNode::CheckSilentWriters() {
+  const double dl = core_->options().timing_deadline_s;
+  const int64_t limit = static_cast<int64_t>(kSilentDeadlines * dl * 1e9);
+  std::vector<QosWatch::Handle> newly;
+  const int silent = qos_.CheckSilent(SteadyNowNs(), limit, &newly);
+  for (const auto& h : newly)
+    spdlog::warn("{}: matched writer {} has delivered no sample the node could use for {} ms ({} timing deadlines): "
+                 "check its transmitter ids, its data representation (XCDR1) and that it writes ({} silent now)",
+                 opt_.TimingTopic(), HandleHex(h), limit / 1000000, kSilentDeadlines, silent);
 }
 
 void DdsNode::HealthLoop() {

@@ -4,6 +4,7 @@
 
 #include <sched.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -28,6 +29,8 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
   out.hits_rejected = 0;
   out.solve_ns = 0;
   out.message.clear();
+  out.last_hit_ns = 0;
+  out.has_twist = false;
 
   const double om = work.hits.empty() ? p.calib().omega : w->omega->Update(work.hits[0].t0);
   obs.clear();
@@ -56,6 +59,7 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
       break;
     }
     obs.push_back(o);
+    out.last_hit_ns = std::max({out.last_hit_ns, h.t1, h.t2});
   }
   if (bad != RejectReason::NONE) {
     out.status = SolveStatus::INVALID_INPUT;
@@ -73,6 +77,7 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
   const double t_s = w->have_origin ? 1e-9 * static_cast<double>(out.t0_ns - w->origin_ns) : 0.0;
   w->stages.clear();
   result.hits_rejected = 0;  // set by the tracker; a chain leaves it alone
+  result.has_twist = false;
   const SolveStatus st = p.Solve(obs.data(), static_cast<int>(obs.size()), om, t_s, &result, &w->stages);
   out.status = st;
   out.chain = w->stages.empty() ? p.ChainString() : w->stages;
@@ -82,6 +87,9 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
     if (result.has_covariance) out.covariance = result.covariance;
     out.residual_rms_rad = result.rms_residual_rad;
     out.receivers_used = result.receivers_used;
+    out.has_twist = result.has_twist;
+    out.twist = result.twist;
+    out.twist_covariance = result.twist_covariance;
   }
   out.hits_rejected = result.hits_rejected;
   out.solve_ns = result.solve_ns;

@@ -1,5 +1,6 @@
 #include <lps_node/node_options.h>
 
+#include <cctype>
 #include <filesystem>
 #include <set>
 #include <sstream>
@@ -76,6 +77,94 @@ bool ParseDispatchMode(const std::string& s, DispatchMode* m) {
 
 static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg);
 
+std::string Ros2Options::RosPoseTopic(int id) const {
+  return (ns == "/" ? std::string() : ns) + "/tx" + std::to_string(id) + "/pose";
+}
+std::string Ros2Options::RosTwistTopic(int id) const {
+  return (ns == "/" ? std::string() : ns) + "/tx" + std::to_string(id) + "/twist";
+}
+std::string Ros2Options::ChildFrame(int id) const {
+  std::string s = child_frame_id;
+  for (size_t at = s.find("{id}"); at != std::string::npos; at = s.find("{id}", at))
+    s.replace(at, 4, std::to_string(id));
+  return s;
+}
+
+namespace {
+
+bool Bool(const Config& cfg, const YAML::Node& n, const std::string& f) {
+  if (!n.IsScalar()) Fail(cfg, n, f, "expected true or false");
+  const std::string v = n.Scalar();
+  if (v == "true" || v == "True" || v == "yes" || v == "on") return true;
+  if (v == "false" || v == "False" || v == "no" || v == "off") return false;
+  Fail(cfg, n, f, "expected true or false, got '" + v + "'");
+}
+
+// ROS 2 name rules (design.ros2.org "Topic and Service name mapping"): a
+// fully qualified namespace starts with '/', has tokens of [A-Za-z0-9_]
+// that do not start with a digit, no empty token, no trailing '/'.
+void CheckNamespace(const Config& cfg, const YAML::Node& n, const std::string& ns) {
+  const std::string f = "ros2.namespace";
+  if (ns.empty() || ns[0] != '/') Fail(cfg, n, f, "'" + ns + "' must start with '/' (e.g. /lps; / for none)");
+  if (ns == "/") return;
+  if (ns.back() == '/') Fail(cfg, n, f, "'" + ns + "' must not end with '/'");
+  if (ns.size() > 200) Fail(cfg, n, f, "longer than 200 characters");
+  size_t tok = 1;
+  for (size_t i = 1; i <= ns.size(); ++i) {
+    if (i == ns.size() || ns[i] == '/') {
+      if (i == tok) Fail(cfg, n, f, "'" + ns + "' has an empty token ('//')");
+      if (std::isdigit(static_cast<unsigned char>(ns[tok])))
+        Fail(cfg, n, f, "'" + ns + "': a token must not start with a digit");
+      tok = i + 1;
+      continue;
+    }
+    const unsigned char c = static_cast<unsigned char>(ns[i]);
+    if (!std::isalnum(c) && c != '_')
+      Fail(cfg, n, f, "'" + ns + "': only letters, digits, '_' and '/' are allowed");
+  }
+}
+
+// tf2 frame ids: not empty, no leading '/', no whitespace, at most 255
+// characters (the bound of the node's preallocated ROS 2 samples).
+void CheckFrame(const Config& cfg, const YAML::Node& n, const std::string& f, const std::string& v) {
+  if (v.empty()) Fail(cfg, n, f, "must not be empty");
+  if (v.size() > 255) Fail(cfg, n, f, "longer than 255 characters");
+  if (v[0] == '/') Fail(cfg, n, f, "'" + v + "' must not start with '/' (tf2 frame ids have no leading slash)");
+  for (char c : v)
+    if (std::isspace(static_cast<unsigned char>(c)) || std::iscntrl(static_cast<unsigned char>(c)))
+      Fail(cfg, n, f, "'" + v + "' contains whitespace or a control character");
+}
+
+}  // namespace
+
+static void ParseRos2(const Config& cfg, const YAML::Node& r, Ros2Options* o) {
+  if (r.IsNull()) {  // `ros2:` with nothing under it: on, with the defaults
+    o->enabled = true;
+  } else {
+    CheckKeys(cfg, r, "ros2", {"enabled", "namespace", "frame_id", "child_frame_id", "publish_twist", "publish_tf"});
+    o->enabled = r["enabled"] ? Bool(cfg, r["enabled"], "ros2.enabled") : true;
+    if (r["namespace"]) o->ns = Str(cfg, r["namespace"], "ros2.namespace");
+    CheckNamespace(cfg, r["namespace"] ? r["namespace"] : r, o->ns);
+    if (r["frame_id"]) o->frame_id = Str(cfg, r["frame_id"], "ros2.frame_id");
+    CheckFrame(cfg, r["frame_id"] ? r["frame_id"] : r, "ros2.frame_id", o->frame_id);
+    if (r["child_frame_id"]) o->child_frame_id = Str(cfg, r["child_frame_id"], "ros2.child_frame_id");
+    const YAML::Node cn = r["child_frame_id"] ? r["child_frame_id"] : r;
+    CheckFrame(cfg, cn, "ros2.child_frame_id", o->child_frame_id);
+    if (o->child_frame_id.find("{id}") == std::string::npos && cfg.transmitters.size() > 1)
+      Fail(cfg, cn, "ros2.child_frame_id",
+           "'" + o->child_frame_id + "' must contain {id}: " + std::to_string(cfg.transmitters.size()) +
+               " transmitters are configured and each needs its own frame");
+    if (r["publish_twist"]) o->publish_twist = Bool(cfg, r["publish_twist"], "ros2.publish_twist");
+    if (r["publish_tf"]) o->publish_tf = Bool(cfg, r["publish_tf"], "ros2.publish_tf");
+  }
+  for (const auto& t : cfg.transmitters) {
+    if (o->ChildFrame(t.calib.id) == o->frame_id)
+      Fail(cfg, r, "ros2.child_frame_id", "transmitter " + std::to_string(t.calib.id) + "'s frame '" +
+                                              o->frame_id + "' is frame_id itself");
+    o->transmitter_ids.push_back(t.calib.id);
+  }
+}
+
 NodeOptions ParseNodeOptions(const Config& cfg) {
   // Only ConfigError leaves: anything else yaml-cpp might still throw on a
   // malformed section is turned into one (a reload must never abort).
@@ -108,7 +197,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
     CheckKeys(cfg, n, "",
               {"name", "domain_id", "topic_prefix", "qos_file", "profiles", "dispatch", "queue_depth", "max_hits",
                "max_strobe_spread_ns", "health_period_s", "timing_deadline_s", "prewarm_lead_s", "max_rate_factor",
-               "log_level"});
+               "log_level", "ros2"});
     if (n["name"]) {
       o.name = Str(cfg, n["name"], "name");
       if (o.name.empty() || o.name.size() > 63) Fail(cfg, n["name"], "name", "must be 1-63 characters");
@@ -130,7 +219,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
       const YAML::Node p = n["profiles"];
       CheckKeys(cfg, p, "profiles",
                 {"participant", "timing_reader", "timing_writer", "pose_writer", "pose_reader", "health_writer",
-                 "health_reader", "truth_writer", "truth_reader"});
+                 "health_reader", "truth_writer", "truth_reader", "ros2_writer", "ros2_tf_writer"});
       auto get = [&](const char* k, std::string* v) {
         if (p[k]) *v = Str(cfg, p[k], std::string("profiles.") + k);
       };
@@ -143,6 +232,8 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
       get("health_reader", &o.profiles.health_reader);
       get("truth_writer", &o.profiles.truth_writer);
       get("truth_reader", &o.profiles.truth_reader);
+      get("ros2_writer", &o.profiles.ros2_writer);
+      get("ros2_tf_writer", &o.profiles.ros2_tf_writer);
     }
     if (n["dispatch"]) {
       const std::string d = Str(cfg, n["dispatch"], "dispatch");
@@ -166,6 +257,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
         Fail(cfg, n["log_level"], "log_level", "unknown level '" + o.log_level + "' (trace, debug, info, warn, error)");
     }
   }
+  if (n.IsDefined() && n.IsMap() && n["ros2"]) ParseRos2(cfg, n["ros2"], &o.ros2);
   if (!have_qos && !base.empty()) {
     std::error_code ec;
     const fs::path beside = base / "lps_qos.xml";

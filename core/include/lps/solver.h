@@ -58,6 +58,10 @@ struct SolveResult {
   int64_t solve_ns = 0;              // filled by the host (pipeline), not the solver
   bool has_twist = false;            // set by motion-aware solvers that estimated the twist
   Twist twist;
+  // Covariance of the twist, row-major over (v, w) (the tracker's posterior
+  // block; ROS's TwistWithCovariance order). Zero = unknown (a solver that
+  // estimates a twist without one).
+  Mat6 twist_covariance = Mat6::Zero();
   int candidates = 0;                // closed-form solvers: number of real solutions considered
   // Tracker (lps::Tracker): hits left out by the gate (or invalid), the
   // revolution's normalised innovation squared and its degrees of freedom

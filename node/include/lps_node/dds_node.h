@@ -10,6 +10,7 @@
 
 #include <lps_node/dds_common.h>
 #include <lps_node/node_core.h>
+#include <lps_node/qos_watch.h>
 
 #include <atomic>
 #include <condition_variable>
@@ -20,6 +21,9 @@
 #include <vector>
 
 namespace lps::node {
+
+class Ros2Output;
+class QosWriterListener;
 
 class DdsNode : public PoseSink {
  public:
@@ -45,6 +49,13 @@ class DdsNode : public PoseSink {
 
   dds::DataWriter* pose_writer() { return pose_writer_; }
   dds::DataReader* timing_reader() { return timing_reader_; }
+  // Issue 16: the QoS bookkeeping (health's incompatible_qos_*, silent
+  // writers) and the ROS 2 output (nullptr unless node.ros2 is on).
+  // A matched timing writer is reported silent after this many
+  // node.timing_deadline_s without a sample the node took.
+  static constexpr int kSilentDeadlines = 5;
+  QosWatch& qos() { return qos_; }
+  Ros2Output* ros2() { return ros2_.get(); }
 
  private:
   class ReaderListener;
@@ -56,6 +67,7 @@ class DdsNode : public PoseSink {
   // under inst_m_); HANDLE_NIL beyond kMaxTransmitters instances.
   dds::InstanceHandle_t PoseHandle(int id, msg::Pose* m);
   void HealthLoop();
+  void CheckSilentWriters();
 
   NodeOptions opt_;
   std::unique_ptr<LpsParticipant> part_;
@@ -67,6 +79,9 @@ class DdsNode : public PoseSink {
   dds::DataWriter* pose_writer_ = nullptr;
   dds::DataWriter* health_writer_ = nullptr;
   NodeCore* core_ = nullptr;
+  QosWatch qos_;  // used by the listeners only while the entities live (~DdsNode deletes those first)
+  std::unique_ptr<QosWriterListener> health_listener_;
+  std::unique_ptr<Ros2Output> ros2_;
 
   std::mutex inst_m_;  // guards pose_instances_; never held across a DDS call
   std::vector<std::pair<dds::InstanceHandle_t, int>> pose_instances_;

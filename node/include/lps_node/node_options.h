@@ -17,12 +17,19 @@
 //     prewarm_lead_s: 0.001          # warm each chain this long before its next revolution; 0 = off
 //     log_level: info                # trace, debug, info, warn, error
 //     profiles: {participant: lps_participant, timing_reader: lps_timing_reader, ...}
+//     ros2:                          # optional: ROS 2 wire types on rt/ topics (docs/ros2.md)
+//       namespace: /lps              # ROS namespace: topics <namespace>/tx<id>/pose and .../twist
+//       frame_id: map                # header.frame_id: the navigation frame N
+//       child_frame_id: lps_tx{id}   # the transmitter's frame ({id}: its id) in /tf
+//       publish_twist: true          # TwistWithCovarianceStamped when the estimator has a twist
+//       publish_tf: false            # tf2_msgs/TFMessage on /tf
 #pragma once
 
 #include <lps/config.h>
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace lps::node {
 
@@ -45,6 +52,28 @@ struct QosProfiles {
   std::string health_reader = "lps_health_reader";
   std::string truth_writer = "lps_truth_writer";
   std::string truth_reader = "lps_truth_reader";
+  std::string ros2_writer = "lps_ros2_writer";        // ROS 2 pose and twist topics
+  std::string ros2_tf_writer = "lps_ros2_tf_writer";  // /tf
+};
+
+// The `node.ros2:` section (issue 16, docs/ros2.md): the node also publishes
+// each OK pose as geometry_msgs/PoseWithCovarianceStamped, the tracker's
+// twist as geometry_msgs/TwistWithCovarianceStamped and optionally /tf, with
+// ROS 2's DDS topic and type names (idl/ros2/ros2_msgs.idl).
+struct Ros2Options {
+  bool enabled = false;         // the section is present and not `enabled: false`
+  std::string ns = "/lps";      // ROS namespace ("/" = none)
+  std::string frame_id = "map";
+  std::string child_frame_id = "lps_tx{id}";
+  bool publish_twist = true;
+  bool publish_tf = false;
+  std::vector<int> transmitter_ids;  // the configured transmitters (one pose and twist topic each)
+
+  // ROS topic names, and the DDS topic names ("rt" + ROS name).
+  std::string RosPoseTopic(int id) const;   // <ns>/tx<id>/pose
+  std::string RosTwistTopic(int id) const;  // <ns>/tx<id>/twist
+  static std::string DdsTopic(const std::string& ros_topic) { return "rt" + ros_topic; }
+  std::string ChildFrame(int id) const;     // child_frame_id with {id} replaced
 };
 
 // Where solving runs (node.dispatch; lps_node/dispatcher.h).
@@ -79,6 +108,7 @@ struct NodeOptions {
   // 0 = off.
   double max_rate_factor = 3;
   std::string log_level = "info";
+  Ros2Options ros2;
 
   std::string TimingTopic() const { return topic_prefix + "timing"; }
   std::string PoseTopic() const { return topic_prefix + "pose"; }

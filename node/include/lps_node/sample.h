@@ -36,6 +36,14 @@ struct PoseOut {
   int receivers_used = 0;
   int hits_rejected = 0;  // SolveResult::hits_rejected: hits the tracker's gate left out (0 for the chain)
   int64_t solve_ns = 0;
+  // The revolution's latest plane time (hub clock), for mapping t0 to the
+  // host clock (HubClockMap; the ROS 2 stamps). 0 when not solved.
+  int64_t last_hit_ns = 0;
+  // The estimator's twist at the strobe (the tracker's, with its covariance
+  // over (v, w)), when HasPose and the solve result had one.
+  bool has_twist = false;
+  Twist twist;
+  Mat6 twist_covariance = Mat6::Zero();
 };
 
 // Where poses go (the DDS writer, or a test collector). Called from worker
