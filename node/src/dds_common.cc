@@ -46,11 +46,15 @@ class LpsParticipant::DiscoveryLog : public dds::DomainParticipantListener {
     spdlog::debug("DDS participant {} {}, {:.1f} ms after ours was created", info.info.m_participantName.c_str(), what,
                   1e-6 * static_cast<double>((std::chrono::steady_clock::now() - created_).count()));
   }
+  void on_publisher_discovery(dds::DomainParticipant*, eprosima::fastrtps::rtps::WriterDiscoveryInfo&& info) override {
+    if (writer_discovered_) writer_discovered_(info);
+  }
   std::chrono::steady_clock::time_point created_ = std::chrono::steady_clock::now();
+  LpsParticipant::WriterDiscovered writer_discovered_;
 };
 
 std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, const std::string& name,
-                                                       std::string* error) {
+                                                       std::string* error, WriterDiscovered writer_discovered) {
   if (!LoadQosProfiles(opt.qos_file, error)) return nullptr;
   auto* f = dds::DomainParticipantFactory::get_instance();
   std::unique_ptr<LpsParticipant> p(new LpsParticipant());
@@ -59,6 +63,7 @@ std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, c
     pq = dds::PARTICIPANT_QOS_DEFAULT;
   pq.name(name);
   p->discovery_log_ = std::make_unique<DiscoveryLog>();
+  p->discovery_log_->writer_discovered_ = std::move(writer_discovered);
   p->participant_ = f->create_participant(static_cast<dds::DomainId_t>(opt.domain_id), pq, p->discovery_log_.get(),
                                           dds::StatusMask::none());
   if (!p->participant_) {

@@ -254,7 +254,14 @@ std::unique_ptr<DdsNode> DdsNode::Create(const NodeOptions& opt, std::string* er
   n->opt_ = opt;
   n->lat_inside_.resize(kLatencyWindow);
   n->lat_before_.resize(kLatencyWindow);
-  n->part_ = LpsParticipant::Create(opt, opt.name, error);
+  // Fast DDS 2.9 checks DATA_REPRESENTATION only on the writer's side of a
+  // match: its reader matches an XCDR2-only writer (whose DDS refuses the
+  // reader, so no sample ever comes). The node checks the offer itself.
+  DdsNode* self = n.get();
+  n->part_ = LpsParticipant::Create(opt, opt.name, error,
+                                    [self](const eprosima::fastrtps::rtps::WriterDiscoveryInfo& w) {
+                                      self->OnWriterDiscovered(w);
+                                    });
   if (!n->part_) return nullptr;
   n->writer_listener_ = std::make_unique<WriterListener>(n.get());
   n->pose_writer_ = n->part_->CreateWriter(n->part_->pose(), opt.profiles.pose_writer, n->writer_listener_.get(),
@@ -402,6 +409,22 @@ void DdsNode::PublishHealth() {
     spdlog::debug("health tx {}: in {} ok {} rejected {} dropped {} deadline missed {}/{} solve p50 {} us p99 {} us",
                   t.transmitter_id, t.samples_in, t.poses(SolveStatus::OK), t.rejected, t.dropped_stale,
                   t.requested_deadline_missed, t.offered_deadline_missed, t.solve_ns_p50 / 1000, t.solve_ns_p99 / 1000);
+}
+
+void DdsNode::OnWriterDiscovered(const eprosima::fastrtps::rtps::WriterDiscoveryInfo& w) {
+  using W = eprosima::fastrtps::rtps::WriterDiscoveryInfo;
+  if (w.status == W::REMOVED_WRITER || w.info.topicName().to_string() != opt_.TimingTopic()) return;
+  const auto& reps = w.info.m_qos.representation.m_value;
+  if (reps.empty() || std::find(reps.begin(), reps.end(), dds::XCDR_DATA_REPRESENTATION) != reps.end()) return;
+  std::string offered;
+  for (auto r : reps)
+    offered += std::string(offered.empty() ? "" : ", ") +
+               (r == dds::XCDR2_DATA_REPRESENTATION ? "XCDR2" : r == dds::XML_DATA_REPRESENTATION ? "XML" : "?");
+  std::string guid;
+  for (auto b : w.info.guid().guidPrefix.value) guid += fmt::format("{:02x}", b);
+  for (auto b : w.info.guid().entityId.value) guid += fmt::format("{:02x}", b);
+  spdlog::error("{}", qos_.OnIncompatiblePolicy(opt_.TimingTopic() + " reader", true, dds::DATAREPRESENTATION_QOS_POLICY_ID,
+                                                "writer " + guid + " offers " + offered + " only"));
 }
 
 // A matched timing writer that delivered nothing the node took for

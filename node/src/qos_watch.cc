@@ -52,6 +52,34 @@ const char* QosPolicyHint(uint32_t id, bool requested) {
   }
 }
 
+namespace {
+uint64_t* Slot(QosCounters* c, uint32_t id) {
+  switch (id) {
+    case 2: return &c->durability;
+    case 3: return &c->presentation;
+    case 4: return &c->deadline;
+    case 6: return &c->ownership;
+    case 8: return &c->liveliness;
+    case 11: return &c->reliability;
+    case 12: return &c->destination_order;
+    case 23: return &c->data_representation;
+    default: return &c->other;
+  }
+}
+}  // namespace
+
+std::string QosWatch::OnIncompatiblePolicy(const std::string& entity, bool requested, uint32_t policy_id,
+                                           const std::string& detail) {
+  std::lock_guard<std::mutex> l(m_);
+  ++c_.incompatible_qos;
+  ++*Slot(&c_, policy_id);
+  const std::string name = QosPolicyName(policy_id);
+  c_.last_incompatible_qos = (entity + ": " + name).substr(0, 255);
+  const char* h = QosPolicyHint(policy_id, requested);
+  return entity + ": incompatible QoS with a " + (requested ? "writer" : "reader") + " (" + name + ")" +
+         (detail.empty() ? "" : ", " + detail) + (*h ? std::string(": ") + h : "");
+}
+
 std::string QosWatch::OnIncompatible(const std::string& entity, bool requested,
                                      const std::vector<std::pair<uint32_t, uint32_t>>& policies,
                                      uint32_t last_policy_id, uint64_t events) {
@@ -70,19 +98,7 @@ std::string QosWatch::OnIncompatible(const std::string& entity, bool requested,
   c_.incompatible_qos += std::max<uint64_t>(events, 1);
   std::string names, hints;
   for (const auto& [id, n] : grown) {
-    uint64_t* slot = &c_.other;
-    switch (id) {
-      case 2: slot = &c_.durability; break;
-      case 3: slot = &c_.presentation; break;
-      case 4: slot = &c_.deadline; break;
-      case 6: slot = &c_.ownership; break;
-      case 8: slot = &c_.liveliness; break;
-      case 11: slot = &c_.reliability; break;
-      case 12: slot = &c_.destination_order; break;
-      case 23: slot = &c_.data_representation; break;
-      default: break;
-    }
-    *slot += n;
+    *Slot(&c_, id) += n;
     names += (names.empty() ? "" : ", ") + QosPolicyName(id);
     const char* h = QosPolicyHint(id, requested);
     if (*h) hints += std::string(hints.empty() ? "" : "; ") + h;

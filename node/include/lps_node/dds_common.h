@@ -28,6 +28,7 @@
 #include <lps.h>
 #include <lpsPubSubTypes.h>
 
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -44,7 +45,11 @@ class LpsParticipant {
  public:
   // Loads opt.qos_file, creates the participant with opt.profiles.participant
   // (default QoS when that profile does not exist) named `name`.
-  static std::unique_ptr<LpsParticipant> Create(const NodeOptions& opt, const std::string& name, std::string* error);
+  // writer_discovered, if given, is called (discovery thread) for every
+  // remote writer discovered, changed or removed, from the start.
+  using WriterDiscovered = std::function<void(const eprosima::fastrtps::rtps::WriterDiscoveryInfo&)>;
+  static std::unique_ptr<LpsParticipant> Create(const NodeOptions& opt, const std::string& name, std::string* error,
+                                                WriterDiscovered writer_discovered = {});
   ~LpsParticipant();
 
   dds::DataWriter* CreateWriter(dds::Topic* topic, const std::string& profile, dds::DataWriterListener* l,

@@ -68,6 +68,7 @@ class DdsNode : public PoseSink {
   dds::InstanceHandle_t PoseHandle(int id, msg::Pose* m);
   void HealthLoop();
   void CheckSilentWriters();
+  void OnWriterDiscovered(const eprosima::fastrtps::rtps::WriterDiscoveryInfo& w);
 
   NodeOptions opt_;
   std::unique_ptr<LpsParticipant> part_;

@@ -49,6 +49,11 @@ class QosWatch {
   std::string OnIncompatible(const std::string& entity, bool requested,
                              const std::vector<std::pair<uint32_t, uint32_t>>& policies, uint32_t last_policy_id,
                              uint64_t events);
+  // One incompatibility found by the node itself (not by a DDS status):
+  // counted under `policy_id`; returns the log line (as OnIncompatible's,
+  // `detail` appended).
+  std::string OnIncompatiblePolicy(const std::string& entity, bool requested, uint32_t policy_id,
+                                   const std::string& detail);
   // A timing sample whose encapsulation the node cannot decode (dropped);
   // returns the count so far. Lock-free.
   uint64_t OnRejectedEncoding() { return rejected_encoding_.fetch_add(1, std::memory_order_relaxed) + 1; }
