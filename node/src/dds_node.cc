@@ -191,7 +191,7 @@ class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilter
     // Fast CDR 1.0 decodes only plain XCDR1 (CDR_BE 0x0000, CDR_LE 0x0001):
     // an XCDR2 payload (0x0006-0x000b, 0x0010-0x0015) from a writer that
     // matched anyway would decode into wrong numbers. Dropped and counted.
-    if (p.data[0] != 0 || p.data[1] > 1) {
+    if (!IsPlainCdr(p.data, p.length)) {
       const uint64_t n = qos_->OnRejectedEncoding();
       if (encoding_log_.Allow(SteadyNowNs())) {
         std::string w;

@@ -89,4 +89,13 @@ class QosWatch {
 
 std::string HandleHex(const QosWatch::Handle& h);
 
+// Whether a serialized payload (4-byte encapsulation header first) is plain
+// XCDR1, CDR_BE {0, 0} or CDR_LE {0, 1}: the only encodings Fast CDR 1.0
+// (Fast DDS 2.9) decodes. XCDR2 (PLAIN_CDR2 0x0006/7, DELIMITED 0x0008/9,
+// PL_CDR2 0x000a/b) and parameter lists are not. Payloads shorter than the
+// header are left to deserialisation (true).
+inline bool IsPlainCdr(const uint8_t* data, uint32_t length) {
+  return !data || length < 4 || (data[0] == 0 && data[1] <= 1);
+}
+
 }  // namespace lps::node
