@@ -106,3 +106,12 @@ node:
   # revolutions in inline dispatch). 0 = off.
   max_rate_factor: 3
   log_level: info
+  # ROS 2 output (docs/ros2.md): uncomment to also publish each OK pose as
+  # geometry_msgs/msg/PoseWithCovarianceStamped on <namespace>/tx<id>/pose,
+  # the tracker's twist on <namespace>/tx<id>/twist and, optionally, /tf.
+  # ros2:
+  #   namespace: /lps
+  #   frame_id: map                 # LPS's navigation frame N
+  #   child_frame_id: lps_tx{id}    # the transmitter's frame ({id}: its id)
+  #   publish_twist: true
+  #   publish_tf: false

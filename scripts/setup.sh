@@ -6,6 +6,7 @@ PKGS=(
   cmake g++ make pkg-config python3 file dpkg-dev
   libeigen3-dev libceres-dev coinor-libipopt-dev
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools
+  cyclonedds-dev cyclonedds-tools
   libyaml-cpp-dev libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libcairo2-dev
