@@ -5,6 +5,7 @@
 // and angle error, median and p99 latency, and the deadline misses (from the
 // node's health topic and this reader's own); --json prints it as JSON.
 #include <lps_node/dds_common.h>
+#include <lps_node/dds_qos.h>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -62,9 +63,9 @@ struct Store {
   }
 };
 
-class PoseListener : public fdds::DataReaderListener {
+class PoseListener : public QosReaderListener {
  public:
-  explicit PoseListener(Store* s) : s_(s) {}
+  PoseListener(Store* s, QosWatch* q, const std::string& topic) : QosReaderListener(q, topic + " reader"), s_(s) {}
   void on_data_available(fdds::DataReader* r) override {
     fdds::SampleInfo info;
     while (r->take_next_sample(&m_, &info) == ReturnCode_t::RETCODE_OK) {
@@ -131,9 +132,9 @@ class PoseListener : public fdds::DataReaderListener {
   msg::Pose m_;
 };
 
-class TruthListener : public fdds::DataReaderListener {
+class TruthListener : public QosReaderListener {
  public:
-  explicit TruthListener(Store* s) : s_(s) {}
+  TruthListener(Store* s, QosWatch* q, const std::string& topic) : QosReaderListener(q, topic + " reader"), s_(s) {}
   void on_data_available(fdds::DataReader* r) override {
     fdds::SampleInfo info;
     while (r->take_next_sample(&m_, &info) == ReturnCode_t::RETCODE_OK) {
@@ -157,9 +158,9 @@ class TruthListener : public fdds::DataReaderListener {
   msg::Truth m_;
 };
 
-class HealthListener : public fdds::DataReaderListener {
+class HealthListener : public QosReaderListener {
  public:
-  explicit HealthListener(Store* s) : s_(s) {}
+  HealthListener(Store* s, QosWatch* q, const std::string& topic) : QosReaderListener(q, topic + " reader"), s_(s) {}
   void on_data_available(fdds::DataReader* r) override {
     fdds::SampleInfo info;
     while (r->take_next_sample(&m_, &info) == ReturnCode_t::RETCODE_OK) {
@@ -226,9 +227,10 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "lps_echo: %s\n", err.c_str());
     return 1;
   }
-  PoseListener pl(&store);
-  TruthListener tl(&store);
-  HealthListener hl(&store);
+  QosWatch qos;  // incompatible-QoS events of the three readers: logged by policy name
+  PoseListener pl(&store, &qos, opt.PoseTopic());
+  TruthListener tl(&store, &qos, opt.TruthTopic());
+  HealthListener hl(&store, &qos, opt.HealthTopic());
   auto* pr = part->CreateReader(part->pose(), opt.profiles.pose_reader, &pl, fdds::StatusMask::all(), &err);
   auto* ur = pr ? part->CreateReader(part->truth(), opt.profiles.truth_reader, &tl, fdds::StatusMask::all(), &err) : nullptr;
   auto* hr = ur ? part->CreateReader(part->health(), opt.profiles.health_reader, &hl, fdds::StatusMask::all(), &err) : nullptr;

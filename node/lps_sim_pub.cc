@@ -6,6 +6,7 @@
 // While paused the rotors keep turning: those revolutions are not published
 // (sweep numbers jump on resume), as when a hub link drops.
 #include <lps_node/dds_common.h>
+#include <lps_node/dds_qos.h>
 #include <lps_node/sim_source.h>
 
 #include <CLI/CLI.hpp>
@@ -77,13 +78,20 @@ int main(int argc, char** argv) {
   }
   if (domain >= 0) opt.domain_id = domain;
   std::string err;
+  // Incompatible readers are logged by policy name (issue 16); declared
+  // before the participant, whose writers use them until it is gone.
+  QosWatch qos;
+  QosWriterListener tl(&qos, opt.TimingTopic() + " writer"), ul(&qos, opt.TruthTopic() + " writer");
   auto part = LpsParticipant::Create(opt, "lps_sim_pub", &err);
   if (!part) {
     std::fprintf(stderr, "lps_sim_pub: %s\n", err.c_str());
     return 1;
   }
-  fdds::DataWriter* tw = part->CreateWriter(part->timing(), opt.profiles.timing_writer, nullptr, fdds::StatusMask::none(), &err);
-  fdds::DataWriter* uw = tw ? part->CreateWriter(part->truth(), opt.profiles.truth_writer, nullptr, fdds::StatusMask::none(), &err) : nullptr;
+  fdds::DataWriter* tw =
+      part->CreateWriter(part->timing(), opt.profiles.timing_writer, &tl, fdds::StatusMask::offered_incompatible_qos(), &err);
+  fdds::DataWriter* uw =
+      tw ? part->CreateWriter(part->truth(), opt.profiles.truth_writer, &ul, fdds::StatusMask::offered_incompatible_qos(), &err)
+         : nullptr;
   if (!tw || !uw) {
     std::fprintf(stderr, "lps_sim_pub: %s\n", err.c_str());
     return 1;

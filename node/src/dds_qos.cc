@@ -31,6 +31,11 @@ void QosWriterListener::on_publication_matched(dds::DataWriter*, const dds::Publ
   spdlog::info("{}: {} reader(s) matched", entity_, st.current_count);
 }
 
+void QosReaderListener::on_requested_incompatible_qos(dds::DataReader*,
+                                                      const dds::RequestedIncompatibleQosStatus& st) {
+  ReportIncompatibleQos(w_, entity_, true, st);
+}
+
 void ToMsg(const QosCounters& c, msg::Health* m) {
   m->incompatible_qos(c.incompatible_qos);
   m->incompatible_qos_durability(c.durability);

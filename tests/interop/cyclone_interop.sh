@@ -19,10 +19,12 @@ work="$(mktemp -d -t lps_interop.XXXXXX)"
 # (as Fast DDS does), so both discover each other in a network namespace.
 export CYCLONEDDS_URI="<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/></Interfaces></General></Domain></CycloneDDS>"
 node_pid=""
+node_rc=0
 cleanup() {
   if [[ -n "$node_pid" ]]; then
     kill -INT "$node_pid" 2>/dev/null || true
-    wait "$node_pid" 2>/dev/null || true
+    wait "$node_pid" 2>/dev/null || node_rc=$?
+    node_pid=""
   fi
 }
 trap cleanup EXIT
@@ -54,7 +56,6 @@ case "$mode" in
   drive)
     "$bin/lps_cyclone_client" drive --domain "$domain" --timing "$work/sim.csv" --tx 1 --ns /lps --tf --out "$work" || status=$?
     cleanup
-    node_pid=""
     if [[ $status -eq 0 ]]; then
       "$bin/lps_solve" --config "$cfg" --input "$work/published.csv" --output "$work/solve.csv" >"$work/solve.log" 2>&1
       python3 "$here/tests/interop/check_interop.py" "$work" || status=$?
@@ -63,7 +64,6 @@ case "$mode" in
   xcdr2)
     "$bin/lps_cyclone_client" xcdr2 --domain "$domain" --timing "$work/sim.csv" --tx 1 --out "$work" || status=$?
     cleanup
-    node_pid=""
     if [[ $status -eq 0 ]]; then
       cat "$work/health.txt"
       get() { awk -v k="$1" '$1 == k { print $2 }' "$work/health.txt"; }
@@ -84,6 +84,11 @@ case "$mode" in
     ;;
   *) echo "unknown mode $mode"; exit 2 ;;
 esac
+# The node must stop cleanly (a sanitizer finding makes its exit status non-zero).
+if [[ $node_rc -ne 0 ]]; then
+  echo "FAIL: lps_node exited with status $node_rc"
+  status=1
+fi
 if [[ $status -ne 0 ]]; then
   echo "--- node log ($work/node.log)"; tail -40 "$work/node.log"
 else

@@ -30,6 +30,18 @@ class QosWriterListener : public dds::DataWriterListener {
   std::string entity_;
 };
 
+// Base of a reader listener that reports its incompatible-QoS events (the
+// tools' readers: lps_echo).
+class QosReaderListener : public dds::DataReaderListener {
+ public:
+  QosReaderListener(QosWatch* w, std::string entity) : w_(w), entity_(std::move(entity)) {}
+  void on_requested_incompatible_qos(dds::DataReader*, const dds::RequestedIncompatibleQosStatus& st) override;
+
+ private:
+  QosWatch* w_;
+  std::string entity_;
+};
+
 // The issue-16 fields at the end of lps::msg::Health.
 void ToMsg(const QosCounters& c, msg::Health* m);
 
