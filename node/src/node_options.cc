@@ -103,14 +103,6 @@ std::string Ros2Options::ChildFrame(int id) const {
 
 namespace {
 
-bool Bool(const Config& cfg, const YAML::Node& n, const std::string& f) {
-  if (!n.IsScalar()) Fail(cfg, n, f, "expected true or false");
-  const std::string v = n.Scalar();
-  if (v == "true" || v == "True" || v == "yes" || v == "on") return true;
-  if (v == "false" || v == "False" || v == "no" || v == "off") return false;
-  Fail(cfg, n, f, "expected true or false, got '" + v + "'");
-}
-
 // ROS 2 name rules (design.ros2.org "Topic and Service name mapping"): a
 // fully qualified namespace starts with '/', has tokens of [A-Za-z0-9_]
 // that do not start with a digit, no empty token, no trailing '/'.
