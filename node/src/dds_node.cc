@@ -482,7 +482,9 @@ void DdsNode::PublishHealth() {
 
 void DdsNode::OnWriterDiscovered(const eprosima::fastrtps::rtps::WriterDiscoveryInfo& w) {
   using W = eprosima::fastrtps::rtps::WriterDiscoveryInfo;
-  if (w.status == W::REMOVED_WRITER || w.info.topicName().to_string() != opt_.TimingTopic()) return;
+  const std::string topic = w.info.topicName().to_string();
+  if (w.status == W::REMOVED_WRITER || (topic != opt_.TimingTopic() && (topic != opt_.RateTopic() || !opt_.rate_input)))
+    return;
   const auto& reps = w.info.m_qos.representation.m_value;
   if (reps.empty() || std::find(reps.begin(), reps.end(), dds::XCDR_DATA_REPRESENTATION) != reps.end()) return;
   std::string offered;
@@ -492,7 +494,7 @@ void DdsNode::OnWriterDiscovered(const eprosima::fastrtps::rtps::WriterDiscovery
   std::string guid;
   for (auto b : w.info.guid().guidPrefix.value) guid += fmt::format("{:02x}", b);
   for (auto b : w.info.guid().entityId.value) guid += fmt::format("{:02x}", b);
-  spdlog::error("{}", qos_.OnIncompatiblePolicy(opt_.TimingTopic() + " reader", true, dds::DATAREPRESENTATION_QOS_POLICY_ID,
+  spdlog::error("{}", qos_.OnIncompatiblePolicy(topic + " reader", true, dds::DATAREPRESENTATION_QOS_POLICY_ID,
                                                 "writer " + guid + " offers " + offered + " only"));
 }
 
