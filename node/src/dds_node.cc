@@ -1,4 +1,6 @@
 #include <lps_node/dds_node.h>
+#include <lps_node/dds_qos.h>
+#include <lps_node/ros2_output.h>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -32,12 +34,15 @@ std::string HandleString(const dds::InstanceHandle_t& h) {
 // lock-order inversion: it deadlocked the node under a storm of ids.
 class DdsNode::ReaderListener : public dds::DataReaderListener {
  public:
-  explicit ReaderListener(NodeCore* core) : core_(core) { sample_.hits.reserve(msg::MAX_HITS); }
+  ReaderListener(NodeCore* core, QosWatch* qos, std::string topic) : core_(core), qos_(qos), topic_(std::move(topic)) {
+    sample_.hits.reserve(msg::MAX_HITS);
+  }
 
   void on_data_available(dds::DataReader* r) override {
     dds::SampleInfo info;
     while (r->take_next_sample(&msg_, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
+      qos_->Delivered(ToHandle(info.publication_handle), SteadyNowNs());
       FromMsg(msg_, &sample_);
       sample_.taken_ns = HostNowNs();
       if (!AcceptSource(sample_.transmitter_id, info.publication_handle, info.instance_handle)) continue;
@@ -67,12 +72,13 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
 
   void on_subscription_matched(dds::DataReader*, const dds::SubscriptionMatchedStatus& st) override {
     if (st.current_count_change < 0) Gone(st.last_publication_handle);
+    if (st.current_count_change > 0) qos_->WriterMatched(ToHandle(st.last_publication_handle), SteadyNowNs());
+    if (st.current_count_change < 0) qos_->WriterUnmatched(ToHandle(st.last_publication_handle));
     spdlog::info("timing reader: {} writer(s) matched", st.current_count);
   }
 
   void on_requested_incompatible_qos(dds::DataReader*, const dds::RequestedIncompatibleQosStatus& st) override {
-    spdlog::warn("timing reader: a writer has incompatible QoS (policy id {}); check its deadline <= ours",
-                 st.last_policy_id);
+    ReportIncompatibleQos(qos_, topic_ + " reader", true, st);
   }
 
   // Samples DDS dropped before they reached us: counted in health, logged.
@@ -156,6 +162,8 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
   }
 
   NodeCore* core_;
+  QosWatch* qos_;
+  std::string topic_;
   msg::Timing msg_;
   TimingSample sample_;
   std::mutex m_;  // guards sources_; never held across a DDS call
@@ -168,7 +176,7 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
 // the first samples (the message's and the batch's sequences are reserved).
 class DdsNode::RateListener : public dds::DataReaderListener {
  public:
-  explicit RateListener(NodeCore* core) : core_(core) {
+  RateListener(NodeCore* core, QosWatch* qos, std::string topic) : core_(core), qos_(qos), topic_(std::move(topic)) {
     msg_.samples().reserve(msg::MAX_RATE_SAMPLES);
     batch_.samples.reserve(msg::MAX_RATE_SAMPLES);
   }
@@ -184,11 +192,13 @@ class DdsNode::RateListener : public dds::DataReaderListener {
     spdlog::info("gyro reader: {} writer(s) matched", st.current_count);
   }
   void on_requested_incompatible_qos(dds::DataReader*, const dds::RequestedIncompatibleQosStatus& st) override {
-    spdlog::warn("gyro reader: a writer has incompatible QoS (policy id {})", st.last_policy_id);
+    ReportIncompatibleQos(qos_, topic_ + " reader", true, st);
   }
 
  private:
   NodeCore* core_;
+  QosWatch* qos_;
+  std::string topic_;
   msg::Rate msg_;
   RateBatch batch_;
 };
@@ -209,13 +219,27 @@ class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilter
  public:
   static constexpr const char* kClass = "LPS_CONFIGURED_TRANSMITTERS";
   static constexpr const char* kRateClass = "LPS_CONFIGURED_GYROS";
-  IdFilter(NodeCore* core, bool rate) : core_(core), rate_(rate) {}
+  IdFilter(NodeCore* core, bool rate, QosWatch* qos) : core_(core), rate_(rate), qos_(qos) {}
 
-  bool evaluate(const SerializedPayload& p, const FilterSampleInfo&, const GUID_t&) const override {
+  bool evaluate(const SerializedPayload& p, const FilterSampleInfo&, const GUID_t& writer) const override {
     // CDR: a 4-byte encapsulation header (byte 1 bit 0: little endian), then
     // Timing's first member, the key transmitter_id (int32). Anything shorter
     // goes on to the normal path (and its deserialisation).
     if (!p.data || p.length < 8) return true;
+    // Fast CDR 1.0 decodes only plain XCDR1 (CDR_BE 0x0000, CDR_LE 0x0001):
+    // an XCDR2 payload (0x0006-0x000b, 0x0010-0x0015) from a writer that
+    // matched anyway would decode into wrong numbers. Dropped and counted.
+    if (!IsPlainCdr(p.data, p.length)) {
+      const uint64_t n = qos_->OnRejectedEncoding();
+      if (encoding_log_.Allow(SteadyNowNs())) {
+        std::string w;
+        for (auto b : writer.guidPrefix.value) w += fmt::format("{:02x}", b);
+        spdlog::error("{} reader: a sample in encoding 0x{:02x}{:02x} from writer {}, not XCDR1 (CDR): Fast DDS "
+                      "2.9 reads only XCDR1; dropped ({} so far, health rejected_encoding)",
+                      rate_ ? "gyro" : "timing", p.data[0], p.data[1], w, n);
+      }
+      return false;
+    }
     uint32_t u;
     std::memcpy(&u, p.data + 4, 4);
     if (!(p.data[1] & 1)) u = __builtin_bswap32(u);
@@ -237,6 +261,8 @@ class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilter
  private:
   NodeCore* core_;
   bool rate_;
+  QosWatch* qos_;
+  mutable LogRateLimit encoding_log_;
 };
 
 class DdsNode::WriterListener : public dds::DataWriterListener {
@@ -258,7 +284,7 @@ class DdsNode::WriterListener : public dds::DataWriterListener {
     spdlog::info("pose writer: {} reader(s) matched", st.current_count);
   }
   void on_offered_incompatible_qos(dds::DataWriter*, const dds::OfferedIncompatibleQosStatus& st) override {
-    spdlog::warn("pose writer: a reader requested incompatible QoS (policy id {})", st.last_policy_id);
+    ReportIncompatibleQos(&node_->qos_, node_->opt_.PoseTopic() + " writer", false, st);
   }
 
  private:
@@ -270,15 +296,27 @@ std::unique_ptr<DdsNode> DdsNode::Create(const NodeOptions& opt, std::string* er
   n->opt_ = opt;
   n->lat_inside_.resize(kLatencyWindow);
   n->lat_before_.resize(kLatencyWindow);
-  n->part_ = LpsParticipant::Create(opt, opt.name, error);
+  // Fast DDS 2.9 checks DATA_REPRESENTATION only on the writer's side of a
+  // match: its reader matches an XCDR2-only writer (whose DDS refuses the
+  // reader, so no sample ever comes). The node checks the offer itself.
+  DdsNode* self = n.get();
+  n->part_ = LpsParticipant::Create(opt, opt.name, error,
+                                    [self](const eprosima::fastrtps::rtps::WriterDiscoveryInfo& w) {
+                                      self->OnWriterDiscovered(w);
+                                    });
   if (!n->part_) return nullptr;
   n->writer_listener_ = std::make_unique<WriterListener>(n.get());
   n->pose_writer_ = n->part_->CreateWriter(n->part_->pose(), opt.profiles.pose_writer, n->writer_listener_.get(),
                                            dds::StatusMask::all(), error);
   if (!n->pose_writer_) return nullptr;
-  n->health_writer_ =
-      n->part_->CreateWriter(n->part_->health(), opt.profiles.health_writer, nullptr, dds::StatusMask::none(), error);
+  n->health_listener_ = std::make_unique<QosWriterListener>(&n->qos_, opt.HealthTopic() + " writer");
+  n->health_writer_ = n->part_->CreateWriter(n->part_->health(), opt.profiles.health_writer, n->health_listener_.get(),
+                                             dds::StatusMask::offered_incompatible_qos(), error);
   if (!n->health_writer_) return nullptr;
+  if (opt.ros2.enabled) {
+    n->ros2_ = Ros2Output::Create(n->part_.get(), opt, &n->qos_, error);
+    if (!n->ros2_) return nullptr;
+  }
   const auto& dl = n->pose_writer_->get_qos().deadline().period;
   spdlog::info("DDS domain {}: publishing {} and {}; pose deadline {} ms (profiles from {})", opt.domain_id,
                opt.PoseTopic(), opt.HealthTopic(), dl.seconds * 1e3 + dl.nanosec * 1e-6,
@@ -293,8 +331,8 @@ DdsNode::~DdsNode() {
 
 bool DdsNode::StartInput(NodeCore* core, std::string* error) {
   core_ = core;
-  reader_listener_ = std::make_unique<ReaderListener>(core);
-  id_filter_ = std::make_unique<IdFilter>(core, false);
+  reader_listener_ = std::make_unique<ReaderListener>(core, &qos_, opt_.TimingTopic());
+  id_filter_ = std::make_unique<IdFilter>(core, false, &qos_);
   auto* dp = part_->participant();
   if (dp->register_content_filter_factory(IdFilter::kClass, id_filter_.get()) != ReturnCode_t::RETCODE_OK) {
     *error = "cannot register the transmitter id filter";
@@ -310,8 +348,8 @@ bool DdsNode::StartInput(NodeCore* core, std::string* error) {
                                        dds::StatusMask::all(), error);
   if (!timing_reader_) return false;
   if (opt_.rate_input) {
-    rate_listener_ = std::make_unique<RateListener>(core);
-    rate_filter_ = std::make_unique<IdFilter>(core, true);
+    rate_listener_ = std::make_unique<RateListener>(core, &qos_, opt_.RateTopic());
+    rate_filter_ = std::make_unique<IdFilter>(core, true, &qos_);
     if (dp->register_content_filter_factory(IdFilter::kRateClass, rate_filter_.get()) != ReturnCode_t::RETCODE_OK) {
       *error = "cannot register the gyro id filter";
       return false;
@@ -425,6 +463,7 @@ void DdsNode::Publish(const PoseOut& p) {
   const dds::InstanceHandle_t h = PoseHandle(p.transmitter_id, &m);
   if (pose_writer_->write(&m, h) != ReturnCode_t::RETCODE_OK && write_fail_log_.Allow(SteadyNowNs()))
     spdlog::warn("transmitter {} sweep {}: pose write failed", p.transmitter_id, p.sweep);
+  if (ros2_) ros2_->Publish(p);
 }
 
 void DdsNode::PublishHealth() {
@@ -432,11 +471,46 @@ void DdsNode::PublishHealth() {
   const HealthSnapshot s = core_->health().Snapshot();
   msg::Health m;
   ToMsg(s, HostNowNs(), &m);
+  CheckSilentWriters();
+  ToMsg(qos_.Snapshot(), &m);
   health_writer_->write(&m);
   for (const auto& t : s.transmitters)
     spdlog::debug("health tx {}: in {} ok {} rejected {} dropped {} deadline missed {}/{} solve p50 {} us p99 {} us",
                   t.transmitter_id, t.samples_in, t.poses(SolveStatus::OK), t.rejected, t.dropped_stale,
                   t.requested_deadline_missed, t.offered_deadline_missed, t.solve_ns_p50 / 1000, t.solve_ns_p99 / 1000);
+}
+
+void DdsNode::OnWriterDiscovered(const eprosima::fastrtps::rtps::WriterDiscoveryInfo& w) {
+  using W = eprosima::fastrtps::rtps::WriterDiscoveryInfo;
+  const std::string topic = w.info.topicName().to_string();
+  if (w.status == W::REMOVED_WRITER || (topic != opt_.TimingTopic() && (topic != opt_.RateTopic() || !opt_.rate_input)))
+    return;
+  const auto& reps = w.info.m_qos.representation.m_value;
+  if (reps.empty() || std::find(reps.begin(), reps.end(), dds::XCDR_DATA_REPRESENTATION) != reps.end()) return;
+  std::string offered;
+  for (auto r : reps)
+    offered += std::string(offered.empty() ? "" : ", ") +
+               (r == dds::XCDR2_DATA_REPRESENTATION ? "XCDR2" : r == dds::XML_DATA_REPRESENTATION ? "XML" : "?");
+  std::string guid;
+  for (auto b : w.info.guid().guidPrefix.value) guid += fmt::format("{:02x}", b);
+  for (auto b : w.info.guid().entityId.value) guid += fmt::format("{:02x}", b);
+  spdlog::error("{}", qos_.OnIncompatiblePolicy(topic + " reader", true, dds::DATAREPRESENTATION_QOS_POLICY_ID,
+                                                "writer " + guid + " offers " + offered + " only"));
+}
+
+// A matched timing writer that delivered nothing the node took for
+// kSilentDeadlines timing deadlines (node.timing_deadline_s; off when 0):
+// matched at the DDS level, yet no data flows (an encoding the node cannot
+// read, only unconfigured transmitter ids, or a writer that never writes).
+void DdsNode::CheckSilentWriters() {
+  const double dl = core_->options().timing_deadline_s;
+  const int64_t limit = static_cast<int64_t>(kSilentDeadlines * dl * 1e9);
+  std::vector<QosWatch::Handle> newly;
+  const int silent = qos_.CheckSilent(SteadyNowNs(), limit, &newly);
+  for (const auto& h : newly)
+    spdlog::warn("{}: matched writer {} has delivered no sample the node could use for {} ms ({} timing deadlines): "
+                 "check its transmitter ids, its data representation (XCDR1) and that it writes ({} silent now)",
+                 opt_.TimingTopic(), HandleHex(h), limit / 1000000, kSilentDeadlines, silent);
 }
 
 void DdsNode::HealthLoop() {

@@ -58,6 +58,8 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
   out.hits_rejected = 0;
   out.solve_ns = 0;
   out.message.clear();
+  out.last_hit_ns = 0;
+  out.has_twist = false;
 
   const double om = work.hits.empty() ? p.calib().omega : w->omega->Update(work.hits[0].t0);
   obs.clear();
@@ -86,6 +88,7 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
       break;
     }
     obs.push_back(o);
+    out.last_hit_ns = std::max({out.last_hit_ns, h.t1, h.t2});
   }
   if (bad != RejectReason::NONE) {
     out.status = SolveStatus::INVALID_INPUT;
@@ -104,6 +107,7 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
   TakeRates(w, out.t0_ns, out.t0_ns + static_cast<int64_t>(std::llround(kTwoPi / om * 1e9)), p.tracker() != nullptr);
   w->stages.clear();
   result.hits_rejected = 0;  // set by the tracker; a chain leaves it alone
+  result.has_twist = false;
   const SolveStatus st = p.Solve(obs.data(), static_cast<int>(obs.size()), om, t_s, &result, &w->stages,
                                  w->rates.empty() ? nullptr : w->rates.data(), static_cast<int>(w->rates.size()));
   out.status = st;
@@ -114,6 +118,9 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
     if (result.has_covariance) out.covariance = result.covariance;
     out.residual_rms_rad = result.rms_residual_rad;
     out.receivers_used = result.receivers_used;
+    out.has_twist = result.has_twist;
+    out.twist = result.twist;
+    out.twist_covariance = result.twist_covariance;
   }
   out.hits_rejected = result.hits_rejected;
   out.solve_ns = result.solve_ns;
