@@ -103,7 +103,11 @@ class Parser {
   }
 
   Plane ParsePlane(const YAML::Node& n, const std::string& field) const {
-    CheckKeys(n, field, {"a", "b", "c", "d"});
+    // sigma_normal_arcsec, sigma_d_mm: the calibration's 1-sigma (written by
+    // lps_calibrate; informational, the solvers do not use them).
+    CheckKeys(n, field, {"a", "b", "c", "d", "sigma_normal_arcsec", "sigma_d_mm"});
+    for (const char* k : {"sigma_normal_arcsec", "sigma_d_mm"})
+      if (n[k] && !(Double(n[k], field + "." + k) >= 0)) Fail(n[k], field + "." + k, "must be >= 0");
     Plane p;
     p.n = Vec3(Double(Required(n, "a", field), field + ".a"), Double(Required(n, "b", field), field + ".b"),
                Double(Required(n, "c", field), field + ".c"));
@@ -120,6 +124,38 @@ class Parser {
     p.n /= len;
     p.d /= len;
     return p;
+  }
+
+  // landmarks[i].survey (fixed | approximate, default fixed) and sigma_mm
+  // (one number or [sx, sy, sz], each > 0; only with survey: approximate).
+  LandmarkSurvey ParseSurvey(const YAML::Node& l, const std::string& f) const {
+    LandmarkSurvey s;
+    s.line = l.Mark().line + 1;
+    if (l["survey"]) {
+      const std::string k = String(l["survey"], f + ".survey");
+      if (k == "fixed")
+        s.kind = LandmarkSurvey::Kind::kFixed;
+      else if (k == "approximate")
+        s.kind = LandmarkSurvey::Kind::kApproximate;
+      else
+        Fail(l["survey"], f + ".survey", "expected fixed or approximate, got '" + k + "'");
+    }
+    if (l["sigma_mm"]) {
+      const YAML::Node n = l["sigma_mm"];
+      const std::string fs = f + ".sigma_mm";
+      if (s.kind != LandmarkSurvey::Kind::kApproximate)
+        Fail(n, fs, "a sigma needs survey: approximate (a fixed landmark is exact)");
+      if (n.IsSequence()) {
+        if (n.size() != 3) Fail(n, fs, "expected one number or [sx, sy, sz] in millimetres");
+        for (int k = 0; k < 3; ++k) s.sigma[k] = Double(n[k], fs + "[" + std::to_string(k) + "]");
+      } else {
+        s.sigma.setConstant(Double(n, fs));
+      }
+      if (!(s.sigma.minCoeff() > 0)) Fail(n, fs, "must be > 0");
+      s.sigma *= 1e-3;
+      s.has_sigma = true;
+    }
+    return s;
   }
 
   void ParseOptions(const YAML::Node& n, const std::string& field, std::map<std::string, SolverOptions>* out) const {
@@ -290,12 +326,13 @@ class Parser {
     for (size_t i = 0; i < lms.size(); ++i) {
       const std::string f = "landmarks[" + std::to_string(i) + "]";
       const YAML::Node l = lms[i];
-      CheckKeys(l, f, {"id", "x", "y", "z"});
+      CheckKeys(l, f, {"id", "x", "y", "z", "survey", "sigma_mm"});
       Landmark lm;
       lm.id = Int(Required(l, "id", f), f + ".id");
       lm.p = Vec3(Double(Required(l, "x", f), f + ".x"), Double(Required(l, "y", f), f + ".y"),
                   Double(Required(l, "z", f), f + ".z"));
       if (!cfg.landmarks.Add(lm)) Fail(l["id"], f + ".id", "duplicate landmark id " + std::to_string(lm.id));
+      cfg.landmark_survey[lm.id] = ParseSurvey(l, f);
     }
 
     const YAML::Node txs = Required(root, "transmitters", "(top level)");

@@ -64,10 +64,23 @@ struct TransmitterConfig {
   std::string fingerprint;
 };
 
+// How well a landmark's coordinates are known (`landmarks[i].survey`,
+// `landmarks[i].sigma_mm`): the solvers use every landmark as exact; the
+// calibration (lps_calibrate, docs/calibration.md) holds the fixed ones and
+// estimates the approximate ones, with a prior of the stated sigma when given.
+struct LandmarkSurvey {
+  enum class Kind { kFixed, kApproximate };
+  Kind kind = Kind::kFixed;  // default: surveyed (exact)
+  bool has_sigma = false;
+  Vec3 sigma = Vec3::Zero();  // metres per axis (sigma_mm: one number or [sx, sy, sz]); only when approximate
+  int line = 0;               // where the landmark was declared
+};
+
 struct Config {
   std::string path;  // file it came from ("" when built in code)
   std::vector<TransmitterConfig> transmitters;
   LandmarkMap landmarks;
+  std::map<int, LandmarkSurvey> landmark_survey;  // one entry per landmark id
   std::string plugin_dir;  // "" = PluginHost::DefaultPluginDir()
   TrackingOptions tracking;
   double residual_flag_factor = 5.0;  // residual RMS above factor*sigma => HIGH_RESIDUAL

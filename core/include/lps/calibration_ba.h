@@ -1,0 +1,217 @@
+// Offline self-calibration (issue 17, part 1): a bundle adjustment of a
+// recording over every pose, the landmarks that are not held as surveyed and,
+// optionally, the two laser planes (docs/calibration.md).
+//
+// Model: the hit angles of docs/model.md, each hit at its own instant t_m =
+// theta_m / omega after its revolution's strobe, at the pose of a constant
+// twist (lps::Propagate) from its pose block: one block per station of
+// revolutions at rest (twist zero), or one per revolution of a drive (the
+// tracker's twist, held). Residuals: wrapped hit-angle differences over the
+// configured sigma, with a robust loss; priors on approximate landmarks with a
+// stated sigma; optional known distances.
+//
+// Gauge: the frame and scale come from the landmarks held as surveyed (fixed,
+// or approximate with a sigma prior): at least 3, not collinear. Plane 1
+// defines the body frame (docs/model.md): its azimuth and offset d1 are held,
+// its tilt (b, c on the unit circle, ceres::SphereManifold<2>) is estimated;
+// plane 2's normal lies on ceres::SphereManifold<3> and d2 is free.
+//
+// Set-up errors (bad options, a missing gauge, a degenerate recording) are
+// reported in CalibrationResult::status / message; nothing throws.
+#pragma once
+
+#include <lps/calibration.h>
+#include <lps/config.h>
+#include <lps/csv.h>
+#include <lps/types.h>
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace lps {
+
+class PluginHost;
+
+namespace calib {
+
+// One receiver's two hits in one revolution, tied to a pose block.
+struct HitObservation {
+  int block = 0;          // pose block (station or revolution) index
+  int revolution = 0;     // index into CalibrationInput::revolutions
+  int receiver_id = 0;
+  double theta[2] = {0, 0};  // measured hit angles, rad, [0, 2 pi)
+  double dt[2] = {0, 0};     // hit instants after the block's reference instant, s
+};
+
+struct PoseBlock {
+  Pose pose;     // starting value, at the reference instant
+  Twist twist;   // held during the adjustment (zero at rest)
+  int first_revolution = 0, revolutions = 0;
+};
+
+struct RevolutionInfo {
+  int64_t sweep = 0;
+  int line = 0;  // first CSV line
+  int block = -1;
+};
+
+struct DistanceConstraint {
+  int id_a = 0, id_b = 0;
+  double distance = 0;  // m
+  double sigma = 1e-4;  // m
+};
+
+struct CalibrationInput {
+  TransmitterCalibration calib;            // starting planes, omega, sigma
+  LandmarkMap landmarks;                   // starting coordinates
+  std::map<int, LandmarkSurvey> survey;    // which are held (fixed / prior) or free
+  std::vector<DistanceConstraint> distances;
+  std::vector<PoseBlock> blocks;
+  std::vector<RevolutionInfo> revolutions;
+  std::vector<HitObservation> hits;
+  std::string source;  // recording name, for messages
+};
+
+struct CalibrationOptions {
+  enum class Loss { kNone, kHuber, kCauchy };
+  Loss loss = Loss::kHuber;
+  double loss_scale = 3.0;          // robust loss scale, in units of sigma
+  double outlier_threshold = 5.0;   // |residual| / sigma above which a hit is an outlier (reported, dropped in pass 2)
+  double rejected_revolution_fraction = 0.5;  // this fraction of a revolution's hits outliers: revolution rejected
+  double rejected_receiver_fraction = 0.05;   // ... of a receiver's hits: receiver flagged
+  bool estimate_planes = false;
+  int max_iterations = 100;
+  double function_tolerance = 1e-12;
+  double gradient_tolerance = 1e-14;
+  double parameter_tolerance = 1e-12;
+  enum class LinearSolver { kSparseSchur, kIterativeSchur, kDenseSchur };
+  LinearSolver linear_solver = LinearSolver::kSparseSchur;  // pose blocks eliminated first
+  int num_threads = 1;
+  // The normalised information matrix of the calibration parameters (pose
+  // blocks eliminated) must have eigenvalues above this fraction of its
+  // largest; below, the recording does not determine them.
+  double min_eigen_ratio = 1e-10;
+  bool compute_covariance = true;   // sigma from ceres::Covariance
+  bool two_pass = true;             // re-solve without the outlier hits of the first pass
+  std::function<void(const std::string&)> progress;  // one line per event (null: silent)
+
+  bool IsValid(std::string* why) const;
+};
+
+enum class CalibrationStatus {
+  kOk,
+  kInvalidInput,            // options, empty recording, unknown ids
+  kGaugeNotFixed,           // too few landmarks held as surveyed
+  kInsufficientExcitation,  // the recording does not determine the parameters (one position, ...)
+  kNotConverged,
+  kCovarianceFailed,
+};
+const char* ToString(CalibrationStatus s);
+
+struct LandmarkEstimate {
+  int id = 0;
+  enum class Role { kFixed, kPrior, kFree } role = Role::kFixed;
+  Vec3 start = Vec3::Zero(), estimate = Vec3::Zero();
+  Mat3 cov = Mat3::Zero();  // m^2 (zero when fixed)
+  int hits = 0, outliers = 0;
+  double rms_sigma = 0;     // RMS residual of its hits, in sigma
+  bool flagged = false;     // outlier fraction above rejected_receiver_fraction
+};
+
+struct PlaneEstimate {
+  Plane start, estimate;
+  bool estimated = false;
+  Mat3 normal_cov = Mat3::Zero();  // of n (ambient, rank <= 2 / 1)
+  double d_var = 0;                // m^2
+  double sigma_normal = 0;         // rad: sqrt of the largest eigenvalue of normal_cov
+  double sigma_d = 0;              // m
+};
+
+struct OutlierHit {
+  int revolution = 0;
+  int64_t sweep = 0;
+  int receiver_id = 0;
+  int plane = 0;  // 1 or 2
+  double residual_sigma = 0;
+};
+
+struct ResidualStats {
+  int hits = 0;  // plane hits (two per receiver and revolution)
+  double rms_sigma = 0, median_abs_sigma = 0, max_abs_sigma = 0;
+};
+
+struct CalibrationResult {
+  CalibrationStatus status = CalibrationStatus::kInvalidInput;
+  std::string message;
+  std::vector<LandmarkEstimate> landmarks;
+  PlaneEstimate planes[2];
+  std::vector<Pose> poses;  // per block
+  ResidualStats initial, final_;
+  std::vector<OutlierHit> outliers;
+  std::vector<int64_t> rejected_revolutions;  // sweeps
+  std::vector<int> flagged_receivers;
+  int revolutions = 0, blocks = 0, parameters = 0, residual_blocks = 0;
+  int iterations = 0;
+  double solve_seconds = 0, covariance_seconds = 0, total_seconds = 0;
+  double min_eigen_ratio = 0;  // of the normalised reduced information matrix
+  int rank = 0, calibration_dof = 0;
+  std::string ceres_report;    // Summary::BriefReport of the last pass
+  double chi2_per_dof = 0;
+
+  const LandmarkEstimate* Find(int id) const {
+    for (const auto& l : landmarks)
+      if (l.id == id) return &l;
+    return nullptr;
+  }
+};
+
+CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions& opt);
+
+// ---------------------------------------------------------------------------
+// From a timing recording to CalibrationInput: angles from the timings, a
+// starting pose for every revolution from the transmitter's chain (or the
+// tracker, moving), and the pose blocks.
+struct RecordingOptions {
+  enum class Motion { kStations, kMoving };
+  Motion motion = Motion::kStations;
+  int transmitter_id = -1;             // -1: the only one in the configuration (error if several)
+  // Stations: consecutive revolutions whose starting poses stay within these
+  // of the station's first form one station.
+  double station_tolerance_m = 0.005;
+  double station_tolerance_rad = 0.1 * kDeg;
+  int min_station_revolutions = 10;    // shorter stations (transit) are left out
+  std::string plugin_dir;              // "" = the configuration's, then the default
+};
+
+struct RecordingSummary {
+  int revolutions_read = 0, revolutions_used = 0;
+  int no_start_pose = 0;        // the chain / tracker gave no OK pose
+  int transit_revolutions = 0;  // stations shorter than min_station_revolutions
+  int hits_skipped = 0;
+  std::vector<std::string> warnings;  // file:line: what (first 50)
+};
+
+// Returns false with *error (naming file, line and field) when the recording
+// cannot be used: another transmitter's ids, an unknown receiver, nothing left.
+bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cfg, const PluginHost& host,
+                      const RecordingOptions& opt, const std::string& source, CalibrationInput* out,
+                      RecordingSummary* summary, std::string* error);
+
+// The input's survey after `hold`: those ids fixed, every other approximate
+// (free, or with its configured sigma). Empty `hold`: the configuration's.
+bool ApplyHold(const std::vector<int>& hold, CalibrationInput* in, std::string* error);
+
+// ---------------------------------------------------------------------------
+// Outputs (calibration_report.cc).
+// The configuration text `yaml_text` with the estimated landmarks (survey:
+// approximate, sigma_mm: [sx, sy, sz]) and planes (with sigma_normal_arcsec,
+// sigma_d_mm) of transmitter `tx_id` replaced. Loads with lps::LoadConfig.
+std::string UpdatedConfigYaml(const std::string& yaml_text, int tx_id, const CalibrationResult& r);
+std::string MarkdownReport(const CalibrationInput& in, const CalibrationResult& r, const std::string& command);
+std::string JsonReport(const CalibrationInput& in, const CalibrationResult& r, const std::string& command);
+
+}  // namespace calib
+}  // namespace lps

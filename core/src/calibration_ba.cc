@@ -1,0 +1,984 @@
+#include <lps/calibration_ba.h>
+#include <lps/pipeline.h>
+#include <lps/plugin_host.h>
+#include <lps/timing.h>
+
+#include <ceres/ceres.h>
+#include <ceres/product_manifold.h>
+#include <ceres/sphere_manifold.h>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <set>
+#include <sstream>
+
+namespace lps::calib {
+
+const char* ToString(CalibrationStatus s) {
+  switch (s) {
+    case CalibrationStatus::kOk: return "OK";
+    case CalibrationStatus::kInvalidInput: return "INVALID_INPUT";
+    case CalibrationStatus::kGaugeNotFixed: return "GAUGE_NOT_FIXED";
+    case CalibrationStatus::kInsufficientExcitation: return "INSUFFICIENT_EXCITATION";
+    case CalibrationStatus::kNotConverged: return "NOT_CONVERGED";
+    case CalibrationStatus::kCovarianceFailed: return "COVARIANCE_FAILED";
+  }
+  return "?";
+}
+
+bool CalibrationOptions::IsValid(std::string* why) const {
+  auto fail = [&](const char* m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (!(loss_scale > 0)) return fail("loss_scale must be > 0");
+  if (!(outlier_threshold > 0)) return fail("outlier_threshold must be > 0");
+  if (!(rejected_revolution_fraction > 0 && rejected_revolution_fraction <= 1))
+    return fail("rejected_revolution_fraction must be in (0, 1]");
+  if (!(rejected_receiver_fraction > 0 && rejected_receiver_fraction <= 1))
+    return fail("rejected_receiver_fraction must be in (0, 1]");
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (!(function_tolerance >= 0 && gradient_tolerance >= 0 && parameter_tolerance >= 0))
+    return fail("tolerances must be >= 0");
+  if (num_threads < 1) return fail("num_threads must be >= 1");
+  if (!(min_eigen_ratio > 0 && min_eigen_ratio < 1)) return fail("min_eigen_ratio must be in (0, 1)");
+  return true;
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+template <typename T>
+double Scalar(const T& x) {
+  if constexpr (std::is_same_v<T, double>)
+    return x;
+  else
+    return x.a;
+}
+
+// The hit angle of docs/model.md for a plane (n, d) of any scalar type,
+// continued linearly beyond the fan's reach (as ml_refine does) so that a
+// start near the edge evaluates.
+constexpr double kEdge = 1.0 - 1e-9;
+template <typename T>
+T HitAngleAny(const T* n, const T& d, const Eigen::Matrix<T, 3, 1>& p) {
+  using std::acos;
+  using std::atan2;
+  using std::sqrt;
+  const T A = n[0] * p.x() + n[1] * p.y();
+  const T B = n[0] * p.y() - n[1] * p.x();
+  const T rho = sqrt(A * A + B * B);
+  const T w = -(n[2] * p.z() + d) / rho;
+  if (w > T(-kEdge) && w < T(kEdge)) return atan2(B, A) - acos(w);
+  static const double acos_edge[2] = {std::acos(kEdge), std::acos(-kEdge)};
+  static const double slope = 1.0 / std::sqrt(1.0 - kEdge * kEdge);
+  const bool pos = Scalar(w) > 0;
+  return atan2(B, A) - (T(acos_edge[pos ? 0 : 1]) - (w - T(pos ? kEdge : -kEdge)) * T(slope));
+}
+
+// Residuals of one receiver's two hits. Parameters: pose block (quaternion
+// x y z w of C, then T), landmark (N), plane 1 (b', c) on the unit circle,
+// plane 2 normal, plane 2 offset.
+struct HitResidual {
+  double theta[2];
+  Mat3 R[2];  // Exp(-[w dt_m]x): the twist's rotation back to the block instant
+  Vec3 vdt[2];
+  double cos_az1, sin_az1, d1, inv_sigma;
+
+  template <typename T>
+  bool operator()(const T* pose, const T* L, const T* p1, const T* n2, const T* d2, T* res) const {
+    using V3 = Eigen::Matrix<T, 3, 1>;
+    const Eigen::Map<const Eigen::Quaternion<T>> q(pose);
+    const Eigen::Map<const V3> t(pose + 4);
+    const Eigen::Map<const V3> l(L);
+    const T n1[3] = {T(-sin_az1) * p1[0], T(cos_az1) * p1[0], p1[1]};
+    for (int m = 0; m < 2; ++m) {
+      // P_b = C0^T Exp(-[w dt]x) (L - T0 - v dt).
+      const V3 y = l - t - vdt[m].cast<T>();
+      const V3 y2 = R[m].cast<T>() * y;
+      const V3 pb = q.conjugate() * y2;
+      const T th = m == 0 ? HitAngleAny(n1, T(d1), pb) : HitAngleAny(n2, d2[0], pb);
+      T r = T(theta[m]) - th;
+      const double a = Scalar(r);
+      r += T(WrapPi(a) - a);
+      res[m] = r * T(inv_sigma);
+    }
+    return true;
+  }
+};
+
+struct PriorResidual {
+  Vec3 mean, inv_sigma;
+  template <typename T>
+  bool operator()(const T* L, T* res) const {
+    for (int k = 0; k < 3; ++k) res[k] = (L[k] - T(mean[k])) * T(inv_sigma[k]);
+    return true;
+  }
+};
+
+struct DistanceResidual {
+  double distance, inv_sigma;
+  template <typename T>
+  bool operator()(const T* a, const T* b, T* res) const {
+    using std::sqrt;
+    const T dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
+    res[0] = (sqrt(dx * dx + dy * dy + dz * dz) - T(distance)) * T(inv_sigma);
+    return true;
+  }
+};
+
+using PoseManifold = ceres::ProductManifold<ceres::EigenQuaternionManifold, ceres::EuclideanManifold<3>>;
+
+// Parameter storage and one ceres::Problem over it.
+struct Model {
+  std::vector<std::array<double, 7>> poses;
+  std::map<int, std::array<double, 3>> L;  // by landmark id (every landmark seen or with a distance)
+  double p1[2] = {0, 1}, n2[3] = {0, 0, 1}, d2 = 0;
+  double cos_az1 = 1, sin_az1 = 0, d1 = 0;
+
+  PoseManifold pose_manifold;
+  ceres::SphereManifold<ceres::DYNAMIC> circle{2};  // the static size 2 does not compile in Ceres 2.1
+  ceres::SphereManifold<3> sphere;
+  std::unique_ptr<ceres::LossFunction> loss;
+  std::unique_ptr<ceres::Problem> problem;
+  std::vector<ceres::ResidualBlockId> hit_blocks;  // per input hit (nullptr when left out)
+  std::vector<ceres::CostFunction*> hit_costs;
+
+  Plane PlaneEstimate(int m) const {
+    Plane p;
+    if (m == 0) {
+      p.n = Vec3(-sin_az1 * p1[0], cos_az1 * p1[0], p1[1]);
+      p.d = d1;
+    } else {
+      p.n = Vec3(n2[0], n2[1], n2[2]);
+      p.d = d2;
+    }
+    return p;
+  }
+};
+
+struct Roles {
+  std::set<int> held_fixed, prior, free_;  // landmark ids (seen in the recording, or with a prior)
+  bool Estimated(int id) const { return prior.count(id) || free_.count(id); }
+};
+
+// Calibration parameter layout (tangent coordinates) for the information matrix.
+struct Layout {
+  std::vector<int> lm_ids;       // estimated landmarks, 3 each
+  std::map<int, int> lm_offset;  // id -> offset
+  int p1 = -1, n2 = -1, d2 = -1;  // plane offsets (tangent sizes 1, 2, 1) or -1
+  int size = 0;
+  std::string Name(int i) const {
+    for (const auto& [id, o] : lm_offset)
+      if (i >= o && i < o + 3) return "landmark " + std::to_string(id);
+    if (i == p1) return "plane 1 tilt";
+    if (i >= n2 && n2 >= 0 && i < n2 + 2) return "plane 2 normal";
+    if (i == d2) return "plane 2 offset d";
+    return "?";
+  }
+};
+
+void BuildProblem(const CalibrationInput& in, const CalibrationOptions& opt, const Roles& roles,
+                  const std::vector<char>& use_hit, Model* m) {
+  ceres::Problem::Options po;
+  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  m->problem = std::make_unique<ceres::Problem>(po);
+  ceres::Problem& pr = *m->problem;
+  m->loss.reset();
+  if (opt.loss == CalibrationOptions::Loss::kHuber) m->loss = std::make_unique<ceres::HuberLoss>(opt.loss_scale);
+  if (opt.loss == CalibrationOptions::Loss::kCauchy) m->loss = std::make_unique<ceres::CauchyLoss>(opt.loss_scale);
+  m->hit_blocks.assign(in.hits.size(), nullptr);
+  m->hit_costs.assign(in.hits.size(), nullptr);
+  const double inv_sigma = 1.0 / in.calib.sigma;
+  for (size_t i = 0; i < in.hits.size(); ++i) {
+    if (!use_hit[i]) continue;
+    const HitObservation& h = in.hits[i];
+    const PoseBlock& b = in.blocks[h.block];
+    auto* f = new HitResidual;
+    for (int k = 0; k < 2; ++k) {
+      f->theta[k] = h.theta[k];
+      f->R[k] = so3::Exp(-b.twist.w * h.dt[k]);
+      f->vdt[k] = b.twist.v * h.dt[k];
+    }
+    f->cos_az1 = m->cos_az1;
+    f->sin_az1 = m->sin_az1;
+    f->d1 = m->d1;
+    f->inv_sigma = inv_sigma;
+    auto* cost = new ceres::AutoDiffCostFunction<HitResidual, 2, 7, 3, 2, 3, 1>(f);
+    m->hit_costs[i] = cost;
+    m->hit_blocks[i] = pr.AddResidualBlock(cost, m->loss.get(), m->poses[h.block].data(),
+                                           m->L.at(h.receiver_id).data(), m->p1, m->n2, &m->d2);
+  }
+  for (auto& p : m->poses)
+    if (pr.HasParameterBlock(p.data())) pr.SetManifold(p.data(), &m->pose_manifold);
+  pr.SetManifold(m->p1, &m->circle);
+  pr.SetManifold(m->n2, &m->sphere);
+  if (!opt.estimate_planes) {
+    pr.SetParameterBlockConstant(m->p1);
+    pr.SetParameterBlockConstant(m->n2);
+    pr.SetParameterBlockConstant(&m->d2);
+  }
+  for (auto& [id, l] : m->L) {
+    if (!pr.HasParameterBlock(l.data())) pr.AddParameterBlock(l.data(), 3);
+    if (!roles.Estimated(id)) pr.SetParameterBlockConstant(l.data());
+  }
+  for (int id : roles.prior) {
+    const LandmarkSurvey& s = in.survey.at(id);
+    auto* f = new PriorResidual{in.landmarks.Find(id)->p, s.sigma.cwiseInverse()};
+    pr.AddResidualBlock(new ceres::AutoDiffCostFunction<PriorResidual, 3, 3>(f), nullptr, m->L.at(id).data());
+  }
+  for (const auto& d : in.distances) {
+    auto* f = new DistanceResidual{d.distance, 1.0 / d.sigma};
+    pr.AddResidualBlock(new ceres::AutoDiffCostFunction<DistanceResidual, 1, 3, 3>(f), nullptr,
+                        m->L.at(d.id_a).data(), m->L.at(d.id_b).data());
+  }
+}
+
+// Residuals (in sigma, unweighted) of every used hit at the current values.
+void HitResiduals(const CalibrationInput& in, Model* m, std::vector<std::array<double, 2>>* r) {
+  r->assign(in.hits.size(), {0, 0});
+  for (size_t i = 0; i < in.hits.size(); ++i) {
+    if (!m->hit_costs[i]) continue;
+    const HitObservation& h = in.hits[i];
+    const double* params[5] = {m->poses[h.block].data(), m->L.at(h.receiver_id).data(), m->p1, m->n2, &m->d2};
+    m->hit_costs[i]->Evaluate(params, (*r)[i].data(), nullptr);
+  }
+}
+
+ResidualStats Stats(const std::vector<std::array<double, 2>>& r, const std::vector<char>& use) {
+  ResidualStats s;
+  std::vector<double> a;
+  double ss = 0;
+  for (size_t i = 0; i < r.size(); ++i) {
+    if (!use[i]) continue;
+    for (double x : r[i]) {
+      a.push_back(std::fabs(x));
+      ss += x * x;
+    }
+  }
+  s.hits = static_cast<int>(a.size());
+  if (a.empty()) return s;
+  std::sort(a.begin(), a.end());
+  s.rms_sigma = std::sqrt(ss / a.size());
+  s.median_abs_sigma = a[a.size() / 2];
+  s.max_abs_sigma = a.back();
+  return s;
+}
+
+// The information matrix of the calibration parameters with every pose block
+// eliminated (Schur complement), in tangent coordinates, at the current
+// values, hits weighted by the robust loss (IRLS weight). Also the smallest
+// normalised eigenvalue of each pose block's own information.
+Eigen::MatrixXd ReducedInformation(const CalibrationInput& in, const CalibrationOptions& opt, const Roles& roles,
+                                   const Layout& lay, Model* m, std::vector<double>* pose_min_eig) {
+  const int n = lay.size;
+  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(n, n);
+  const int nb = static_cast<int>(in.blocks.size());
+  std::vector<Mat6> Hpp(nb, Mat6::Zero());
+  std::vector<Eigen::MatrixXd> Hpc(nb, Eigen::MatrixXd::Zero(6, n));
+  Eigen::Matrix<double, 7, 6, Eigen::RowMajor> Pp;
+  Eigen::Matrix<double, 2, 1> P1;
+  Eigen::Matrix<double, 3, 2, Eigen::RowMajor> P2;
+  m->circle.PlusJacobian(m->p1, P1.data());
+  m->sphere.PlusJacobian(m->n2, P2.data());
+  for (size_t i = 0; i < in.hits.size(); ++i) {
+    if (!m->hit_costs[i]) continue;
+    const HitObservation& h = in.hits[i];
+    const double* params[5] = {m->poses[h.block].data(), m->L.at(h.receiver_id).data(), m->p1, m->n2, &m->d2};
+    Eigen::Matrix<double, 2, 7, Eigen::RowMajor> Jq;
+    Eigen::Matrix<double, 2, 3, Eigen::RowMajor> Jl, Jn2;
+    Eigen::Matrix<double, 2, 2, Eigen::RowMajor> Jp1;
+    Eigen::Matrix<double, 2, 1> Jd2;
+    double* jac[5] = {Jq.data(), Jl.data(), Jp1.data(), Jn2.data(), Jd2.data()};
+    double r[2];
+    if (!m->hit_costs[i]->Evaluate(params, r, jac)) continue;
+    m->pose_manifold.PlusJacobian(params[0], Pp.data());
+    Eigen::Matrix<double, 2, 6> Jp = Jq * Pp;
+    Eigen::MatrixXd Jc = Eigen::MatrixXd::Zero(2, n);
+    if (lay.lm_offset.count(h.receiver_id)) Jc.middleCols<3>(lay.lm_offset.at(h.receiver_id)) = Jl;
+    if (lay.p1 >= 0) {
+      Jc.col(lay.p1) = Jp1 * P1;
+      Jc.middleCols<2>(lay.n2) = Jn2 * P2;
+      Jc.col(lay.d2) = Jd2;
+    }
+    double w = 1;
+    if (m->loss) {
+      double rho[3];
+      m->loss->Evaluate(r[0] * r[0] + r[1] * r[1], rho);
+      w = rho[1];
+    }
+    Hpp[h.block] += w * Jp.transpose() * Jp;
+    Hpc[h.block] += w * Jp.transpose() * Jc;
+    S += w * Jc.transpose() * Jc;
+  }
+  pose_min_eig->assign(nb, 0);
+  for (int b = 0; b < nb; ++b) {
+    const Eigen::VectorXd d = Hpp[b].diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+    const Mat6 Hn = d.asDiagonal() * Hpp[b] * d.asDiagonal();
+    Eigen::SelfAdjointEigenSolver<Mat6> es(Hn);
+    (*pose_min_eig)[b] = Hpp[b].diagonal().minCoeff() > 0 ? es.eigenvalues()(0) / es.eigenvalues()(5) : 0;
+    if ((*pose_min_eig)[b] > opt.min_eigen_ratio) S -= Hpc[b].transpose() * Hpp[b].ldlt().solve(Hpc[b]);
+  }
+  for (int id : roles.prior) {
+    const Vec3 is = in.survey.at(id).sigma.cwiseInverse();
+    const int o = lay.lm_offset.at(id);
+    for (int k = 0; k < 3; ++k) S(o + k, o + k) += is[k] * is[k];
+  }
+  for (const auto& d : in.distances) {
+    const Vec3 a(m->L.at(d.id_a).data()), b(m->L.at(d.id_b).data());
+    const Vec3 u = (a - b).normalized() / d.sigma;
+    Eigen::VectorXd j = Eigen::VectorXd::Zero(n);
+    if (lay.lm_offset.count(d.id_a)) j.segment<3>(lay.lm_offset.at(d.id_a)) = u;
+    if (lay.lm_offset.count(d.id_b)) j.segment<3>(lay.lm_offset.at(d.id_b)) -= u;
+    S += j * j.transpose();
+  }
+  return 0.5 * (S + S.transpose());
+}
+
+std::string Fmt(const char* f, double a) {
+  char b[64];
+  std::snprintf(b, sizeof b, f, a);
+  return b;
+}
+
+std::string Ids(const std::set<int>& s) {
+  std::string r;
+  for (int i : s) r += (r.empty() ? "" : ", ") + std::to_string(i);
+  return r.empty() ? "none" : r;
+}
+
+// Why the reduced information matrix is singular: the parameters in its
+// null directions, and what the recording lacks.
+std::string DescribeDegeneracy(const CalibrationInput& in, const Layout& lay, const Eigen::MatrixXd& S,
+                               const Eigen::VectorXd& dinv, const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>& es,
+                               double threshold, const Model& m) {
+  std::ostringstream os;
+  const Eigen::VectorXd ev = es.eigenvalues();
+  const double top = ev(ev.size() - 1);
+  int rank = 0;
+  for (int i = 0; i < ev.size(); ++i) rank += ev(i) > threshold * top;
+  os << "the recording does not determine the calibration: reduced information matrix of rank " << rank << " of "
+     << S.rows() << " (smallest eigenvalue ratio " << Fmt("%.2g", std::max(0.0, ev(0) / top)) << "); not determined:";
+  for (int i = 0; i < ev.size() && ev(i) <= threshold * top; ++i) {
+    const Eigen::VectorXd u = (dinv.asDiagonal() * es.eigenvectors().col(i)).normalized();
+    std::vector<std::pair<double, std::string>> parts;
+    for (const auto& [id, o] : lay.lm_offset) {
+      const Vec3 s = u.segment<3>(o);
+      if (s.squaredNorm() > 0.05) {
+        const Vec3 d = s.normalized();
+        parts.push_back({s.squaredNorm(), "landmark " + std::to_string(id) + " along (" + Fmt("%.2f", d.x()) + ", " +
+                                              Fmt("%.2f", d.y()) + ", " + Fmt("%.2f", d.z()) + ")"});
+      }
+    }
+    if (lay.p1 >= 0) {
+      if (u(lay.p1) * u(lay.p1) > 0.05) parts.push_back({u(lay.p1) * u(lay.p1), "plane 1 tilt"});
+      const double s2 = u.segment<2>(lay.n2).squaredNorm();
+      if (s2 > 0.05) parts.push_back({s2, "plane 2 normal"});
+      if (u(lay.d2) * u(lay.d2) > 0.05) parts.push_back({u(lay.d2) * u(lay.d2), "plane 2 offset d"});
+    }
+    std::sort(parts.rbegin(), parts.rend());
+    os << (i ? ";" : "") << " [";
+    for (size_t k = 0; k < parts.size(); ++k) os << (k ? " with " : "") << parts[k].second;
+    os << "]";
+  }
+  // The path's excitation: spread of the pose blocks' positions and orientations.
+  double pos_spread = 0, rot_spread = 0, tilt_spread = 0;
+  for (size_t a = 0; a < m.poses.size(); ++a) {
+    const Eigen::Quaterniond qa(m.poses[a][3], m.poses[a][0], m.poses[a][1], m.poses[a][2]);
+    const Vec3 ta(m.poses[a][4], m.poses[a][5], m.poses[a][6]);
+    const Eigen::Quaterniond q0(m.poses[0][3], m.poses[0][0], m.poses[0][1], m.poses[0][2]);
+    const Vec3 t0(m.poses[0][4], m.poses[0][5], m.poses[0][6]);
+    pos_spread = std::max(pos_spread, (ta - t0).norm());
+    rot_spread = std::max(rot_spread, qa.angularDistance(q0));
+    tilt_spread = std::max(tilt_spread, std::acos(std::clamp((qa * Vec3::UnitZ()).dot(q0 * Vec3::UnitZ()), -1.0, 1.0)));
+  }
+  os << ". The recording has " << m.poses.size() << " pose block" << (m.poses.size() == 1 ? "" : "s")
+     << ", positions within " << Fmt("%.3f", pos_spread) << " m of the first, orientations within "
+     << Fmt("%.2f", rot_spread / kDeg) << " deg (spin axis within " << Fmt("%.2f", tilt_spread / kDeg) << " deg)";
+  std::vector<std::string> missing;
+  if (pos_spread < 0.1)
+    missing.push_back(
+        "translation: the transmitter stayed at one position, so each receiver's distance along its line of sight is "
+        "not measured; record at several positions metres apart across the volume");
+  if (rot_spread < 5 * kDeg)
+    missing.push_back("rotation: the transmitter never turned; turn it (yaw, and tilt if the planes are estimated)");
+  if (in.blocks.size() < 3) missing.push_back("stations: fewer than 3 pose blocks");
+  if (!missing.empty()) {
+    os << ". Missing excitation: ";
+    for (size_t k = 0; k < missing.size(); ++k) os << (k ? "; " : "") << missing[k];
+  }
+  return os.str();
+}
+
+}  // namespace
+
+CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions& opt) {
+  const auto t_start = Clock::now();
+  CalibrationResult res;
+  auto fail = [&](CalibrationStatus s, const std::string& msg) {
+    res.status = s;
+    res.message = msg;
+    res.total_seconds = Since(t_start);
+    return res;
+  };
+  auto progress = [&](const std::string& s) {
+    if (opt.progress) opt.progress(s);
+  };
+  std::string why;
+  if (!opt.IsValid(&why)) return fail(CalibrationStatus::kInvalidInput, "options: " + why);
+  const std::string src = in.source.empty() ? std::string("recording") : in.source;
+  if (in.blocks.empty() || in.hits.empty()) return fail(CalibrationStatus::kInvalidInput, src + ": no hits to calibrate from");
+  if (!(in.calib.sigma > 0)) return fail(CalibrationStatus::kInvalidInput, "transmitter sigma must be > 0");
+
+  // Roles of the landmarks, and hits per landmark.
+  std::map<int, int> hits_of;
+  for (const auto& h : in.hits) {
+    if (h.block < 0 || h.block >= static_cast<int>(in.blocks.size()))
+      return fail(CalibrationStatus::kInvalidInput, src + ": hit with pose block " + std::to_string(h.block) + " out of range");
+    if (!in.landmarks.Find(h.receiver_id))
+      return fail(CalibrationStatus::kInvalidInput,
+                  src + ": receiver " + std::to_string(h.receiver_id) + " is not in the configuration's landmarks");
+    hits_of[h.receiver_id]++;
+  }
+  Roles roles;
+  for (const auto& l : in.landmarks.all()) {
+    auto it = in.survey.find(l.id);
+    const bool approx = it != in.survey.end() && it->second.kind == LandmarkSurvey::Kind::kApproximate;
+    const bool seen = hits_of.count(l.id) > 0;
+    if (!approx) {
+      if (seen) roles.held_fixed.insert(l.id);
+    } else if (it->second.has_sigma) {
+      roles.prior.insert(l.id);
+    } else if (seen) {
+      roles.free_.insert(l.id);
+    } else {
+      return fail(CalibrationStatus::kInsufficientExcitation,
+                  "landmark " + std::to_string(l.id) + " is approximate without a sigma and has no hits in " + src +
+                      ": nothing determines it (give it a sigma_mm, survey: fixed, or record it)");
+    }
+  }
+  for (const auto& d : in.distances) {
+    for (int id : {d.id_a, d.id_b})
+      if (!in.landmarks.Find(id))
+        return fail(CalibrationStatus::kInvalidInput, "distance: landmark " + std::to_string(id) + " is not in the configuration");
+    if (!(d.distance > 0 && d.sigma > 0) || d.id_a == d.id_b)
+      return fail(CalibrationStatus::kInvalidInput, "distance: needs two different landmarks, a distance > 0 and a sigma > 0");
+  }
+  if (roles.prior.empty() && roles.free_.empty() && !opt.estimate_planes)
+    return fail(CalibrationStatus::kInvalidInput,
+                "nothing to estimate: every landmark seen is fixed (mark some survey: approximate, or --hold) and "
+                "the planes are not estimated (--planes)");
+  // Gauge: landmarks held as surveyed (fixed, or with a stated sigma) that the recording sees.
+  std::set<int> held = roles.held_fixed;
+  for (int id : roles.prior)
+    if (hits_of.count(id)) held.insert(id);
+  if (held.size() < 3) {
+    std::string msg = "gauge not fixed: " + std::to_string(held.size()) +
+                      " landmark(s) seen in the recording are held as surveyed (" + Ids(held) +
+                      "); the frame (3 translations, 3 rotations) and the scale need at least 3 non-collinear "
+                      "landmarks held: mark them survey: fixed, or survey: approximate with sigma_mm, or name them "
+                      "with --hold";
+    if (held.size() == 2 && !in.distances.empty())
+      msg += ". 2 held landmarks and a known distance fix the translation, the scale and two rotations, but not the "
+             "rotation about the line through the two landmarks: hold a third";
+    return fail(CalibrationStatus::kGaugeNotFixed, msg);
+  }
+  {
+    Eigen::MatrixXd X(held.size(), 3);
+    int k = 0;
+    for (int id : held) X.row(k++) = in.landmarks.Find(id)->p.transpose();
+    X.rowwise() -= X.colwise().mean();
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(X);
+    const auto s = svd.singularValues();
+    if (!(s(1) > 0.01 * s(0)))
+      return fail(CalibrationStatus::kGaugeNotFixed,
+                  "gauge not fixed: the landmarks held as surveyed (" + Ids(held) +
+                      ") are (nearly) collinear, so the rotation about their line is not fixed: hold a landmark off "
+                      "that line");
+  }
+
+  // Parameters at their starting values.
+  Model m;
+  m.poses.resize(in.blocks.size());
+  for (size_t b = 0; b < in.blocks.size(); ++b) {
+    const Eigen::Quaterniond q = in.blocks[b].pose.Quaternion();
+    m.poses[b] = {q.x(), q.y(), q.z(), q.w(), in.blocks[b].pose.T.x(), in.blocks[b].pose.T.y(), in.blocks[b].pose.T.z()};
+  }
+  for (const auto& l : in.landmarks.all())
+    if (hits_of.count(l.id) || roles.prior.count(l.id)) m.L[l.id] = {l.p.x(), l.p.y(), l.p.z()};
+  for (const auto& d : in.distances)
+    for (int id : {d.id_a, d.id_b})
+      if (!m.L.count(id)) {
+        const Vec3 p = in.landmarks.Find(id)->p;
+        m.L[id] = {p.x(), p.y(), p.z()};
+      }
+  {
+    const Plane& a = in.calib.planes[0];
+    const double bp = std::hypot(a.n.x(), a.n.y());
+    if (!(bp > 1e-3)) return fail(CalibrationStatus::kInvalidInput, "plane 1 is (nearly) perpendicular to the spin axis");
+    m.cos_az1 = a.n.y() / bp;
+    m.sin_az1 = -a.n.x() / bp;
+    m.p1[0] = bp;
+    m.p1[1] = a.n.z();
+    m.d1 = a.d;
+    const Plane& b = in.calib.planes[1];
+    m.n2[0] = b.n.x();
+    m.n2[1] = b.n.y();
+    m.n2[2] = b.n.z();
+    m.d2 = b.d;
+  }
+  Layout lay;
+  for (const auto& [id, l] : m.L)
+    if (roles.Estimated(id)) {
+      lay.lm_offset[id] = lay.size;
+      lay.lm_ids.push_back(id);
+      lay.size += 3;
+    }
+  if (opt.estimate_planes) {
+    lay.p1 = lay.size;
+    lay.n2 = lay.size + 1;
+    lay.d2 = lay.size + 3;
+    lay.size += 4;
+  }
+  res.calibration_dof = lay.size;
+  res.revolutions = static_cast<int>(in.revolutions.size());
+  res.blocks = static_cast<int>(in.blocks.size());
+
+  std::vector<char> use(in.hits.size(), 1);
+  BuildProblem(in, opt, roles, use, &m);
+  std::vector<std::array<double, 2>> r;
+  HitResiduals(in, &m, &r);
+  res.initial = Stats(r, use);
+  progress("calibrating from " + std::to_string(in.revolutions.size()) + " revolutions, " +
+           std::to_string(in.blocks.size()) + " pose blocks, " + std::to_string(in.hits.size()) + " receiver hits; " +
+           std::to_string(lay.lm_ids.size()) + " landmarks estimated (held: " + Ids(held) + ")" +
+           (opt.estimate_planes ? ", planes estimated" : "") + "; start: residual RMS " +
+           Fmt("%.2f", res.initial.rms_sigma) + " sigma");
+
+  // Excitation, at the starting values: every pose block and the calibration
+  // parameters (pose blocks eliminated) must be determined.
+  auto check_excitation = [&](CalibrationResult* out) -> bool {
+    std::vector<double> pose_eig;
+    const Eigen::MatrixXd S = ReducedInformation(in, opt, roles, lay, &m, &pose_eig);
+    for (size_t b = 0; b < pose_eig.size(); ++b) {
+      if (!(pose_eig[b] > opt.min_eigen_ratio)) {
+        std::set<int> rx;
+        for (const auto& h : in.hits)
+          if (h.block == static_cast<int>(b)) rx.insert(h.receiver_id);
+        const auto& rv = in.revolutions[in.blocks[b].first_revolution];
+        out->status = CalibrationStatus::kInsufficientExcitation;
+        out->message = "pose block " + std::to_string(b) + " (from sweep " + std::to_string(rv.sweep) + ", " + src +
+                       ":" + std::to_string(rv.line) + ") is not determined by its hits (receivers " + Ids(rx) +
+                       "): each pose needs at least 3 receivers in general position";
+        return false;
+      }
+    }
+    if (lay.size == 0) return true;
+    const Eigen::VectorXd dinv = S.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+    const Eigen::MatrixXd Sn = dinv.asDiagonal() * S * dinv.asDiagonal();
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Sn);
+    const Eigen::VectorXd ev = es.eigenvalues();
+    out->min_eigen_ratio = std::max(0.0, ev(0) / ev(ev.size() - 1));
+    out->rank = 0;
+    for (int i = 0; i < ev.size(); ++i) out->rank += ev(i) > opt.min_eigen_ratio * ev(ev.size() - 1);
+    for (int i = 0; i < S.rows(); ++i)
+      if (!(S(i, i) > 0)) {
+        out->status = CalibrationStatus::kInsufficientExcitation;
+        out->message = lay.Name(i) + " does not affect any hit in " + src;
+        return false;
+      }
+    if (out->rank < ev.size()) {
+      out->status = CalibrationStatus::kInsufficientExcitation;
+      out->message = DescribeDegeneracy(in, lay, S, dinv, es, opt.min_eigen_ratio, m);
+      return false;
+    }
+    return true;
+  };
+  if (!check_excitation(&res)) {
+    res.total_seconds = Since(t_start);
+    return res;
+  }
+
+  ceres::Solver::Options so;
+  switch (opt.linear_solver) {
+    case CalibrationOptions::LinearSolver::kSparseSchur: so.linear_solver_type = ceres::SPARSE_SCHUR; break;
+    case CalibrationOptions::LinearSolver::kIterativeSchur:
+      so.linear_solver_type = ceres::ITERATIVE_SCHUR;
+      so.preconditioner_type = ceres::SCHUR_JACOBI;
+      break;
+    case CalibrationOptions::LinearSolver::kDenseSchur: so.linear_solver_type = ceres::DENSE_SCHUR; break;
+  }
+  so.max_num_iterations = opt.max_iterations;
+  so.function_tolerance = opt.function_tolerance;
+  so.gradient_tolerance = opt.gradient_tolerance;
+  so.parameter_tolerance = opt.parameter_tolerance;
+  so.num_threads = opt.num_threads;
+  so.logging_type = ceres::SILENT;
+  struct Progress : ceres::IterationCallback {
+    const std::function<void(const std::string&)>* cb;
+    int pass;
+    ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+      if (*cb && s.iteration > 0 && (s.iteration % 5 == 0 || s.iteration < 5)) {
+        char b[160];
+        std::snprintf(b, sizeof b, "  pass %d iteration %d: cost %.6g, |step| %.3g, %.2f s", pass, s.iteration, s.cost,
+                      s.step_norm, s.cumulative_time_in_seconds);
+        (*cb)(b);
+      }
+      return ceres::SOLVER_CONTINUE;
+    }
+  } cb;
+  cb.cb = &opt.progress;
+  so.callbacks.push_back(&cb);
+
+  const int passes = opt.two_pass ? 2 : 1;
+  ceres::Solver::Summary summary;
+  const auto t_solve = Clock::now();
+  for (int pass = 1; pass <= passes; ++pass) {
+    cb.pass = pass;
+    if (pass == 2) {
+      // Leave out the outlier hits of the first pass and solve again.
+      int dropped = 0;
+      for (size_t i = 0; i < in.hits.size(); ++i)
+        if (std::max(std::fabs(r[i][0]), std::fabs(r[i][1])) > opt.outlier_threshold) {
+          use[i] = 0;
+          ++dropped;
+        }
+      if (dropped == 0) break;
+      progress("pass 2: " + std::to_string(dropped) + " receiver hits with a residual above " +
+               Fmt("%.1f", opt.outlier_threshold) + " sigma left out");
+      BuildProblem(in, opt, roles, use, &m);
+    }
+    ceres::Solve(so, m.problem.get(), &summary);
+    res.iterations += static_cast<int>(summary.iterations.size());
+    HitResiduals(in, &m, &r);
+    progress("pass " + std::to_string(pass) + ": " + summary.BriefReport());
+    if (!summary.IsSolutionUsable()) break;
+  }
+  res.solve_seconds = Since(t_solve);
+  res.ceres_report = summary.BriefReport();
+  res.parameters = summary.num_effective_parameters;
+  res.residual_blocks = summary.num_residual_blocks;
+
+  // Outliers against the final values (every input hit, used or not).
+  {
+    // Hits left out in pass 2 have no cost function in the problem: build
+    // one over every hit (no solve) to evaluate them all, then the solved one again.
+    const std::vector<char> everything(in.hits.size(), 1);
+    const bool left_out = std::find(use.begin(), use.end(), 0) != use.end();
+    if (left_out) {
+      BuildProblem(in, opt, roles, everything, &m);
+      HitResiduals(in, &m, &r);
+    }
+    res.final_ = Stats(r, use);
+    std::map<int, std::pair<int, int>> rev_counts;  // revolution -> (plane hits, outliers)
+    std::map<int, std::array<double, 3>> rx;        // receiver -> (plane hits, outliers, sum sq of inliers)
+    for (size_t i = 0; i < in.hits.size(); ++i) {
+      const HitObservation& h = in.hits[i];
+      for (int k = 0; k < 2; ++k) {
+        const double x = r[i][k];
+        const bool out = std::fabs(x) > opt.outlier_threshold;
+        rev_counts[h.revolution].first++;
+        rx[h.receiver_id][0]++;
+        if (out) {
+          rev_counts[h.revolution].second++;
+          rx[h.receiver_id][1]++;
+          res.outliers.push_back({h.revolution, in.revolutions[h.revolution].sweep, h.receiver_id, k + 1, x});
+        } else {
+          rx[h.receiver_id][2] += x * x;
+        }
+      }
+    }
+    for (const auto& [rev, c] : rev_counts)
+      if (c.second >= opt.rejected_revolution_fraction * c.first) res.rejected_revolutions.push_back(in.revolutions[rev].sweep);
+    double chi2 = 0;
+    int nres = 0;
+    for (const auto& [id, c] : rx) {
+      chi2 += c[2];
+      nres += static_cast<int>(c[0] - c[1]);
+    }
+    const int dof = nres - 6 * static_cast<int>(in.blocks.size()) - lay.size;
+    res.chi2_per_dof = dof > 0 ? chi2 / dof : 0;
+    for (const auto& l : in.landmarks.all()) {
+      LandmarkEstimate e;
+      e.id = l.id;
+      e.role = roles.prior.count(l.id) ? LandmarkEstimate::Role::kPrior
+               : roles.free_.count(l.id) ? LandmarkEstimate::Role::kFree
+                                         : LandmarkEstimate::Role::kFixed;
+      e.start = l.p;
+      e.estimate = m.L.count(l.id) ? Vec3(m.L.at(l.id).data()) : l.p;
+      if (rx.count(l.id)) {
+        const auto& c = rx.at(l.id);
+        e.hits = static_cast<int>(c[0]);
+        e.outliers = static_cast<int>(c[1]);
+        e.rms_sigma = c[0] > c[1] ? std::sqrt(c[2] / (c[0] - c[1])) : 0;
+        e.flagged = e.outliers >= 3 && e.outliers > opt.rejected_receiver_fraction * e.hits;
+        if (e.flagged) res.flagged_receivers.push_back(l.id);
+      }
+      res.landmarks.push_back(e);
+    }
+    if (left_out) BuildProblem(in, opt, roles, use, &m);
+  }
+  for (int k = 0; k < 2; ++k) {
+    res.planes[k].start = in.calib.planes[k];
+    res.planes[k].estimate = m.PlaneEstimate(k);
+    res.planes[k].estimated = opt.estimate_planes;
+  }
+  res.poses.resize(in.blocks.size());
+  for (size_t b = 0; b < in.blocks.size(); ++b) {
+    const auto& p = m.poses[b];
+    res.poses[b] = Pose::FromQuaternion(Eigen::Quaterniond(p[3], p[0], p[1], p[2]), Vec3(p[4], p[5], p[6]));
+  }
+  if (!summary.IsSolutionUsable() || summary.termination_type == ceres::NO_CONVERGENCE) {
+    res.total_seconds = Since(t_start);
+    res.status = CalibrationStatus::kNotConverged;
+    res.message = "the adjustment did not converge: " + summary.BriefReport();
+    return res;
+  }
+  // The solution must still be determined (a start can be, an end not).
+  if (!check_excitation(&res)) {
+    res.total_seconds = Since(t_start);
+    return res;
+  }
+
+  if (opt.compute_covariance && lay.size > 0) {
+    const auto t_cov = Clock::now();
+    ceres::Covariance::Options co;
+    co.num_threads = opt.num_threads;
+    ceres::Covariance cov(co);
+    std::vector<std::pair<const double*, const double*>> pairs;
+    for (int id : lay.lm_ids) pairs.push_back({m.L.at(id).data(), m.L.at(id).data()});
+    if (opt.estimate_planes) {
+      pairs.push_back({m.p1, m.p1});
+      pairs.push_back({m.n2, m.n2});
+      pairs.push_back({&m.d2, &m.d2});
+    }
+    if (!cov.Compute(pairs, m.problem.get())) {
+      res.status = CalibrationStatus::kCovarianceFailed;
+      res.message = "ceres::Covariance failed (the Jacobian is rank deficient at the solution)";
+      res.total_seconds = Since(t_start);
+      return res;
+    }
+    for (auto& e : res.landmarks)
+      if (lay.lm_offset.count(e.id)) {
+        Eigen::Matrix<double, 3, 3, Eigen::RowMajor> c;
+        cov.GetCovarianceBlock(m.L.at(e.id).data(), m.L.at(e.id).data(), c.data());
+        e.cov = c;
+      }
+    if (opt.estimate_planes) {
+      double c1;
+      cov.GetCovarianceBlockInTangentSpace(m.p1, m.p1, &c1);
+      Eigen::Matrix<double, 2, 1> P1;
+      m.circle.PlusJacobian(m.p1, P1.data());
+      // The tilt's tangent is an angle (orthonormal basis of the circle's tangent).
+      const Vec3 dn1 = Vec3(-m.sin_az1 * P1(0), m.cos_az1 * P1(0), P1(1));
+      res.planes[0].normal_cov = c1 * dn1 * dn1.transpose();
+      Eigen::Matrix<double, 3, 3, Eigen::RowMajor> c2;
+      cov.GetCovarianceBlock(m.n2, m.n2, c2.data());
+      res.planes[1].normal_cov = c2;
+      cov.GetCovarianceBlock(&m.d2, &m.d2, &res.planes[1].d_var);
+      for (auto& p : res.planes) {
+        Eigen::SelfAdjointEigenSolver<Mat3> es(p.normal_cov);
+        p.sigma_normal = std::sqrt(std::max(0.0, es.eigenvalues()(2)));
+        p.sigma_d = std::sqrt(std::max(0.0, p.d_var));
+      }
+    }
+    res.covariance_seconds = Since(t_cov);
+    progress("covariance (ceres::Covariance) in " + Fmt("%.2f", res.covariance_seconds) + " s");
+  }
+  res.status = CalibrationStatus::kOk;
+  res.message = "OK: " + summary.BriefReport();
+  res.total_seconds = Since(t_start);
+  return res;
+}
+
+bool ApplyHold(const std::vector<int>& hold, CalibrationInput* in, std::string* error) {
+  if (hold.empty()) return true;
+  for (int id : hold)
+    if (!in->landmarks.Find(id)) {
+      *error = "--hold: landmark " + std::to_string(id) + " is not in the configuration";
+      return false;
+    }
+  for (const auto& l : in->landmarks.all()) {
+    LandmarkSurvey& s = in->survey[l.id];
+    if (std::find(hold.begin(), hold.end(), l.id) != hold.end()) {
+      s.kind = LandmarkSurvey::Kind::kFixed;
+      s.has_sigma = false;
+    } else {
+      s.kind = LandmarkSurvey::Kind::kApproximate;
+    }
+  }
+  return true;
+}
+
+bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cfg, const PluginHost& host,
+                      const RecordingOptions& opt, const std::string& source, CalibrationInput* out,
+                      RecordingSummary* summary, std::string* error) {
+  *summary = RecordingSummary();
+  summary->revolutions_read = static_cast<int>(revs.size());
+  auto warn = [&](const std::string& w) {
+    if (summary->warnings.size() < 50) summary->warnings.push_back(w);
+  };
+  const TransmitterConfig* tx = nullptr;
+  if (opt.transmitter_id >= 0) {
+    tx = cfg.FindTransmitter(opt.transmitter_id);
+    if (!tx) {
+      *error = cfg.path + ": transmitter " + std::to_string(opt.transmitter_id) + " is not in the configuration";
+      return false;
+    }
+  } else if (cfg.transmitters.size() == 1) {
+    tx = &cfg.transmitters.front();
+  } else {
+    *error = cfg.path + ": " + std::to_string(cfg.transmitters.size()) +
+             " transmitters configured: name the one to calibrate (--transmitter)";
+    return false;
+  }
+  for (const auto& rv : revs)
+    if (rv.transmitter_id != tx->calib.id) {
+      *error = source + ":" + std::to_string(rv.first_line) + ": transmitter_id: " + std::to_string(rv.transmitter_id) +
+               " is not the transmitter being calibrated (" + std::to_string(tx->calib.id) + " in " + cfg.path +
+               "): a recording of another transmitter, or of several (split it, or choose with --transmitter)";
+      return false;
+    }
+  TransmitterConfig t = *tx;
+  Config c2 = cfg;
+  c2.tracking.estimator = TrackingOptions::Estimator::kChain;
+  std::string e;
+  auto pipe = Pipeline::Create(host, t, c2, &e);
+  if (!pipe) {
+    *error = e;
+    return false;
+  }
+  *out = CalibrationInput();
+  out->calib = tx->calib;
+  out->landmarks = cfg.landmarks;
+  out->survey = cfg.landmark_survey;
+  out->source = source;
+  OmegaEstimator omega_est(tx->calib.omega, tx->calib.omega_tolerance);
+  const int64_t t_origin = revs.empty() || revs.front().hits.empty() ? 0 : revs.front().hits.front().t0;
+
+  struct Rev {
+    int index;
+    int64_t t0;
+    double omega;
+    std::vector<Observation> obs;
+    SolveResult res;
+  };
+  std::vector<Rev> good;
+  for (size_t i = 0; i < revs.size(); ++i) {
+    const TimedRevolution& rv = revs[i];
+    if (rv.hits.empty()) continue;
+    const int64_t t0 = rv.hits.front().t0;
+    Rev r;
+    r.index = static_cast<int>(i);
+    r.t0 = t0;
+    r.omega = omega_est.Update(t0);
+    for (const auto& h : rv.hits) {
+      const std::string where = source + ":" + std::to_string(rv.first_line) + ": sweep " + std::to_string(rv.sweep) +
+                                " receiver " + std::to_string(h.receiver_id);
+      const Landmark* lm = cfg.landmarks.Find(h.receiver_id);
+      if (!lm) {
+        *error = where + ": receiver_id: " + std::to_string(h.receiver_id) + " is not a landmark of " + cfg.path;
+        return false;
+      }
+      Observation o;
+      o.receiver_id = h.receiver_id;
+      o.landmark = lm->p;
+      if (h.t0 != t0 || !TimingToAngles(h, r.omega, &o.theta[0], &o.theta[1], &e)) {
+        warn(where + ": " + (h.t0 != t0 ? std::string("strobe differs from the revolution's") : e) + "; hit skipped");
+        summary->hits_skipped++;
+        continue;
+      }
+      bool dup = false;
+      for (const auto& x : r.obs) dup |= x.receiver_id == o.receiver_id;
+      if (dup) {
+        warn(where + ": receiver twice in the revolution; hit skipped");
+        summary->hits_skipped++;
+        continue;
+      }
+      r.obs.push_back(o);
+    }
+    std::string stages;
+    pipe->Solve(r.obs.data(), static_cast<int>(r.obs.size()), r.omega, (t0 - t_origin) * 1e-9, &r.res, &stages);
+    if (!HasPose(r.res.status) || r.obs.size() < 3) {
+      summary->no_start_pose++;
+      continue;
+    }
+    good.push_back(std::move(r));
+  }
+
+  auto add_hits = [&](const Rev& r, int block, double dt_origin) {
+    RevolutionInfo info;
+    info.sweep = revs[r.index].sweep;
+    info.line = revs[r.index].first_line;
+    info.block = block;
+    out->revolutions.push_back(info);
+    for (const auto& o : r.obs) {
+      HitObservation h;
+      h.block = block;
+      h.revolution = static_cast<int>(out->revolutions.size()) - 1;
+      h.receiver_id = o.receiver_id;
+      for (int k = 0; k < 2; ++k) {
+        h.theta[k] = o.theta[k];
+        h.dt[k] = dt_origin + o.theta[k] / r.omega;
+      }
+      out->hits.push_back(h);
+    }
+  };
+  if (opt.motion == RecordingOptions::Motion::kStations) {
+    size_t i = 0;
+    while (i < good.size()) {
+      size_t j = i + 1;
+      while (j < good.size() && (good[j].res.pose.T - good[i].res.pose.T).norm() <= opt.station_tolerance_m &&
+             RotationDistance(good[j].res.pose.C, good[i].res.pose.C) <= opt.station_tolerance_rad)
+        ++j;
+      if (static_cast<int>(j - i) < opt.min_station_revolutions) {
+        summary->transit_revolutions += static_cast<int>(j - i);
+      } else {
+        PoseBlock b;
+        b.pose = good[i + (j - i) / 2].res.pose;
+        b.first_revolution = static_cast<int>(out->revolutions.size());
+        b.revolutions = static_cast<int>(j - i);
+        out->blocks.push_back(b);
+        for (size_t k = i; k < j; ++k) add_hits(good[k], static_cast<int>(out->blocks.size()) - 1, 0.0);
+      }
+      i = j;
+    }
+  } else {
+    // Moving: one pose block per revolution at its strobe; the twist from the
+    // neighbouring revolutions' starting poses (held in the adjustment).
+    for (size_t k = 0; k < good.size(); ++k) {
+      const size_t a = k > 0 ? k - 1 : k, b = k + 1 < good.size() ? k + 1 : k;
+      PoseBlock blk;
+      blk.pose = good[k].res.pose;
+      const double dt = (good[b].t0 - good[a].t0) * 1e-9;
+      if (a != b && dt > 0 && dt < 0.2) {
+        blk.twist.v = (good[b].res.pose.T - good[a].res.pose.T) / dt;
+        blk.twist.w = so3::Log(good[b].res.pose.C * good[a].res.pose.C.transpose()) / dt;
+      }
+      blk.first_revolution = static_cast<int>(out->revolutions.size());
+      blk.revolutions = 1;
+      out->blocks.push_back(blk);
+      add_hits(good[k], static_cast<int>(out->blocks.size()) - 1, 0.0);
+    }
+  }
+  summary->revolutions_used = static_cast<int>(out->revolutions.size());
+  if (out->blocks.empty()) {
+    *error = source + ": no usable revolutions: " + std::to_string(summary->revolutions_read) + " read, " +
+             std::to_string(summary->no_start_pose) + " without a starting pose, " +
+             std::to_string(summary->transit_revolutions) + " in stations shorter than " +
+             std::to_string(opt.min_station_revolutions) + " revolutions";
+    return false;
+  }
+  return true;
+}
+
+}  // namespace lps::calib
