@@ -30,7 +30,7 @@ install(DIRECTORY include/lps DESTINATION include)
 
 # Offline self-calibration (lps_calibrate, issue 17): Ceres bundle adjustment; not part of lps::core.
 find_package(nlohmann_json 3 REQUIRED)
-add_library(lps_calibration STATIC src/calibration_ba.cc src/calibration_report.cc)
+add_library(lps_calibration STATIC src/calibration_ba.cc src/calibration_report.cc src/calibration_sim.cc)
 target_link_libraries(lps_calibration PUBLIC lps::core Ceres::ceres PRIVATE lps::warnings nlohmann_json::nlohmann_json yaml-cpp)
 
 add_subdirectory(tools)

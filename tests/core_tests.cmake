@@ -36,3 +36,4 @@ add_test(NAME lps_sim_scenario_smoke
 set_tests_properties(lps_sim_scenario_smoke PROPERTIES TIMEOUT 60
                      PASS_REGULAR_EXPRESSION "lps_sim: 140 revolutions, .* scenario gap_circle_0.5")
 lps_add_test(fuzz_regressions_test SOURCES fuzz_regressions_test.cpp)
+lps_add_test(calibrate_test SOURCES calibrate_test.cpp LIBS lps_calibration)

@@ -140,6 +140,7 @@ using PoseManifold = ceres::ProductManifold<ceres::EigenQuaternionManifold, cere
 // Parameter storage and one ceres::Problem over it.
 struct Model {
   std::vector<std::array<double, 7>> poses;
+  std::vector<Twist> twists;  // per block, held in one adjustment
   std::map<int, std::array<double, 3>> L;  // by landmark id (every landmark seen or with a distance)
   double p1[2] = {0, 1}, n2[3] = {0, 0, 1}, d2 = 0;
   double cos_az1 = 1, sin_az1 = 0, d1 = 0;
@@ -202,12 +203,12 @@ void BuildProblem(const CalibrationInput& in, const CalibrationOptions& opt, con
   for (size_t i = 0; i < in.hits.size(); ++i) {
     if (!use_hit[i]) continue;
     const HitObservation& h = in.hits[i];
-    const PoseBlock& b = in.blocks[h.block];
+    const Twist& tw = m->twists[h.block];
     auto* f = new HitResidual;
     for (int k = 0; k < 2; ++k) {
       f->theta[k] = h.theta[k];
-      f->R[k] = so3::Exp(-b.twist.w * h.dt[k]);
-      f->vdt[k] = b.twist.v * h.dt[k];
+      f->R[k] = so3::Exp(-tw.w * h.dt[k]);
+      f->vdt[k] = tw.v * h.dt[k];
     }
     f->cos_az1 = m->cos_az1;
     f->sin_az1 = m->sin_az1;
@@ -509,6 +510,7 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   // Parameters at their starting values.
   Model m;
   m.poses.resize(in.blocks.size());
+  for (const auto& b : in.blocks) m.twists.push_back(b.twist);
   for (size_t b = 0; b < in.blocks.size(); ++b) {
     const Eigen::Quaterniond q = in.blocks[b].pose.Quaternion();
     m.poses[b] = {q.x(), q.y(), q.z(), q.w(), in.blocks[b].pose.T.x(), in.blocks[b].pose.T.y(), in.blocks[b].pose.T.z()};
@@ -639,29 +641,48 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   cb.cb = &opt.progress;
   so.callbacks.push_back(&cb);
 
-  const int passes = opt.two_pass ? 2 : 1;
   ceres::Solver::Summary summary;
   const auto t_solve = Clock::now();
-  for (int pass = 1; pass <= passes; ++pass) {
-    cb.pass = pass;
-    if (pass == 2) {
-      // Leave out the outlier hits of the first pass and solve again.
-      int dropped = 0;
-      for (size_t i = 0; i < in.hits.size(); ++i)
-        if (std::max(std::fabs(r[i][0]), std::fabs(r[i][1])) > opt.outlier_threshold) {
-          use[i] = 0;
-          ++dropped;
-        }
-      if (dropped == 0) break;
-      progress("pass 2: " + std::to_string(dropped) + " receiver hits with a residual above " +
-               Fmt("%.1f", opt.outlier_threshold) + " sigma left out");
-      BuildProblem(in, opt, roles, use, &m);
-    }
+  int pass = 0;
+  auto solve = [&](const std::string& what) {
+    cb.pass = ++pass;
     ceres::Solve(so, m.problem.get(), &summary);
     res.iterations += static_cast<int>(summary.iterations.size());
     HitResiduals(in, &m, &r);
-    progress("pass " + std::to_string(pass) + ": " + summary.BriefReport());
-    if (!summary.IsSolutionUsable()) break;
+    const ResidualStats st = Stats(r, use);
+    progress("pass " + std::to_string(pass) + " (" + what + "): residual RMS " + Fmt("%.3f", st.rms_sigma) +
+             " sigma; " + summary.BriefReport());
+  };
+  solve("starting twists");
+  bool moving = false;
+  for (const auto& b : in.blocks) moving |= b.revolutions == 1 && in.blocks.size() > 1;
+  for (int k = 0; k < opt.twist_refits && moving && summary.IsSolutionUsable(); ++k) {
+    std::vector<Pose> poses(in.blocks.size());
+    std::vector<double> ts(in.blocks.size());
+    for (size_t b = 0; b < in.blocks.size(); ++b) {
+      const auto& p = m.poses[b];
+      poses[b] = Pose::FromQuaternion(Eigen::Quaterniond(p[3], p[0], p[1], p[2]), Vec3(p[4], p[5], p[6]));
+      ts[b] = in.blocks[b].t_s;
+    }
+    for (size_t b = 0; b < in.blocks.size(); ++b)
+      m.twists[b] = FitTwist(poses, ts, static_cast<int>(b), opt.twist_window);
+    BuildProblem(in, opt, roles, use, &m);
+    solve("twists refitted from the adjusted poses");
+  }
+  if (opt.two_pass && summary.IsSolutionUsable()) {
+    // Leave out the outlier hits and solve again.
+    int dropped = 0;
+    for (size_t i = 0; i < in.hits.size(); ++i)
+      if (std::max(std::fabs(r[i][0]), std::fabs(r[i][1])) > opt.outlier_threshold) {
+        use[i] = 0;
+        ++dropped;
+      }
+    if (dropped > 0) {
+      progress(std::to_string(dropped) + " receiver hits with a residual above " + Fmt("%.1f", opt.outlier_threshold) +
+               " sigma left out");
+      BuildProblem(in, opt, roles, use, &m);
+      solve("outliers left out");
+    }
   }
   res.solve_seconds = Since(t_solve);
   res.ceres_report = summary.BriefReport();
@@ -800,6 +821,25 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   return res;
 }
 
+Twist FitTwist(const std::vector<Pose>& poses, const std::vector<double>& t_s, int k, int window, double max_gap_s) {
+  Twist tw;
+  double s2 = 0;
+  Vec3 sv = Vec3::Zero(), sw = Vec3::Zero();
+  const int n = static_cast<int>(poses.size());
+  for (int i = std::max(0, k - window); i <= std::min(n - 1, k + window); ++i) {
+    const double tau = t_s[i] - t_s[k];
+    if (i == k || std::fabs(tau) > max_gap_s) continue;
+    s2 += tau * tau;
+    sv += (poses[i].T - poses[k].T) * tau;
+    sw += so3::Log(poses[i].C * poses[k].C.transpose()) * tau;
+  }
+  if (s2 > 0) {
+    tw.v = sv / s2;
+    tw.w = sw / s2;
+  }
+  return tw;
+}
+
 bool ApplyHold(const std::vector<int>& hold, CalibrationInput* in, std::string* error) {
   if (hold.empty()) return true;
   for (int id : hold)
@@ -872,7 +912,7 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
     std::vector<Observation> obs;
     SolveResult res;
   };
-  std::vector<Rev> good;
+  std::vector<Rev> all;  // revolutions with >= 3 receivers (with or without an OK starting pose)
   for (size_t i = 0; i < revs.size(); ++i) {
     const TimedRevolution& rv = revs[i];
     if (rv.hits.empty()) continue;
@@ -908,11 +948,11 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
     }
     std::string stages;
     pipe->Solve(r.obs.data(), static_cast<int>(r.obs.size()), r.omega, (t0 - t_origin) * 1e-9, &r.res, &stages);
-    if (!HasPose(r.res.status) || r.obs.size() < 3) {
+    if (r.obs.size() < 3) {
       summary->no_start_pose++;
       continue;
     }
-    good.push_back(std::move(r));
+    all.push_back(std::move(r));
   }
 
   auto add_hits = [&](const Rev& r, int block, double dt_origin) {
@@ -934,36 +974,82 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
     }
   };
   if (opt.motion == RecordingOptions::Motion::kStations) {
+    // At rest a receiver's hit angles repeat to the noise; driving at 0.2 m/s
+    // they change by minutes of arc per revolution. A revolution belongs to
+    // the current station when at least half of the receivers it shares with
+    // the station's first revolution (and at least 3) have both angles within
+    // the tolerance (an outlier hit does not split a station).
+    auto same_station = [&](const Rev& a, const Rev& b) {
+      int common = 0, agree = 0;
+      for (const auto& x : a.obs)
+        for (const auto& y : b.obs)
+          if (x.receiver_id == y.receiver_id) {
+            ++common;
+            agree += std::fabs(WrapPi(x.theta[0] - y.theta[0])) <= opt.station_tolerance_rad &&
+                     std::fabs(WrapPi(x.theta[1] - y.theta[1])) <= opt.station_tolerance_rad;
+          }
+      return common >= 3 && 2 * agree >= common;
+    };
     size_t i = 0;
-    while (i < good.size()) {
+    while (i < all.size()) {
       size_t j = i + 1;
-      while (j < good.size() && (good[j].res.pose.T - good[i].res.pose.T).norm() <= opt.station_tolerance_m &&
-             RotationDistance(good[j].res.pose.C, good[i].res.pose.C) <= opt.station_tolerance_rad)
+      // A single revolution that does not agree, followed by one that does, is
+      // kept in the station (its hits become outliers of the adjustment).
+      while (j < all.size() &&
+             (same_station(all[i], all[j]) || (j + 1 < all.size() && same_station(all[i], all[j + 1]))))
         ++j;
+      // The starting pose: of the revolution with an OK pose whose position is
+      // closest to the median position of the station's OK poses.
+      std::vector<const Rev*> ok;
+      for (size_t k = i; k < j; ++k)
+        if (HasPose(all[k].res.status)) ok.push_back(&all[k]);
       if (static_cast<int>(j - i) < opt.min_station_revolutions) {
         summary->transit_revolutions += static_cast<int>(j - i);
+      } else if (ok.empty()) {
+        summary->no_start_pose += static_cast<int>(j - i);
       } else {
+        Vec3 med;
+        for (int a = 0; a < 3; ++a) {
+          std::vector<double> v;
+          for (const Rev* r : ok) v.push_back(r->res.pose.T[a]);
+          std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+          med[a] = v[v.size() / 2];
+        }
+        const Rev* best = ok.front();
+        for (const Rev* r : ok)
+          if ((r->res.pose.T - med).norm() < (best->res.pose.T - med).norm()) best = r;
         PoseBlock b;
-        b.pose = good[i + (j - i) / 2].res.pose;
+        b.pose = best->res.pose;
         b.first_revolution = static_cast<int>(out->revolutions.size());
         b.revolutions = static_cast<int>(j - i);
         out->blocks.push_back(b);
-        for (size_t k = i; k < j; ++k) add_hits(good[k], static_cast<int>(out->blocks.size()) - 1, 0.0);
+        for (size_t k = i; k < j; ++k) add_hits(all[k], static_cast<int>(out->blocks.size()) - 1, 0.0);
       }
       i = j;
     }
   } else {
     // Moving: one pose block per revolution at its strobe; the twist from the
     // neighbouring revolutions' starting poses (held in the adjustment).
+    std::vector<Rev> good;
+    for (auto& r : all) {
+      if (HasPose(r.res.status))
+        good.push_back(std::move(r));
+      else
+        summary->no_start_pose++;
+    }
+    std::vector<Pose> poses;
+    std::vector<double> ts;
+    for (const auto& r : good) {
+      poses.push_back(r.res.pose);
+      ts.push_back((r.t0 - t_origin) * 1e-9);
+    }
     for (size_t k = 0; k < good.size(); ++k) {
-      const size_t a = k > 0 ? k - 1 : k, b = k + 1 < good.size() ? k + 1 : k;
       PoseBlock blk;
       blk.pose = good[k].res.pose;
-      const double dt = (good[b].t0 - good[a].t0) * 1e-9;
-      if (a != b && dt > 0 && dt < 0.2) {
-        blk.twist.v = (good[b].res.pose.T - good[a].res.pose.T) / dt;
-        blk.twist.w = so3::Log(good[b].res.pose.C * good[a].res.pose.C.transpose()) / dt;
-      }
+      blk.t_s = ts[k];
+      // The starting poses are single-revolution solutions with the starting
+      // (wrong) calibration: a wide window averages their scatter.
+      blk.twist = FitTwist(poses, ts, static_cast<int>(k), 8);
       blk.first_revolution = static_cast<int>(out->revolutions.size());
       blk.revolutions = 1;
       out->blocks.push_back(blk);

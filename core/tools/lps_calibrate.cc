@@ -72,7 +72,7 @@ int main(int argc, char** argv) {
   std::vector<int> hold;
   std::vector<std::string> distances;
   int tx_id = -1, min_station = 10, threads = 1, max_iter = 100;
-  double station_mm = 5, station_deg = 0.1, loss_scale = 3, outlier = 5;
+  double station_arcsec = 30, loss_scale = 3, outlier = 5;
   bool planes = false, quiet = false, one_pass = false;
   app.add_option("--config", config, "configuration YAML: starting values and survey marks (default: the reference)");
   app.add_option("--input,-i", input, "timing CSV of the calibration recording")->required();
@@ -96,9 +96,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"sparse_schur", "iterative_schur", "dense_schur"}));
   app.add_option("--threads", threads, "Ceres threads")->check(CLI::PositiveNumber);
   app.add_option("--max-iterations", max_iter, "Ceres iterations per pass")->check(CLI::PositiveNumber);
-  app.add_option("--station-tolerance-mm", station_mm, "stations: revolutions within this of a station's first belong to it")
+  app.add_option("--station-tolerance-arcsec", station_arcsec,
+                 "stations: revolutions whose hit angles stay within this of a station's first belong to it")
       ->check(CLI::PositiveNumber);
-  app.add_option("--station-tolerance-deg", station_deg, "stations: the same for the orientation")->check(CLI::PositiveNumber);
   app.add_option("--min-station-revolutions", min_station, "stations: shorter stations are transit, left out")
       ->check(CLI::PositiveNumber);
   app.add_option("--plugin-dir", plugin_dir, "solver plugin directory (starting poses)");
@@ -147,8 +147,7 @@ int main(int argc, char** argv) {
   ro.motion = motion == "moving" ? lps::calib::RecordingOptions::Motion::kMoving
                                  : lps::calib::RecordingOptions::Motion::kStations;
   ro.transmitter_id = tx_id;
-  ro.station_tolerance_m = station_mm * 1e-3;
-  ro.station_tolerance_rad = station_deg * lps::kDeg;
+  ro.station_tolerance_rad = station_arcsec * lps::kArcsec;
   ro.min_station_revolutions = min_station;
   lps::calib::CalibrationInput in;
   lps::calib::RecordingSummary rs;

@@ -48,7 +48,8 @@ struct HitObservation {
 
 struct PoseBlock {
   Pose pose;     // starting value, at the reference instant
-  Twist twist;   // held during the adjustment (zero at rest)
+  Twist twist;   // held during an adjustment (zero at rest); moving: refitted from the adjusted poses
+  double t_s = 0;  // reference instant (the strobe), s from the recording's first
   int first_revolution = 0, revolutions = 0;
 };
 
@@ -96,6 +97,12 @@ struct CalibrationOptions {
   double min_eigen_ratio = 1e-10;
   bool compute_covariance = true;   // sigma from ceres::Covariance
   bool two_pass = true;             // re-solve without the outlier hits of the first pass
+  // Moving (one revolution per pose block): after an adjustment, each block's
+  // twist is refitted from the adjusted poses of its neighbours (least-squares
+  // line over +-twist_window blocks less than 0.2 s apart) and the adjustment
+  // repeated, this many times.
+  int twist_refits = 2;
+  int twist_window = 3;
   std::function<void(const std::string&)> progress;  // one line per event (null: silent)
 
   bool IsValid(std::string* why) const;
@@ -170,6 +177,11 @@ struct CalibrationResult {
 
 CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions& opt);
 
+// The constant twist at block k fitted to the poses of blocks k-window .. k+window
+// less than max_gap_s from it (lines through pose k): v from the positions,
+// w from Log(C_i C_k^T). Zero without neighbours.
+Twist FitTwist(const std::vector<Pose>& poses, const std::vector<double>& t_s, int k, int window, double max_gap_s = 0.2);
+
 // ---------------------------------------------------------------------------
 // From a timing recording to CalibrationInput: angles from the timings, a
 // starting pose for every revolution from the transmitter's chain (or the
@@ -178,17 +190,17 @@ struct RecordingOptions {
   enum class Motion { kStations, kMoving };
   Motion motion = Motion::kStations;
   int transmitter_id = -1;             // -1: the only one in the configuration (error if several)
-  // Stations: consecutive revolutions whose starting poses stay within these
-  // of the station's first form one station.
-  double station_tolerance_m = 0.005;
-  double station_tolerance_rad = 0.1 * kDeg;
+  // Stations: consecutive revolutions whose hit angles stay within this of
+  // the station's first revolution (most receivers, both planes) form one
+  // station (at rest: the noise; moving at 0.2 m/s: minutes of arc per revolution).
+  double station_tolerance_rad = 30 * kArcsec;
   int min_station_revolutions = 10;    // shorter stations (transit) are left out
   std::string plugin_dir;              // "" = the configuration's, then the default
 };
 
 struct RecordingSummary {
   int revolutions_read = 0, revolutions_used = 0;
-  int no_start_pose = 0;        // the chain / tracker gave no OK pose
+  int no_start_pose = 0;        // fewer than 3 receivers, or no OK pose from the chain (moving; a whole station: stations)
   int transit_revolutions = 0;  // stations shorter than min_station_revolutions
   int hits_skipped = 0;
   std::vector<std::string> warnings;  // file:line: what (first 50)
@@ -203,6 +215,39 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
 // The input's survey after `hold`: those ids fixed, every other approximate
 // (free, or with its configured sigma). Empty `hold`: the configuration's.
 bool ApplyHold(const std::vector<int>& hold, CalibrationInput* in, std::string* error);
+
+// ---------------------------------------------------------------------------
+// Simulated calibration recordings (tests, bench/calibration; calibration_sim.cc).
+struct SimRecordingOptions {
+  enum class Path { kStations, kDrive };
+  Path path = Path::kStations;
+  int stations = 20;                 // kStations: random poses in lps::Volume ...
+  int revolutions_per_station = 30;  // ... each held for this many consecutive revolutions
+  double max_tilt = 10 * kDeg;       // pitch and roll of the station poses
+  int revolutions = 3600;            // kDrive: consecutive revolutions along DrivePath
+  double sigma = 2 * kArcsec;
+  double outlier_probability = 0;    // lps::SimOptions
+  uint64_t seed = 1;
+};
+// The drive of kDrive: a Lissajous figure through the volume (x 0.6-3.6,
+// y 0.9-5.3, z 0.55-1.75 m, up to 0.35 m/s), turning about its spin axis
+// once every 20 s, pitch and roll +-6 deg.
+Pose DrivePath(double t);
+// Timing rows as lps_sim writes them (first_line: the CSV line of the row);
+// truth poses at the strobes.
+std::vector<TimedRevolution> SimulateRecording(const TransmitterCalibration& truth_cal, const LandmarkMap& truth_map,
+                                               const SimRecordingOptions& o, std::vector<Pose>* truth = nullptr);
+
+struct Perturbation {
+  double landmark_max = 0.020;    // m: each landmark not held moves by a uniform length up to this, random direction
+  double normal = 0.05 * kDeg;    // rad: both normals tilted by this (plane 1 within its frame convention, a = 0)
+  double d = 0.5e-3;              // m: plane 2's offset (d1 is the frame's definition)
+  bool planes = true;
+  uint64_t seed = 1;
+};
+// `truth` with every landmark but `held` moved and marked survey: approximate
+// (held: fixed), and the first transmitter's planes perturbed.
+Config PerturbedConfig(const Config& truth, const std::vector<int>& held, const Perturbation& p);
 
 // ---------------------------------------------------------------------------
 // Outputs (calibration_report.cc).
