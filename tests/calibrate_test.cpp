@@ -95,9 +95,50 @@ TEST(Calibrate, RecoversLandmarksAndPlanesFromStations) {
   }
   EXPECT_EQ(r.res.planes[0].estimate.d, truth.transmitters[0].calib.planes[0].d);  // the frame's definition
   EXPECT_NEAR(r.res.final_.rms_sigma, 1.0, 0.1);
+  EXPECT_NEAR(r.res.chi2_per_dof, 1.0, 0.1);
   EXPECT_GT(r.res.initial.rms_sigma, 3.0);
   EXPECT_TRUE(r.res.outliers.empty());
   EXPECT_EQ(r.res.rank, r.res.calibration_dof);
+}
+
+// A drive (one pose per revolution, each hit at its own instant with the
+// revolution's twist): 600 revolutions (20 s) of DrivePath.
+TEST(Calibrate, RecoversLandmarksAndPlanesFromADrive) {
+  calib::SimRecordingOptions so;
+  so.path = calib::SimRecordingOptions::Path::kDrive;
+  so.revolutions = 600;
+  so.seed = 12;
+  calib::Perturbation pert;
+  pert.seed = 12;
+  CalibrationOptions co;
+  co.estimate_planes = true;
+  CalRun r = Calibrate(so, pert, co, kHeld, calib::RecordingOptions::Motion::kMoving);
+  ASSERT_TRUE(r.prepare_error.empty()) << r.prepare_error;
+  ASSERT_EQ(r.res.status, CalibrationStatus::kOk) << r.res.message;
+  EXPECT_GT(r.in.blocks.size(), 590u);
+  const Config& truth = test::ReferenceConfig();
+  double ss = 0;
+  for (const auto& e : r.res.landmarks) {
+    if (e.role == calib::LandmarkEstimate::Role::kFixed) continue;
+    const Vec3 t = truth.landmarks.Find(e.id)->p;
+    ss += (e.estimate - t).squaredNorm();
+    for (int k = 0; k < 3; ++k) EXPECT_LT(std::fabs(e.estimate[k] - t[k]), 5 * std::sqrt(e.cov(k, k))) << e.id << " " << k;
+  }
+  const double rms = std::sqrt(ss / 3);
+  std::printf("drive 600 revolutions: landmark RMS error %.4f mm\n", 1e3 * rms);
+  EXPECT_LT(rms, 0.15e-3);
+  for (int m = 0; m < 2; ++m) {
+    const Plane& t = truth.transmitters[0].calib.planes[m];
+    const auto& p = r.res.planes[m];
+    const double dn = NormalAngle(t, p.estimate) / kArcsec, dd = 1e3 * std::fabs(t.d - p.estimate.d);
+    std::printf("drive plane %d: normal error %.3f arcsec, d error %.4f mm; sigma %.3f arcsec, %.4f mm\n", m + 1, dn, dd,
+                p.sigma_normal / kArcsec, 1e3 * p.sigma_d);
+    EXPECT_LT(dn, 5 * p.sigma_normal / kArcsec + 1e-3);
+    EXPECT_LT(dd, 0.02);
+  }
+  // Each revolution's pose takes 6 of its 12 residuals: RMS ~ sqrt(1/2), chi2/dof ~ 1.
+  EXPECT_NEAR(r.res.chi2_per_dof, 1.0, 0.15);
+  EXPECT_NEAR(r.res.final_.rms_sigma, std::sqrt(0.5), 0.1);
 }
 
 // Sigma honesty: the landmark NEES (3 dof each) averaged over seeds and the
