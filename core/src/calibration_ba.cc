@@ -43,7 +43,8 @@ bool CalibrationOptions::IsValid(std::string* why) const {
     return fail("rejected_revolution_fraction must be in (0, 1]");
   if (!(rejected_receiver_fraction > 0 && rejected_receiver_fraction <= 1))
     return fail("rejected_receiver_fraction must be in (0, 1]");
-  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (max_iterations < 1 || intermediate_iterations < 1) return fail("max_iterations and intermediate_iterations must be >= 1");
+  if (twist_refits < 0 || twist_window < 1) return fail("twist_refits must be >= 0 and twist_window >= 1");
   if (!(function_tolerance >= 0 && gradient_tolerance >= 0 && parameter_tolerance >= 0))
     return fail("tolerances must be >= 0");
   if (num_threads < 1) return fail("num_threads must be >= 1");
@@ -140,7 +141,7 @@ using PoseManifold = ceres::ProductManifold<ceres::EigenQuaternionManifold, cere
 // Parameter storage and one ceres::Problem over it.
 struct Model {
   std::vector<std::array<double, 7>> poses;
-  std::vector<Twist> twists;  // per block, held in one adjustment
+  std::vector<BlockMotion> motion;  // per block, held in one adjustment
   std::map<int, std::array<double, 3>> L;  // by landmark id (every landmark seen or with a distance)
   double p1[2] = {0, 1}, n2[3] = {0, 0, 1}, d2 = 0;
   double cos_az1 = 1, sin_az1 = 0, d1 = 0;
@@ -203,12 +204,13 @@ void BuildProblem(const CalibrationInput& in, const CalibrationOptions& opt, con
   for (size_t i = 0; i < in.hits.size(); ++i) {
     if (!use_hit[i]) continue;
     const HitObservation& h = in.hits[i];
-    const Twist& tw = m->twists[h.block];
+    const BlockMotion& mo = m->motion[h.block];
     auto* f = new HitResidual;
     for (int k = 0; k < 2; ++k) {
+      const double t = h.dt[k], t2 = 0.5 * h.dt[k] * h.dt[k];
       f->theta[k] = h.theta[k];
-      f->R[k] = so3::Exp(-tw.w * h.dt[k]);
-      f->vdt[k] = tw.v * h.dt[k];
+      f->R[k] = so3::Exp(-(mo.twist.w * t + mo.ang_accel * t2));
+      f->vdt[k] = mo.twist.v * t + mo.accel * t2;
     }
     f->cos_az1 = m->cos_az1;
     f->sin_az1 = m->sin_az1;
@@ -510,7 +512,7 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   // Parameters at their starting values.
   Model m;
   m.poses.resize(in.blocks.size());
-  for (const auto& b : in.blocks) m.twists.push_back(b.twist);
+  for (const auto& b : in.blocks) m.motion.push_back({b.twist, b.accel, b.ang_accel});
   for (size_t b = 0; b < in.blocks.size(); ++b) {
     const Eigen::Quaterniond q = in.blocks[b].pose.Quaternion();
     m.poses[b] = {q.x(), q.y(), q.z(), q.w(), in.blocks[b].pose.T.x(), in.blocks[b].pose.T.y(), in.blocks[b].pose.T.z()};
@@ -571,7 +573,11 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   auto check_excitation = [&](CalibrationResult* out) -> bool {
     std::vector<double> pose_eig;
     const Eigen::MatrixXd S = ReducedInformation(in, opt, roles, lay, &m, &pose_eig);
+    std::vector<char> has_hits(in.blocks.size(), 0);
+    for (size_t i = 0; i < in.hits.size(); ++i)
+      if (m.hit_costs[i]) has_hits[in.hits[i].block] = 1;
     for (size_t b = 0; b < pose_eig.size(); ++b) {
+      if (!has_hits[b]) continue;  // every hit left out as an outlier: not in the adjustment
       if (!(pose_eig[b] > opt.min_eigen_ratio)) {
         std::set<int> rx;
         for (const auto& h : in.hits)
@@ -644,8 +650,9 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   ceres::Solver::Summary summary;
   const auto t_solve = Clock::now();
   int pass = 0;
-  auto solve = [&](const std::string& what) {
+  auto solve = [&](const std::string& what, bool last) {
     cb.pass = ++pass;
+    so.max_num_iterations = last ? opt.max_iterations : std::min(opt.max_iterations, opt.intermediate_iterations);
     ceres::Solve(so, m.problem.get(), &summary);
     res.iterations += static_cast<int>(summary.iterations.size());
     HitResiduals(in, &m, &r);
@@ -653,10 +660,11 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
     progress("pass " + std::to_string(pass) + " (" + what + "): residual RMS " + Fmt("%.3f", st.rms_sigma) +
              " sigma; " + summary.BriefReport());
   };
-  solve("starting twists");
   bool moving = false;
   for (const auto& b : in.blocks) moving |= b.revolutions == 1 && in.blocks.size() > 1;
-  for (int k = 0; k < opt.twist_refits && moving && summary.IsSolutionUsable(); ++k) {
+  const int refits = moving ? opt.twist_refits : 0;
+  solve("starting motion", refits == 0 && !opt.two_pass);
+  for (int k = 0; k < refits && summary.IsSolutionUsable(); ++k) {
     std::vector<Pose> poses(in.blocks.size());
     std::vector<double> ts(in.blocks.size());
     for (size_t b = 0; b < in.blocks.size(); ++b) {
@@ -665,9 +673,9 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
       ts[b] = in.blocks[b].t_s;
     }
     for (size_t b = 0; b < in.blocks.size(); ++b)
-      m.twists[b] = FitTwist(poses, ts, static_cast<int>(b), opt.twist_window);
+      m.motion[b] = FitMotion(poses, ts, static_cast<int>(b), opt.twist_window);
     BuildProblem(in, opt, roles, use, &m);
-    solve("twists refitted from the adjusted poses");
+    solve("motion refitted from the adjusted poses", k + 1 == refits && !opt.two_pass);
   }
   if (opt.two_pass && summary.IsSolutionUsable()) {
     // Leave out the outlier hits and solve again.
@@ -677,11 +685,24 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
         use[i] = 0;
         ++dropped;
       }
+    // A pose block left with fewer than 3 receivers is not determined: all of
+    // its hits go (its revolutions are reported as rejected).
+    std::vector<std::set<int>> left(in.blocks.size());
+    for (size_t i = 0; i < in.hits.size(); ++i)
+      if (use[i]) left[in.hits[i].block].insert(in.hits[i].receiver_id);
+    for (size_t i = 0; i < in.hits.size(); ++i)
+      if (use[i] && left[in.hits[i].block].size() < 3) {
+        use[i] = 0;
+        ++dropped;
+      }
     if (dropped > 0) {
       progress(std::to_string(dropped) + " receiver hits with a residual above " + Fmt("%.1f", opt.outlier_threshold) +
                " sigma left out");
       BuildProblem(in, opt, roles, use, &m);
-      solve("outliers left out");
+      solve("outliers left out", true);
+    } else if (pass > 0) {
+      // No outliers: the last pass is run to convergence.
+      solve("final", true);
     }
   }
   res.solve_seconds = Since(t_solve);
@@ -821,23 +842,40 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   return res;
 }
 
-Twist FitTwist(const std::vector<Pose>& poses, const std::vector<double>& t_s, int k, int window, double max_gap_s) {
-  Twist tw;
-  double s2 = 0;
-  Vec3 sv = Vec3::Zero(), sw = Vec3::Zero();
+BlockMotion FitMotion(const std::vector<Pose>& poses, const std::vector<double>& t_s, int k, int window,
+                      double max_gap_s) {
+  BlockMotion bm;
+  // Least squares of d_i = x tau_i + y tau_i^2 / 2 per axis.
+  double s2 = 0, s3 = 0, s4 = 0;
+  Vec3 p1 = Vec3::Zero(), p2 = Vec3::Zero(), r1 = Vec3::Zero(), r2 = Vec3::Zero();
+  int n_nb = 0;
   const int n = static_cast<int>(poses.size());
   for (int i = std::max(0, k - window); i <= std::min(n - 1, k + window); ++i) {
     const double tau = t_s[i] - t_s[k];
     if (i == k || std::fabs(tau) > max_gap_s) continue;
+    ++n_nb;
+    const double h = 0.5 * tau * tau;
     s2 += tau * tau;
-    sv += (poses[i].T - poses[k].T) * tau;
-    sw += so3::Log(poses[i].C * poses[k].C.transpose()) * tau;
+    s3 += tau * h;
+    s4 += h * h;
+    const Vec3 dp = poses[i].T - poses[k].T, dr = so3::Log(poses[i].C * poses[k].C.transpose());
+    p1 += dp * tau;
+    p2 += dp * h;
+    r1 += dr * tau;
+    r2 += dr * h;
   }
-  if (s2 > 0) {
-    tw.v = sv / s2;
-    tw.w = sw / s2;
+  if (n_nb == 0 || !(s2 > 0)) return bm;
+  const double det = s2 * s4 - s3 * s3;
+  if (n_nb >= 4 && det > 1e-12 * s2 * s4) {
+    bm.twist.v = (p1 * s4 - p2 * s3) / det;
+    bm.accel = (p2 * s2 - p1 * s3) / det;
+    bm.twist.w = (r1 * s4 - r2 * s3) / det;
+    bm.ang_accel = (r2 * s2 - r1 * s3) / det;
+  } else {
+    bm.twist.v = p1 / s2;
+    bm.twist.w = r1 / s2;
   }
-  return tw;
+  return bm;
 }
 
 bool ApplyHold(const std::vector<int>& hold, CalibrationInput* in, std::string* error) {
@@ -1048,8 +1086,11 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
       blk.pose = good[k].res.pose;
       blk.t_s = ts[k];
       // The starting poses are single-revolution solutions with the starting
-      // (wrong) calibration: a wide window averages their scatter.
-      blk.twist = FitTwist(poses, ts, static_cast<int>(k), 8);
+      // (wrong) calibration: a wide window (+-0.5 s) averages their scatter.
+      const BlockMotion bm = FitMotion(poses, ts, static_cast<int>(k), 15);
+      blk.twist = bm.twist;
+      blk.accel = bm.accel;
+      blk.ang_accel = bm.ang_accel;
       blk.first_revolution = static_cast<int>(out->revolutions.size());
       blk.revolutions = 1;
       out->blocks.push_back(blk);

@@ -48,7 +48,11 @@ struct HitObservation {
 
 struct PoseBlock {
   Pose pose;     // starting value, at the reference instant
-  Twist twist;   // held during an adjustment (zero at rest); moving: refitted from the adjusted poses
+  // Motion over the block's revolution, held during an adjustment (zero at
+  // rest; moving: refitted from the adjusted poses): T(t) = T0 + v t + a t^2 / 2,
+  // C(t) = Exp(w t + alpha t^2 / 2) C0, t from the reference instant.
+  Twist twist;
+  Vec3 accel = Vec3::Zero(), ang_accel = Vec3::Zero();
   double t_s = 0;  // reference instant (the strobe), s from the recording's first
   int first_revolution = 0, revolutions = 0;
 };
@@ -84,10 +88,11 @@ struct CalibrationOptions {
   double rejected_revolution_fraction = 0.5;  // this fraction of a revolution's hits outliers: revolution rejected
   double rejected_receiver_fraction = 0.05;   // ... of a receiver's hits: receiver flagged
   bool estimate_planes = false;
-  int max_iterations = 100;
-  double function_tolerance = 1e-12;
-  double gradient_tolerance = 1e-14;
-  double parameter_tolerance = 1e-12;
+  int max_iterations = 100;              // per pass (the last); the twist passes before it: intermediate_iterations
+  int intermediate_iterations = 25;
+  double function_tolerance = 1e-6;     // Ceres' defaults
+  double gradient_tolerance = 1e-10;
+  double parameter_tolerance = 1e-8;
   enum class LinearSolver { kSparseSchur, kIterativeSchur, kDenseSchur };
   LinearSolver linear_solver = LinearSolver::kSparseSchur;  // pose blocks eliminated first
   int num_threads = 1;
@@ -98,11 +103,11 @@ struct CalibrationOptions {
   bool compute_covariance = true;   // sigma from ceres::Covariance
   bool two_pass = true;             // re-solve without the outlier hits of the first pass
   // Moving (one revolution per pose block): after an adjustment, each block's
-  // twist is refitted from the adjusted poses of its neighbours (least-squares
-  // line over +-twist_window blocks less than 0.2 s apart) and the adjustment
-  // repeated, this many times.
+  // motion (twist and accelerations, FitMotion) is refitted from the adjusted
+  // poses of its neighbours (+-twist_window blocks within 1 s) and the
+  // adjustment repeated, this many times.
   int twist_refits = 2;
-  int twist_window = 3;
+  int twist_window = 15;  // 0.5 s either side: the starting poses scatter by up to a millimetre
   std::function<void(const std::string&)> progress;  // one line per event (null: silent)
 
   bool IsValid(std::string* why) const;
@@ -177,10 +182,16 @@ struct CalibrationResult {
 
 CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions& opt);
 
-// The constant twist at block k fitted to the poses of blocks k-window .. k+window
-// less than max_gap_s from it (lines through pose k): v from the positions,
-// w from Log(C_i C_k^T). Zero without neighbours.
-Twist FitTwist(const std::vector<Pose>& poses, const std::vector<double>& t_s, int k, int window, double max_gap_s = 0.2);
+// The motion at block k fitted to the poses of blocks k-window .. k+window
+// less than max_gap_s from it: quadratics through pose k in time, of the
+// positions (v, a) and of the rotation vectors Log(C_i C_k^T) (w, alpha);
+// lines when fewer than 4 neighbours, zero without any.
+struct BlockMotion {
+  Twist twist;
+  Vec3 accel = Vec3::Zero(), ang_accel = Vec3::Zero();
+};
+BlockMotion FitMotion(const std::vector<Pose>& poses, const std::vector<double>& t_s, int k, int window,
+                      double max_gap_s = 1.0);
 
 // ---------------------------------------------------------------------------
 // From a timing recording to CalibrationInput: angles from the timings, a

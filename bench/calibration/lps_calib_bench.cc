@@ -1,0 +1,306 @@
+// lps_calib_bench: the numbers of bench/calibration/REPORT.md (issue 17,
+// part 1). Simulates calibration recordings of the reference layout
+// (config/lps.yaml, landmarks 1, 3, 6 held) and of a 12-receiver room layout
+// (4 held) with lps::Simulator, starts from a perturbed configuration
+// (landmarks up to 20 mm, normals 0.05 deg, d2 0.5 mm), calibrates with
+// lps::calib::Calibrate and prints Markdown tables: landmark errors before
+// and after with sigma, plane errors, NEES over seeds, time, and the pose
+// error of the chain with the true, perturbed and calibrated configurations.
+// --write-dir also writes a recording and its starting configuration for
+// lps_calibrate (the tool's timing).
+#include <lps/calibration_ba.h>
+#include <lps/config.h>
+#include <lps/pipeline.h>
+#include <lps/plugin_host.h>
+#include <lps/simulator.h>
+
+#include <CLI/CLI.hpp>
+#include <yaml-cpp/yaml.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+namespace {
+
+using namespace lps;
+
+double NormalAngle(const Plane& a, const Plane& b) { return std::atan2(a.n.cross(b.n).norm(), a.n.dot(b.n)); }
+
+// 12 receivers on the walls of the 8 m x 6 m x 2.5 m room, facing the volume.
+Config RoomConfig(const Config& ref) {
+  Config c = ref;
+  LandmarkMap m;
+  const double pts[12][3] = {{7.8, 0.8, 1.2}, {7.8, 2.4, 2.2}, {7.8, 3.9, 0.9}, {7.8, 5.3, 1.9},
+                             {6.0, 5.9, 1.4}, {4.2, 5.9, 2.3}, {2.0, 5.9, 1.0}, {0.2, 4.6, 2.0},
+                             {0.2, 1.6, 1.3}, {2.2, 0.1, 2.2}, {4.4, 0.1, 1.1}, {6.2, 0.1, 2.0}};
+  for (int i = 0; i < 12; ++i) m.Add({i + 1, Vec3(pts[i][0], pts[i][1], pts[i][2])});
+  c.landmarks = m;
+  c.landmark_survey.clear();
+  for (int i = 1; i <= 12; ++i) c.landmark_survey[i] = LandmarkSurvey();
+  return c;
+}
+
+struct Case {
+  std::string name;
+  const Config* truth;
+  std::vector<int> held;
+  calib::SimRecordingOptions sim;
+  calib::RecordingOptions::Motion motion;
+};
+
+struct Outcome {
+  calib::CalibrationResult res;
+  Config start;
+  double prepare_s = 0;
+  int revolutions = 0;
+};
+
+Outcome RunCase(const Case& c, uint64_t seed, const PluginHost& host, bool planes) {
+  Outcome o;
+  calib::SimRecordingOptions so = c.sim;
+  so.seed = seed;
+  const auto revs = calib::SimulateRecording(c.truth->transmitters[0].calib, c.truth->landmarks, so);
+  calib::Perturbation p;
+  p.seed = seed;
+  o.start = calib::PerturbedConfig(*c.truth, c.held, p);
+  calib::RecordingOptions ro;
+  ro.motion = c.motion;
+  calib::CalibrationInput in;
+  calib::RecordingSummary rs;
+  std::string err;
+  const auto t0 = std::chrono::steady_clock::now();
+  if (!calib::PrepareRecording(revs, o.start, host, ro, c.name, &in, &rs, &err)) {
+    std::fprintf(stderr, "error: %s\n", err.c_str());
+    std::exit(1);
+  }
+  o.prepare_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  o.revolutions = static_cast<int>(in.revolutions.size());
+  calib::CalibrationOptions co;
+  co.estimate_planes = planes;
+  o.res = calib::Calibrate(in, co);
+  if (o.res.status != calib::CalibrationStatus::kOk)
+    std::fprintf(stderr, "%s seed %llu: %s: %s\n", c.name.c_str(), static_cast<unsigned long long>(seed),
+                 calib::ToString(o.res.status), o.res.message.c_str());
+  return o;
+}
+
+// Position RMS error (mm) of the chain on static random poses simulated with
+// the truth, solved with configuration `cfg`'s landmarks and planes.
+double PoseRmse(const Config& truth, const Config& cfg, const PluginHost& host, uint64_t seed, int n) {
+  SimOptions so;
+  so.seed = seed;
+  so.freeze_pose = true;
+  so.revolution_spacing_s = 10;
+  Simulator sim(truth.transmitters[0].calib, truth.landmarks, so);
+  std::mt19937_64 rng(seed + 5);
+  std::vector<Pose> poses;
+  for (int i = 0; i < n; ++i) poses.push_back(RandomPose(rng));
+  const auto revs = sim.RunPoses(poses);
+  Config c = cfg;
+  c.tracking.estimator = TrackingOptions::Estimator::kChain;
+  std::string err;
+  auto pipe = Pipeline::Create(host, c.transmitters[0], c, &err);
+  if (!pipe) {
+    std::fprintf(stderr, "error: %s\n", err.c_str());
+    std::exit(1);
+  }
+  double ss = 0;
+  int k = 0;
+  for (const auto& r : revs) {
+    std::vector<Observation> obs;
+    for (const auto& h : r.hits) {
+      Observation o;
+      o.receiver_id = h.receiver_id;
+      o.landmark = c.landmarks.Find(h.receiver_id)->p;
+      std::string e;
+      if (!TimingToAngles(h, c.transmitters[0].calib.omega, &o.theta[0], &o.theta[1], &e)) continue;
+      obs.push_back(o);
+    }
+    SolveResult res;
+    std::string st;
+    pipe->ResetTracking();
+    pipe->Solve(obs.data(), static_cast<int>(obs.size()), c.transmitters[0].calib.omega, 0, &res, &st);
+    if (!HasPose(res.status)) continue;
+    ss += (res.pose.T - r.truth.T).squaredNorm();
+    ++k;
+  }
+  return k ? 1e3 * std::sqrt(ss / k) : NAN;
+}
+
+Config Calibrated(const Config& start, const calib::CalibrationResult& r) {
+  Config c = start;
+  LandmarkMap m;
+  for (const auto& l : start.landmarks.all()) {
+    Landmark x = l;
+    if (const auto* e = r.Find(l.id)) x.p = e->estimate;
+    m.Add(x);
+  }
+  c.landmarks = m;
+  for (int k = 0; k < 2; ++k)
+    if (r.planes[k].estimated) c.transmitters[0].calib.planes[k] = r.planes[k].estimate;
+  return c;
+}
+
+void WriteRecording(const std::string& dir, const Config& truth, const Config& start, const std::string& ref_yaml,
+                    const calib::SimRecordingOptions& so) {
+  const auto revs = calib::SimulateRecording(truth.transmitters[0].calib, truth.landmarks, so);
+  std::ofstream t(dir + "/recording.csv");
+  t << "transmitter_id,sweep,receiver_id,t0_ns,t1_ns,t2_ns\n";
+  for (const auto& r : revs)
+    for (const auto& h : r.hits)
+      t << r.transmitter_id << "," << r.sweep << "," << h.receiver_id << "," << h.t0 << "," << h.t1 << "," << h.t2 << "\n";
+  YAML::Node root = YAML::Load(ref_yaml);
+  for (size_t i = 0; i < root["landmarks"].size(); ++i) {
+    YAML::Node l = root["landmarks"][i];
+    const int id = l["id"].as<int>();
+    const Vec3 p = start.landmarks.Find(id)->p;
+    char b[3][32];
+    for (int k = 0; k < 3; ++k) std::snprintf(b[k], sizeof b[k], "%.7f", p[k]);
+    l["x"] = b[0];
+    l["y"] = b[1];
+    l["z"] = b[2];
+    if (start.landmark_survey.at(id).kind == LandmarkSurvey::Kind::kApproximate) l["survey"] = "approximate";
+  }
+  for (int m = 0; m < 2; ++m) {
+    YAML::Node pl = root["transmitters"][0]["planes"][m];
+    const Plane& p = start.transmitters[0].calib.planes[m];
+    char b[4][32];
+    for (int k = 0; k < 3; ++k) std::snprintf(b[k], sizeof b[k], "%.10f", p.n[k]);
+    std::snprintf(b[3], sizeof b[3], "%.9f", p.d);
+    pl["a"] = b[0];
+    pl["b"] = b[1];
+    pl["c"] = b[2];
+    pl["d"] = b[3];
+  }
+  YAML::Emitter em;
+  em << root;
+  std::ofstream c(dir + "/start.yaml");
+  c << em.c_str() << "\n";
+  std::printf("wrote %s/recording.csv (%zu revolutions) and %s/start.yaml\n", dir.c_str(), revs.size(), dir.c_str());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"lps_calib_bench: calibration accuracy, sigma honesty and time (bench/calibration/REPORT.md)"};
+  std::string config = LPS_SOURCE_CONFIG, plugin_dir, write_dir;
+  int seeds = 5, drive = 3600, big = 10000;
+  bool room_layout = false;
+  app.add_option("--config", config, "reference configuration");
+  app.add_option("--plugin-dir", plugin_dir, "plugin directory");
+  app.add_option("--seeds", seeds, "seeds per case")->check(CLI::PositiveNumber);
+  app.add_option("--revolutions", drive, "revolutions of the drive")->check(CLI::PositiveNumber);
+  app.add_option("--big", big, "revolutions of the timing run (0: none)");
+  app.add_option("--write-dir", write_dir, "write a drive recording of --big revolutions and its start configuration");
+  app.add_flag("--room", room_layout, "also the 12-receiver room layout (4 held; does not converge yet, REPORT.md)");
+  CLI11_PARSE(app, argc, argv);
+  const Config ref = LoadConfig(config);
+  std::string ref_yaml;
+  {
+    std::ifstream f(config);
+    std::stringstream ss;
+    ss << f.rdbuf();
+    ref_yaml = ss.str();
+  }
+  PluginHost host;
+  std::string err;
+  if (!host.LoadDirectory(plugin_dir.empty() ? PluginHost::DefaultPluginDir() : plugin_dir, &err) && host.Available().empty()) {
+    std::fprintf(stderr, "error: %s\n", err.c_str());
+    return 1;
+  }
+  if (!write_dir.empty()) {
+    calib::SimRecordingOptions so;
+    so.path = calib::SimRecordingOptions::Path::kDrive;
+    so.revolutions = big;
+    so.seed = 1;
+    calib::Perturbation p;
+    WriteRecording(write_dir, ref, calib::PerturbedConfig(ref, {1, 3, 6}, p), ref_yaml, so);
+    return 0;
+  }
+  const Config room = RoomConfig(ref);
+  std::vector<Case> cases;
+  {
+    Case c{"reference, drive", &ref, {1, 3, 6}, {}, calib::RecordingOptions::Motion::kMoving};
+    c.sim.path = calib::SimRecordingOptions::Path::kDrive;
+    c.sim.revolutions = drive;
+    cases.push_back(c);
+    Case s{"reference, 100 stations x 10", &ref, {1, 3, 6}, {}, calib::RecordingOptions::Motion::kStations};
+    s.sim.stations = 100;
+    s.sim.revolutions_per_station = 10;
+    cases.push_back(s);
+    if (room_layout) {
+      Case r{"room 12, drive", &room, {1, 5, 8, 11}, {}, calib::RecordingOptions::Motion::kMoving};
+      r.sim.path = calib::SimRecordingOptions::Path::kDrive;
+      r.sim.revolutions = drive;
+      cases.push_back(r);
+    }
+  }
+  for (const auto& c : cases) {
+    std::printf("\n### %s (%d seeds; planes estimated; held: ", c.name.c_str(), seeds);
+    for (size_t i = 0; i < c.held.size(); ++i) std::printf("%s%d", i ? ", " : "", c.held[i]);
+    std::printf(")\n\n");
+    std::printf("| seed | revolutions | landmark RMS start mm | landmark RMS mm | max 5-sigma ratio | normal 1 err arcsec | "
+                "normal 2 err arcsec | sigma normal arcsec | d2 err mm | sigma d2 mm | chi2/dof | prepare s | calibrate s |\n");
+    std::printf("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+    double nees = 0;
+    int nn = 0;
+    std::vector<std::array<double, 4>> per_lm;  // id, before, after, sigma (first seed)
+    Outcome first;
+    for (int s = 1; s <= seeds; ++s) {
+      Outcome o = RunCase(c, static_cast<uint64_t>(s), host, true);
+      if (o.res.status != calib::CalibrationStatus::kOk) continue;
+      double ss = 0, ss0 = 0, worst = 0;
+      int k = 0;
+      for (const auto& e : o.res.landmarks) {
+        if (e.role == calib::LandmarkEstimate::Role::kFixed) continue;
+        const Vec3 t = c.truth->landmarks.Find(e.id)->p;
+        const Vec3 d = e.estimate - t;
+        ss += d.squaredNorm();
+        ss0 += (e.start - t).squaredNorm();
+        nees += d.dot(e.cov.ldlt().solve(d));
+        ++nn;
+        ++k;
+        for (int a = 0; a < 3; ++a) worst = std::max(worst, std::fabs(d[a]) / (5 * std::sqrt(e.cov(a, a))));
+        if (s == 1) per_lm.push_back({double(e.id), 1e3 * (e.start - t).norm(), 1e3 * d.norm(), 1e3 * std::sqrt(e.cov.trace())});
+      }
+      const auto& tp = c.truth->transmitters[0].calib.planes;
+      std::printf("| %d | %d | %.2f | %.4f | %.2f | %.2f | %.2f | %.2f | %.4f | %.4f | %.3f | %.2f | %.2f |\n", s,
+                  o.revolutions, 1e3 * std::sqrt(ss0 / k), 1e3 * std::sqrt(ss / k), worst,
+                  NormalAngle(tp[0], o.res.planes[0].estimate) / kArcsec, NormalAngle(tp[1], o.res.planes[1].estimate) / kArcsec,
+                  o.res.planes[1].sigma_normal / kArcsec, 1e3 * std::fabs(tp[1].d - o.res.planes[1].estimate.d),
+                  1e3 * o.res.planes[1].sigma_d, o.res.chi2_per_dof, o.prepare_s, o.res.total_seconds);
+      if (s == 1) first = o;
+      std::fflush(stdout);
+    }
+    std::printf("\nLandmark NEES (3 dof) averaged over %d estimates: **%.2f** (ideal 3; the issue asks within 30 %%).\n\n",
+                nn, nn ? nees / nn : 0.0);
+    std::printf("Seed 1, per landmark: error before -> after (sqrt of the covariance trace):\n\n| id | before mm | after mm | sigma mm |\n| ---: | ---: | ---: | ---: |\n");
+    for (const auto& l : per_lm) std::printf("| %d | %.2f | %.4f | %.4f |\n", int(l[0]), l[1], l[2], l[3]);
+    if (first.res.status == calib::CalibrationStatus::kOk) {
+      const Config cal = Calibrated(first.start, first.res);
+      const double e_true = PoseRmse(*c.truth, *c.truth, host, 77, 300);
+      const double e_start = PoseRmse(*c.truth, first.start, host, 77, 300);
+      const double e_cal = PoseRmse(*c.truth, cal, host, 77, 300);
+      std::printf("\nPose error of the chain (closed_form_3pt > ml_refine), 300 static random poses, position RMSE: "
+                  "true configuration %.3f mm, perturbed (start) %.3f mm, calibrated %.3f mm (ratio calibrated / true %.3f).\n",
+                  e_true, e_start, e_cal, e_cal / e_true);
+    }
+    std::fflush(stdout);
+  }
+  if (big > 0) {
+    Case c{"reference, drive (timing)", &ref, {1, 3, 6}, {}, calib::RecordingOptions::Motion::kMoving};
+    c.sim.path = calib::SimRecordingOptions::Path::kDrive;
+    c.sim.revolutions = big;
+    const Outcome o = RunCase(c, 1, host, true);
+    std::printf("\n### Time, %d revolutions of the drive, planes estimated (1 thread)\n\n", o.revolutions);
+    std::printf("starting poses (chain) %.2f s; calibration %.2f s (adjustment %.2f s, %d iterations in all passes, "
+                "covariance %.2f s); status %s\n",
+                o.prepare_s, o.res.total_seconds, o.res.solve_seconds, o.res.iterations, o.res.covariance_seconds,
+                calib::ToString(o.res.status));
+  }
+  return 0;
+}
