@@ -287,7 +287,7 @@ Eigen::MatrixXd ReducedInformation(const CalibrationInput& in, const Calibration
   Eigen::MatrixXd S = Eigen::MatrixXd::Zero(n, n);
   const int nb = static_cast<int>(in.blocks.size());
   std::vector<Mat6> Hpp(nb, Mat6::Zero());
-  std::vector<Eigen::MatrixXd> Hpc(nb, Eigen::MatrixXd::Zero(6, n));
+  std::vector<Eigen::MatrixXd> Hpc(nb, Eigen::MatrixXd::Zero(6, n)), Hcc(nb, Eigen::MatrixXd::Zero(n, n));
   Eigen::Matrix<double, 7, 6, Eigen::RowMajor> Pp;
   Eigen::Matrix<double, 2, 1> P1;
   Eigen::Matrix<double, 3, 2, Eigen::RowMajor> P2;
@@ -321,7 +321,7 @@ Eigen::MatrixXd ReducedInformation(const CalibrationInput& in, const Calibration
     }
     Hpp[h.block] += w * Jp.transpose() * Jp;
     Hpc[h.block] += w * Jp.transpose() * Jc;
-    S += w * Jc.transpose() * Jc;
+    Hcc[h.block] += w * Jc.transpose() * Jc;
   }
   pose_min_eig->assign(nb, 0);
   for (int b = 0; b < nb; ++b) {
@@ -329,7 +329,8 @@ Eigen::MatrixXd ReducedInformation(const CalibrationInput& in, const Calibration
     const Mat6 Hn = d.asDiagonal() * Hpp[b] * d.asDiagonal();
     Eigen::SelfAdjointEigenSolver<Mat6> es(Hn);
     (*pose_min_eig)[b] = Hpp[b].diagonal().minCoeff() > 0 ? es.eigenvalues()(0) / es.eigenvalues()(5) : 0;
-    if ((*pose_min_eig)[b] > opt.min_eigen_ratio) S -= Hpc[b].transpose() * Hpp[b].ldlt().solve(Hpc[b]);
+    // A block whose pose its hits do not determine contributes nothing.
+    if ((*pose_min_eig)[b] > opt.min_eigen_ratio) S += Hcc[b] - Hpc[b].transpose() * Hpp[b].ldlt().solve(Hpc[b]);
   }
   for (int id : roles.prior) {
     const Vec3 is = in.survey.at(id).sigma.cwiseInverse();
@@ -570,14 +571,15 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
 
   // Excitation, at the starting values: every pose block and the calibration
   // parameters (pose blocks eliminated) must be determined.
+  bool after_solve = false;  // then a pose block gone undetermined only drops out of the reduced matrix
   auto check_excitation = [&](CalibrationResult* out) -> bool {
     std::vector<double> pose_eig;
     const Eigen::MatrixXd S = ReducedInformation(in, opt, roles, lay, &m, &pose_eig);
     std::vector<char> has_hits(in.blocks.size(), 0);
     for (size_t i = 0; i < in.hits.size(); ++i)
       if (m.hit_costs[i]) has_hits[in.hits[i].block] = 1;
-    for (size_t b = 0; b < pose_eig.size(); ++b) {
-      if (!has_hits[b]) continue;  // every hit left out as an outlier: not in the adjustment
+    for (size_t b = 0; b < pose_eig.size() && !after_solve; ++b) {
+      if (!has_hits[b]) continue;  // every hit left out: not in the adjustment
       if (!(pose_eig[b] > opt.min_eigen_ratio)) {
         std::set<int> rx;
         for (const auto& h : in.hits)
@@ -611,6 +613,32 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
     }
     return true;
   };
+  {
+    // Pose blocks their own hits do not determine (a critical configuration
+    // of the receivers, a wrong starting pose) are left out and reported.
+    std::vector<double> pose_eig;
+    ReducedInformation(in, opt, roles, lay, &m, &pose_eig);
+    int dropped = 0;
+    for (size_t i = 0; i < in.hits.size(); ++i)
+      if (!(pose_eig[in.hits[i].block] > opt.min_eigen_ratio)) {
+        use[i] = 0;
+        ++dropped;
+      }
+    for (size_t b = 0; b < in.blocks.size(); ++b)
+      if (!(pose_eig[b] > opt.min_eigen_ratio))
+        for (int k = 0; k < in.blocks[b].revolutions; ++k)
+          res.undetermined_revolutions.push_back(in.revolutions[in.blocks[b].first_revolution + k].sweep);
+    if (2 * res.undetermined_revolutions.size() > in.revolutions.size())
+      return fail(CalibrationStatus::kInsufficientExcitation,
+                  std::to_string(res.undetermined_revolutions.size()) + " of " + std::to_string(in.revolutions.size()) +
+                      " revolutions are at poses their hits do not determine (fewer than 3 receivers in general "
+                      "position): record where more receivers are seen from different directions");
+    if (dropped > 0) {
+      progress(std::to_string(res.undetermined_revolutions.size()) +
+               " revolutions left out: their poses are not determined by their hits");
+      BuildProblem(in, opt, roles, use, &m);
+    }
+  }
   if (!check_excitation(&res)) {
     res.total_seconds = Since(t_start);
     return res;
@@ -786,6 +814,7 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
     return res;
   }
   // The solution must still be determined (a start can be, an end not).
+  after_solve = true;
   if (!check_excitation(&res)) {
     res.total_seconds = Since(t_start);
     return res;

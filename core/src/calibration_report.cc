@@ -134,6 +134,12 @@ std::string MarkdownReport(const CalibrationInput& in, const CalibrationResult& 
   if (r.flagged_receivers.empty()) o << "none";
   for (size_t i = 0; i < r.flagged_receivers.size(); ++i) o << (i ? ", " : "") << r.flagged_receivers[i];
   o << ".\n\n";
+  if (!r.undetermined_revolutions.empty()) {
+    o << r.undetermined_revolutions.size()
+      << " revolutions left out before the adjustment: their poses are not determined by their hits (sweeps:";
+    for (size_t i = 0; i < r.undetermined_revolutions.size() && i < 100; ++i) o << " " << r.undetermined_revolutions[i];
+    o << (r.undetermined_revolutions.size() > 100 ? " ...)" : ")") << ".\n\n";
+  }
   if (!r.rejected_revolutions.empty()) {
     o << "Rejected revolutions (sweeps):";
     for (size_t i = 0; i < r.rejected_revolutions.size() && i < 100; ++i) o << " " << r.rejected_revolutions[i];
@@ -207,6 +213,7 @@ std::string JsonReport(const CalibrationInput& in, const CalibrationResult& r, c
     j["outliers"].push_back(
         {{"sweep", o.sweep}, {"receiver", o.receiver_id}, {"plane", o.plane}, {"residual_sigma", o.residual_sigma}});
   j["rejected_revolutions"] = r.rejected_revolutions;
+  j["undetermined_revolutions"] = r.undetermined_revolutions;
   j["flagged_receivers"] = r.flagged_receivers;
   j["ceres"] = r.ceres_report;
   return j.dump(2) + "\n";

@@ -164,6 +164,7 @@ struct CalibrationResult {
   ResidualStats initial, final_;
   std::vector<OutlierHit> outliers;
   std::vector<int64_t> rejected_revolutions;  // sweeps
+  std::vector<int64_t> undetermined_revolutions;  // sweeps of pose blocks their hits do not determine (left out)
   std::vector<int> flagged_receivers;
   int revolutions = 0, blocks = 0, parameters = 0, residual_blocks = 0;
   int iterations = 0;
