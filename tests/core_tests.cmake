@@ -37,3 +37,8 @@ set_tests_properties(lps_sim_scenario_smoke PROPERTIES TIMEOUT 60
                      PASS_REGULAR_EXPRESSION "lps_sim: 140 revolutions, .* scenario gap_circle_0.5")
 lps_add_test(fuzz_regressions_test SOURCES fuzz_regressions_test.cpp)
 lps_add_test(calibrate_test SOURCES calibrate_test.cpp LIBS lps_calibration)
+# lps_calibrate on a short lps_sim drive: 2 held landmarks is a gauge error naming what is missing (exit status 1).
+add_test(NAME lps_calibrate_gauge_error
+         COMMAND sh -c "$<TARGET_FILE:lps_sim> --config ${PROJECT_SOURCE_DIR}/config/lps.yaml -n 120 --timing ${CMAKE_CURRENT_BINARY_DIR}/calib_gauge.csv >/dev/null && $<TARGET_FILE:lps_calibrate> --config ${PROJECT_SOURCE_DIR}/config/lps.yaml -i ${CMAKE_CURRENT_BINARY_DIR}/calib_gauge.csv --motion moving --hold 1,6 -q; echo exit=$?")
+set_tests_properties(lps_calibrate_gauge_error PROPERTIES TIMEOUT 60
+                     PASS_REGULAR_EXPRESSION "GAUGE_NOT_FIXED: gauge not fixed: 2 landmark.*held as surveyed \\(1, 6\\).*exit=1")

@@ -319,6 +319,9 @@ Eigen::MatrixXd ReducedInformation(const CalibrationInput& in, const Calibration
       m->loss->Evaluate(r[0] * r[0] + r[1] * r[1], rho);
       w = rho[1];
     }
+    // A hit at a singular point of the model (a receiver on the spin axis of
+    // a wrong starting pose) is left out of the matrix rather than poisoning it.
+    if (!Jp.allFinite() || !Jc.allFinite() || !std::isfinite(w)) continue;
     Hpp[h.block] += w * Jp.transpose() * Jp;
     Hpc[h.block] += w * Jp.transpose() * Jc;
     Hcc[h.block] += w * Jc.transpose() * Jc;
@@ -603,7 +606,8 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
     for (int i = 0; i < S.rows(); ++i)
       if (!(S(i, i) > 0)) {
         out->status = CalibrationStatus::kInsufficientExcitation;
-        out->message = lay.Name(i) + " does not affect any hit in " + src;
+        out->message = lay.Name(i) + " is not constrained by any hit left in the adjustment of " + src +
+                       " (no hits, or all of them in revolutions left out as undetermined or outliers)";
         return false;
       }
     if (out->rank < ev.size()) {

@@ -71,7 +71,7 @@ int main(int argc, char** argv) {
                                                       plugin_dir;
   std::vector<int> hold;
   std::vector<std::string> distances;
-  int tx_id = -1, min_station = 10, threads = 1, max_iter = 100;
+  int tx_id = -1, min_station = 10, threads = 1, max_iter = 100, motion_window = 15, motion_refits = 2;
   double station_arcsec = 30, loss_scale = 3, outlier = 5;
   bool planes = false, quiet = false, one_pass = false;
   app.add_option("--config", config, "configuration YAML: starting values and survey marks (default: the reference)");
@@ -82,6 +82,11 @@ int main(int argc, char** argv) {
   app.add_option("--transmitter", tx_id, "transmitter to calibrate (default: the only one configured)");
   app.add_option("--motion", motion, "stations: revolutions at rest at a set of stations; moving: one pose per revolution")
       ->check(CLI::IsMember({"stations", "moving"}));
+  app.add_option("--motion-window", motion_window,
+                 "moving: revolutions either side over which each revolution's motion is fitted")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--motion-refits", motion_refits, "moving: adjustments with the motion refitted from the adjusted poses")
+      ->check(CLI::NonNegativeNumber);
   app.add_flag("--planes", planes, "also estimate the two planes (plane 1: tilt; plane 2: normal and d)");
   app.add_option("--hold", hold, "landmark ids held as surveyed (fixed); every other is estimated (default: the "
                                  "configuration's survey marks)")
@@ -186,6 +191,8 @@ int main(int argc, char** argv) {
                                                   : lps::calib::CalibrationOptions::LinearSolver::kDenseSchur;
   o.num_threads = threads;
   o.max_iterations = max_iter;
+  o.twist_window = motion_window;
+  o.twist_refits = motion_refits;
   if (!quiet) o.progress = [](const std::string& s) { std::cerr << s << "\n"; };
   const lps::calib::CalibrationResult r = lps::calib::Calibrate(in, o);
 
