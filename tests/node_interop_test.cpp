@@ -335,6 +335,10 @@ TEST(NodeInterop, Ros2PoseMatchesDefaultAndSensorDataSubscribersAndCarriesThePos
     }
   }
   EXPECT_EQ(checked, ok);
+  // The writer counts a pose after its twist and /tf writes: the reader can
+  // see the pose first (it did under ASan). Bounded wait, then exact.
+  for (int i = 0; i < 200 && node.dds()->ros2()->poses_out() < static_cast<uint64_t>(ok); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_EQ(node.dds()->ros2()->poses_out(), static_cast<uint64_t>(ok));
 }
 
