@@ -282,7 +282,7 @@ ResidualStats Stats(const std::vector<std::array<double, 2>>& r, const std::vect
 // values, hits weighted by the robust loss (IRLS weight). Also the smallest
 // normalised eigenvalue of each pose block's own information.
 Eigen::MatrixXd ReducedInformation(const CalibrationInput& in, const CalibrationOptions& opt, const Roles& roles,
-                                   const Layout& lay, Model* m, std::vector<double>* pose_min_eig) {
+                                   const Layout& lay, Model* m, std::vector<double>* pose_min_eig, bool robust) {
   const int n = lay.size;
   Eigen::MatrixXd S = Eigen::MatrixXd::Zero(n, n);
   const int nb = static_cast<int>(in.blocks.size());
@@ -314,7 +314,7 @@ Eigen::MatrixXd ReducedInformation(const CalibrationInput& in, const Calibration
       Jc.col(lay.d2) = Jd2;
     }
     double w = 1;
-    if (m->loss) {
+    if (m->loss && robust) {
       double rho[3];
       m->loss->Evaluate(r[0] * r[0] + r[1] * r[1], rho);
       w = rho[1];
@@ -577,7 +577,9 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   bool after_solve = false;  // then a pose block gone undetermined only drops out of the reduced matrix
   auto check_excitation = [&](CalibrationResult* out) -> bool {
     std::vector<double> pose_eig;
-    const Eigen::MatrixXd S = ReducedInformation(in, opt, roles, lay, &m, &pose_eig);
+    // At the start the residuals are those of the wrong calibration: the
+    // geometry is checked with unit weights; at the solution, with the loss's.
+    const Eigen::MatrixXd S = ReducedInformation(in, opt, roles, lay, &m, &pose_eig, after_solve);
     std::vector<char> has_hits(in.blocks.size(), 0);
     for (size_t i = 0; i < in.hits.size(); ++i)
       if (m.hit_costs[i]) has_hits[in.hits[i].block] = 1;
@@ -621,7 +623,7 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
     // Pose blocks their own hits do not determine (a critical configuration
     // of the receivers, a wrong starting pose) are left out and reported.
     std::vector<double> pose_eig;
-    ReducedInformation(in, opt, roles, lay, &m, &pose_eig);
+    ReducedInformation(in, opt, roles, lay, &m, &pose_eig, false);
     int dropped = 0;
     for (size_t i = 0; i < in.hits.size(); ++i)
       if (!(pose_eig[in.hits[i].block] > opt.min_eigen_ratio)) {
