@@ -59,7 +59,7 @@ struct Outcome {
   int revolutions = 0;
 };
 
-Outcome RunCase(const Case& c, uint64_t seed, const PluginHost& host, bool planes) {
+Outcome RunCase(const Case& c, uint64_t seed, const PluginHost& host, bool planes, int max_iterations = 100) {
   Outcome o;
   calib::SimRecordingOptions so = c.sim;
   so.seed = seed;
@@ -81,6 +81,7 @@ Outcome RunCase(const Case& c, uint64_t seed, const PluginHost& host, bool plane
   o.revolutions = static_cast<int>(in.revolutions.size());
   calib::CalibrationOptions co;
   co.estimate_planes = planes;
+  co.max_iterations = max_iterations;
   o.res = calib::Calibrate(in, co);
   if (o.res.status != calib::CalibrationStatus::kOk)
     std::fprintf(stderr, "%s seed %llu: %s: %s\n", c.name.c_str(), static_cast<unsigned long long>(seed),
@@ -188,11 +189,13 @@ void WriteRecording(const std::string& dir, const Config& truth, const Config& s
 int main(int argc, char** argv) {
   CLI::App app{"lps_calib_bench: calibration accuracy, sigma honesty and time (bench/calibration/REPORT.md)"};
   std::string config = LPS_SOURCE_CONFIG, plugin_dir, write_dir;
-  int seeds = 5, drive = 3600, big = 10000;
+  int seeds = 5, drive = 3600, big = 10000, first_seed = 1, max_iterations = 100;
   bool room_layout = false;
   app.add_option("--config", config, "reference configuration");
   app.add_option("--plugin-dir", plugin_dir, "plugin directory");
   app.add_option("--seeds", seeds, "seeds per case")->check(CLI::PositiveNumber);
+  app.add_option("--first-seed", first_seed, "first seed")->check(CLI::PositiveNumber);
+  app.add_option("--max-iterations", max_iterations, "Ceres iterations of the last pass")->check(CLI::PositiveNumber);
   app.add_option("--revolutions", drive, "revolutions of the drive")->check(CLI::PositiveNumber);
   app.add_option("--big", big, "revolutions of the timing run (0: none)");
   app.add_option("--write-dir", write_dir, "write a drive recording of --big revolutions and its start configuration");
@@ -250,8 +253,8 @@ int main(int argc, char** argv) {
     int nn = 0;
     std::vector<std::array<double, 4>> per_lm;  // id, before, after, sigma (first seed)
     Outcome first;
-    for (int s = 1; s <= seeds; ++s) {
-      Outcome o = RunCase(c, static_cast<uint64_t>(s), host, true);
+    for (int s = first_seed; s < first_seed + seeds; ++s) {
+      Outcome o = RunCase(c, static_cast<uint64_t>(s), host, true, max_iterations);
       if (o.res.status != calib::CalibrationStatus::kOk) continue;
       double ss = 0, ss0 = 0, worst = 0;
       int k = 0;
@@ -265,7 +268,7 @@ int main(int argc, char** argv) {
         ++nn;
         ++k;
         for (int a = 0; a < 3; ++a) worst = std::max(worst, std::fabs(d[a]) / (5 * std::sqrt(e.cov(a, a))));
-        if (s == 1) per_lm.push_back({double(e.id), 1e3 * (e.start - t).norm(), 1e3 * d.norm(), 1e3 * std::sqrt(e.cov.trace())});
+        if (s == first_seed) per_lm.push_back({double(e.id), 1e3 * (e.start - t).norm(), 1e3 * d.norm(), 1e3 * std::sqrt(e.cov.trace())});
       }
       const auto& tp = c.truth->transmitters[0].calib.planes;
       std::printf("| %d | %d | %.2f | %.4f | %.2f | %.2f | %.2f | %.2f | %.4f | %.4f | %.3f | %.2f | %.2f |\n", s,
@@ -273,7 +276,7 @@ int main(int argc, char** argv) {
                   NormalAngle(tp[0], o.res.planes[0].estimate) / kArcsec, NormalAngle(tp[1], o.res.planes[1].estimate) / kArcsec,
                   o.res.planes[1].sigma_normal / kArcsec, 1e3 * std::fabs(tp[1].d - o.res.planes[1].estimate.d),
                   1e3 * o.res.planes[1].sigma_d, o.res.chi2_per_dof, o.prepare_s, o.res.total_seconds);
-      if (s == 1) first = o;
+      if (s == first_seed) first = o;
       std::fflush(stdout);
     }
     std::printf("\nLandmark NEES (3 dof) averaged over %d estimates: **%.2f** (ideal 3; the issue asks within 30 %%).\n\n",
