@@ -19,6 +19,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -82,6 +83,7 @@ Outcome RunCase(const Case& c, uint64_t seed, const PluginHost& host, bool plane
   calib::CalibrationOptions co;
   co.estimate_planes = planes;
   co.max_iterations = max_iterations;
+  if (std::getenv("LPS_CALIB_BENCH_VERBOSE")) co.progress = [](const std::string& m) { std::fprintf(stderr, "%s\n", m.c_str()); };
   o.res = calib::Calibrate(in, co);
   if (o.res.status != calib::CalibrationStatus::kOk)
     std::fprintf(stderr, "%s seed %llu: %s: %s\n", c.name.c_str(), static_cast<unsigned long long>(seed),

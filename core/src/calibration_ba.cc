@@ -14,6 +14,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <set>
 #include <sstream>
@@ -1103,13 +1104,41 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
   } else {
     // Moving: one pose block per revolution at its strobe; the twist from the
     // neighbouring revolutions' starting poses (held in the adjustment).
-    std::vector<Rev> good;
+    std::vector<Rev> ok;
     for (auto& r : all) {
       if (HasPose(r.res.status))
-        good.push_back(std::move(r));
+        ok.push_back(std::move(r));
       else
         summary->no_start_pose++;
     }
+    // A starting pose far from the median position of its +-5 neighbours is a
+    // wrong single-revolution solution (a mirror solution of the closed form,
+    // a poor geometry): left out, it would pull its neighbours' motion and
+    // the first passes of the adjustment.
+    std::vector<Rev> good;
+    for (size_t k = 0; k < ok.size(); ++k) {
+      Vec3 med = ok[k].res.pose.T;
+      std::vector<double> v[3];
+      for (size_t i = k >= 5 ? k - 5 : 0; i < std::min(ok.size(), k + 6); ++i)
+        if (i != k && std::llabs(ok[i].t0 - ok[k].t0) < 500000000LL)
+          for (int a = 0; a < 3; ++a) v[a].push_back(ok[i].res.pose.T[a]);
+      if (v[0].size() >= 4) {
+        for (int a = 0; a < 3; ++a) {
+          std::nth_element(v[a].begin(), v[a].begin() + v[a].size() / 2, v[a].end());
+          med[a] = v[a][v[a].size() / 2];
+        }
+      }
+      if ((ok[k].res.pose.T - med).norm() > opt.start_pose_outlier_m) {
+        summary->no_start_pose++;
+        warn(source + ":" + std::to_string(revs[ok[k].index].first_line) + ": sweep " +
+             std::to_string(revs[ok[k].index].sweep) + ": starting pose " +
+             std::to_string(1e3 * (ok[k].res.pose.T - med).norm()) +
+             " mm from its neighbours' median; revolution left out");
+        continue;
+      }
+      good.push_back(std::move(ok[k]));
+    }
+    ok.clear();
     std::vector<Pose> poses;
     std::vector<double> ts;
     for (const auto& r : good) {

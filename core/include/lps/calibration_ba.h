@@ -207,6 +207,9 @@ struct RecordingOptions {
   // station (at rest: the noise; moving at 0.2 m/s: minutes of arc per revolution).
   double station_tolerance_rad = 30 * kArcsec;
   int min_station_revolutions = 10;    // shorter stations (transit) are left out
+  // Moving: a revolution whose starting pose lies further than this from the
+  // median position of its +-5 neighbours is left out (a wrong solution).
+  double start_pose_outlier_m = 0.02;
   std::string plugin_dir;              // "" = the configuration's, then the default
 };
 
