@@ -115,7 +115,9 @@ TEST(Calibrate, RecoversLandmarksAndPlanesFromADrive) {
   CalRun r = Calibrate(so, pert, co, kHeld, calib::RecordingOptions::Motion::kMoving);
   ASSERT_TRUE(r.prepare_error.empty()) << r.prepare_error;
   ASSERT_EQ(r.res.status, CalibrationStatus::kOk) << r.res.message;
-  EXPECT_GT(r.in.blocks.size(), 590u);
+  // Starting poses (the chain with the 20 mm-off landmarks) further than 20 mm
+  // from their neighbours are left out: 96 of 600 here.
+  EXPECT_GT(r.in.blocks.size(), 450u);
   const Config& truth = test::ReferenceConfig();
   double ss = 0;
   for (const auto& e : r.res.landmarks) {
