@@ -14,6 +14,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <set>
 #include <sstream>
@@ -282,7 +283,7 @@ ResidualStats Stats(const std::vector<std::array<double, 2>>& r, const std::vect
 // values, hits weighted by the robust loss (IRLS weight). Also the smallest
 // normalised eigenvalue of each pose block's own information.
 Eigen::MatrixXd ReducedInformation(const CalibrationInput& in, const CalibrationOptions& opt, const Roles& roles,
-                                   const Layout& lay, Model* m, std::vector<double>* pose_min_eig) {
+                                   const Layout& lay, Model* m, std::vector<double>* pose_min_eig, bool robust) {
   const int n = lay.size;
   Eigen::MatrixXd S = Eigen::MatrixXd::Zero(n, n);
   const int nb = static_cast<int>(in.blocks.size());
@@ -314,7 +315,7 @@ Eigen::MatrixXd ReducedInformation(const CalibrationInput& in, const Calibration
       Jc.col(lay.d2) = Jd2;
     }
     double w = 1;
-    if (m->loss) {
+    if (m->loss && robust) {
       double rho[3];
       m->loss->Evaluate(r[0] * r[0] + r[1] * r[1], rho);
       w = rho[1];
@@ -577,7 +578,9 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   bool after_solve = false;  // then a pose block gone undetermined only drops out of the reduced matrix
   auto check_excitation = [&](CalibrationResult* out) -> bool {
     std::vector<double> pose_eig;
-    const Eigen::MatrixXd S = ReducedInformation(in, opt, roles, lay, &m, &pose_eig);
+    // At the start the residuals are those of the wrong calibration: the
+    // geometry is checked with unit weights; at the solution, with the loss's.
+    const Eigen::MatrixXd S = ReducedInformation(in, opt, roles, lay, &m, &pose_eig, after_solve);
     std::vector<char> has_hits(in.blocks.size(), 0);
     for (size_t i = 0; i < in.hits.size(); ++i)
       if (m.hit_costs[i]) has_hits[in.hits[i].block] = 1;
@@ -621,7 +624,7 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
     // Pose blocks their own hits do not determine (a critical configuration
     // of the receivers, a wrong starting pose) are left out and reported.
     std::vector<double> pose_eig;
-    ReducedInformation(in, opt, roles, lay, &m, &pose_eig);
+    ReducedInformation(in, opt, roles, lay, &m, &pose_eig, false);
     int dropped = 0;
     for (size_t i = 0; i < in.hits.size(); ++i)
       if (!(pose_eig[in.hits[i].block] > opt.min_eigen_ratio)) {
@@ -1101,13 +1104,41 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
   } else {
     // Moving: one pose block per revolution at its strobe; the twist from the
     // neighbouring revolutions' starting poses (held in the adjustment).
-    std::vector<Rev> good;
+    std::vector<Rev> ok;
     for (auto& r : all) {
       if (HasPose(r.res.status))
-        good.push_back(std::move(r));
+        ok.push_back(std::move(r));
       else
         summary->no_start_pose++;
     }
+    // A starting pose far from the median position of its +-5 neighbours is a
+    // wrong single-revolution solution (a mirror solution of the closed form,
+    // a poor geometry): left out, it would pull its neighbours' motion and
+    // the first passes of the adjustment.
+    std::vector<Rev> good;
+    for (size_t k = 0; k < ok.size(); ++k) {
+      Vec3 med = ok[k].res.pose.T;
+      std::vector<double> v[3];
+      for (size_t i = k >= 5 ? k - 5 : 0; i < std::min(ok.size(), k + 6); ++i)
+        if (i != k && std::llabs(ok[i].t0 - ok[k].t0) < 500000000LL)
+          for (int a = 0; a < 3; ++a) v[a].push_back(ok[i].res.pose.T[a]);
+      if (v[0].size() >= 4) {
+        for (int a = 0; a < 3; ++a) {
+          std::nth_element(v[a].begin(), v[a].begin() + v[a].size() / 2, v[a].end());
+          med[a] = v[a][v[a].size() / 2];
+        }
+      }
+      if ((ok[k].res.pose.T - med).norm() > opt.start_pose_outlier_m) {
+        summary->no_start_pose++;
+        warn(source + ":" + std::to_string(revs[ok[k].index].first_line) + ": sweep " +
+             std::to_string(revs[ok[k].index].sweep) + ": starting pose " +
+             std::to_string(1e3 * (ok[k].res.pose.T - med).norm()) +
+             " mm from its neighbours' median; revolution left out");
+        continue;
+      }
+      good.push_back(std::move(ok[k]));
+    }
+    ok.clear();
     std::vector<Pose> poses;
     std::vector<double> ts;
     for (const auto& r : good) {
