@@ -11,6 +11,7 @@ add_subdirectory(${PROJECT_SOURCE_DIR}/idl ${CMAKE_BINARY_DIR}/idl)
 # Non-DDS logic, testable without a participant.
 add_library(lps_node_core SHARED
   src/node_options.cc
+  src/security_options.cc
   src/validator.cc
   src/health.cc
   src/dispatcher.cc

@@ -6,6 +6,7 @@
 // node's health topic and this reader's own); --json prints it as JSON.
 #include <lps_node/dds_common.h>
 #include <lps_node/dds_qos.h>
+#include <lps_node/security_cli.h>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -199,6 +200,8 @@ int main(int argc, char** argv) {
   bool live = false;
   app.add_flag("--live", live, "print every pose even with --summary");
   app.add_flag("-q,--quiet", quiet, "do not print every pose");
+  SecurityFlags security;
+  AddSecurityFlags(app, &security);
   CLI11_PARSE(app, argc, argv);
   if (json) summary = true;
   std::signal(SIGINT, OnSignal);
@@ -208,6 +211,7 @@ int main(int argc, char** argv) {
   NodeOptions opt;
   try {
     cfg = LoadConfig(config);
+    security.Apply(&cfg);
     opt = ParseNodeOptions(cfg);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "%s\n", e.what());
@@ -274,6 +278,7 @@ int main(int argc, char** argv) {
       j["deadline_missed_requested_while_poses_arrived"] = store.live_health.requested_deadline_missed();
       j["deadline_missed_offered_while_poses_arrived"] = store.live_health.offered_deadline_missed();
     }
+    j["samples_in"] = h.samples_in();
     j["rejected"] = h.rejected();
     j["dropped_stale"] = h.dropped_stale();
     j["sweeps_missed"] = h.sweeps_missed();

@@ -7,6 +7,7 @@
 // the running chains stay), SIGINT/SIGTERM shut down cleanly.
 #include <lps_node/dds_node.h>
 #include <lps_node/node_core.h>
+#include <lps_node/security_cli.h>
 
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
@@ -26,6 +27,8 @@ int main(int argc, char** argv) {
   app.add_option("-c,--config", config, "configuration YAML (default: " + config + ")");
   app.add_option("-d,--domain", domain, "DDS domain id (overrides node.domain_id)");
   app.add_option("--log-level", level, "trace, debug, info, warn, error (overrides node.log_level)");
+  lps::node::SecurityFlags security;
+  lps::node::AddSecurityFlags(app, &security);
   CLI11_PARSE(app, argc, argv);
 
   // Signals are taken synchronously by the main thread only: block them
@@ -45,6 +48,7 @@ int main(int argc, char** argv) {
     if (!c->node.IsMap()) return;
     if (domain >= 0) c->node["domain_id"] = domain;
     if (!level.empty()) c->node["log_level"] = level;
+    security.Apply(c);
   };
   lps::Config cfg;
   lps::node::NodeOptions opt;

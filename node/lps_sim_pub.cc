@@ -7,6 +7,7 @@
 // (sweep numbers jump on resume), as when a hub link drops.
 #include <lps_node/dds_common.h>
 #include <lps_node/dds_qos.h>
+#include <lps_node/security_cli.h>
 #include <lps_node/sim_source.h>
 
 #include <CLI/CLI.hpp>
@@ -67,6 +68,8 @@ int main(int argc, char** argv) {
   app.add_option("--gyro-sigma", go.sigma, "gyro white noise per sample and axis, rad/s")->check(CLI::NonNegativeNumber);
   app.add_option("--gyro-bias", go.bias, "constant gyro bias, rad/s (along (2, -1, 2) / 3)");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
+  SecurityFlags security;
+  AddSecurityFlags(app, &security);
   CLI11_PARSE(app, argc, argv);
 
   std::signal(SIGINT, OnSignal);
@@ -77,6 +80,7 @@ int main(int argc, char** argv) {
   NodeOptions opt;
   try {
     cfg = LoadConfig(config);
+    security.Apply(&cfg);
     opt = ParseNodeOptions(cfg);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "%s\n", e.what());

@@ -10,6 +10,7 @@ PKGS=(
   libyaml-cpp-dev libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libcairo2-dev
+  openssl
 )
 missing=()
 for p in "${PKGS[@]}"; do

@@ -17,6 +17,7 @@ if(LPS_SANITIZE)
 endif()
 target_link_libraries(lps_bench_e2e PRIVATE lps::core lps::dds_types lps::warnings CLI11::CLI11
                       nlohmann_json::nlohmann_json)
+target_link_libraries(lps_bench_e2e PRIVATE lps::node_core)  # DDS Security options (+sec cases)
 add_dependencies(lps_bench_e2e lps_bench_echo)
 if(TARGET lps_node)
   add_dependencies(lps_bench_e2e lps_node)

@@ -23,6 +23,8 @@
 #include <cstdio>
 #include <ctime>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace lps::bench {
 
@@ -53,16 +55,21 @@ struct Dds {
   std::string qos_file;
 
   // qos_file "" = Fast DDS defaults. Profiles missing from the file fall back to defaults.
-  bool Create(int domain, const std::string& qos, const std::string& prefix, std::string* error) {
+  // properties: added to the participant's (DDS Security: lps::node::SecurityProperties).
+  bool Create(int domain, const std::string& qos, const std::string& prefix, std::string* error,
+              const std::vector<std::pair<std::string, std::string>>& properties = {}) {
     auto* f = fdds::DomainParticipantFactory::get_instance();
     qos_file = qos;
     if (!qos.empty() && f->load_XML_profiles_file(qos) != ReturnCode_t::RETCODE_OK) {
       *error = "cannot load QoS profiles " + qos;
       return false;
     }
-    if (!qos.empty()) participant = f->create_participant_with_profile(domain, "lps_participant");
-    if (!participant) participant = f->create_participant(domain, fdds::PARTICIPANT_QOS_DEFAULT);
-    if (!participant) return *error = "cannot create participant", false;
+    fdds::DomainParticipantQos pq = fdds::PARTICIPANT_QOS_DEFAULT;
+    if (!qos.empty() && f->get_participant_qos_from_profile("lps_participant", pq) != ReturnCode_t::RETCODE_OK)
+      pq = fdds::PARTICIPANT_QOS_DEFAULT;
+    for (const auto& [k, v] : properties) pq.properties().properties().emplace_back(k, v);
+    participant = f->create_participant(domain, pq);
+    if (!participant) return *error = "cannot create participant" + std::string(properties.empty() ? "" : " (with DDS Security: see Fast DDS's log)"), false;
     timing_type.register_type(participant);
     pose_type.register_type(participant);
     timing = participant->create_topic(prefix + "timing", timing_type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);

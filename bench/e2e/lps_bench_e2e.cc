@@ -28,10 +28,14 @@
 //
 //   lps_bench_e2e --case echo:1:30:30 --case node:1:30:30 --out e2e.json --md e2e.md
 //   lps_bench_e2e --search node:5           # highest 1-transmitter rate, no loss, <= 1 % late
+//   lps_bench_e2e --security PKI --case node:1:30:30 --case node+sec:1:30:30   # DDS Security's cost
+//     (PKI: a scripts/make_demo_pki.sh directory; +sec: the node with the node identity, the driver with the
+//     bench identity; bench/e2e/SECURITY.md)
 #include "e2e_dds.h"
 
 #include <lps/config.h>
 #include <lps/simulator.h>
+#include <lps_node/security_options.h>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -65,6 +69,7 @@ struct Options {
   std::string estimator;  // tracking.estimator override: tracker | chain ("" = the configuration's)
   double prewarm = -1;   // node.prewarm_lead_s override (< 0 = the configuration's)
   std::string label;
+  std::string security;  // a make_demo_pki.sh directory, for the +sec cases
   int domain = 77;
   bool moving = true, echo_waitset = false;
   double warmup_s = 1.0, drain_s = 1.0;
@@ -76,9 +81,10 @@ struct Spec {
   int ntx = 1;
   double rate = 30;
   double duration = 10;
+  bool secure = false;  // DDS Security on for the driver and the node (--security)
   std::string Name() const {
     std::ostringstream s;
-    s << target << (chain.empty() ? "" : "/" + chain) << " " << ntx << "tx@" << rate << "Hz " << duration << "s";
+    s << target << (chain.empty() ? "" : "/" + chain) << (secure ? "+sec" : "") << " " << ntx << "tx@" << rate << "Hz " << duration << "s";
     return s.str();
   }
 };
@@ -272,6 +278,18 @@ std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& 
   if (!o.dispatch.empty()) node["dispatch"] = o.dispatch;
   if (o.prewarm >= 0) node["prewarm_lead_s"] = o.prewarm;
   node["topic_prefix"] = o.prefix;
+  if (s.secure) {
+    YAML::Node sec(YAML::NodeType::Map);
+    sec["identity_ca"] = o.security + "/identity_ca.pem";
+    sec["identity_certificate"] = o.security + "/node/cert.pem";
+    sec["private_key"] = o.security + "/node/key.pem";
+    sec["permissions_ca"] = o.security + "/permissions_ca.pem";
+    sec["governance"] = o.security + "/governance.p7s";
+    sec["permissions"] = o.security + "/node/permissions.p7s";
+    node["security"] = sec;
+  } else {
+    node.remove("security");
+  }
   root["node"] = node;
   YAML::Emitter e;
   e << root;
@@ -360,13 +378,28 @@ double Pct(std::vector<int64_t>& v, double q) {
 Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int index) {
   Result res;
   res.spec = s;
-  const std::string tag = (o.label.empty() ? "" : o.label + "_") + s.target + (s.chain.empty() ? "" : "_chain") + "_" + std::to_string(s.ntx) + "tx_" + std::to_string(static_cast<int>(s.rate)) +
+  const std::string tag = (o.label.empty() ? "" : o.label + "_") + s.target + (s.chain.empty() ? "" : "_chain") +
+                          (s.secure ? "_sec" : "") + "_" + std::to_string(s.ntx) + "tx_" + std::to_string(static_cast<int>(s.rate)) +
                           "hz_" + std::to_string(index);
   const auto tracks = Simulate(cfg, s.ntx, s.rate, o.moving);
 
   Dds d;
   std::string err;
-  if (!d.Create(o.domain, o.qos, o.prefix, &err)) {
+  lps::node::SecurityOptions sec;  // the driver's identity: the demo PKI's bench (publishes timing, reads pose)
+  if (s.secure) {
+    sec.enabled = true;
+    sec.identity_ca = o.security + "/identity_ca.pem";
+    sec.identity_certificate = o.security + "/bench/cert.pem";
+    sec.private_key = o.security + "/bench/key.pem";
+    sec.permissions_ca = o.security + "/permissions_ca.pem";
+    sec.governance = o.security + "/governance.p7s";
+    sec.permissions = o.security + "/bench/permissions.p7s";
+    if (const std::string e = lps::node::CheckSecurityFiles(sec); !e.empty()) {
+      res.error = "--security " + o.security + ": " + e;
+      return res;
+    }
+  }
+  if (!d.Create(o.domain, o.qos, o.prefix, &err, lps::node::SecurityProperties(sec))) {
     res.error = err;
     return res;
   }
@@ -541,7 +574,7 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
 }
 
 json ToJson(const Result& r) {
-  return {{"target", r.spec.target}, {"chain_override", r.spec.chain},   {"transmitters", r.spec.ntx}, {"rate_hz", r.spec.rate},
+  return {{"target", r.spec.target}, {"security", r.spec.secure}, {"chain_override", r.spec.chain},   {"transmitters", r.spec.ntx}, {"rate_hz", r.spec.rate},
           {"duration_s", r.spec.duration}, {"ok", r.ok},             {"error", r.error},
           {"published", r.published},  {"received", r.received},     {"lost", r.lost},
           {"late", r.late},            {"deadline_missed", r.deadline_missed},
@@ -612,9 +645,14 @@ bool ParseSpec(const std::string& text, Spec* s) {
   std::string x;
   while (std::getline(ss, x, ':')) f.push_back(x);
   if (f.size() != 4) return false;
+  if (f[0].size() > 4 && f[0].compare(f[0].size() - 4, 4, "+sec") == 0) {
+    s->secure = true;
+    f[0].resize(f[0].size() - 4);
+  }
   const size_t slash = f[0].find('/');
   if (slash != std::string::npos) s->chain = f[0].substr(slash + 1), f[0] = f[0].substr(0, slash);
   if (f[0] != "node" && f[0] != "echo") return false;
+  if (s->secure && f[0] != "node") return false;  // the echo baseline has no security flags
   try {
     s->target = f[0];
     s->ntx = std::stoi(f[1]);
@@ -663,6 +701,9 @@ int main(int argc, char** argv) {
   app.add_option("--out", o.out, "JSON results file");
   app.add_option("--md", o.md, "Markdown table file");
   app.add_option("--logdir", o.logdir, "directory for target logs and generated configs");
+  app.add_option("--security", o.security,
+                 "a scripts/make_demo_pki.sh directory: cases TARGET+sec (node+sec, node/CHAIN+sec) run the node "
+                 "with its node identity and the driver with its bench identity");
   app.add_option("--label", o.label, "free text stored in the JSON (e.g. the profile variant)");
   app.add_option("--node", o.node_exe, "lps_node executable");
   app.add_option("--echo", o.echo_exe, "lps_bench_echo executable");
@@ -678,6 +719,7 @@ int main(int argc, char** argv) {
   o.qos = Abs(o.qos);
   o.config = Abs(o.config);
   o.logdir = Abs(o.logdir);
+  o.security = Abs(o.security);
   {
     std::error_code ec;
     std::filesystem::create_directories(o.logdir, ec);
@@ -698,6 +740,10 @@ int main(int argc, char** argv) {
     Spec s;
     if (!ParseSpec(c, &s)) {
       std::fprintf(stderr, "lps_bench_e2e: bad --case '%s' (TARGET:TRANSMITTERS:RATE_HZ:SECONDS)\n", c.c_str());
+      return 2;
+    }
+    if (s.secure && o.security.empty()) {
+      std::fprintf(stderr, "lps_bench_e2e: --case '%s' needs --security PKI_DIR (scripts/make_demo_pki.sh)\n", c.c_str());
       return 2;
     }
     specs.push_back(s);
@@ -760,7 +806,7 @@ int main(int argc, char** argv) {
   }
 
   json j = {{"cpu", CpuModel()}, {"qos", o.qos.empty() ? "(Fast DDS defaults)" : o.qos}, {"recv", o.recv},
-            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"dispatch", o.dispatch}, {"estimator", o.estimator}, {"prewarm", o.prewarm}, {"cases", json::array()},
+            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"dispatch", o.dispatch}, {"estimator", o.estimator}, {"prewarm", o.prewarm}, {"security_pki", o.security}, {"cases", json::array()},
             {"searches", searches}};
   for (const auto& r : results) j["cases"].push_back(ToJson(r));
   if (!o.out.empty()) std::ofstream(o.out) << j.dump(2) << "\n";

@@ -1,12 +1,15 @@
 #include <lps_node/dds_common.h>
 
+#include <fastdds/dds/log/Log.hpp>
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
+#include <fastrtps/config.h>
 #include <fastrtps/xmlparser/XMLProfileManager.h>
 
 #include <spdlog/spdlog.h>
 
 #include <chrono>
+#include <deque>
 #include <mutex>
 #include <set>
 
@@ -32,6 +35,51 @@ bool LoadQosProfiles(const std::string& file, std::string* error) {
   loaded.insert(file);
   return true;
 }
+
+namespace {
+
+// Keeps Fast DDS's last SECURITY-category errors (its log thread calls
+// Consume), so that a participant refused by the security plugins gets an
+// error that says why, beside Fast DDS's own stdout line. Registered once,
+// the first time a secure participant is created; Fast DDS owns it.
+class SecurityLogTail : public eprosima::fastdds::dds::LogConsumer {
+ public:
+  static SecurityLogTail* Get() {
+    static SecurityLogTail* tail = [] {
+      auto* t = new SecurityLogTail();
+      eprosima::fastdds::dds::Log::RegisterConsumer(std::unique_ptr<eprosima::fastdds::dds::LogConsumer>(t));
+      return t;
+    }();
+    return tail;
+  }
+  void Consume(const eprosima::fastdds::dds::Log::Entry& e) override {
+    if (e.kind != eprosima::fastdds::dds::Log::Kind::Error) return;
+    const std::string cat = e.context.category ? e.context.category : "";
+    if (cat.find("SECURITY") == std::string::npos) return;
+    std::lock_guard<std::mutex> l(m_);
+    lines_.push_back(e.message);
+    if (lines_.size() > 4) lines_.pop_front();
+  }
+  void Clear() {
+    eprosima::fastdds::dds::Log::Flush();
+    std::lock_guard<std::mutex> l(m_);
+    lines_.clear();
+  }
+  std::string Take() {
+    eprosima::fastdds::dds::Log::Flush();
+    std::lock_guard<std::mutex> l(m_);
+    std::string s;
+    for (const auto& x : lines_) s += (s.empty() ? "" : "; ") + x;
+    lines_.clear();
+    return s;
+  }
+
+ private:
+  std::mutex m_;
+  std::deque<std::string> lines_;
+};
+
+}  // namespace
 
 class LpsParticipant::DiscoveryLog : public dds::DomainParticipantListener {
  public:
@@ -62,14 +110,42 @@ std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, c
   if (f->get_participant_qos_from_profile(opt.profiles.participant, pq) != ReturnCode_t::RETCODE_OK)
     pq = dds::PARTICIPANT_QOS_DEFAULT;
   pq.name(name);
+  const SecurityOptions& sec = opt.security;
+  if (sec.enabled) {
+#if !HAVE_SECURITY
+    *error = "node.security is enabled but this Fast DDS was built without DDS Security (HAVE_SECURITY 0): "
+             "install a Fast DDS with security (Debian's libfastrtps2.9 has it)";
+    return nullptr;
+#endif
+    if (const std::string e = CheckSecurityFiles(sec); !e.empty()) {
+      *error = e;
+      return nullptr;
+    }
+    for (const auto& [k, v] : SecurityProperties(sec)) pq.properties().properties().emplace_back(k, v);
+    SecurityLogTail::Get()->Clear();
+  }
   p->discovery_log_ = std::make_unique<DiscoveryLog>();
   p->discovery_log_->writer_discovered_ = std::move(writer_discovered);
   p->participant_ = f->create_participant(static_cast<dds::DomainId_t>(opt.domain_id), pq, p->discovery_log_.get(),
                                           dds::StatusMask::none());
   if (!p->participant_) {
     *error = "cannot create a DDS participant on domain " + std::to_string(opt.domain_id);
+    if (sec.enabled) {
+      const std::string why = SecurityLogTail::Get()->Take();
+      *error += " with DDS Security (plugins PKI-DH, Access-Permissions, AES-GCM-GMAC; identity " +
+                sec.identity_certificate + ", permissions " + sec.permissions + "): " +
+                (why.empty() ? std::string("the security plugins refused it or are missing (Fast DDS's log above)")
+                             : "Fast DDS says: " + why) +
+                ". Check that identity_certificate is signed by identity_ca and private_key is its key, that "
+                "governance and permissions are signed by permissions_ca, and that the permissions grant this "
+                "certificate's subject domain " + std::to_string(opt.domain_id) + " (docs/security.md)";
+    }
     return nullptr;
   }
+  if (sec.enabled) p->permissions_ = sec.permissions;
+  if (sec.enabled)
+    spdlog::info("DDS Security on for participant {}: identity {}, permissions {}", name, sec.identity_certificate,
+                 sec.permissions);
   struct T {
     dds::TypeSupport ts;
     std::string topic;
@@ -115,7 +191,12 @@ dds::DataWriter* LpsParticipant::CreateWriter(dds::Topic* topic, const std::stri
     return nullptr;
   }
   dds::DataWriter* w = pub_->create_datawriter(topic, q, l, mask);
-  if (!w) *error = "cannot create a writer on " + topic->get_name() + " with profile " + profile;
+  if (!w) {
+    *error = "cannot create a writer on " + topic->get_name() + " with profile " + profile;
+    if (!permissions_.empty())
+      *error += " (DDS Security: the permissions " + permissions_ + " must allow publishing " + topic->get_name() +
+                " and the governance must have a rule for it)";
+  }
   return w;
 }
 
@@ -128,7 +209,12 @@ dds::DataReader* LpsParticipant::CreateReader(dds::TopicDescription* topic, cons
     return nullptr;
   }
   dds::DataReader* r = sub_->create_datareader(topic, q, l, mask);
-  if (!r) *error = "cannot create a reader on " + topic->get_name() + " with profile " + profile;
+  if (!r) {
+    *error = "cannot create a reader on " + topic->get_name() + " with profile " + profile;
+    if (!permissions_.empty())
+      *error += " (DDS Security: the permissions " + permissions_ + " must allow subscribing " + topic->get_name() +
+                " and the governance must have a rule for it)";
+  }
   return r;
 }
 
@@ -142,7 +228,9 @@ dds::DataWriter* LpsParticipant::CreateRateWriter(const std::string& profile, st
     q.history().depth = 16;
   }
   dds::DataWriter* w = pub_->create_datawriter(rate_, q, nullptr, dds::StatusMask::none());
-  if (!w) *error = "cannot create a writer on " + rate_->get_name();
+  if (!w)
+    *error = "cannot create a writer on " + rate_->get_name() +
+             (permissions_.empty() ? "" : " (DDS Security: do the permissions " + permissions_ + " allow publishing it?)");
   return w;
 }
 
@@ -157,7 +245,9 @@ dds::DataReader* LpsParticipant::CreateRateReader(dds::TopicDescription* topic, 
     q.history().depth = 16;
   }
   dds::DataReader* r = sub_->create_datareader(topic, q, l, dds::StatusMask::all());
-  if (!r) *error = "cannot create a reader on " + topic->get_name();
+  if (!r)
+    *error = "cannot create a reader on " + topic->get_name() +
+             (permissions_.empty() ? "" : " (DDS Security: do the permissions " + permissions_ + " allow subscribing it?)");
   return r;
 }
 

@@ -200,7 +200,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
     CheckKeys(cfg, n, "",
               {"name", "domain_id", "topic_prefix", "qos_file", "profiles", "dispatch", "queue_depth", "max_hits",
                "max_strobe_spread_ns", "health_period_s", "timing_deadline_s", "prewarm_lead_s", "max_rate_factor",
-               "rate_input", "log_level", "ros2"});
+               "rate_input", "log_level", "ros2", "security"});
     if (n["name"]) {
       o.name = Str(cfg, n["name"], "name");
       if (o.name.empty() || o.name.size() > 63) Fail(cfg, n["name"], "name", "must be 1-63 characters");
@@ -265,6 +265,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
     }
   }
   if (n.IsDefined() && n.IsMap() && n["ros2"]) ParseRos2(cfg, n["ros2"], &o.ros2);
+  if (n.IsDefined() && n.IsMap() && n["security"]) ParseSecurityOptions(cfg, n["security"], base, &o.security);
   if (!have_qos && !base.empty()) {
     std::error_code ec;
     const fs::path beside = base / "lps_qos.xml";

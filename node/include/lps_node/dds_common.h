@@ -81,6 +81,7 @@ class LpsParticipant {
   dds::Publisher* pub_ = nullptr;
   dds::Subscriber* sub_ = nullptr;
   dds::Topic *timing_ = nullptr, *pose_ = nullptr, *health_ = nullptr, *truth_ = nullptr, *rate_ = nullptr;
+  std::string permissions_;  // with DDS Security: the permissions file, named when an entity is refused
 };
 
 // Conversions.

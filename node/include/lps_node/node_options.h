@@ -24,9 +24,11 @@
 //       child_frame_id: lps_tx{id}   # the transmitter's frame ({id}: its id) in /tf
 //       publish_twist: true          # TwistWithCovarianceStamped when the estimator has a twist
 //       publish_tf: false            # tf2_msgs/TFMessage on /tf
+//     security: {...}                # optional: DDS Security (lps_node/security_options.h, docs/security.md)
 #pragma once
 
 #include <lps/config.h>
+#include <lps_node/security_options.h>
 
 #include <cstdint>
 #include <string>
@@ -115,6 +117,7 @@ struct NodeOptions {
   bool rate_input = true;
   std::string log_level = "info";
   Ros2Options ros2;
+  SecurityOptions security;  // node.security (issue 16): DDS Security for every LpsParticipant
 
   std::string TimingTopic() const { return topic_prefix + "timing"; }
   std::string PoseTopic() const { return topic_prefix + "pose"; }
