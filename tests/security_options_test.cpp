@@ -112,12 +112,12 @@ TEST_F(SecurityOptionsTest, PropertiesSwitchOnTheThreeBuiltinPlugins) {
   EXPECT_EQ(p["dds.sec.auth.plugin"], "builtin.PKI-DH");
   EXPECT_EQ(p["dds.sec.access.plugin"], "builtin.Access-Permissions");
   EXPECT_EQ(p["dds.sec.crypto.plugin"], "builtin.AES-GCM-GMAC");
-  EXPECT_EQ(p["dds.sec.auth.builtin.PKI-DH.identity_ca"], "file:" + o.security.identity_ca);
-  EXPECT_EQ(p["dds.sec.auth.builtin.PKI-DH.identity_certificate"], "file:" + o.security.identity_certificate);
-  EXPECT_EQ(p["dds.sec.auth.builtin.PKI-DH.private_key"], "file:" + o.security.private_key);
-  EXPECT_EQ(p["dds.sec.access.builtin.Access-Permissions.permissions_ca"], "file:" + o.security.permissions_ca);
-  EXPECT_EQ(p["dds.sec.access.builtin.Access-Permissions.governance"], "file:" + o.security.governance);
-  EXPECT_EQ(p["dds.sec.access.builtin.Access-Permissions.permissions"], "file:" + o.security.permissions);
+  EXPECT_EQ(p["dds.sec.auth.builtin.PKI-DH.identity_ca"], "file://" + o.security.identity_ca);
+  EXPECT_EQ(p["dds.sec.auth.builtin.PKI-DH.identity_certificate"], "file://" + o.security.identity_certificate);
+  EXPECT_EQ(p["dds.sec.auth.builtin.PKI-DH.private_key"], "file://" + o.security.private_key);
+  EXPECT_EQ(p["dds.sec.access.builtin.Access-Permissions.permissions_ca"], "file://" + o.security.permissions_ca);
+  EXPECT_EQ(p["dds.sec.access.builtin.Access-Permissions.governance"], "file://" + o.security.governance);
+  EXPECT_EQ(p["dds.sec.access.builtin.Access-Permissions.permissions"], "file://" + o.security.permissions);
 }
 
 TEST_F(SecurityOptionsTest, ErrorsNameTheFieldTheFileAndTheLine) {

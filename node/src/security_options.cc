@@ -64,9 +64,9 @@ std::string CheckFile(const std::string& field, const std::string& path) {
       if (has("ENCRYPTED"))
         return path + ": an encrypted private key; LPS passes no password to Fast DDS, so give it an unencrypted "
                       "one readable by this service only (openssl pkey -in KEY -out PLAIN)";
+      if (has("-----BEGIN CERTIFICATE-----")) return path + ": holds a certificate; private_key must be the key alone";
       if (!has("-----BEGIN") || !has("PRIVATE KEY-----"))
         return path + ": not a PEM private key (no -----BEGIN ... PRIVATE KEY----- line)";
-      if (has("-----BEGIN CERTIFICATE-----")) return path + ": holds a certificate; private_key must be the key alone";
       break;
     case Kind::SIGNED_DOCUMENT:
       if (has("MIME-Version") && has("pkcs7-signature")) break;
@@ -141,7 +141,8 @@ std::vector<std::pair<std::string, std::string>> SecurityProperties(const Securi
   const auto uri = [](const std::string& p) {
     std::error_code ec;
     const fs::path a = fs::absolute(p, ec);
-    return "file:" + (ec ? p : a.lexically_normal().string());
+    // Fast DDS 2.9 takes "file://" + the path only ("file:/x" is refused).
+    return "file://" + (ec ? p : a.lexically_normal().string());
   };
   const std::string auth = "dds.sec.auth.builtin.PKI-DH.", access = "dds.sec.access.builtin.Access-Permissions.";
   return {{"dds.sec.auth.plugin", "builtin.PKI-DH"},
@@ -170,31 +171,39 @@ void SecurityFlags::Apply(Config* cfg) const {
     cfg->node["security"] = s;
     return;
   }
-  YAML::Node s = cfg->node["security"] && cfg->node["security"].IsMap() ? YAML::Clone(cfg->node["security"])
-                                                                         : YAML::Node(YAML::NodeType::Map);
+  // A new map: the file's entries keep their nodes (errors give their line),
+  // the flags' are new nodes (errors say "command line").
+  YAML::Node s(YAML::NodeType::Map);
+  if (const YAML::Node file = cfg->node["security"]; file && file.IsMap())
+    for (const auto& kv : file) s[kv.first.Scalar()] = kv.second;
   // Flags are relative to the working directory, the file's entries to its directory.
   const auto abs = [](const std::string& p) {
     std::error_code ec;
     const fs::path a = fs::absolute(StripFileUri(p), ec);
     return (ec ? fs::path(p) : a).lexically_normal().string();
   };
+  const auto put = [&s](const char* k, const std::string& v) {  // a new node: no mark, no write into cfg's own
+    s.remove(k);
+    s[k] = YAML::Node(v);
+  };
   if (!dir.empty()) {
     fs::path d(abs(dir));
     if (!d.has_filename()) d = d.parent_path();  // "pki/node/"
-    s["identity_ca"] = (d.parent_path() / "identity_ca.pem").string();
-    s["identity_certificate"] = (d / "cert.pem").string();
-    s["private_key"] = (d / "key.pem").string();
-    s["permissions_ca"] = (d.parent_path() / "permissions_ca.pem").string();
-    s["governance"] = (d.parent_path() / "governance.p7s").string();
-    s["permissions"] = (d / "permissions.p7s").string();
+    put("identity_ca", (d.parent_path() / "identity_ca.pem").string());
+    put("identity_certificate", (d / "cert.pem").string());
+    put("private_key", (d / "key.pem").string());
+    put("permissions_ca", (d.parent_path() / "permissions_ca.pem").string());
+    put("governance", (d.parent_path() / "governance.p7s").string());
+    put("permissions", (d / "permissions.p7s").string());
   }
   const std::pair<const char*, const std::string*> set[] = {
       {"identity_ca", &identity_ca},       {"identity_certificate", &identity_certificate},
       {"private_key", &private_key},       {"permissions_ca", &permissions_ca},
       {"governance", &governance},         {"permissions", &permissions}};
   for (const auto& [k, v] : set)
-    if (!v->empty()) s[k] = abs(*v);
-  s["enabled"] = true;
+    if (!v->empty()) put(k, abs(*v));
+  s.remove("enabled");
+  s["enabled"] = YAML::Node(true);
   cfg->node["security"] = s;
 }
 

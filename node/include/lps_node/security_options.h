@@ -54,7 +54,7 @@ void ParseSecurityOptions(const Config& cfg, const YAML::Node& sec, const std::f
 std::string CheckSecurityFiles(const SecurityOptions& o);
 
 // The DomainParticipantQos properties that switch the builtin plugins on
-// with o's files (name, value; values are file: URIs). Empty when disabled.
+// with o's files (name, value; values are file:// + the absolute path, the form Fast DDS 2.9 reads). Empty when disabled.
 std::vector<std::pair<std::string, std::string>> SecurityProperties(const SecurityOptions& o);
 
 // The command-line form of the section, shared by lps_node, lps_sim_pub and
