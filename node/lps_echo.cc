@@ -10,6 +10,8 @@
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <chrono>
@@ -204,6 +206,8 @@ int main(int argc, char** argv) {
   AddSecurityFlags(app, &security);
   CLI11_PARSE(app, argc, argv);
   if (json) summary = true;
+  // stdout is for poses and the summary (--json is parsed): log lines go to stderr.
+  spdlog::set_default_logger(spdlog::stderr_color_mt("lps_echo"));
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
 

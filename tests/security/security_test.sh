@@ -39,7 +39,7 @@ cleanup() {
   for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
   pids=()
 }
-trap 'cleanup; rm -rf "$work"' EXIT
+trap 'cleanup; [[ -n "${LPS_KEEP_WORK:-}" ]] || rm -rf "$work"' EXIT
 fail() {
   echo "FAIL: $*"
   for f in "$work"/*.log "$work"/*.json; do
@@ -85,8 +85,13 @@ wait_pose_readers() {
   done
   fail "the node's pose writer did not match $1 reader(s) within 30 s"
 }
-json() {  # file python-expression-on-j
-  python3 -c "import json,sys; j=json.load(open(sys.argv[1])); print($2)" "$1"
+json() {  # file python-expression-on-j (the summary: from the line "{" on; Fast DDS logs its errors to stdout)
+  python3 -c "
+import json, sys
+t = open(sys.argv[1]).read()
+i = t.find('\n{') + 1 if not t.startswith('{') else 0
+j = json.JSONDecoder().raw_decode(t[i:])[0]
+print($2)" "$1"
 }
 node_served() {  # the "served N samples" count lps_node logs at exit
   sed -n 's/.*served \([0-9]*\) samples.*/\1/p' "$work/node.log" | tail -1
@@ -176,7 +181,7 @@ case "$mode" in
     rc=0
     "$bin/lps_sim_pub" "${common[@]}" --security-dir "$pki/no_timing" -n 60 --wait-match 3 \
       >"$work/sim_forbidden.log" 2>&1 || rc=$?
-    echo "lps_sim_pub with the no_timing identity: exit $rc: $(grep 'lps_sim_pub:' "$work/sim_forbidden.log" | head -1)"
+    echo "lps_sim_pub with the no_timing identity: exit $rc: $(grep 'lps_sim_pub: cannot' "$work/sim_forbidden.log" | head -1)"
     [[ $rc == 1 ]] || fail "lps_sim_pub with no permission for lps/timing exited $rc (expected 1)"
     grep -q "cannot create a writer on lps/timing" "$work/sim_forbidden.log" ||
       fail "lps_sim_pub's error does not name lps/timing"
