@@ -115,3 +115,16 @@ node:
   #   child_frame_id: lps_tx{id}    # the transmitter's frame ({id}: its id)
   #   publish_twist: true
   #   publish_tf: false
+  # DDS Security (docs/security.md): uncomment to authenticate every
+  # participant (PKI-DH), enforce signed governance and permissions
+  # (Access-Permissions) and encrypt (AES-GCM-GMAC). Paths are relative to
+  # this file; `bash scripts/make_demo_pki.sh pki` makes a demo set. lps_sim_pub
+  # and lps_echo read this section too; --security-dir DIR gives each its
+  # own identity.
+  # security:
+  #   identity_ca: pki/identity_ca.pem
+  #   identity_certificate: pki/node/cert.pem
+  #   private_key: pki/node/key.pem
+  #   permissions_ca: pki/permissions_ca.pem
+  #   governance: pki/governance.p7s
+  #   permissions: pki/node/permissions.p7s
