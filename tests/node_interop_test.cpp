@@ -127,20 +127,23 @@ struct Peer {
     writers.push_back(w);
     return w;
   }
-  static bool Matched(dds::DataWriter* w) {
+  static int Matched(dds::DataWriter* w) {
     dds::PublicationMatchedStatus s;
     w->get_publication_matched_status(s);
-    return s.current_count > 0;
+    return s.current_count;
   }
-  static bool Matched(dds::DataReader* r) {
+  static int Matched(dds::DataReader* r) {
     dds::SubscriptionMatchedStatus s;
     r->get_subscription_matched_status(s);
-    return s.current_count > 0;
+    return s.current_count;
   }
+  // Matching is one-sided: a reader can have matched a writer that has not
+  // yet matched it, and a volatile writer's samples before that are lost.
+  // So a test waits on both ends of every pair it counts samples on.
   template <class E>
-  static bool WaitMatched(E* e, double seconds = 10) {
+  static bool WaitMatched(E* e, int count = 1, double seconds = 10) {
     for (int i = 0; i < seconds * 100; ++i) {
-      if (Matched(e)) return true;
+      if (Matched(e) >= count) return true;
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
     return false;
@@ -196,6 +199,7 @@ TEST_P(DefaultWriters, DriveTheNode) {
   ASSERT_TRUE(Peer::WaitMatched(w));
   ASSERT_TRUE(Peer::WaitMatched(node.dds()->timing_reader()));
   ASSERT_TRUE(Peer::WaitMatched(peer.pose_reader));
+  ASSERT_TRUE(Peer::WaitMatched(node.dds()->pose_writer()));
   Publish(w, cfg, 45);
   EXPECT_TRUE(peer.poses.Wait([](const std::vector<msg::Pose>& v) {
     int ok = 0;
@@ -308,8 +312,12 @@ TEST(NodeInterop, Ros2PoseMatchesDefaultAndSensorDataSubscribersAndCarriesThePos
   ASSERT_TRUE(Peer::WaitMatched(w));
   ASSERT_TRUE(Peer::WaitMatched(node.dds()->timing_reader()));
   ASSERT_TRUE(Peer::WaitMatched(peer.pose_reader));
+  ASSERT_TRUE(Peer::WaitMatched(node.dds()->pose_writer()));
+  ASSERT_TRUE(Peer::WaitMatched(node.dds()->ros2()->pose_writer(1), 2));  // default and sensor-data readers
   Publish(w, cfg, 20);
-  ASSERT_TRUE(peer.poses.Wait([](const std::vector<msg::Pose>& v) { return v.size() >= 20; }));
+  ASSERT_TRUE(peer.poses.Wait([](const std::vector<msg::Pose>& v) { return v.size() >= 20; }))
+      << peer.poses.Copy().size() << " poses; node samples_in "
+      << (peer.health.Copy().empty() ? -1 : static_cast<long long>(peer.health.Copy().back().samples_in()));
   int ok = 0;
   for (const auto& p : peer.poses.Copy()) ok += p.status() == msg::OK;
   ASSERT_GE(ok, 15);

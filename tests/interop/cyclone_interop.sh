@@ -15,9 +15,13 @@ domain=$3
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 bin="$build/bin"
 work="$(mktemp -d -t lps_interop.XXXXXX)"
-# Cyclone on this host only: the loopback interface, multicast used on it
-# (as Fast DDS does), so both discover each other in a network namespace.
-export CYCLONEDDS_URI="<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/></Interfaces></General></Domain></CycloneDDS>"
+# Cyclone's default interface choice (eth0 on a plain host, lo in a network
+# namespace that has nothing else), plus a unicast discovery peer on
+# 127.0.0.1, so it finds the node wherever Fast DDS announces itself. Pinning
+# Cyclone to lo broke on a host with eth0: Fast DDS multicasts its
+# discovery on eth0 and announces eth0's address, which a lo-only Cyclone
+# neither hears nor sends to (CI, stop 14). LPS_TEST_CYCLONE_URI overrides.
+export CYCLONEDDS_URI="${LPS_TEST_CYCLONE_URI:-<CycloneDDS><Domain id=\"any\"><Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers><ParticipantIndex>auto</ParticipantIndex></Discovery></Domain></CycloneDDS>}"
 node_pid=""
 node_rc=0
 cleanup() {
