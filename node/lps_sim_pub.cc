@@ -127,7 +127,10 @@ int main(int argc, char** argv) {
   // This writer has matched, but the node's BEST_EFFORT timing reader
   // (config/lps_qos.xml) drops what arrives before it has matched this
   // writer in turn, which discovery does a moment later: let it settle.
-  if (ms.current_count > 0) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  // With DDS Security the reader's side of the match follows its own
+  // handshake steps (measured: the first revolution lost now and then with
+  // 100 ms): wait longer.
+  if (ms.current_count > 0) std::this_thread::sleep_for(std::chrono::milliseconds(opt.security.enabled ? 500 : 100));
   // A truth subscriber (lps_echo) discovered later than the node would miss
   // the first truths (VOLATILE): give it up to one more second.
   if (uw && ms.current_count > 0) {
