@@ -6,7 +6,7 @@
 # identities given by --security-dir.
 #
 #   security_test.sh e2e <build-dir> <domain>
-#     node, lps_sim_pub and lps_echo, each with its own identity: 400
+#     node, lps_sim_pub and lps_echo, each with its own identity: 500
 #     revolutions at 60 Hz; the node takes >= 99 % and >= 99 % of those
 #     published come back to lps_echo as OK poses.
 #   security_test.sh unauth_writer <build-dir> <domain>
@@ -100,7 +100,7 @@ node_served() {  # the "served N samples" count lps_node logs at exit
 
 case "$mode" in
   e2e)
-    n=400
+    n=500
     start_node
     echo_pid=$(start_echo reader --security-dir "$pki/reader")
     pids+=("$echo_pid")
