@@ -29,6 +29,17 @@ if(LPS_SANITIZE)
     # A UBSan finding fails the test that hits it instead of only printing.
     add_compile_options(-fno-sanitize-recover=undefined)
   endif()
+  if(LPS_SANITIZE MATCHES address)
+    # Under ASan, Eigen drops its "malloc is already 16-byte aligned"
+    # shortcut (__SANITIZE_ADDRESS__) and switches to its own offset
+    # allocator, while Debian's static libceres was built with the shortcut:
+    # the linker then mixes the two kinds of inline Eigen allocation
+    # functions and one frees the other's blocks (a bad free inside
+    # ceres::internal::CovarianceImpl). Glibc's and ASan's malloc both
+    # return 16-byte aligned blocks on x86-64, so state it: one allocator
+    # everywhere again (docs/ci.md).
+    add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+  endif()
 endif()
 # libFuzzer harnesses (bench/fuzz/README.md). Clang only; instruments all the
 # project's code with ASan + UBSan + fuzzer coverage, so use a separate build

@@ -37,17 +37,6 @@ set_tests_properties(lps_sim_scenario_smoke PROPERTIES TIMEOUT 60
                      PASS_REGULAR_EXPRESSION "lps_sim: 140 revolutions, .* scenario gap_circle_0.5")
 lps_add_test(fuzz_regressions_test SOURCES fuzz_regressions_test.cpp)
 lps_add_test(calibrate_test SOURCES calibrate_test.cpp LIBS lps_calibration)
-if(LPS_SANITIZE MATCHES address)
-  # Not run under ASan (built, listed as disabled): Eigen drops its "malloc is
-  # 16-byte aligned" shortcut under __SANITIZE_ADDRESS__ and allocates with
-  # its own offset allocator, while Debian's static libceres was built with
-  # the shortcut; their shared inline Eigen instances then free one kind of
-  # block with the other's free (ASan bad-free inside
-  # ceres::internal::CovarianceImpl). A build-wide
-  # EIGEN_MALLOC_ALREADY_ALIGNED=1 in sanitizer builds is the fix to try
-  # (docs/ci.md).
-  set_tests_properties(calibrate_test PROPERTIES DISABLED TRUE)
-endif()
 # lps_calibrate on a short lps_sim drive: 2 held landmarks is a gauge error naming what is missing (exit status 1).
 add_test(NAME lps_calibrate_gauge_error
          COMMAND sh -c "$<TARGET_FILE:lps_sim> --config ${PROJECT_SOURCE_DIR}/config/lps.yaml -n 120 --timing ${CMAKE_CURRENT_BINARY_DIR}/calib_gauge.csv >/dev/null && $<TARGET_FILE:lps_calibrate> --config ${PROJECT_SOURCE_DIR}/config/lps.yaml -i ${CMAKE_CURRENT_BINARY_DIR}/calib_gauge.csv --motion moving --hold 1,6 -q; echo exit=$?")
