@@ -163,6 +163,53 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
       </qos>
     </data_reader>
 
+    <!-- Hot standby (node.standby, docs/node.md "Hot standby"): two nodes
+         serve the same transmitters; the pose writer is OWNERSHIP EXCLUSIVE
+         (its strength comes from node.standby.ownership_strength) so an
+         EXCLUSIVE reader takes each transmitter's poses from the strongest
+         writer whose liveliness is alive. Failover time is about the lease
+         plus one revolution: the reader drops the dead primary when its
+         lease runs out (last announcement + lease), and the standby's next
+         pose is then accepted. 50 ms lease, announced every 10 ms (one small
+         participant message per period for all AUTOMATIC writers): a kill to
+         the standby's first pose takes at most about 50 + 33 ms at 30 rev/s.
+         node.standby.liveliness_lease_s overrides the lease (announcement
+         = lease / 5). A reader's requested lease must be >= the writer's
+         offer: the readers here request none (infinite), as do ROS 2's and
+         Cyclone's defaults. Everything else as lps_pose_writer. -->
+    <data_writer profile_name="lps_pose_writer_exclusive">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos>
+          <resourceLimitsQos><max_samples>256</max_samples><max_instances>256</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
+      </topic>
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <ownership><kind>EXCLUSIVE</kind></ownership>
+        <deadline><period><sec>0</sec><nanosec>50000000</nanosec></period></deadline>
+        <liveliness>
+          <kind>AUTOMATIC</kind>
+          <lease_duration><sec>0</sec><nanosec>50000000</nanosec></lease_duration>
+          <announcement_period><sec>0</sec><nanosec>10000000</nanosec></announcement_period>
+        </liveliness>
+      </qos>
+    </data_writer>
+    <!-- The reader of a standby pair's poses (lps_echo with a node.standby
+         configuration, tests, bench): lps_pose_reader with OWNERSHIP
+         EXCLUSIVE. Ownership kinds must be equal to match: a SHARED reader
+         does not match an EXCLUSIVE writer, nor the other way round. -->
+    <data_reader profile_name="lps_pose_reader_exclusive">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos>
+          <resourceLimitsQos><max_samples>16384</max_samples><max_instances>256</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
+      </topic>
+      <qos>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <ownership><kind>EXCLUSIVE</kind></ownership>
+      </qos>
+    </data_reader>
+
     <data_writer profile_name="lps_health_writer">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos>

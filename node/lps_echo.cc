@@ -231,7 +231,7 @@ int main(int argc, char** argv) {
   PoseListener pl(&store, &qos, opt.PoseTopic());
   TruthListener tl(&store, &qos, opt.TruthTopic());
   HealthListener hl(&store, &qos, opt.HealthTopic());
-  auto* pr = part->CreateReader(part->pose(), opt.profiles.pose_reader, &pl, fdds::StatusMask::all(), &err);
+  auto* pr = part->CreateReader(part->pose(), opt.PoseReaderProfile(), &pl, fdds::StatusMask::all(), &err);
   auto* ur = pr ? part->CreateReader(part->truth(), opt.profiles.truth_reader, &tl, fdds::StatusMask::all(), &err) : nullptr;
   auto* hr = ur ? part->CreateReader(part->health(), opt.profiles.health_reader, &hl, fdds::StatusMask::all(), &err) : nullptr;
   if (!hr) {
@@ -353,7 +353,7 @@ int main(int argc, char** argv) {
   else
     std::printf("  deadline misses  (no health sample received)\n");
   if (!own_deadline)
-    std::printf("  echo reader deadline misses: none requested (profile %s)\n", opt.profiles.pose_reader.c_str());
+    std::printf("  echo reader deadline misses: none requested (profile %s)\n", opt.PoseReaderProfile().c_str());
   else
     std::printf("  echo reader deadline misses %llu\n", static_cast<unsigned long long>(store.own_deadline_missed));
   return 0;

@@ -52,6 +52,17 @@ int main(int argc, char** argv) {
     cfg = lps::LoadConfig(config);
     overrides(&cfg);
     opt = lps::node::ParseNodeOptions(cfg);
+    const size_t configured = cfg.transmitters.size();
+    const std::vector<int> outside = lps::node::ApplyShard(&opt, &cfg);
+    if (opt.shard.enabled) {
+      std::string served, other;
+      for (const auto& t : cfg.transmitters) served += (served.empty() ? "" : ", ") + std::to_string(t.calib.id);
+      for (size_t i = 0; i < outside.size() && i < 20; ++i) other += (i ? ", " : "") + std::to_string(outside[i]);
+      if (outside.size() > 20) other += ", ...";
+      spdlog::info("shard {}: serving {} of the {} configured transmitters ({}); not served here: {}",
+                   opt.shard.Describe(), cfg.transmitters.size(), configured, served,
+                   outside.empty() ? std::string("none") : other);
+    }
   } catch (const std::exception& e) {  // ConfigError, or anything else a malformed file raises
     spdlog::critical("{}", e.what());
     return 2;
@@ -92,6 +103,9 @@ int main(int argc, char** argv) {
       try {
         lps::Config next = lps::LoadConfig(config);
         overrides(&next);
+        lps::node::NodeOptions next_opt = lps::node::ParseNodeOptions(next);
+        next_opt.shard = opt.shard;  // a changed shard needs a restart (NodeCore::Reload says so)
+        lps::node::ApplyShard(&next_opt, &next);
         if (const std::string e = dds->LimitsError(next.transmitters.size()); !e.empty()) {
           core.health().OnReload(false, e);
           spdlog::error("reload rejected, keeping the running chains: {}: {}", config, e);
@@ -116,6 +130,9 @@ int main(int argc, char** argv) {
                "requested / {} offered",
                h.samples_in, h.poses_out, h.rejected, h.dropped_stale, h.sweeps_missed, h.requested_deadline_missed,
                h.offered_deadline_missed);
+  if (opt.shard.enabled)
+    spdlog::info("shard {}: {} timing and {} gyro samples of other shards' transmitters dropped by the content filter",
+                 opt.shard.Describe(), dds->OutsideShard(), dds->OutsideShardRate());
   if (const std::string lat = dds->LatencySummary(); !lat.empty()) spdlog::info("{}", lat);
   dds.reset();
   return 0;

@@ -166,6 +166,101 @@ TEST(NodeOptions, ErrorsNameFileLineAndField) {
   }
 }
 
+// ---------------------------------------------------------------- shards and standby (issue 18)
+std::string ErrorOf(const std::string& node) {
+  try {
+    Config c = Cfg(Yaml(kChainA, kChainB, node));
+    NodeOptions o = ParseNodeOptions(c);
+    ApplyShard(&o, &c);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(NodeOptions, ShardIdsAndRanges) {
+  Config c = Cfg(Yaml(kChainA, kChainB, "node:\n  shard:\n    ids: [2, 7]\n    ranges: [[10, 20], [30, 30]]\n"));
+  NodeOptions o = ParseNodeOptions(c);
+  ASSERT_TRUE(o.shard.enabled);
+  EXPECT_TRUE(o.shard.Contains(2));
+  EXPECT_TRUE(o.shard.Contains(7));
+  EXPECT_TRUE(o.shard.Contains(10));
+  EXPECT_TRUE(o.shard.Contains(20));
+  EXPECT_TRUE(o.shard.Contains(30));
+  EXPECT_FALSE(o.shard.Contains(1));
+  EXPECT_FALSE(o.shard.Contains(21));
+  EXPECT_EQ(o.shard.Describe(), "ids [2, 7], ranges [10-20, 30-30]");
+  const std::vector<int> out = ApplyShard(&o, &c);
+  EXPECT_EQ(out, std::vector<int>({1}));
+  ASSERT_EQ(c.transmitters.size(), 1u);
+  EXPECT_EQ(c.transmitters[0].calib.id, 2);
+  // Without a shard every transmitter stays.
+  Config all = Cfg(Yaml(kChainA, kChainB));
+  NodeOptions none = ParseNodeOptions(all);
+  EXPECT_FALSE(none.shard.enabled);
+  EXPECT_TRUE(ApplyShard(&none, &all).empty());
+  EXPECT_EQ(all.transmitters.size(), 2u);
+}
+
+TEST(NodeOptions, ShardErrorsNameTheField) {
+  EXPECT_NE(ErrorOf("node:\n  shard: {}\n").find("node.shard: needs ids"), std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  shard: {idz: [1]}\n").find("node.shard.idz: unknown key"), std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  shard: {ids: 1}\n").find("node.shard.ids: expected a list"), std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  shard: {ids: [1, 1]}\n").find("node.shard.ids[1]: transmitter 1 listed twice"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  shard: {ids: [x]}\n").find("node.shard.ids[0]: expected an integer"), std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  shard: {ranges: [[5, 1]]}\n").find("node.shard.ranges[0]: first 5 is above last 1"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  shard: {ranges: [[1, 2, 3]]}\n").find("node.shard.ranges[0]: expected [first, last]"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  shard: {ranges: [[1, 5], [5, 9]]}\n").find("node.shard.ranges[1]: overlaps shard.ranges[0]"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  shard: {ranges: [[-1, 5]]}\n").find("node.shard.ranges[0][0]: must be in"),
+            std::string::npos);
+  const std::string none = ErrorOf("node:\n  shard: {ids: [9]}\n");
+  EXPECT_NE(none.find("node.shard: ids [9] matches none of the 2 configured transmitters"), std::string::npos) << none;
+  EXPECT_EQ(ErrorOf("node:\n  shard: {ids: [1]}\n"), "");
+}
+
+TEST(NodeOptions, StandbyChoosesTheExclusiveProfiles) {
+  const NodeOptions plain = ParseNodeOptions(Cfg(Yaml(kChainA, kChainB)));
+  EXPECT_FALSE(plain.standby.enabled);
+  EXPECT_EQ(plain.PoseWriterProfile(), "lps_pose_writer");
+  EXPECT_EQ(plain.PoseReaderProfile(), "lps_pose_reader");
+  const NodeOptions o = ParseNodeOptions(
+      Cfg(Yaml(kChainA, kChainB, "node:\n  standby: {ownership_strength: 20, liveliness_lease_s: 0.08}\n")));
+  EXPECT_TRUE(o.standby.enabled);
+  EXPECT_EQ(o.standby.ownership_strength, 20);
+  EXPECT_DOUBLE_EQ(o.standby.liveliness_lease_s, 0.08);
+  EXPECT_EQ(o.PoseWriterProfile(), "lps_pose_writer_exclusive");
+  EXPECT_EQ(o.PoseReaderProfile(), "lps_pose_reader_exclusive");
+  EXPECT_NE(ErrorOf("node:\n  standby: {}\n").find("node.standby.ownership_strength: required"), std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  standby: {ownership_strength: -1}\n").find("node.standby.ownership_strength: must be in"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  standby: {ownership_strength: 1, liveliness_lease_s: 0}\n")
+                .find("node.standby.liveliness_lease_s: must be in"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  standby: {ownership_strength: 1, role: primary}\n").find("node.standby.role: unknown key"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("node:\n  ros2: {}\n  standby: {ownership_strength: 1}\n")
+                .find("node.standby: cannot be combined with node.ros2"),
+            std::string::npos);
+}
+
+TEST(NodeCoreShard, ServesOnlyItsShard) {
+  Collector sink;
+  NodeCore core(&sink);
+  std::string err;
+  ASSERT_TRUE(core.Start(Cfg(Yaml(kChainA, kChainB, "node:\n  shard: {ranges: [[2, 100]]}\n")), &err)) << err;
+  EXPECT_FALSE(core.KnowsTransmitter(1));
+  EXPECT_TRUE(core.KnowsTransmitter(2));
+  // A reload keeps the running shard (a new one needs a restart).
+  ASSERT_TRUE(core.Reload(Cfg(Yaml(kChainA, kChainB, "node:\n  shard: {ids: [1]}\n")), &err)) << err;
+  EXPECT_FALSE(core.KnowsTransmitter(1));
+  EXPECT_TRUE(core.KnowsTransmitter(2));
+  core.Stop();
+}
+
 // ---------------------------------------------------------------- validator
 class ValidatorTest : public ::testing::Test {
  protected:

@@ -21,4 +21,16 @@ add_dependencies(lps_bench_e2e lps_bench_echo)
 if(TARGET lps_node)
   add_dependencies(lps_bench_e2e lps_node)
 endif()
+# Shards and hot standby (issue 18, bench/e2e/SCALE.md): lps_sim_pub, two
+# lps_node processes and a reader; also the ctest functional tests
+# (tests/node_tests.cmake).
+add_executable(lps_bench_failover lps_bench_failover.cc)
+target_link_libraries(lps_bench_failover PRIVATE lps::core lps::dds_types lps::warnings CLI11::CLI11
+                      nlohmann_json::nlohmann_json)
+if(TARGET lps_node)
+  add_dependencies(lps_bench_failover lps_node lps_sim_pub)
+endif()
+# Shard filtering cost, content filter vs partitions (bench/e2e/SCALE.md).
+add_executable(lps_bench_filter lps_bench_filter.cc)
+target_link_libraries(lps_bench_filter PRIVATE lps::core lps::dds_types lps::warnings CLI11::CLI11)
 add_subdirectory(pingpong)

@@ -108,12 +108,14 @@ LpsParticipant::~LpsParticipant() {
 
 dds::DataWriter* LpsParticipant::CreateWriter(dds::Topic* topic, const std::string& profile,
                                               dds::DataWriterListener* l, const dds::StatusMask& mask,
-                                              std::string* error) {
+                                              std::string* error,
+                                              const std::function<void(dds::DataWriterQos*)>& adjust) {
   dds::DataWriterQos q;
   if (pub_->get_datawriter_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK) {
     *error = "no data_writer profile '" + profile + "' (is the QoS file loaded?)";
     return nullptr;
   }
+  if (adjust) adjust(&q);
   dds::DataWriter* w = pub_->create_datawriter(topic, q, l, mask);
   if (!w) *error = "cannot create a writer on " + topic->get_name() + " with profile " + profile;
   return w;

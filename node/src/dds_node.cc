@@ -6,6 +6,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cstring>
 #include <map>
 
@@ -219,7 +220,8 @@ class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilter
  public:
   static constexpr const char* kClass = "LPS_CONFIGURED_TRANSMITTERS";
   static constexpr const char* kRateClass = "LPS_CONFIGURED_GYROS";
-  IdFilter(NodeCore* core, bool rate, QosWatch* qos) : core_(core), rate_(rate), qos_(qos) {}
+  IdFilter(NodeCore* core, bool rate, QosWatch* qos, ShardOptions shard, std::atomic<uint64_t>* outside)
+      : core_(core), rate_(rate), qos_(qos), shard_(std::move(shard)), outside_(outside) {}
 
   bool evaluate(const SerializedPayload& p, const FilterSampleInfo&, const GUID_t& writer) const override {
     // CDR: a 4-byte encapsulation header (byte 1 bit 0: little endian), then
@@ -244,6 +246,12 @@ class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilter
     std::memcpy(&u, p.data + 4, 4);
     if (!(p.data[1] & 1)) u = __builtin_bswap32(u);
     const int id = static_cast<int>(u);
+    // node.shard: another node's transmitter, expected here: dropped and
+    // counted, no log line (DdsNode::OutsideShard).
+    if (!shard_.Contains(id)) {
+      outside_->fetch_add(1, std::memory_order_relaxed);
+      return false;
+    }
     if (core_->KnowsTransmitter(id)) return true;
     if (rate_)
       core_->health().OnRates(id, 1, 1);
@@ -262,6 +270,8 @@ class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilter
   NodeCore* core_;
   bool rate_;
   QosWatch* qos_;
+  const ShardOptions shard_;
+  std::atomic<uint64_t>* outside_;
   mutable LogRateLimit encoding_log_;
 };
 
@@ -306,9 +316,38 @@ std::unique_ptr<DdsNode> DdsNode::Create(const NodeOptions& opt, std::string* er
                                     });
   if (!n->part_) return nullptr;
   n->writer_listener_ = std::make_unique<WriterListener>(n.get());
-  n->pose_writer_ = n->part_->CreateWriter(n->part_->pose(), opt.profiles.pose_writer, n->writer_listener_.get(),
-                                           dds::StatusMask::all(), error);
+  // node.standby: the exclusive profile (OWNERSHIP EXCLUSIVE, a short
+  // liveliness lease), with the configured strength and, when set, lease.
+  const auto standby = [&opt](dds::DataWriterQos* q) {
+    if (!opt.standby.enabled) return;
+    q->ownership().kind = dds::EXCLUSIVE_OWNERSHIP_QOS;
+    q->ownership_strength().value = static_cast<uint32_t>(opt.standby.ownership_strength);
+    if (opt.standby.liveliness_lease_s > 0) {
+      const double lease = opt.standby.liveliness_lease_s;
+      q->liveliness().kind = dds::AUTOMATIC_LIVELINESS_QOS;
+      q->liveliness().lease_duration = eprosima::fastrtps::Duration_t(lease);
+      q->liveliness().announcement_period = eprosima::fastrtps::Duration_t(lease / 5);
+    }
+  };
+  n->pose_writer_ = n->part_->CreateWriter(n->part_->pose(), opt.PoseWriterProfile(), n->writer_listener_.get(),
+                                           dds::StatusMask::all(), error, standby);
   if (!n->pose_writer_) return nullptr;
+  if (opt.standby.enabled) {
+    const auto& q = n->pose_writer_->get_qos();
+    const auto& lv = q.liveliness();
+    if (lv.lease_duration == eprosima::fastrtps::c_TimeInfinite) {
+      *error = "node.standby: the pose writer's profile '" + opt.PoseWriterProfile() +
+               "' has an infinite liveliness lease: a dead primary would never be noticed; set one in the profile "
+               "or node.standby.liveliness_lease_s";
+      return nullptr;
+    }
+    spdlog::info("hot standby: pose writer OWNERSHIP EXCLUSIVE, strength {}, liveliness {} lease {} ms "
+                 "(announced every {} ms); poses reach EXCLUSIVE readers (profile {}) from the strongest alive node",
+                 q.ownership_strength().value, lv.kind == dds::AUTOMATIC_LIVELINESS_QOS ? "AUTOMATIC" : "MANUAL",
+                 lv.lease_duration.seconds * 1e3 + lv.lease_duration.nanosec * 1e-6,
+                 lv.announcement_period.seconds * 1e3 + lv.announcement_period.nanosec * 1e-6,
+                 opt.PoseReaderProfile());
+  }
   n->health_listener_ = std::make_unique<QosWriterListener>(&n->qos_, opt.HealthTopic() + " writer");
   n->health_writer_ = n->part_->CreateWriter(n->part_->health(), opt.profiles.health_writer, n->health_listener_.get(),
                                              dds::StatusMask::offered_incompatible_qos(), error);
@@ -332,7 +371,7 @@ DdsNode::~DdsNode() {
 bool DdsNode::StartInput(NodeCore* core, std::string* error) {
   core_ = core;
   reader_listener_ = std::make_unique<ReaderListener>(core, &qos_, opt_.TimingTopic());
-  id_filter_ = std::make_unique<IdFilter>(core, false, &qos_);
+  id_filter_ = std::make_unique<IdFilter>(core, false, &qos_, opt_.shard, &outside_shard_);
   auto* dp = part_->participant();
   if (dp->register_content_filter_factory(IdFilter::kClass, id_filter_.get()) != ReturnCode_t::RETCODE_OK) {
     *error = "cannot register the transmitter id filter";
@@ -349,7 +388,7 @@ bool DdsNode::StartInput(NodeCore* core, std::string* error) {
   if (!timing_reader_) return false;
   if (opt_.rate_input) {
     rate_listener_ = std::make_unique<RateListener>(core, &qos_, opt_.RateTopic());
-    rate_filter_ = std::make_unique<IdFilter>(core, true, &qos_);
+    rate_filter_ = std::make_unique<IdFilter>(core, true, &qos_, opt_.shard, &outside_shard_rate_);
     if (dp->register_content_filter_factory(IdFilter::kRateClass, rate_filter_.get()) != ReturnCode_t::RETCODE_OK) {
       *error = "cannot register the gyro id filter";
       return false;
@@ -531,7 +570,7 @@ std::string DdsNode::LimitsError(size_t n) const {
     int32_t max_instances;
   };
   std::vector<E> es;
-  es.push_back({"pose writer", opt_.profiles.pose_writer, pose_writer_->get_qos().resource_limits().max_instances});
+  es.push_back({"pose writer", opt_.PoseWriterProfile(), pose_writer_->get_qos().resource_limits().max_instances});
   if (timing_reader_)
     es.push_back({"timing reader", opt_.profiles.timing_reader,
                   timing_reader_->get_qos().resource_limits().max_instances});

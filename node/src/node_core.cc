@@ -159,7 +159,27 @@ bool NodeCore::Start(const std::string& path, std::string* error) {
   }
 }
 
-bool NodeCore::Start(const Config& cfg, std::string* error) {
+bool NodeCore::Sharded(const Config& in, const ShardOptions* running, Config* out, std::string* error) {
+  *out = in;
+  try {
+    NodeOptions o = ParseNodeOptions(in);
+    if (running) {
+      if (o.shard.Describe() != running->Describe())
+        spdlog::warn("reload: a change to node.shard ({} -> {}) needs a restart; keeping the running shard",
+                     running->Describe(), o.shard.Describe());
+      o.shard = *running;
+    }
+    ApplyShard(&o, out);
+  } catch (const std::exception& e) {
+    *error = e.what();
+    return false;
+  }
+  return true;
+}
+
+bool NodeCore::Start(const Config& cfg_in, std::string* error) {
+  Config cfg;
+  if (!Sharded(cfg_in, nullptr, &cfg, error)) return false;
   std::vector<std::unique_ptr<Pipeline>> pipelines;
   NodeOptions opts;
   std::shared_ptr<PluginHost> host;
@@ -226,12 +246,14 @@ bool NodeCore::Reload(const std::string& path, std::string* error) {
   }
 }
 
-bool NodeCore::Reload(const Config& cfg, std::string* error) {
-  if (!started_) return Start(cfg, error);
+bool NodeCore::Reload(const Config& cfg_in, std::string* error) {
+  if (!started_) return Start(cfg_in, error);
   std::vector<std::unique_ptr<Pipeline>> pipelines;
   NodeOptions opts;
   std::shared_ptr<PluginHost> host;
-  if (!Build(cfg, &pipelines, &opts, &host, error)) {
+  Config cfg;
+  const ShardOptions running = options().shard;
+  if (!Sharded(cfg_in, &running, &cfg, error) || !Build(cfg, &pipelines, &opts, &host, error)) {
     health_.OnReload(false, *error);
     spdlog::error("reload rejected, keeping the running chains: {}", *error);
     return false;
@@ -239,9 +261,11 @@ bool NodeCore::Reload(const Config& cfg, std::string* error) {
   if (opts.domain_id != options_.domain_id || opts.topic_prefix != options_.topic_prefix ||
       opts.qos_file != options_.qos_file || opts.queue_depth != options_.queue_depth ||
       opts.max_hits != options_.max_hits || opts.name != options_.name || opts.dispatch != options_.dispatch ||
-      opts.prewarm_lead_s != options_.prewarm_lead_s)
+      opts.prewarm_lead_s != options_.prewarm_lead_s || opts.standby.enabled != options_.standby.enabled ||
+      opts.standby.ownership_strength != options_.standby.ownership_strength ||
+      opts.standby.liveliness_lease_s != options_.standby.liveliness_lease_s)
     spdlog::warn("reload: changes to node.{{name, domain_id, topic_prefix, qos_file, dispatch, queue_depth, "
-                 "max_hits, prewarm_lead_s}} "
+                 "max_hits, prewarm_lead_s, standby}} "
                  "need a restart; keeping the running values");
   {
     std::lock_guard<std::mutex> l(opt_m_);

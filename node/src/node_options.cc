@@ -1,5 +1,6 @@
 #include <lps_node/node_options.h>
 
+#include <algorithm>
 #include <cctype>
 #include <filesystem>
 #include <set>
@@ -168,6 +169,99 @@ static void ParseRos2(const Config& cfg, const YAML::Node& r, Ros2Options* o) {
   }
 }
 
+static void ParseShard(const Config& cfg, const YAML::Node& s, ShardOptions* o) {
+  CheckKeys(cfg, s, "shard", {"ids", "ranges"});
+  if (!s["ids"] && !s["ranges"]) Fail(cfg, s, "shard", "needs ids: [..] and/or ranges: [[first, last], ..]");
+  o->enabled = true;
+  const int64_t kMaxId = 2147483647;
+  if (s["ids"]) {
+    const YAML::Node l = s["ids"];
+    if (!l.IsSequence()) Fail(cfg, l, "shard.ids", "expected a list of transmitter ids, e.g. [1, 2, 5]");
+    for (size_t i = 0; i < l.size(); ++i) {
+      const std::string f = "shard.ids[" + std::to_string(i) + "]";
+      const int id = static_cast<int>(Int(cfg, l[i], f, 0, kMaxId));
+      if (std::find(o->ids.begin(), o->ids.end(), id) != o->ids.end())
+        Fail(cfg, l[i], f, "transmitter " + std::to_string(id) + " listed twice");
+      o->ids.push_back(id);
+    }
+  }
+  if (s["ranges"]) {
+    const YAML::Node l = s["ranges"];
+    if (!l.IsSequence()) Fail(cfg, l, "shard.ranges", "expected a list of [first, last] pairs, e.g. [[1, 250]]");
+    for (size_t i = 0; i < l.size(); ++i) {
+      const std::string f = "shard.ranges[" + std::to_string(i) + "]";
+      if (!l[i].IsSequence() || l[i].size() != 2)
+        Fail(cfg, l[i], f, "expected [first, last] (two transmitter ids, inclusive)");
+      const int a = static_cast<int>(Int(cfg, l[i][0], f + "[0]", 0, kMaxId));
+      const int b = static_cast<int>(Int(cfg, l[i][1], f + "[1]", 0, kMaxId));
+      if (a > b) Fail(cfg, l[i], f, "first " + std::to_string(a) + " is above last " + std::to_string(b));
+      for (size_t j = 0; j < o->ranges.size(); ++j)
+        if (a <= o->ranges[j].second && o->ranges[j].first <= b)
+          Fail(cfg, l[i], f, "overlaps shard.ranges[" + std::to_string(j) + "]");
+      o->ranges.emplace_back(a, b);
+    }
+  }
+}
+
+static void ParseStandby(const Config& cfg, const YAML::Node& s, StandbyOptions* o) {
+  CheckKeys(cfg, s, "standby", {"ownership_strength", "liveliness_lease_s"});
+  if (!s["ownership_strength"])
+    Fail(cfg, s, "standby.ownership_strength",
+         "required: the pose writer's OWNERSHIP strength (the higher of the pair serves, the other stands by)");
+  o->enabled = true;
+  o->ownership_strength = static_cast<int32_t>(Int(cfg, s["ownership_strength"], "standby.ownership_strength", 0, 2147483647));
+  if (s["liveliness_lease_s"])
+    o->liveliness_lease_s = Double(cfg, s["liveliness_lease_s"], "standby.liveliness_lease_s", 0.005, 10);
+}
+
+bool ShardOptions::Contains(int id) const {
+  if (!enabled) return true;
+  for (int i : ids)
+    if (i == id) return true;
+  for (const auto& [a, b] : ranges)
+    if (id >= a && id <= b) return true;
+  return false;
+}
+
+std::string ShardOptions::Describe() const {
+  if (!enabled) return "all configured transmitters";
+  std::string s;
+  if (!ids.empty()) {
+    s += "ids [";
+    for (size_t i = 0; i < ids.size(); ++i) s += (i ? ", " : "") + std::to_string(ids[i]);
+    s += "]";
+  }
+  if (!ranges.empty()) {
+    s += std::string(s.empty() ? "" : ", ") + "ranges [";
+    for (size_t i = 0; i < ranges.size(); ++i)
+      s += (i ? ", " : "") + std::to_string(ranges[i].first) + "-" + std::to_string(ranges[i].second);
+    s += "]";
+  }
+  return s;
+}
+
+std::vector<int> ApplyShard(NodeOptions* opt, Config* cfg) {
+  std::vector<int> out;
+  if (!opt->shard.enabled) return out;
+  std::vector<TransmitterConfig> keep;
+  for (auto& t : cfg->transmitters) {
+    if (opt->shard.Contains(t.calib.id))
+      keep.push_back(std::move(t));
+    else
+      out.push_back(t.calib.id);
+  }
+  if (keep.empty()) {
+    const YAML::Node s = cfg->node.IsMap() ? cfg->node["shard"] : YAML::Node();
+    Fail(*cfg, s, "shard",
+         opt->shard.Describe() + " matches none of the " + std::to_string(cfg->transmitters.size()) +
+             " configured transmitters");
+  }
+  cfg->transmitters = std::move(keep);
+  auto& r = opt->ros2.transmitter_ids;
+  r.erase(std::remove_if(r.begin(), r.end(), [&](int id) { return !opt->shard.Contains(id); }), r.end());
+  return out;
+}
+
 NodeOptions ParseNodeOptions(const Config& cfg) {
   // Only ConfigError leaves: anything else yaml-cpp might still throw on a
   // malformed section is turned into one (a reload must never abort).
@@ -200,7 +294,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
     CheckKeys(cfg, n, "",
               {"name", "domain_id", "topic_prefix", "qos_file", "profiles", "dispatch", "queue_depth", "max_hits",
                "max_strobe_spread_ns", "health_period_s", "timing_deadline_s", "prewarm_lead_s", "max_rate_factor",
-               "rate_input", "log_level", "ros2"});
+               "rate_input", "log_level", "ros2", "shard", "standby"});
     if (n["name"]) {
       o.name = Str(cfg, n["name"], "name");
       if (o.name.empty() || o.name.size() > 63) Fail(cfg, n["name"], "name", "must be 1-63 characters");
@@ -223,7 +317,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
       CheckKeys(cfg, p, "profiles",
                 {"participant", "timing_reader", "timing_writer", "pose_writer", "pose_reader", "health_writer",
                  "health_reader", "truth_writer", "truth_reader", "rate_writer", "rate_reader", "ros2_writer",
-                 "ros2_tf_writer"});
+                 "ros2_tf_writer", "pose_writer_exclusive", "pose_reader_exclusive"});
       auto get = [&](const char* k, std::string* v) {
         if (p[k]) *v = Str(cfg, p[k], std::string("profiles.") + k);
       };
@@ -232,6 +326,8 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
       get("timing_writer", &o.profiles.timing_writer);
       get("pose_writer", &o.profiles.pose_writer);
       get("pose_reader", &o.profiles.pose_reader);
+      get("pose_writer_exclusive", &o.profiles.pose_writer_exclusive);
+      get("pose_reader_exclusive", &o.profiles.pose_reader_exclusive);
       get("health_writer", &o.profiles.health_writer);
       get("health_reader", &o.profiles.health_reader);
       get("truth_writer", &o.profiles.truth_writer);
@@ -265,6 +361,15 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
     }
   }
   if (n.IsDefined() && n.IsMap() && n["ros2"]) ParseRos2(cfg, n["ros2"], &o.ros2);
+  if (n.IsDefined() && n.IsMap() && n["shard"]) ParseShard(cfg, n["shard"], &o.shard);
+  if (n.IsDefined() && n.IsMap() && n["standby"]) {
+    ParseStandby(cfg, n["standby"], &o.standby);
+    if (o.ros2.enabled)
+      Fail(cfg, n["standby"], "standby",
+           "cannot be combined with node.ros2: ROS 2 subscribers request SHARED ownership, so both nodes of the pair "
+           "would publish every pose on the ROS 2 topics; run the ROS 2 output from one node without standby "
+           "(docs/node.md, Hot standby)");
+  }
   if (!have_qos && !base.empty()) {
     std::error_code ec;
     const fs::path beside = base / "lps_qos.xml";

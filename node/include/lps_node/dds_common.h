@@ -52,8 +52,11 @@ class LpsParticipant {
                                                 WriterDiscovered writer_discovered = {});
   ~LpsParticipant();
 
+  // adjust, when given, edits the profile's QoS before the writer is
+  // created (node.standby's ownership strength and liveliness lease).
   dds::DataWriter* CreateWriter(dds::Topic* topic, const std::string& profile, dds::DataWriterListener* l,
-                                const dds::StatusMask& mask, std::string* error);
+                                const dds::StatusMask& mask, std::string* error,
+                                const std::function<void(dds::DataWriterQos*)>& adjust = {});
   dds::DataReader* CreateReader(dds::TopicDescription* topic, const std::string& profile, dds::DataReaderListener* l,
                                 const dds::StatusMask& mask, std::string* error);
   // The gyro topic's entities: with the profile when the QoS file has it,

@@ -65,6 +65,11 @@ class DdsNode : public PoseSink {
   // node.timing_deadline_s without a sample the node took.
   static constexpr int kSilentDeadlines = 5;
   QosWatch& qos() { return qos_; }
+  // node.shard: timing / gyro samples of transmitters outside this node's
+  // shard, dropped by the readers' content filter (expected: another node
+  // serves them; not counted as unknown transmitters).
+  uint64_t OutsideShard() const { return outside_shard_.load(std::memory_order_relaxed); }
+  uint64_t OutsideShardRate() const { return outside_shard_rate_.load(std::memory_order_relaxed); }
   Ros2Output* ros2() { return ros2_.get(); }
 
  private:
@@ -90,6 +95,7 @@ class DdsNode : public PoseSink {
   dds::ContentFilteredTopic* rate_filtered_ = nullptr;
   std::unique_ptr<WriterListener> writer_listener_;
   std::unique_ptr<IdFilter> id_filter_;
+  std::atomic<uint64_t> outside_shard_{0}, outside_shard_rate_{0};  // node.shard: other nodes' samples dropped
   dds::ContentFilteredTopic* timing_filtered_ = nullptr;
   dds::DataReader* timing_reader_ = nullptr;
   dds::DataWriter* pose_writer_ = nullptr;

@@ -77,6 +77,9 @@ class NodeCore {
   std::vector<std::string> AvailablePlugins() const;
 
  private:
+  // cfg with node.shard applied (ApplyShard): `shard` is the running
+  // shard on a reload (a changed one needs a restart), null at start.
+  bool Sharded(const Config& cfg, const ShardOptions* shard, Config* out, std::string* error);
   bool Build(const Config& cfg, std::vector<std::unique_ptr<Pipeline>>* pipelines, NodeOptions* opts,
              std::shared_ptr<PluginHost>* host, std::string* error);
   void Apply(const Config& cfg, std::vector<std::unique_ptr<Pipeline>> pipelines, const NodeOptions& opts);

@@ -18,6 +18,12 @@
 //     rate_input: true               # subscribe to <prefix>rate (gyro samples, the tracker's input)
 //     log_level: info                # trace, debug, info, warn, error
 //     profiles: {participant: lps_participant, timing_reader: lps_timing_reader, ...}
+//     shard:                         # optional: serve only these configured transmitters (docs/node.md "Shards")
+//       ids: [1, 2, 5]               #   a list, and/or
+//       ranges: [[1, 250]]           #   inclusive id ranges; the union is the shard
+//     standby:                       # optional: hot standby (docs/node.md "Hot standby"): EXCLUSIVE pose ownership
+//       ownership_strength: 20       #   the higher serves, the other is the standby (required)
+//       liveliness_lease_s: 0.05     #   pose writer's liveliness lease (default: the profile's, 50 ms)
 //     ros2:                          # optional: ROS 2 wire types on rt/ topics (docs/ros2.md)
 //       namespace: /lps              # ROS namespace: topics <namespace>/tx<id>/pose and .../twist
 //       frame_id: map                # header.frame_id: the navigation frame N
@@ -49,6 +55,10 @@ struct QosProfiles {
   std::string timing_writer = "lps_timing_writer";
   std::string pose_writer = "lps_pose_writer";
   std::string pose_reader = "lps_pose_reader";
+  // node.standby: the pose writer with OWNERSHIP EXCLUSIVE and a short
+  // liveliness lease, and the reader that matches it (EXCLUSIVE too).
+  std::string pose_writer_exclusive = "lps_pose_writer_exclusive";
+  std::string pose_reader_exclusive = "lps_pose_reader_exclusive";
   std::string health_writer = "lps_health_writer";
   std::string health_reader = "lps_health_reader";
   std::string truth_writer = "lps_truth_writer";
@@ -77,6 +87,29 @@ struct Ros2Options {
   std::string RosTwistTopic(int id) const;  // <ns>/tx<id>/twist
   static std::string DdsTopic(const std::string& ros_topic) { return "rt" + ros_topic; }
   std::string ChildFrame(int id) const;     // child_frame_id with {id} replaced
+};
+
+// The `node.shard:` section (issue 18): the transmitters this node serves,
+// a list of ids and/or inclusive ranges. Configured transmitters outside it
+// are not served (ApplyShard), and the timing and gyro readers' content
+// filter drops their samples inside DDS.
+struct ShardOptions {
+  bool enabled = false;
+  std::vector<int> ids;
+  std::vector<std::pair<int, int>> ranges;  // inclusive, first <= second
+  bool Contains(int id) const;              // true when !enabled
+  std::string Describe() const;             // "ids [1, 2, 5], ranges [1-250]" or "all transmitters"
+};
+
+// The `node.standby:` section (issue 18): hot standby. The pose writer uses
+// the exclusive profile with this strength (DDS OWNERSHIP EXCLUSIVE): readers
+// requesting EXCLUSIVE get each transmitter's poses from the strongest alive
+// writer only, and from the next one within the liveliness lease after it
+// dies.
+struct StandbyOptions {
+  bool enabled = false;
+  int32_t ownership_strength = 0;
+  double liveliness_lease_s = 0;  // 0 = the exclusive profile's lease
 };
 
 // Where solving runs (node.dispatch; lps_node/dispatcher.h).
@@ -115,6 +148,16 @@ struct NodeOptions {
   bool rate_input = true;
   std::string log_level = "info";
   Ros2Options ros2;
+  ShardOptions shard;
+  StandbyOptions standby;
+  // The pose writer's profile: the exclusive one with node.standby.
+  const std::string& PoseWriterProfile() const {
+    return standby.enabled ? profiles.pose_writer_exclusive : profiles.pose_writer;
+  }
+  // The profile of a pose reader that matches this node's pose writer.
+  const std::string& PoseReaderProfile() const {
+    return standby.enabled ? profiles.pose_reader_exclusive : profiles.pose_reader;
+  }
 
   std::string TimingTopic() const { return topic_prefix + "timing"; }
   std::string PoseTopic() const { return topic_prefix + "pose"; }
@@ -127,5 +170,10 @@ struct NodeOptions {
 // relative, is resolved against the directory of cfg.path. When the section
 // has no qos_file, lps_qos.xml beside the YAML file is used if it exists.
 NodeOptions ParseNodeOptions(const Config& cfg);
+
+// Removes the configured transmitters outside opt.shard from cfg (and from
+// opt.ros2's list); returns the removed ids. Throws ConfigError naming
+// node.shard when the shard leaves none of the configured transmitters.
+std::vector<int> ApplyShard(NodeOptions* opt, Config* cfg);
 
 }  // namespace lps::node
