@@ -207,6 +207,15 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
         <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
         <ownership><kind>EXCLUSIVE</kind></ownership>
+        <!-- Fast DDS 2.9 watches a matched writer's liveliness with the
+             READER's requested lease, and only when it is finite: with an
+             infinite one a killed primary kept its instances until its
+             participant's lease (2 s) ran out. Requested = the writer's
+             offer (a reader's lease must be >= the writer's to match). -->
+        <liveliness>
+          <kind>AUTOMATIC</kind>
+          <lease_duration><sec>0</sec><nanosec>50000000</nanosec></lease_duration>
+        </liveliness>
       </qos>
     </data_reader>
 

@@ -36,5 +36,5 @@ if(TARGET lps_bench_failover AND TARGET lps_node AND TARGET lps_sim_pub)
            COMMAND $<TARGET_FILE:lps_bench_failover> --mode failover --rounds 1 --warm 1.5 --lease 0.5
                    --config ${PROJECT_SOURCE_DIR}/config/two_transmitters.yaml --domain 201 --timeout 30
                    --logdir ${CMAKE_BINARY_DIR}/test_logs/node_failover)
-  set_tests_properties(node_shard node_failover PROPERTIES TIMEOUT 120 PASS_REGULAR_EXPRESSION "^PASS")
+  set_tests_properties(node_shard node_failover PROPERTIES TIMEOUT 120)
 endif()

@@ -45,6 +45,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -66,6 +67,7 @@ struct Options {
   double prewarm = -1;   // node.prewarm_lead_s override (< 0 = the configuration's)
   std::string label;
   int domain = 77;
+  int shards = 1;  // node target: this many lps_node processes, each serving a contiguous range of the ids (node.shard)
   bool moving = true, echo_waitset = false;
   double warmup_s = 1.0, drain_s = 1.0;
 };
@@ -94,6 +96,14 @@ struct Result {
   uint64_t unanswered = 0, unanswered_worst = 0, silent_transmitters = 0;
   std::vector<int> silent_ids;
   uint64_t status_ok = 0, status_flagged = 0, status_failed = 0;
+  // Shards (issue 18): poses received twice for one (transmitter, sweep),
+  // and an order-independent digest of the measured poses (transmitter,
+  // sweep, status, position bits), equal between two runs that delivered
+  // exactly the same poses; per shard process CPU %.
+  uint64_t duplicates = 0;
+  uint64_t digest = 0;
+  int shards = 1;
+  std::vector<double> shard_cpu_pct;
   std::string chain;
   double p50 = 0, p90 = 0, p99 = 0, p999 = 0, max = 0, mean = 0, cpu_pct = 0;
   // Split of each latency by the target's own publish stamp (Pose::stamp_ns,
@@ -238,7 +248,7 @@ std::vector<TxTrack> Simulate(const lps::Config& cfg, int ntx, double rate, bool
   return out;
 }
 
-std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& path) {
+std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& path, int shard = -1) {
   YAML::Node root = YAML::LoadFile(o.config);
   YAML::Node tx0 = root["transmitters"][0];
   YAML::Node txs(YAML::NodeType::Sequence);
@@ -272,6 +282,14 @@ std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& 
   if (!o.dispatch.empty()) node["dispatch"] = o.dispatch;
   if (o.prewarm >= 0) node["prewarm_lead_s"] = o.prewarm;
   node["topic_prefix"] = o.prefix;
+  if (shard >= 0) {  // ids 1..N split into o.shards contiguous ranges
+    const int lo = 1 + shard * s.ntx / o.shards, hi = (shard + 1) * s.ntx / o.shards;
+    YAML::Node r(YAML::NodeType::Sequence);
+    r.push_back(lo);
+    r.push_back(hi);
+    node["shard"]["ranges"].push_back(r);
+    node["name"] = "lps_shard" + std::to_string(shard);
+  }
   root["node"] = node;
   YAML::Emitter e;
   e << root;
@@ -293,7 +311,7 @@ struct Rx : public fdds::DataReaderListener {
   std::atomic<int64_t> first_measured{INT64_MAX};
   std::vector<int64_t> lat, in_leg, out_leg, solve;
   std::atomic<size_t> nlat{0};
-  std::atomic<uint64_t> deadline_missed{0}, unmatched{0}, ok{0}, flagged{0}, failed{0};
+  std::atomic<uint64_t> deadline_missed{0}, unmatched{0}, ok{0}, flagged{0}, failed{0}, duplicates{0}, digest{0};
   std::string chain;  // of the first pose with a pose (else of the first pose)
   bool chain_ok = false;
   lps::msg::Pose p;
@@ -325,7 +343,22 @@ struct Rx : public fdds::DataReaderListener {
         continue;
       }
       const int64_t w = written_at[k].exchange(0, std::memory_order_relaxed);
+      if (w == 0 && sw >= first_measured.load(std::memory_order_acquire)) ++duplicates;  // answered already
       if (w == 0 || sw < first_measured.load(std::memory_order_acquire)) continue;
+      {
+        uint64_t h = 1469598103934665603ULL;
+        auto mix = [&h](uint64_t v) {
+          for (int b = 0; b < 8; ++b) h = (h ^ ((v >> (8 * b)) & 0xff)) * 1099511628211ULL;
+        };
+        uint64_t bits[3];
+        const double xyz[3] = {p.position().x(), p.position().y(), p.position().z()};
+        std::memcpy(bits, xyz, sizeof bits);
+        mix(static_cast<uint64_t>(tx));
+        mix(static_cast<uint64_t>(sw));
+        mix(static_cast<uint64_t>(p.status()));
+        for (uint64_t b : bits) mix(b);
+        digest.fetch_xor(h, std::memory_order_relaxed);
+      }
       int64_t& last = last_rx[static_cast<size_t>(tx - 1)];
       const int64_t from = last > 0 ? last : measure_start_ns;
       if (now > from) deadline_missed += static_cast<uint64_t>((now - from) / kPoseDeadlineNs);
@@ -396,21 +429,40 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
 
   std::vector<std::string> args;
   const std::string log = o.logdir + "/" + tag + ".log";
+  const int nproc = s.target == "node" ? o.shards : 1;
+  std::vector<pid_t> pids;
+  std::vector<std::string> logs;
   if (s.target == "echo") {
     args = {o.echo_exe, "--domain", std::to_string(o.domain), "--prefix", o.prefix};
     if (!o.qos.empty()) args.insert(args.end(), {"--qos", o.qos});
     if (o.echo_waitset) args.push_back("--waitset");
+    pids.push_back(Spawn(args, log));
+    logs.push_back(log);
   } else {
-    const std::string yaml = WriteNodeConfig(o, s, o.logdir + "/" + tag + ".yaml");
-    // info: for the latency line lps_node logs at exit (nothing per sample)
-    args = {o.node_exe, "--config", yaml, "--domain", std::to_string(o.domain), "--log-level", "info"};
+    for (int k = 0; k < nproc; ++k) {
+      const std::string stem = o.logdir + "/" + tag + (nproc > 1 ? "_shard" + std::to_string(k) : "");
+      const std::string yaml = WriteNodeConfig(o, s, stem + ".yaml", nproc > 1 ? k : -1);
+      // info: for the latency line lps_node logs at exit (nothing per sample)
+      args = {o.node_exe, "--config", yaml, "--domain", std::to_string(o.domain), "--log-level", "info"};
+      pids.push_back(Spawn(args, stem + ".log"));
+      logs.push_back(stem + ".log");
+    }
   }
-  const pid_t pid = Spawn(args, log);
+  const pid_t pid = pids[0];
+  res.shards = nproc;
+  auto all_alive = [&] {
+    for (pid_t q : pids)
+      if (!Alive(q)) return false;
+    return true;
+  };
+  auto stop_all = [&] {
+    for (pid_t q : pids) Stop(q);
+  };
   auto fail = [&](const std::string& e) {
-    res.error = e + " (log " + log + ")";
+    res.error = e + " (log " + logs[0] + ")";
     stop_rx = true;
     if (ws_thread.joinable()) ws_thread.join();
-    Stop(pid);
+    stop_all();
     return res;
   };
   // Wait for discovery both ways.
@@ -420,8 +472,8 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
     fdds::SubscriptionMatchedStatus sm;
     w->get_publication_matched_status(pm);
     r->get_subscription_matched_status(sm);
-    if (pm.current_count >= 1 && sm.current_count >= 1) break;
-    if (!Alive(pid)) return fail("target exited before matching");
+    if (pm.current_count >= nproc && sm.current_count >= nproc) break;
+    if (!all_alive()) return fail("target exited before matching");
     if (MonoNs() - t_wait > 30'000'000'000LL) return fail("no match with the target within 30 s");
     usleep(20000);
   }
@@ -435,13 +487,13 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   lps::msg::Timing m;
   m.hits().reserve(64);
   const int64_t start = MonoNs() + 10'000'000;
-  double cpu0 = 0;
+  std::vector<double> cpu0(pids.size(), 0.0);
   int64_t wall0 = 0;
   for (int64_t k = 0; k < total_revs; ++k) {
     if (k == warm_revs) {
       rx.measure_start_ns = MonoNs();
       rx.first_measured.store(k, std::memory_order_release);
-      cpu0 = CpuSeconds(pid);
+      for (size_t q = 0; q < pids.size(); ++q) cpu0[q] = CpuSeconds(pids[q]);
       wall0 = MonoNs();
     }
     const int64_t t0 = hub_base + std::llround(static_cast<double>(k) * period_ns);
@@ -471,15 +523,17 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   }
   const int64_t publish_end_ns = MonoNs();
   const double wall = static_cast<double>(publish_end_ns - wall0) * 1e-9;
-  const double cpu1 = CpuSeconds(pid);
+  std::vector<double> cpu1(pids.size(), 0.0);
+  for (size_t q = 0; q < pids.size(); ++q) cpu1[q] = CpuSeconds(pids[q]);
   // Drain.
   const int64_t t_drain = MonoNs();
   while (rx.nlat.load() < res.published && MonoNs() - t_drain < static_cast<int64_t>(o.drain_s * 1e9)) usleep(10000);
   stop_rx = true;
   if (ws_thread.joinable()) ws_thread.join();
-  const bool alive = Alive(pid);
+  const bool alive = all_alive();
   d.sub->delete_datareader(r);  // waits for a running listener: Rx's per-transmitter state is ours now
-  Stop(pid);
+  stop_all();
+  (void)pid;
   // Per transmitter: the deadline misses of one that went silent (or never
   // delivered) up to the end of publishing, which Drain, counting only when a
   // pose arrives, cannot see; and its unanswered revolutions.
@@ -497,8 +551,8 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
       if (res.silent_ids.size() < 20) res.silent_ids.push_back(i + 1);
     }
   }
-  if (!alive) res.error = "target died during the run (log " + log + ")";
-  ParseNodeLatency(log, &res);
+  if (!alive) res.error = "target died during the run (log " + logs[0] + ")";
+  ParseNodeLatency(logs[0], &res);
 
   const size_t nrx = std::min(rx.nlat.load(), rx.lat.size());
   std::vector<int64_t> lat(rx.lat.begin(), rx.lat.begin() + nrx);
@@ -535,9 +589,22 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   double sum = 0;
   for (int64_t v : lat) sum += static_cast<double>(v);
   res.mean = lat.empty() ? 0 : sum / static_cast<double>(lat.size()) * 1e-3;
-  res.cpu_pct = wall > 0 ? 100.0 * (cpu1 - cpu0) / wall : 0;
+  res.cpu_pct = 0;
+  for (size_t q = 0; q < pids.size(); ++q) {
+    const double c = wall > 0 ? 100.0 * (cpu1[q] - cpu0[q]) / wall : 0;
+    res.shard_cpu_pct.push_back(c);
+    res.cpu_pct += c;  // all processes of the target together
+  }
+  res.duplicates = rx.duplicates;
+  res.digest = rx.digest;
   res.ok = res.error.empty();
   return res;
+}
+
+std::string fmt_hex(uint64_t v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%016llx", static_cast<unsigned long long>(v));
+  return b;
 }
 
 json ToJson(const Result& r) {
@@ -554,7 +621,8 @@ json ToJson(const Result& r) {
                         {"solve_p50", r.solve_p50}, {"solve_p99", r.solve_p99}}},
           {"node_split_us", {{"inside_p50", r.inside_p50}, {"inside_p99", r.inside_p99},
                              {"before_p50", r.before_p50}, {"before_p99", r.before_p99}}},
-          {"target_cpu_pct", r.cpu_pct},
+          {"target_cpu_pct", r.cpu_pct}, {"shards", r.shards}, {"shard_cpu_pct", r.shard_cpu_pct},
+          {"duplicates", r.duplicates}, {"pose_digest", fmt_hex(r.digest)},
           {"latency_distribution_us", r.dist}};
 }
 
@@ -658,6 +726,10 @@ int main(int argc, char** argv) {
                "freeze the pose over each revolution (default: each hit at the pose of its own instant, as the "
                "tracking twist assumes)");
   app.add_option("-d,--domain", o.domain, "DDS domain id (keep away from other runs)");
+  app.add_option("--shards", o.shards,
+                 "node cases: run this many lps_node processes, each serving a contiguous range of the transmitter "
+                 "ids (node.shard); CPU is their sum (per process in the JSON)")
+      ->check(CLI::Range(1, 16));
   app.add_option("--prefix", o.prefix, "topic prefix");
   app.add_option("--warmup", o.warmup_s, "seconds published before measuring");
   app.add_option("--out", o.out, "JSON results file");
@@ -711,10 +783,11 @@ int main(int argc, char** argv) {
     Result r = RunCase(o, cfg, s, index++);
     std::fprintf(stderr,
                  "  %s published %llu received %llu lost %llu late %llu dl %llu | p50 %.0f p90 %.0f p99 %.0f p99.9 "
-                 "%.0f max %.0f us | cpu %.1f%% %s\n",
+                 "%.0f max %.0f us | cpu %.1f%% %s | shards %d dup %llu digest %016llx\n",
                  r.ok ? "ok" : r.error.c_str(), (unsigned long long)r.published, (unsigned long long)r.received,
                  (unsigned long long)r.lost, (unsigned long long)r.late, (unsigned long long)r.deadline_missed, r.p50,
-                 r.p90, r.p99, r.p999, r.max, r.cpu_pct, r.chain.c_str());
+                 r.p90, r.p99, r.p999, r.max, r.cpu_pct, r.chain.c_str(), r.shards,
+                 (unsigned long long)r.duplicates, (unsigned long long)r.digest);
     if (r.unanswered > 0) {
       std::string ids;
       for (int id : r.silent_ids) ids += (ids.empty() ? "" : ",") + std::to_string(id);

@@ -481,8 +481,16 @@ int main(int argc, char** argv) {
   c.d.participant->set_listener(&c.names, fdds::StatusMask::none());
   c.truth_type.register_type(c.d.participant);
   c.truth_topic = c.d.participant->create_topic(o.prefix + "truth", c.truth_type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
-  c.pose_reader = c.d.sub->create_datareader_with_profile(
-      c.d.pose, o.mode == "failover" ? "lps_pose_reader_exclusive" : "lps_pose_reader", &c.poses);
+  {
+    // Fast DDS watches a writer's liveliness with the reader's own lease:
+    // with --lease the reader requests the same as the nodes offer.
+    fdds::DataReaderQos rq;
+    if (c.d.sub->get_datareader_qos_from_profile(
+            o.mode == "failover" ? "lps_pose_reader_exclusive" : "lps_pose_reader", rq) == ReturnCode_t::RETCODE_OK) {
+      if (o.mode == "failover" && o.lease_s > 0) rq.liveliness().lease_duration = eprosima::fastrtps::Duration_t(o.lease_s);
+      c.pose_reader = c.d.sub->create_datareader(c.d.pose, rq, &c.poses);
+    }
+  }
   c.truth_reader = c.truth_topic ? c.d.sub->create_datareader_with_profile(c.truth_topic, "lps_truth_reader", &c.truths) : nullptr;
   if (!c.pose_reader || !c.truth_reader) {
     std::fprintf(stderr, "lps_bench_failover: cannot create the pose or truth reader (profiles in %s?)\n", o.qos.c_str());
