@@ -443,7 +443,7 @@ int main(int argc, char** argv) {
   app.add_option("-d,--domain", o.domain, "DDS domain id")->check(CLI::Range(0, 232));
   app.add_option("--rounds", o.rounds, "failovers (failover mode)")->check(CLI::Range(1, 1000));
   app.add_option("--warm", o.warm_s, "seconds both nodes run before the kill")->check(CLI::Range(0.0, 60.0));
-  app.add_option("--lease", o.lease_s, "node.standby.liveliness_lease_s for both nodes (0 = the profile's)")
+  app.add_option("--lease", o.lease_s, "node.standby.liveliness_lease_s for both nodes (0 = the default, 50 ms)")
       ->check(CLI::Range(0.0, 10.0));
   app.add_option("--duration", o.duration_s, "seconds both shards run once serving (shard mode)")->check(CLI::Range(0.0, 600.0));
   app.add_option("--timeout", o.timeout_s, "seconds to wait for each expected event")->check(CLI::Range(1.0, 600.0));

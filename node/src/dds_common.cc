@@ -54,7 +54,8 @@ class LpsParticipant::DiscoveryLog : public dds::DomainParticipantListener {
 };
 
 std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, const std::string& name,
-                                                       std::string* error, WriterDiscovered writer_discovered) {
+                                                       std::string* error, WriterDiscovered writer_discovered,
+                                                       double participant_lease_s) {
   if (!LoadQosProfiles(opt.qos_file, error)) return nullptr;
   auto* f = dds::DomainParticipantFactory::get_instance();
   std::unique_ptr<LpsParticipant> p(new LpsParticipant());
@@ -62,6 +63,11 @@ std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, c
   if (f->get_participant_qos_from_profile(opt.profiles.participant, pq) != ReturnCode_t::RETCODE_OK)
     pq = dds::PARTICIPANT_QOS_DEFAULT;
   pq.name(name);
+  if (participant_lease_s > 0) {
+    auto& dc = pq.wire_protocol().builtin.discovery_config;
+    dc.leaseDuration = eprosima::fastrtps::Duration_t(participant_lease_s);
+    dc.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(participant_lease_s / 5);
+  }
   p->discovery_log_ = std::make_unique<DiscoveryLog>();
   p->discovery_log_->writer_discovered_ = std::move(writer_discovered);
   p->participant_ = f->create_participant(static_cast<dds::DomainId_t>(opt.domain_id), pq, p->discovery_log_.get(),

@@ -313,7 +313,8 @@ std::unique_ptr<DdsNode> DdsNode::Create(const NodeOptions& opt, std::string* er
   n->part_ = LpsParticipant::Create(opt, opt.name, error,
                                     [self](const eprosima::fastrtps::rtps::WriterDiscoveryInfo& w) {
                                       self->OnWriterDiscovered(w);
-                                    });
+                                    },
+                                    opt.standby.enabled ? opt.standby.liveliness_lease_s : 0);
   if (!n->part_) return nullptr;
   n->writer_listener_ = std::make_unique<WriterListener>(n.get());
   // node.standby: the exclusive profile (OWNERSHIP EXCLUSIVE, a short
@@ -322,7 +323,7 @@ std::unique_ptr<DdsNode> DdsNode::Create(const NodeOptions& opt, std::string* er
     if (!opt.standby.enabled) return;
     q->ownership().kind = dds::EXCLUSIVE_OWNERSHIP_QOS;
     q->ownership_strength().value = static_cast<uint32_t>(opt.standby.ownership_strength);
-    if (opt.standby.liveliness_lease_s > 0) {
+    {
       const double lease = opt.standby.liveliness_lease_s;
       q->liveliness().kind = dds::AUTOMATIC_LIVELINESS_QOS;
       q->liveliness().lease_duration = eprosima::fastrtps::Duration_t(lease);
@@ -342,7 +343,8 @@ std::unique_ptr<DdsNode> DdsNode::Create(const NodeOptions& opt, std::string* er
       return nullptr;
     }
     spdlog::info("hot standby: pose writer OWNERSHIP EXCLUSIVE, strength {}, liveliness {} lease {} ms "
-                 "(announced every {} ms); poses reach EXCLUSIVE readers (profile {}) from the strongest alive node",
+                 "(announced every {} ms), participant lease the same; poses reach EXCLUSIVE readers (profile {}) "
+                 "from the strongest alive node",
                  q.ownership_strength().value, lv.kind == dds::AUTOMATIC_LIVELINESS_QOS ? "AUTOMATIC" : "MANUAL",
                  lv.lease_duration.seconds * 1e3 + lv.lease_duration.nanosec * 1e-6,
                  lv.announcement_period.seconds * 1e3 + lv.announcement_period.nanosec * 1e-6,

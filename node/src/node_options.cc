@@ -210,6 +210,7 @@ static void ParseStandby(const Config& cfg, const YAML::Node& s, StandbyOptions*
          "required: the pose writer's OWNERSHIP strength (the higher of the pair serves, the other stands by)");
   o->enabled = true;
   o->ownership_strength = static_cast<int32_t>(Int(cfg, s["ownership_strength"], "standby.ownership_strength", 0, 2147483647));
+  o->liveliness_lease_s = 0.05;
   if (s["liveliness_lease_s"])
     o->liveliness_lease_s = Double(cfg, s["liveliness_lease_s"], "standby.liveliness_lease_s", 0.005, 10);
 }

@@ -48,8 +48,13 @@ class LpsParticipant {
   // writer_discovered, if given, is called (discovery thread) for every
   // remote writer discovered, changed or removed, from the start.
   using WriterDiscovered = std::function<void(const eprosima::fastrtps::rtps::WriterDiscoveryInfo&)>;
+  // participant_lease_s > 0 (node.standby): the participant's discovery
+  // lease and announcement period (lease / 5) are set from it; Fast DDS 2.9
+  // hands an instance's ownership to the next writer only when the owner is
+  // unmatched, i.e. when its participant's lease runs out.
   static std::unique_ptr<LpsParticipant> Create(const NodeOptions& opt, const std::string& name, std::string* error,
-                                                WriterDiscovered writer_discovered = {});
+                                                WriterDiscovered writer_discovered = {},
+                                                double participant_lease_s = 0);
   ~LpsParticipant();
 
   // adjust, when given, edits the profile's QoS before the writer is

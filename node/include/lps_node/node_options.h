@@ -23,7 +23,7 @@
 //       ranges: [[1, 250]]           #   inclusive id ranges; the union is the shard
 //     standby:                       # optional: hot standby (docs/node.md "Hot standby"): EXCLUSIVE pose ownership
 //       ownership_strength: 20       #   the higher serves, the other is the standby (required)
-//       liveliness_lease_s: 0.05     #   pose writer's liveliness lease (default: the profile's, 50 ms)
+//       liveliness_lease_s: 0.05     #   pose writer's liveliness and participant lease (default 50 ms)
 //     ros2:                          # optional: ROS 2 wire types on rt/ topics (docs/ros2.md)
 //       namespace: /lps              # ROS namespace: topics <namespace>/tx<id>/pose and .../twist
 //       frame_id: map                # header.frame_id: the navigation frame N
@@ -109,7 +109,10 @@ struct ShardOptions {
 struct StandbyOptions {
   bool enabled = false;
   int32_t ownership_strength = 0;
-  double liveliness_lease_s = 0;  // 0 = the exclusive profile's lease
+  // The pose writer's liveliness lease and the participant's discovery
+  // lease (announcements every lease / 5): the failover time is about this
+  // plus one revolution (docs/node.md).
+  double liveliness_lease_s = 0.05;
 };
 
 // Where solving runs (node.dispatch; lps_node/dispatcher.h).
