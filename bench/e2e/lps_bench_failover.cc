@@ -194,6 +194,7 @@ struct Truths : public fdds::DataReaderListener {
 double Pct(std::vector<double> v, double q) {
   if (v.empty()) return -1;
   std::sort(v.begin(), v.end());
+  if (q <= 0) return v.front();
   const size_t i = std::min(v.size() - 1, static_cast<size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1);
   return v[i];
 }

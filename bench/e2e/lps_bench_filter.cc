@@ -9,8 +9,10 @@
 //              serialized key (lps_node's own filter, evaluated reader-side:
 //              a Fast DDS writer cannot run a class it does not know)
 //   cft_sql    ContentFilteredTopic, built-in DDSSQL "transmitter_id <= %0":
-//              a Fast DDS writer evaluates it itself (writer-side filtering)
-//              and sends the reader only its samples
+//              a Fast DDS writer would evaluate it itself (writer-side
+//              filtering), but Fast DDS 2.9's SQL filter needs the type's
+//              TypeObject, which LPS's fastddsgen build does not generate:
+//              creating it fails (reported, exit 3)
 //   partition  the publisher puts each half in its own partition (one writer
 //              per partition: a change to the hub) and the reader's
 //              subscriber is in the first only
@@ -83,18 +85,23 @@ int Publisher(const std::string& qos, int domain, const std::string& mode, int n
   std::string err;
   if (!d.Create(domain, qos, "lps/", &err)) return std::fprintf(stderr, "%s\n", err.c_str()), 2;
   std::vector<fdds::DataWriter*> w;
+  fdds::DataWriterQos q;
+  d.pub->get_datawriter_qos_from_profile("lps_timing_writer", q);
+  q.resource_limits().max_instances = ntx + 16;  // the profile's 256 would refuse the writes of the others
+  q.resource_limits().max_samples = (ntx + 16) * 4;
+  q.resource_limits().allocated_samples = (ntx + 16) * 4;
   if (mode == "partition") {
     for (int k = 0; k < 2; ++k) {
       fdds::PublisherQos pq;
       pq.partition().push_back(k == 0 ? "shard0" : "shard1");
       auto* p = d.participant->create_publisher(pq);
-      fdds::DataWriterQos q;
-      p->get_datawriter_qos_from_profile("lps_timing_writer", q);
       w.push_back(p->create_datawriter(d.timing, q));
     }
   } else {
-    w.push_back(d.Writer(d.timing, "lps_timing_writer"));
+    w.push_back(d.pub->create_datawriter(d.timing, q));
   }
+  for (auto* x : w)
+    if (!x) return std::fprintf(stderr, "cannot create the timing writer\n"), 2;
   // Wait for the reader.
   for (int i = 0; i < 1000; ++i) {
     fdds::PublicationMatchedStatus st;
@@ -173,7 +180,12 @@ int main(int argc, char** argv) {
     sq.partition().push_back("shard0");
     sub = d.participant->create_subscriber(sq);
   }
-  if (!topic || !sub) return std::fprintf(stderr, "cannot create the filtered topic / subscriber\n"), 2;
+  if (!topic || !sub) {
+    std::fprintf(stderr, "cannot create the filtered topic / subscriber (cft_sql: no TypeObject for the type)\n");
+    kill(child, SIGKILL);
+    waitpid(child, nullptr, 0);
+    return 3;
+  }
   fdds::DataReaderQos rq;
   d.sub->get_datareader_qos_from_profile("lps_timing_reader", rq);
   rq.resource_limits().max_instances = ntx + 16;
