@@ -102,7 +102,8 @@ class LpsParticipant::DiscoveryLog : public dds::DomainParticipantListener {
 };
 
 std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, const std::string& name,
-                                                       std::string* error, WriterDiscovered writer_discovered) {
+                                                       std::string* error, WriterDiscovered writer_discovered,
+                                                       double participant_lease_s) {
   if (!LoadQosProfiles(opt.qos_file, error)) return nullptr;
   auto* f = dds::DomainParticipantFactory::get_instance();
   std::unique_ptr<LpsParticipant> p(new LpsParticipant());
@@ -110,6 +111,11 @@ std::unique_ptr<LpsParticipant> LpsParticipant::Create(const NodeOptions& opt, c
   if (f->get_participant_qos_from_profile(opt.profiles.participant, pq) != ReturnCode_t::RETCODE_OK)
     pq = dds::PARTICIPANT_QOS_DEFAULT;
   pq.name(name);
+  if (participant_lease_s > 0) {
+    auto& dc = pq.wire_protocol().builtin.discovery_config;
+    dc.leaseDuration = eprosima::fastrtps::Duration_t(participant_lease_s);
+    dc.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(participant_lease_s / 5);
+  }
   const SecurityOptions& sec = opt.security;
   if (sec.enabled) {
 #if !HAVE_SECURITY
@@ -184,12 +190,14 @@ LpsParticipant::~LpsParticipant() {
 
 dds::DataWriter* LpsParticipant::CreateWriter(dds::Topic* topic, const std::string& profile,
                                               dds::DataWriterListener* l, const dds::StatusMask& mask,
-                                              std::string* error) {
+                                              std::string* error,
+                                              const std::function<void(dds::DataWriterQos*)>& adjust) {
   dds::DataWriterQos q;
   if (pub_->get_datawriter_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK) {
     *error = "no data_writer profile '" + profile + "' (is the QoS file loaded?)";
     return nullptr;
   }
+  if (adjust) adjust(&q);
   dds::DataWriter* w = pub_->create_datawriter(topic, q, l, mask);
   if (!w) {
     *error = "cannot create a writer on " + topic->get_name() + " with profile " + profile;

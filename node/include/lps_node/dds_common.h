@@ -48,12 +48,20 @@ class LpsParticipant {
   // writer_discovered, if given, is called (discovery thread) for every
   // remote writer discovered, changed or removed, from the start.
   using WriterDiscovered = std::function<void(const eprosima::fastrtps::rtps::WriterDiscoveryInfo&)>;
+  // participant_lease_s > 0 (node.standby): the participant's discovery
+  // lease and announcement period (lease / 5) are set from it; Fast DDS 2.9
+  // hands an instance's ownership to the next writer only when the owner is
+  // unmatched, i.e. when its participant's lease runs out.
   static std::unique_ptr<LpsParticipant> Create(const NodeOptions& opt, const std::string& name, std::string* error,
-                                                WriterDiscovered writer_discovered = {});
+                                                WriterDiscovered writer_discovered = {},
+                                                double participant_lease_s = 0);
   ~LpsParticipant();
 
+  // adjust, when given, edits the profile's QoS before the writer is
+  // created (node.standby's ownership strength and liveliness lease).
   dds::DataWriter* CreateWriter(dds::Topic* topic, const std::string& profile, dds::DataWriterListener* l,
-                                const dds::StatusMask& mask, std::string* error);
+                                const dds::StatusMask& mask, std::string* error,
+                                const std::function<void(dds::DataWriterQos*)>& adjust = {});
   dds::DataReader* CreateReader(dds::TopicDescription* topic, const std::string& profile, dds::DataReaderListener* l,
                                 const dds::StatusMask& mask, std::string* error);
   // The gyro topic's entities: with the profile when the QoS file has it,
