@@ -11,6 +11,7 @@ add_library(lps_core SHARED
   src/solver.cc
   src/solver_options.cc
   src/status.cc
+  src/survey_monitor.cc
   src/timing.cc
   src/tracker.cc
   src/track_eval.cc

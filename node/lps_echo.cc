@@ -282,6 +282,20 @@ int main(int argc, char** argv) {
     j["rejected_unknown_transmitter"] = h.rejected_unknown_transmitter();
     j["reloads_ok"] = h.reloads_ok();
     j["reloads_failed"] = h.reloads_failed();
+    j["survey_flags"] = h.survey_flags();
+    j["flagged_receivers"] = nlohmann::json::array();
+    for (const auto& f : h.flagged_receivers()) {
+      nlohmann::json x;
+      x["transmitter_id"] = f.transmitter_id();
+      x["receiver_id"] = f.receiver_id();
+      x["displacement_mm"] = {1e3 * f.displacement().x(), 1e3 * f.displacement().y(), 1e3 * f.displacement().z()};
+      x["statistic"] = f.statistic();
+      x["threshold"] = f.threshold();
+      x["outliers"] = f.outliers();
+      x["excluded"] = f.excluded();
+      x["sweep"] = f.sweep();
+      j["flagged_receivers"].push_back(x);
+    }
     for (const auto& t : h.transmitters()) {  // the node's own per-transmitter counters
       nlohmann::json x;
       x["samples_in"] = t.samples_in();
@@ -352,6 +366,15 @@ int main(int argc, char** argv) {
                 static_cast<unsigned long long>(store.health.hits_rejected()));
   else
     std::printf("  deadline misses  (no health sample received)\n");
+  if (store.have_health) {
+    std::printf("  survey           %llu receiver(s) flagged so far, %zu now\n",
+                static_cast<unsigned long long>(store.health.survey_flags()), store.health.flagged_receivers().size());
+    for (const auto& f : store.health.flagged_receivers())
+      std::printf("    transmitter %d receiver %d: moved by (%.3f, %.3f, %.3f) mm? chi2 %.1f > %.1f%s at sweep %lld, %s\n",
+                  f.transmitter_id(), f.receiver_id(), 1e3 * f.displacement().x(), 1e3 * f.displacement().y(),
+                  1e3 * f.displacement().z(), f.statistic(), f.threshold(), f.outliers() ? " (outlier hits)" : "",
+                  static_cast<long long>(f.sweep()), f.excluded() ? "excluded" : "still used");
+  }
   if (!own_deadline)
     std::printf("  echo reader deadline misses: none requested (profile %s)\n", opt.profiles.pose_reader.c_str());
   else

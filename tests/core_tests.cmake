@@ -37,6 +37,7 @@ set_tests_properties(lps_sim_scenario_smoke PROPERTIES TIMEOUT 60
                      PASS_REGULAR_EXPRESSION "lps_sim: 140 revolutions, .* scenario gap_circle_0.5")
 lps_add_test(fuzz_regressions_test SOURCES fuzz_regressions_test.cpp)
 lps_add_test(calibrate_test SOURCES calibrate_test.cpp LIBS lps_calibration)
+lps_add_test(survey_monitor_test SOURCES survey_monitor_test.cpp LIBS lps_calibration TIMEOUT 120)
 if(LPS_SANITIZE MATCHES address)
   # Not run under ASan (built, listed as disabled): Eigen drops its "malloc is
   # 16-byte aligned" shortcut under __SANITIZE_ADDRESS__ and allocates with

@@ -111,6 +111,76 @@ TimingSample ToSample(const SimRevolution& r) {
   return s;
 }
 
+// ---------------------------------------------------------------- survey monitoring
+// Issue 17 part 3 through NodeCore (inline dispatch, offline): a receiver
+// moved by 0.5 mm 10 s into the run is flagged in health with
+// its displacement and excluded; a reload that changes the survey clears it;
+// an unchanged reload keeps it.
+TEST(NodeCoreSurvey, FlaggedReceiverInHealthUntilTheSurveyIsRefreshed) {
+  const std::string node = "node:\n  dispatch: inline\n  timing_deadline_s: 0\n  max_rate_factor: 0\n";  // offline: faster than real time
+  const std::string mon = "monitoring:\n  action: exclude\n";
+  const Config cfg = Cfg(Yaml(kChainA, kChainB, node + mon, "tracker"));
+  LandmarkMap moved;
+  for (Landmark l : cfg.landmarks.all()) {
+    if (l.id == 2) l.p += Vec3(0.344e-3, 0.277e-3, 0.234e-3);
+    moved.Add(l);
+  }
+  Collector sink;
+  NodeCore core(&sink);
+  std::string err;
+  ASSERT_TRUE(core.Start(cfg, &err)) << err;
+  SimOptions so;
+  so.seed = 3;
+  Simulator before(cfg.transmitters[0].calib, cfg.landmarks, so);
+  so.seed = 4;
+  Simulator sim(cfg.transmitters[0].calib, moved, so);
+  CircleWeave path;
+  const int64_t period = static_cast<int64_t>(std::llround(PeriodNs(cfg.transmitters[0].calib.omega)));
+  int k = 0;
+  auto run = [&](int n) {
+    for (int i = 0; i < n; ++i, ++k) {
+      const double t = k * period * 1e-9;
+      Simulator& src = k < 30 * 10 ? before : sim;  // moved 10 s into the run
+      core.OnTiming(ToSample(src.Revolution(k, 1700000000000000000LL + k * period, [&](double dt) { return path(t + dt); })));
+    }
+  };
+  run(30 * 25);
+  HealthSnapshot h = core.health().Snapshot();
+  std::printf("poses %llu, OK %llu\n", static_cast<unsigned long long>(h.Find(1)->poses_out),
+              static_cast<unsigned long long>(h.Find(1)->poses(SolveStatus::OK)));
+  ASSERT_EQ(h.FlaggedReceivers().size(), 1u);
+  const SurveyFlagSnapshot f = h.FlaggedReceivers()[0];
+  EXPECT_EQ(f.transmitter_id, 1);
+  EXPECT_EQ(f.receiver_id, 2);
+  EXPECT_TRUE(f.measured);
+  EXPECT_LT((f.displacement - Vec3(0.344e-3, 0.277e-3, 0.234e-3)).norm(), 0.2e-3);
+  EXPECT_TRUE(f.excluded);
+  EXPECT_GT(f.statistic, f.threshold);
+  EXPECT_GT(f.sweep, 0);
+  EXPECT_GE(h.survey_flags, 1u);
+  EXPECT_TRUE(h.Find(2)->flagged_receivers.empty());
+  std::printf("flagged receiver %d, displacement (%.3f %.3f %.3f) mm, measured %d\n", f.receiver_id,
+              1e3 * f.displacement.x(), 1e3 * f.displacement.y(), 1e3 * f.displacement.z(), f.measured);
+  // After the flag, the poses leave it out.
+  const auto poses = sink.poses();
+  ASSERT_GT(poses.size(), 100u);
+  EXPECT_EQ(poses.back().receivers_used, 5);
+  // An unchanged reload keeps the pipeline, and the flag.
+  ASSERT_TRUE(core.Reload(cfg, &err)) << err;
+  EXPECT_EQ(core.health().Snapshot().FlaggedReceivers().size(), 1u);
+  // The refreshed survey (receiver 2 where it is now): cleared.
+  Config fixed = cfg;
+  fixed.landmarks = moved;
+  fixed.transmitters[0].fingerprint += "\nsurvey refreshed";
+  fixed.transmitters[1].fingerprint += "\nsurvey refreshed";
+  ASSERT_TRUE(core.Reload(fixed, &err)) << err;
+  EXPECT_TRUE(core.health().Snapshot().FlaggedReceivers().empty());
+  run(30 * 10);
+  EXPECT_TRUE(core.health().Snapshot().FlaggedReceivers().empty());
+  EXPECT_EQ(sink.poses().back().receivers_used, 6);
+  core.Stop();
+}
+
 // ---------------------------------------------------------------- options
 TEST(NodeOptions, DefaultsAndQosFileBesideTheYaml) {
   const NodeOptions o = ParseNodeOptions(Cfg(Yaml(kChainA, kChainB)));

@@ -105,6 +105,7 @@ double PoseRmse(const Config& truth, const Config& cfg, const PluginHost& host, 
   const auto revs = sim.RunPoses(poses);
   Config c = cfg;
   c.tracking.estimator = TrackingOptions::Estimator::kChain;
+  c.monitoring.enabled = false;  // poses with the configuration as given (perturbed, calibrated or true)
   std::string err;
   auto pipe = Pipeline::Create(host, c.transmitters[0], c, &err);
   if (!pipe) {

@@ -137,14 +137,16 @@ class Parser {
         s.kind = LandmarkSurvey::Kind::kFixed;
       else if (k == "approximate")
         s.kind = LandmarkSurvey::Kind::kApproximate;
+      else if (k == "unknown")
+        s.kind = LandmarkSurvey::Kind::kUnknown;
       else
-        Fail(l["survey"], f + ".survey", "expected fixed or approximate, got '" + k + "'");
+        Fail(l["survey"], f + ".survey", "expected fixed, approximate or unknown, got '" + k + "'");
     }
     if (l["sigma_mm"]) {
       const YAML::Node n = l["sigma_mm"];
       const std::string fs = f + ".sigma_mm";
       if (s.kind != LandmarkSurvey::Kind::kApproximate)
-        Fail(n, fs, "a sigma needs survey: approximate (a fixed landmark is exact)");
+        Fail(n, fs, "a sigma needs survey: approximate (a fixed landmark is exact, an unknown one has none)");
       if (n.IsSequence()) {
         if (n.size() != 3) Fail(n, fs, "expected one number or [sx, sy, sz] in millimetres");
         for (int k = 0; k < 3; ++k) s.sigma[k] = Double(n[k], fs + "[" + std::to_string(k) + "]");
@@ -282,12 +284,46 @@ class Parser {
     }
   }
 
+  // monitoring: survey monitoring (lps/survey_monitor.h); every field checked,
+  // the options' own rules (MonitoringOptions::IsValid) name the field.
+  void ParseMonitoring(const YAML::Node& m, MonitoringOptions* o) const {
+    const std::string f = "monitoring";
+    CheckKeys(m, f, {"enabled", "action", "window_s", "block_s", "false_alarm", "min_hits", "outlier_sigma",
+                     "max_outlier_fraction", "min_receivers", "attribution_margin"});
+    if (m["enabled"]) o->enabled = Bool(m["enabled"], f + ".enabled");
+    if (m["action"]) {
+      const std::string a = String(m["action"], f + ".action");
+      if (a == "exclude")
+        o->action = MonitoringOptions::Action::kExclude;
+      else if (a == "report")
+        o->action = MonitoringOptions::Action::kReport;
+      else
+        Fail(m["action"], f + ".action", "expected exclude or report, got '" + a + "'");
+    }
+    if (m["window_s"]) o->window_s = Double(m["window_s"], f + ".window_s");
+    if (m["block_s"]) o->block_s = Double(m["block_s"], f + ".block_s");
+    if (m["false_alarm"]) o->false_alarm = Double(m["false_alarm"], f + ".false_alarm");
+    if (m["min_hits"]) o->min_hits = Int(m["min_hits"], f + ".min_hits");
+    if (m["outlier_sigma"]) o->outlier_sigma = Double(m["outlier_sigma"], f + ".outlier_sigma");
+    if (m["max_outlier_fraction"])
+      o->max_outlier_fraction = Double(m["max_outlier_fraction"], f + ".max_outlier_fraction");
+    if (m["min_receivers"]) o->min_receivers = Int(m["min_receivers"], f + ".min_receivers");
+    if (m["attribution_margin"]) o->attribution_margin = Double(m["attribution_margin"], f + ".attribution_margin");
+    std::string e;
+    if (!o->IsValid(&e)) {
+      // "field: what": point at that field's line when it was given.
+      const std::string key = e.substr(0, e.find(':'));
+      Fail(m[key] ? m[key] : m, f + "." + key, e.substr(e.find(':') + 2));
+    }
+  }
+
   Config Parse(const YAML::Node& root) const {
     Config cfg;
     cfg.path = file_;
     if (!root.IsDefined() || root.IsNull()) Fail(root, "(top level)", "empty configuration");
     CheckKeys(root, "", {"plugin_dir", "tracking", "residual_flag_factor", "solver_options", "transmitters", "landmarks",
-                         "node"});
+                         "node", "monitoring"});
+    if (root["monitoring"]) ParseMonitoring(root["monitoring"], &cfg.monitoring);
     if (root["plugin_dir"]) {
       cfg.plugin_dir = String(root["plugin_dir"], "plugin_dir");
       if (!cfg.plugin_dir.empty() && fs::path(cfg.plugin_dir).is_relative() && !file_.empty() && file_[0] != '<')
@@ -329,10 +365,23 @@ class Parser {
       CheckKeys(l, f, {"id", "x", "y", "z", "survey", "sigma_mm"});
       Landmark lm;
       lm.id = Int(Required(l, "id", f), f + ".id");
+      const LandmarkSurvey sv = ParseSurvey(l, f);
+      if (sv.kind == LandmarkSurvey::Kind::kUnknown) {
+        // A new receiver, to be located by lps_calibrate: no coordinates yet;
+        // not in the landmark map (the solvers do not use it).
+        for (const char* k : {"x", "y", "z"})
+          if (l[k]) Fail(l[k], f + "." + k, "a landmark with survey: unknown has no coordinates (give none, or use survey: approximate)");
+        if (cfg.landmarks.Find(lm.id) || cfg.landmark_survey.count(lm.id))
+          Fail(l["id"], f + ".id", "duplicate landmark id " + std::to_string(lm.id));
+        cfg.unsurveyed.push_back(lm.id);
+        cfg.landmark_survey[lm.id] = sv;
+        continue;
+      }
       lm.p = Vec3(Double(Required(l, "x", f), f + ".x"), Double(Required(l, "y", f), f + ".y"),
                   Double(Required(l, "z", f), f + ".z"));
-      if (!cfg.landmarks.Add(lm)) Fail(l["id"], f + ".id", "duplicate landmark id " + std::to_string(lm.id));
-      cfg.landmark_survey[lm.id] = ParseSurvey(l, f);
+      if (!cfg.landmarks.Add(lm) || cfg.landmark_survey.count(lm.id))
+        Fail(l["id"], f + ".id", "duplicate landmark id " + std::to_string(lm.id));
+      cfg.landmark_survey[lm.id] = sv;
     }
 
     const YAML::Node txs = Required(root, "transmitters", "(top level)");

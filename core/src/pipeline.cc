@@ -12,6 +12,7 @@ std::unique_ptr<Pipeline> Pipeline::Create(const PluginHost& host, const Transmi
   auto p = std::unique_ptr<Pipeline>(new Pipeline());
   p->calib_ = tx.calib;
   p->landmarks_ = cfg.landmarks;
+  p->unsurveyed_ = cfg.unsurveyed;
   p->tracking_ = cfg.tracking;
   p->history_.SetCapacity(cfg.tracking.twist_window);
   p->residual_flag_factor_ = cfg.residual_flag_factor;
@@ -47,6 +48,15 @@ std::unique_ptr<Pipeline> Pipeline::Create(const PluginHost& host, const Transmi
     p->seed_obs_.reserve(64);
   }
   p->stage_result_.message.reserve(256);
+  if (cfg.monitoring.enabled) {
+    std::string e;
+    if (!cfg.monitoring.IsValid(&e)) {
+      *error = "monitoring." + e;
+      return nullptr;
+    }
+    p->monitor_ = std::make_unique<SurveyMonitor>(cfg.monitoring, p->calib_, p->landmarks_);
+    p->kept_obs_.reserve(4 * kMaxReceivers);
+  }
   return p;
 }
 
@@ -111,6 +121,41 @@ SolveStatus Pipeline::RunStage(size_t i, const SolveInput& in) {
 
 SolveStatus Pipeline::Solve(const Observation* obs, int n, double omega, double t, SolveResult* out,
                             std::string* stages, const RateSample* rates, int num_rates) {
+  if (!monitor_) return SolveUnmonitored(obs, n, omega, t, out, stages, rates, num_rates);
+  const Observation* all = obs;  // the monitor measures the excluded receivers too
+  const int n_all = n;
+  if (monitor_->any_excluded()) {
+    kept_obs_.clear();
+    for (int i = 0; i < n; ++i)
+      if (!monitor_->IsExcluded(obs[i].receiver_id)) kept_obs_.push_back(obs[i]);
+    obs = kept_obs_.data();
+    n = static_cast<int>(kept_obs_.size());
+  }
+  const SolveStatus s = SolveUnmonitored(obs, n, omega, t, out, stages, rates, num_rates);
+  if (s == SolveStatus::OK) {
+    RevolutionMotion m;
+    if (tracker_ && tracker_->initialized()) {
+      const Tracker::State& x = tracker_->state();
+      m.pose.C = x.C;
+      m.pose.T = x.p;
+      m.v = x.v;
+      m.w = x.w;
+      m.a = x.a;
+      m.alpha = x.alpha;
+    } else {
+      m.pose = out->pose;
+      if (out->has_twist) {
+        m.v = out->twist.v;
+        m.w = out->twist.w;
+      }
+    }
+    monitor_->Add(all, n_all, omega, t, m);
+  }
+  return s;
+}
+
+SolveStatus Pipeline::SolveUnmonitored(const Observation* obs, int n, double omega, double t, SolveResult* out,
+                                       std::string* stages, const RateSample* rates, int num_rates) {
   if (!tracker_) return RunChain(obs, n, omega, t, out, stages);
   const auto start = std::chrono::steady_clock::now();
   auto finish = [&]() {

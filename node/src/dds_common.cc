@@ -325,6 +325,24 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
     o.solve_ns_max(t.solve_ns_max);
     o.last_reject(t.last_reject.c_str());
   }
+  // Survey monitoring (issue 17): appended at the end of Health.
+  m->survey_flags(h.survey_flags);
+  const auto flagged = h.FlaggedReceivers();
+  m->flagged_receivers().resize(std::min<size_t>(flagged.size(), msg::MAX_FLAGGED_RECEIVERS));
+  for (size_t i = 0; i < m->flagged_receivers().size(); ++i) {
+    const SurveyFlagSnapshot& f = flagged[i];
+    msg::FlaggedReceiver& o = m->flagged_receivers()[i];
+    o.transmitter_id(f.transmitter_id);
+    o.receiver_id(f.receiver_id);
+    o.displacement().x(f.displacement.x());
+    o.displacement().y(f.displacement.y());
+    o.displacement().z(f.displacement.z());
+    o.statistic(f.statistic);
+    o.threshold(f.threshold);
+    o.outliers(f.outliers);
+    o.excluded(f.excluded);
+    o.sweep(f.sweep);
+  }
 }
 
 const char* StatusName(msg::PoseStatus s) { return ToString(static_cast<SolveStatus>(static_cast<int>(s))); }

@@ -3,6 +3,7 @@
 #include "dispatcher_worker.h"
 
 #include <sched.h>
+#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <cmath>
@@ -37,6 +38,59 @@ void Dispatcher::TakeRates(Worker* w, int64_t t0, int64_t t_end, bool use) {
     w->rate_solved_to = std::max(w->rate_solved_to, t_end - 1000);
   }
   if (used || unused) health_->OnRatesConsumed(w->id, used, 0, unused);
+}
+
+void Dispatcher::ReportSurveyFlags(SurveyMonitor* mon, const TimingSample& work) {
+  // Rare (at most once per receiver until the survey is refreshed): logs and
+  // allocates.
+  for (size_t i = 0; i < mon->flags().size(); ++i) {
+    const SurveyFlag& f = mon->flags()[i];
+    if (i < mon->reported() && !f.measured) continue;  // reported, and nothing new
+    if (i < mon->reported()) {
+      // Measured since: the displacement at the poses of the other receivers.
+      SurveyFlagSnapshot s;
+      s.transmitter_id = work.transmitter_id;
+      s.receiver_id = f.receiver_id;
+      s.displacement = f.displacement;
+      s.statistic = f.statistic;
+      s.threshold = f.threshold;
+      s.outliers = f.outliers;
+      s.excluded = f.excluded;
+      s.measured = true;
+      s.sweep = work.sweep;
+      if (health_->OnSurveyFlag(s))
+        spdlog::warn("transmitter {} receiver {}: survey monitoring: displacement measured at the other receivers' "
+                     "poses: ({:.3f}, {:.3f}, {:.3f}) mm",
+                     work.transmitter_id, f.receiver_id, 1e3 * f.displacement.x(), 1e3 * f.displacement.y(),
+                     1e3 * f.displacement.z());
+      continue;
+    }
+    SurveyFlagSnapshot s;
+    s.transmitter_id = work.transmitter_id;
+    s.receiver_id = f.receiver_id;
+    s.displacement = f.displacement;
+    s.statistic = f.statistic;
+    s.threshold = f.threshold;
+    s.outliers = f.outliers;
+    s.excluded = f.excluded;
+    s.sweep = work.sweep;
+    health_->OnSurveyFlag(s);
+    if (f.outliers)
+      spdlog::warn("transmitter {} receiver {}: survey monitoring: {:.0f} % of its last {} hits beyond {} sigma "
+                   "(moved far, or broken); displacement fitted to every hit ({:.2f}, {:.2f}, {:.2f}) mm; {}",
+                   work.transmitter_id, f.receiver_id, 100 * f.outlier_fraction, f.hits,
+                   mon->options().outlier_sigma, 1e3 * f.displacement.x(), 1e3 * f.displacement.y(),
+                   1e3 * f.displacement.z(),
+                   f.excluded ? "excluded from solving until the survey is refreshed (reload)" : "still used (action: report)");
+    else
+      spdlog::warn("transmitter {} receiver {}: survey monitoring: residuals biased beyond chance (chi2 {:.1f} > {:.1f}, "
+                   "{} dof, {} hits over {} s): displacement ({:.3f}, {:.3f}, {:.3f}) mm; {}",
+                   work.transmitter_id, f.receiver_id, f.statistic, f.threshold, f.dof, f.hits,
+                   mon->options().window_s, 1e3 * f.displacement.x(), 1e3 * f.displacement.y(),
+                   1e3 * f.displacement.z(),
+                   f.excluded ? "excluded from solving until the survey is refreshed (reload)" : "still used (action: report)");
+  }
+  mon->MarkReported();
 }
 
 void Dispatcher::Process(Worker* w, const TimingSample& work) {
@@ -77,6 +131,7 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
     Observation o;
     o.receiver_id = h.receiver_id;
     const Landmark* lm = p.landmarks().Find(h.receiver_id);
+    if (!lm && p.IsUnsurveyed(h.receiver_id)) continue;  // survey: unknown: not located yet (lps_calibrate)
     if (!lm) {
       why = "UNKNOWN_RECEIVER: receiver " + std::to_string(h.receiver_id) + " is not in the landmark map";
       bad = RejectReason::UNKNOWN_RECEIVER;
@@ -126,6 +181,7 @@ void Dispatcher::Process(Worker* w, const TimingSample& work) {
   out.solve_ns = result.solve_ns;
   sink_->Publish(out);
   health_->OnPose(work.transmitter_id, st, result.solve_ns, true, result.hits_rejected);
+  if (SurveyMonitor* mon = p.survey_monitor(); mon && mon->Unreported()) ReportSurveyFlags(mon, work);
   if (lead_ns_ > 0) {
     // The input of the next warm-up (the twin follows this revolution).
     w->last_solve_ns.store(result.solve_ns, std::memory_order_relaxed);

@@ -212,6 +212,33 @@ void HealthRegistry::OnReload(bool ok, const std::string& what) {
   node_.last_reload = what;
 }
 
+bool HealthRegistry::OnSurveyFlag(const SurveyFlagSnapshot& f) {
+  std::lock_guard<std::mutex> l(m_);
+  Tx* t = FindLocked(f.transmitter_id);
+  if (!t) return false;
+  for (auto& x : t->c.flagged_receivers)
+    if (x.receiver_id == f.receiver_id) {
+      if (x.measured == f.measured) return false;
+      const int64_t sweep = x.sweep;
+      x = f;
+      x.sweep = sweep;  // when it was flagged
+      return true;
+    }
+  ++node_.survey_flags;
+  ++t->c.survey_flags;
+  t->c.flagged_receivers.push_back(f);
+  return true;
+}
+
+size_t HealthRegistry::ClearSurveyFlags(int id) {
+  std::lock_guard<std::mutex> l(m_);
+  Tx* t = FindLocked(id);
+  if (!t) return 0;
+  const size_t n = t->c.flagged_receivers.size();
+  t->c.flagged_receivers.clear();
+  return n;
+}
+
 HealthSnapshot HealthRegistry::Snapshot() const {
   // Copy under m_, sort outside it: with the inline dispatch every solve
   // records into this registry on the DDS receive thread, and sorting kWindow

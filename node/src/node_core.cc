@@ -116,6 +116,13 @@ void NodeCore::Apply(const Config& cfg, std::vector<std::unique_ptr<Pipeline>> p
     }
     fingerprints_[id] = fp;
     health_.SetTransmitter(id, chain);
+    // A rebuilt pipeline monitors the survey afresh (the refreshed one).
+    if (const size_t n = health_.ClearSurveyFlags(id))
+      spdlog::info("transmitter {}: survey refreshed: {} flagged receiver(s) cleared, monitoring starts again", id, n);
+    if (const SurveyMonitor* mon = p->survey_monitor())
+      spdlog::info("transmitter {}: survey monitoring on ({} s window, false alarm {:g} per receiver and test, action {})",
+                   id, mon->options().window_s, mon->options().false_alarm,
+                   mon->options().action == MonitoringOptions::Action::kExclude ? "exclude" : "report");
     if (old.empty())
       spdlog::info("transmitter {}: chain {} ({:.2f} rev/s)", id, chain, p->calib().omega / kTwoPi);
     else if (old != chain)

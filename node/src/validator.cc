@@ -21,6 +21,9 @@ const char* ToString(RejectReason r) {
 SampleValidator::SampleValidator(const Config& cfg, const ValidatorLimits& limits) : limits_(limits) {
   for (const auto& t : cfg.transmitters) period_ns_[t.calib.id] = PeriodNs(t.calib.omega);
   for (const auto& l : cfg.landmarks.all()) receivers_.insert(l.id);
+  // survey: unknown (a new receiver, not yet located): its hits are accepted
+  // and left out of the solve (Dispatcher).
+  for (int id : cfg.unsurveyed) receivers_.insert(id);
 }
 
 namespace {

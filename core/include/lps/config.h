@@ -8,6 +8,7 @@
 
 #include <lps/calibration.h>
 #include <lps/solver_options.h>
+#include <lps/survey_monitor.h>
 #include <lps/tracker.h>
 
 #include <yaml-cpp/yaml.h>
@@ -68,8 +69,11 @@ struct TransmitterConfig {
 // `landmarks[i].sigma_mm`): the solvers use every landmark as exact; the
 // calibration (lps_calibrate, docs/calibration.md) holds the fixed ones and
 // estimates the approximate ones, with a prior of the stated sigma when given.
+// survey: unknown: a receiver without coordinates (a new one), located by
+// lps_calibrate from a recording; it is not in Config::landmarks, and the
+// solvers and the node leave its hits out.
 struct LandmarkSurvey {
-  enum class Kind { kFixed, kApproximate };
+  enum class Kind { kFixed, kApproximate, kUnknown };
   Kind kind = Kind::kFixed;  // default: surveyed (exact)
   bool has_sigma = false;
   Vec3 sigma = Vec3::Zero();  // metres per axis (sigma_mm: one number or [sx, sy, sz]); only when approximate
@@ -80,10 +84,12 @@ struct Config {
   std::string path;  // file it came from ("" when built in code)
   std::vector<TransmitterConfig> transmitters;
   LandmarkMap landmarks;
-  std::map<int, LandmarkSurvey> landmark_survey;  // one entry per landmark id
+  std::map<int, LandmarkSurvey> landmark_survey;  // one entry per landmark id (unsurveyed ones too)
+  std::vector<int> unsurveyed;  // ids of the landmarks with survey: unknown (not in `landmarks`)
   std::string plugin_dir;  // "" = PluginHost::DefaultPluginDir()
   TrackingOptions tracking;
   double residual_flag_factor = 5.0;  // residual RMS above factor*sigma => HIGH_RESIDUAL
+  MonitoringOptions monitoring;       // `monitoring:` survey monitoring (lps/survey_monitor.h)
   YAML::Node node;  // the `node:` section, parsed by the DDS node (kept verbatim)
 
   const TransmitterConfig* FindTransmitter(int id) const {

@@ -25,11 +25,18 @@
 // A receiver seen twice in one revolution is fine for the tracker (each hit
 // at its own instant); the seeding chain gets its first occurrence only.
 // estimator: chain: every revolution through the chain as described above.
+//
+// Survey monitoring (`monitoring:`, lps/survey_monitor.h): every OK pose goes
+// to the transmitter's SurveyMonitor with the revolution's hits (the
+// tracker's motion state, or the chain's pose and twist); with action:
+// exclude, the hits of a flagged receiver are left out of every solve from
+// then on (until the pipeline is rebuilt: a reload that changes its inputs).
 #pragma once
 
 #include <lps/config.h>
 #include <lps/plugin_host.h>
 #include <lps/solver.h>
+#include <lps/survey_monitor.h>
 #include <lps/tracker.h>
 
 #include <memory>
@@ -62,6 +69,16 @@ class Pipeline {
   const std::vector<std::string>& chain() const { return names_; }
   std::string ChainString() const;  // "a>b"
   const TransmitterCalibration& calib() const { return calib_; }
+  // A receiver with survey: unknown (no coordinates yet; the caller leaves
+  // its hits out).
+  bool IsUnsurveyed(int receiver_id) const {
+    for (int id : unsurveyed_)
+      if (id == receiver_id) return true;
+    return false;
+  }
+  // nullptr with monitoring.enabled: false.
+  const SurveyMonitor* survey_monitor() const { return monitor_.get(); }
+  SurveyMonitor* survey_monitor() { return monitor_.get(); }
   const LandmarkMap& landmarks() const { return landmarks_; }
 
  private:
@@ -93,6 +110,8 @@ class Pipeline {
     std::vector<Tracked> ring_{1};
     size_t head_ = 0, count_ = 0;
   };
+  SolveStatus SolveUnmonitored(const Observation* obs, int n, double omega, double t, SolveResult* out,
+                               std::string* stages, const RateSample* rates, int num_rates);
   bool TrackedPrior(double t, Pose* prior, Twist* twist) const;
   // Stage i on `in` into stage_result_ (reset first).
   SolveStatus RunStage(size_t i, const SolveInput& in);
@@ -110,6 +129,9 @@ class Pipeline {
   std::unique_ptr<Tracker> tracker_;  // estimator: tracker
   SolveResult seed_result_;
   std::vector<Observation> seed_obs_;  // the seeding chain's input (one hit pair per receiver)
+  std::vector<int> unsurveyed_;             // Config::unsurveyed
+  std::unique_ptr<SurveyMonitor> monitor_;  // monitoring.enabled
+  std::vector<Observation> kept_obs_;      // the input without excluded receivers (reserved)
 };
 
 }  // namespace lps

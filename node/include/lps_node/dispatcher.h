@@ -95,6 +95,8 @@ class Dispatcher {
   struct Worker;
   void Run(Worker* w);
   void Process(Worker* w, const TimingSample& s);
+  // New flags of a pipeline's survey monitor: health and the log.
+  void ReportSurveyFlags(SurveyMonitor* mon, const TimingSample& work);
   bool SubmitInline(const TimingSample& s);
   // Moves the buffered gyro samples of [t0, t_end) into w->rates (when `use`:
   // the pipeline tracks) and drops older ones; counts them in health.

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <lps/status.h>
+#include <lps/types.h>
 #include <lps_node/validator.h>
 
 #include <array>
@@ -33,6 +34,21 @@ class LogRateLimit {
   const int burst_;
   std::atomic<uint64_t> calls_{0};
   std::atomic<int64_t> next_ns_{0};
+};
+
+// A receiver flagged by survey monitoring (lps::SurveyMonitor): its
+// hit-angle residuals are biased beyond chance; displacement is the
+// least-squares receiver move that explains them. Kept until the survey is
+// refreshed (a reload that rebuilds the transmitter's pipeline).
+struct SurveyFlagSnapshot {
+  int transmitter_id = 0;
+  int receiver_id = 0;
+  Vec3 displacement = Vec3::Zero();  // m, N frame
+  double statistic = 0, threshold = 0;  // chi^2 statistic over the window and the quantile it exceeded
+  bool outliers = false;   // flagged for its fraction of outlier hits
+  bool excluded = false;   // left out of solving (monitoring.action: exclude)
+  bool measured = false;   // displacement measured at the other receivers' poses (after the flag)
+  int64_t sweep = 0;       // the revolution whose solve raised it
 };
 
 struct TransmitterHealthSnapshot {
@@ -72,6 +88,8 @@ struct TransmitterHealthSnapshot {
            rate_samples_unused = 0;
   int64_t solve_ns_p50 = 0, solve_ns_p90 = 0, solve_ns_p99 = 0, solve_ns_max = 0;
   std::string last_reject;
+  uint64_t survey_flags = 0;                      // receivers flagged so far (survey monitoring)
+  std::vector<SurveyFlagSnapshot> flagged_receivers;  // flagged now (cleared when the survey is refreshed)
 
   uint64_t poses(SolveStatus s) const { return poses_by_status[static_cast<size_t>(s)]; }
   uint64_t rejected_for(RejectReason r) const { return rejected_by[static_cast<size_t>(r)]; }
@@ -94,6 +112,14 @@ struct HealthSnapshot {
   uint64_t reloads_ok = 0, reloads_failed = 0;
   std::string last_reload;
   std::vector<TransmitterHealthSnapshot> transmitters;  // by id
+  uint64_t survey_flags = 0;  // all transmitters
+
+  // Every transmitter's flagged receivers.
+  std::vector<SurveyFlagSnapshot> FlaggedReceivers() const {
+    std::vector<SurveyFlagSnapshot> v;
+    for (const auto& t : transmitters) v.insert(v.end(), t.flagged_receivers.begin(), t.flagged_receivers.end());
+    return v;
+  }
 
   const TransmitterHealthSnapshot* Find(int id) const {
     for (const auto& t : transmitters)
@@ -142,6 +168,12 @@ class HealthRegistry {
   void OnLivelinessLost(uint64_t n);
   void OnLivelinessChanged(int alive_count, uint64_t changes);
   void OnReload(bool ok, const std::string& what);
+  // Survey monitoring: a receiver of `id` flagged (the solver thread, rare:
+  // allocates). ClearSurveyFlags: the survey was refreshed; returns how many
+  // flags there were.
+  // Returns false when the same flag (receiver, measured) was already there.
+  bool OnSurveyFlag(const SurveyFlagSnapshot& f);
+  size_t ClearSurveyFlags(int id);
 
   // The node's own timing deadline, in place of a DDS deadline on the timing
   // reader (whose timer Fast DDS restarts on every sample, waking its event

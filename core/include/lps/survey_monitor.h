@@ -1,0 +1,205 @@
+// Survey monitoring (issue 17, part 3; docs/calibration.md "Survey
+// monitoring"): per receiver, the bias of its hit-angle residuals over the
+// tracked poses, a test of that bias against chance, and the displacement of
+// the receiver that explains it.
+//
+// Per revolution with an OK pose (Pipeline::Solve feeds it; the tracker's
+// full motion state, else the pose and twist), each hit's residual
+// r = theta_measured - theta(L) is evaluated at the pose of its own instant,
+// with the Jacobians of theta with respect to the pose (H, 6 columns: the
+// docs/model.md perturbation) and to the receiver's landmark (J_k, 3 columns).
+// The residuals are projected off the pose directions of that revolution,
+// r~ = (I - H (H^T H)^-1 H^T) r, so an error of the reported pose (which
+// absorbs part of any one receiver's bias) does not count, and a receiver
+// displaced by delta shows as E[r~] = (I - P) J_k delta. Per receiver k and
+// revolution (residuals and Jacobians in units of sigma):
+//   b_k = J_k^T r~,   A_k = J_k^T (I - P) J_k          (3-vector, 3x3)
+// summed over a sliding window of `window_s` (whole blocks of `block_s`). With
+// independent Gaussian hit noise, b ~ N(A delta, A): the least-squares
+// displacement is delta^ = A^-1 b, and T = b^T A^-1 b is chi^2 with rank(A)
+// (<= 3) degrees of freedom when the receiver has not moved. At the end of
+// every block, each receiver's T over the window is compared with the chi^2
+// quantile at 1 - false_alarm; the receiver with the largest T/threshold
+// above 1 is flagged (one per block: a displaced receiver also biases its
+// neighbours' r~ through the projection, less than its own). A flagged
+// receiver's hits are left out of the monitor from then on, and (action:
+// exclude) out of the solve. Hits whose |r| exceeds outlier_sigma are left out
+// of the sums (outliers); a receiver whose hits in the window are mostly
+// beyond it (a displacement far above the gate) is flagged for that, its
+// displacement from the sums over every hit.
+//
+// Hot path: Add() allocates nothing (buffers sized by the constructor). Never
+// throws.
+#pragma once
+
+#include <lps/calibration.h>
+#include <lps/solver.h>
+#include <lps/types.h>
+
+#include <Eigen/Core>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+namespace lps {
+
+struct MonitoringOptions {
+  bool enabled = true;
+  // exclude: a flagged receiver is left out of solving until the survey is
+  // refreshed (a configuration reload that rebuilds the pipeline); report:
+  // flagged and reported only.
+  // Default report: the poses are unchanged by monitoring unless asked.
+  enum class Action { kExclude, kReport };
+  Action action = Action::kReport;
+  double window_s = 5.0;       // residual sums over this long (a whole number of blocks)
+  double block_s = 1.0;        // the test runs at the end of each block
+  // Per test (one receiver, one block) probability of flagging a receiver
+  // that has not moved, under the model (independent Gaussian noise of the
+  // configured sigma). 1e-9: with 6 receivers, 3600 tests in 10 minutes.
+  double false_alarm = 1e-9;
+  int min_hits = 60;           // a receiver is tested with at least this many hits in the window
+  double outlier_sigma = 25;   // |residual| above this many sigma: the hit is left out of the sums
+  double max_outlier_fraction = 0.5;  // more of a receiver's window hits beyond outlier_sigma: flagged
+  int min_receivers = 4;       // revolutions with fewer usable receivers are not used
+  // The flagged receiver's T must exceed every other receiver's by this much
+  // (2 log of the likelihood ratio of the two hypotheses; 20: e^10 to 1).
+  double attribution_margin = 20;
+
+  bool IsValid(std::string* why) const;  // *why names the field
+};
+
+struct SurveyFlag {
+  int receiver_id = 0;
+  Vec3 displacement = Vec3::Zero();  // m, N frame: the least-squares displacement over the window
+  double statistic = 0;              // T = b^T A^-1 b over the window
+  double threshold = 0;              // chi^2 quantile it exceeded (dof = rank of A)
+  double second_statistic = 0;       // the next receiver's T in that test
+  Mat3 information = Mat3::Zero();   // A over the window (1/m^2): the displacement's covariance is its inverse
+  int dof = 0;
+  int hits = 0;                      // in the window
+  double outlier_fraction = 0;       // of its window hits beyond outlier_sigma
+  bool outliers = false;             // flagged for its outlier fraction rather than T
+  double t_s = 0;                    // the pipeline's time (strobe seconds) of the test
+  bool excluded = false;             // left out of solving (action: exclude)
+  // After the flag, for window_s, the receiver's residuals are measured at
+  // the poses of the other receivers alone (it is out of the projection, and
+  // out of the solve with action: exclude), free of the pose's absorption of
+  // its bias: then displacement and information are replaced by that fit.
+  bool measured = false;
+};
+
+// Motion of the transmitter over a revolution, from the strobe t0:
+// T(t) = T0 + v t + a t^2/2, C(t) = Exp(w t + alpha t^2/2) C0 (N axes).
+struct RevolutionMotion {
+  Pose pose;
+  Vec3 v = Vec3::Zero(), w = Vec3::Zero(), a = Vec3::Zero(), alpha = Vec3::Zero();
+};
+
+struct ReceiverMonitorState {
+  int receiver_id = 0;
+  double statistic = 0;  // T at the last test (0 before)
+  int dof = 0;
+  int hits = 0;          // in the window at the last test
+  Vec3 displacement = Vec3::Zero();
+  bool flagged = false;
+};
+
+class SurveyMonitor {
+ public:
+  // opt must be valid; the landmarks are those the pipeline solves with.
+  SurveyMonitor(const MonitoringOptions& opt, const TransmitterCalibration& cal, const LandmarkMap& map);
+
+  // One revolution with an OK pose (t: strobe time, s; motion at t).
+  void Add(const Observation* obs, int n, double omega, double t, const RevolutionMotion& m);
+
+  bool IsExcluded(int receiver_id) const {
+    if (opt_.action != MonitoringOptions::Action::kExclude) return false;
+    const auto it = index_.find(receiver_id);
+    return it != index_.end() && rx_[it->second].flagged;
+  }
+  bool any_excluded() const { return opt_.action == MonitoringOptions::Action::kExclude && !flags_.empty(); }
+
+  // Every flag raised so far, in order (at most one per receiver).
+  const std::vector<SurveyFlag>& flags() const { return flags_; }
+  // Flags not yet taken by the caller (the node logs them and puts them in
+  // health): flags()[reported() .. size()).
+  // revision(): changes when a flag is raised or its displacement measured.
+  size_t reported() const { return reported_; }
+  uint64_t revision() const { return revision_; }
+  bool Unreported() const { return reported_revision_ != revision_; }
+  void MarkReported() {
+    reported_ = flags_.size();
+    reported_revision_ = revision_;
+  }
+
+  std::vector<ReceiverMonitorState> State() const;  // not the hot path
+  const MonitoringOptions& options() const { return opt_; }
+  double threshold(int dof) const { return dof >= 1 && dof <= 3 ? threshold_[dof] : 0; }
+  int revolutions_used() const { return revolutions_used_; }
+  int tests() const { return tests_; }
+  double max_ratio() const { return max_ratio_; }  // largest T / threshold of any test so far
+
+ private:
+  struct Sums {
+    Mat3 A = Mat3::Zero();
+    Vec3 b = Vec3::Zero();
+    Mat3 A_all = Mat3::Zero();  // every hit, outliers too
+    Vec3 b_all = Vec3::Zero();
+    int hits = 0, outliers = 0;
+    void Clear() { *this = Sums(); }
+    void Add(const Sums& s) {
+      A += s.A, b += s.b, A_all += s.A_all, b_all += s.b_all;
+      hits += s.hits, outliers += s.outliers;
+    }
+  };
+  struct Receiver {
+    int id = 0;
+    Vec3 landmark = Vec3::Zero();
+    bool flagged = false;
+    Sums current;               // the block being filled
+    Sums window;                // EndBlock: the window's sums
+    std::vector<Sums> ring;     // the window's finished blocks
+    ReceiverMonitorState last;  // of the last test
+    Eigen::Matrix<double, 6, 3> M = Eigen::Matrix<double, 6, 3>::Zero();  // Add() scratch: H^T J
+    bool touched = false;
+    int flag = -1;               // index into flags_ once flagged
+    bool measuring = false;      // after the flag, until measure_end
+    double measure_end = 0;
+    Mat3 mA = Mat3::Zero();      // the measurement's sums
+    Vec3 mb = Vec3::Zero();
+    int mhits = 0;
+  };
+  // T and displacement of sums over the window (pseudo-inverse of A on its
+  // well-determined eigen-directions); returns the dof.
+  int Test(const Mat3& A, const Vec3& b, double* T, Vec3* delta) const;
+  void EndBlock(double t);
+
+  MonitoringOptions opt_;
+  TransmitterCalibration cal_;
+  std::unordered_map<int, int> index_;  // receiver id -> rx_
+  std::vector<Receiver> rx_;
+  int blocks_ = 1;        // per window
+  int ring_pos_ = 0, ring_filled_ = 0;
+  bool have_block_ = false;
+  long long block_ = 0;   // index of the current block (floor(t / block_s))
+  double threshold_[4] = {0, 0, 0, 0};
+  std::vector<SurveyFlag> flags_;
+  size_t reported_ = 0;
+  uint64_t revision_ = 0, reported_revision_ = 0;
+  int revolutions_used_ = 0, tests_ = 0;
+  double max_ratio_ = 0;
+
+  // Per-revolution scratch (sized for kMaxReceivers, repeats allowed twice).
+  struct Row {
+    int rx;          // index into rx_
+    double r;        // residual / sigma
+    Eigen::Matrix<double, 1, 6> h;  // pose Jacobian / sigma
+    Eigen::RowVector3d j;           // landmark Jacobian / sigma
+    bool outlier;
+    bool probe;  // a flagged receiver being measured: not in the pose projection
+  };
+  std::vector<Row> rows_;
+  std::vector<int> touched_;
+};
+
+}  // namespace lps

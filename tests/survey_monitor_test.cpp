@@ -1,0 +1,303 @@
+// Survey monitoring (lps/survey_monitor.h, issue 17 part 3) through the core
+// pipeline, offline: a drive of the reference layout (calib::DrivePath, the
+// calibration tests' path) at sigma = 2", the tracker as estimator. A
+// receiver moved by 0.5 mm during the run is flagged within 10 s with the
+// displacement; a clean run flags nothing; action exclude leaves the flagged
+// receiver out of the solve; the options are validated by field.
+#include "test_util.h"
+
+#include <lps/calibration_ba.h>
+#include <lps/survey_monitor.h>
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+namespace lps {
+namespace {
+
+struct MonitorRun {
+  std::vector<SurveyFlag> flags;
+  int revolutions = 0, ok = 0, tests = 0, monitored = 0;
+  double max_ratio = 0;
+  // After the first flag: OK poses, and those that used every receiver.
+  int ok_after_flag = 0, full_after_flag = 0, with_flagged = 0, flags_first_id = 0;
+  double max_pos_err_after_flag = 0;  // m, over OK poses 2 s after the flag on
+};
+
+// `revolutions` of DrivePath; from t_move (s) on, receiver `moved_id` is at
+// its configured position + `move` (the configuration keeps the old one).
+MonitorRun Drive(const Config& cfg, int revolutions, uint64_t seed, int moved_id = 0, const Vec3& move = Vec3::Zero(),
+               double t_move = 1e9) {
+  MonitorRun out;
+  const TransmitterCalibration& cal = cfg.transmitters.at(0).calib;
+  LandmarkMap moved;
+  for (Landmark l : cfg.landmarks.all()) {
+    if (l.id == moved_id) l.p += move;
+    moved.Add(l);
+  }
+  SimOptions so;
+  so.seed = seed;
+  Simulator before(cal, cfg.landmarks, so);
+  so.seed = seed + 1000;
+  Simulator after(cal, moved, so);
+  std::string err;
+  auto pipe = Pipeline::Create(test::Plugins(), cfg.transmitters.at(0), cfg, &err);
+  EXPECT_TRUE(pipe) << err;
+  if (!pipe) return out;
+  const double period = cal.PeriodSeconds();
+  const int64_t period_ns = static_cast<int64_t>(std::llround(PeriodNs(cal.omega)));
+  const int64_t t0_ns = 1700000000000000000LL;
+  std::vector<Observation> obs;
+  SolveResult res;
+  std::string stages;
+  double t_flag = -1;
+  for (int k = 0; k < revolutions; ++k) {
+    const double t = k * period;
+    Simulator& sim = t >= t_move ? after : before;
+    const SimRevolution rv = sim.Revolution(k, t0_ns + k * period_ns, [&](double dt) { return calib::DrivePath(t + dt); });
+    obs.clear();
+    for (const auto& h : rv.hits) {
+      Observation o;
+      o.receiver_id = h.receiver_id;
+      o.landmark = cfg.landmarks.Find(h.receiver_id)->p;
+      if (TimingToAngles(h, cal.omega, &o.theta[0], &o.theta[1], &err)) obs.push_back(o);
+    }
+    pipe->Solve(obs.data(), static_cast<int>(obs.size()), cal.omega, t, &res, &stages);
+    ++out.revolutions;
+    if (std::getenv("LPS_MON_TRACE") && t > t_move - 0.2 && t < t_move + 3)
+      std::printf("t %.3f %s rej %d man %d nis %.1f/%d err %.3f mm stages %s\n", t, ToString(res.status), res.hits_rejected,
+                  res.manoeuvre, res.nis, res.nis_dof, 1e3 * (res.pose.T - rv.truth.T).norm(), stages.c_str());
+    if (res.status != SolveStatus::OK) continue;
+    ++out.ok;
+    if (t_flag >= 0) {
+      ++out.ok_after_flag;
+      bool seen = false;
+      for (const auto& o : obs) seen |= o.receiver_id == out.flags_first_id;
+      out.with_flagged += seen;
+      out.full_after_flag += seen && res.receivers_used == static_cast<int>(obs.size());
+      if (t > t_flag + 2) out.max_pos_err_after_flag = std::max(out.max_pos_err_after_flag, (res.pose.T - rv.truth.T).norm());
+    }
+    if (t_flag < 0 && !pipe->survey_monitor()->flags().empty()) {
+      t_flag = t;
+      out.flags_first_id = pipe->survey_monitor()->flags()[0].receiver_id;
+    }
+  }
+  const SurveyMonitor* mon = pipe->survey_monitor();
+  out.flags = mon->flags();
+  out.tests = mon->tests();
+  out.monitored = mon->revolutions_used();
+  out.max_ratio = mon->max_ratio();
+  return out;
+}
+
+Config WithMonitoring(MonitoringOptions::Action a) {
+  Config c = test::ReferenceConfig();
+  c.monitoring.enabled = true;
+  c.monitoring.action = a;
+  return c;
+}
+
+// The monitor alone, fed the true motion of each revolution: the fitted
+// displacement of a moved receiver is its move, to its noise.
+RevolutionMotion TrueMotion(double t) {
+  const double h = 1e-3;
+  const Pose p0 = calib::DrivePath(t), pm = calib::DrivePath(t - h), pp = calib::DrivePath(t + h);
+  RevolutionMotion m;
+  m.pose = p0;
+  m.v = (pp.T - pm.T) / (2 * h);
+  m.a = (pp.T - 2 * p0.T + pm.T) / (h * h);
+  const Vec3 rp = so3::Log(pp.C * p0.C.transpose()), rm = so3::Log(pm.C * p0.C.transpose());
+  m.w = (rp - rm) / (2 * h);
+  m.alpha = (rp + rm) / (h * h);
+  return m;
+}
+
+TEST(SurveyMonitor, ExactMotionRecoversTheMove) {
+  const Config cfg = test::ReferenceConfig();
+  const TransmitterCalibration& cal = cfg.transmitters.at(0).calib;
+  MonitoringOptions mo;
+  mo.action = MonitoringOptions::Action::kReport;
+  for (int id : {2, 4}) {
+    const Vec3 move = id == 2 ? Vec3(0.3e-3, 0.3e-3, 0.2e-3) : id == 4 ? Vec3(-0.2e-3, 0.35e-3, -0.3e-3) : Vec3(0, 0, -0.5e-3);
+    LandmarkMap moved;
+    for (Landmark l : cfg.landmarks.all()) {
+      if (l.id == id) l.p += move;
+      moved.Add(l);
+    }
+    SimOptions so;
+    so.seed = 5 + id;
+    Simulator sim(cal, moved, so);
+    SurveyMonitor mon(mo, cal, cfg.landmarks);
+    std::string err;
+    for (int k = 0; k < 30 * 12; ++k) {
+      const double t = k * cal.PeriodSeconds();
+      const SimRevolution rv = sim.Revolution(k, 1700000000000000000LL + k * 33333333LL,
+                                              [&](double dt) { return calib::DrivePath(t + dt); });
+      std::vector<Observation> obs;
+      for (const auto& hh : rv.hits) {
+        Observation o;
+        o.receiver_id = hh.receiver_id;
+        if (TimingToAngles(hh, cal.omega, &o.theta[0], &o.theta[1], &err)) obs.push_back(o);
+      }
+      mon.Add(obs.data(), static_cast<int>(obs.size()), cal.omega, t, TrueMotion(t));
+    }
+    ASSERT_GE(mon.flags().size(), 1u) << id;
+    const SurveyFlag& f = mon.flags()[0];
+    std::printf("exact motion: receiver %d moved (%.3f %.3f %.3f) mm: flagged receiver %d, fitted (%.3f %.3f %.3f) mm, chi2 %.0f\n",
+                id, 1e3 * move.x(), 1e3 * move.y(), 1e3 * move.z(), f.receiver_id, 1e3 * f.displacement.x(),
+                1e3 * f.displacement.y(), 1e3 * f.displacement.z(), f.statistic);
+    EXPECT_EQ(f.receiver_id, id);
+    // The fit is unbiased with the exact motion: its error within the
+    // chi^2(3) 0.9999 quantile of its own covariance (information^-1).
+    const Vec3 e = f.displacement - move;
+    std::printf("  Mahalanobis^2 %.1f at %.1f s, sd %.3f %.3f %.3f mm\n", e.dot(f.information * e), f.t_s,
+                1e3 * std::sqrt(f.information.inverse()(0, 0)), 1e3 * std::sqrt(f.information.inverse()(1, 1)),
+                1e3 * std::sqrt(f.information.inverse()(2, 2)));
+    EXPECT_LT(e.dot(f.information * e), 21.1) << id;
+  }
+}
+
+// The second layout of issue 17: 12 receivers around an 8 m x 6 m room
+// (bench/calibration's room layout).
+Config RoomConfig(MonitoringOptions::Action a) {
+  Config c = WithMonitoring(a);
+  LandmarkMap m;
+  const double pts[12][3] = {{7.8, 0.8, 1.2}, {7.8, 2.4, 2.2}, {7.8, 3.9, 0.9}, {7.8, 5.3, 1.9},
+                             {6.0, 5.9, 1.4}, {4.2, 5.9, 2.3}, {2.0, 5.9, 1.0}, {0.2, 4.6, 2.0},
+                             {0.2, 1.6, 1.3}, {2.2, 0.1, 2.2}, {4.4, 0.1, 1.1}, {6.2, 0.1, 2.0}};
+  for (int i = 0; i < 12; ++i) m.Add({i + 1, Vec3(pts[i][0], pts[i][1], pts[i][2])});
+  c.landmarks = m;
+  c.landmark_survey.clear();
+  for (int i = 1; i <= 12; ++i) c.landmark_survey[i] = LandmarkSurvey();
+  return c;
+}
+
+// A move of 0.5 mm in a fixed-seed random direction, 20 s into the drive:
+// flagged within 10 s, that receiver and no other, the displacement within
+// its stated covariance of the move.
+void ExpectFlagged(const Config& cfg, const char* layout, const std::vector<int>& ids, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> g(0, 1);
+  const double t_move = 20.0;
+  for (int id : ids) {
+    const Vec3 move = 0.5e-3 * Vec3(g(rng), g(rng), g(rng)).normalized();
+    const MonitorRun r = Drive(cfg, 30 * 37, seed + id, id, move, t_move);
+    ASSERT_GE(r.flags.size(), 1u) << layout << " receiver " << id << ": not flagged; largest T/threshold " << r.max_ratio;
+    const SurveyFlag& f = r.flags[0];
+    const Vec3 e = f.displacement - move;
+    const Vec3 sd = f.information.inverse().diagonal().cwiseSqrt();
+    std::printf("%s: receiver %d moved (%.3f %.3f %.3f) mm: flagged %.1f s after, chi2 %.0f > %.1f (next %.0f), fitted "
+                "(%.3f %.3f %.3f) +- (%.3f %.3f %.3f) mm, Mahalanobis^2 %.1f, %zu flag(s)\n",
+                layout, id, 1e3 * move.x(), 1e3 * move.y(), 1e3 * move.z(), f.t_s - t_move, f.statistic, f.threshold,
+                f.second_statistic, 1e3 * f.displacement.x(), 1e3 * f.displacement.y(), 1e3 * f.displacement.z(),
+                1e3 * sd.x(), 1e3 * sd.y(), 1e3 * sd.z(), e.dot(f.information * e), r.flags.size());
+    EXPECT_EQ(f.receiver_id, id) << layout;
+    EXPECT_GT(f.t_s, t_move);
+    EXPECT_LE(f.t_s - t_move, 10.0) << layout << " receiver " << id;
+    EXPECT_FALSE(f.outliers);
+    EXPECT_TRUE(f.measured);
+    EXPECT_LT(e.dot(f.information * e), 21.1) << layout << " receiver " << id;  // chi^2(3) at 0.9999
+    EXPECT_EQ(r.flags.size(), 1u) << "a second receiver flagged: " << (r.flags.size() > 1 ? r.flags[1].receiver_id : 0);
+  }
+}
+
+TEST(SurveyMonitor, MovedReceiverFlaggedWithinTenSecondsRoom) {
+  ExpectFlagged(RoomConfig(MonitoringOptions::Action::kExclude), "room", {1, 5, 8, 11}, 17);
+}
+
+// The reference layout (the wMPS paper's: receivers 2-5 on one line at the
+// ceiling, 1 and 6 low): a move is detected as fast, but the displacement of
+// one of the collinear receivers is nearly explained by that of a neighbour
+// on the line (T of the next receiver within 3 % here), so the flag can name
+// the neighbour: measured over these seeds, receivers 2 and 3 named right, 4
+// and 5 named as 3 (docs/calibration.md). Asserted: a receiver flagged within
+// 10 s of the move, in each case.
+TEST(SurveyMonitor, MoveDetectedWithinTenSecondsReference) {
+  const Config cfg = WithMonitoring(MonitoringOptions::Action::kExclude);
+  std::mt19937_64 rng(17);
+  std::normal_distribution<double> g(0, 1);
+  for (int id : {2, 3, 4, 5}) {
+    const Vec3 move = 0.5e-3 * Vec3(g(rng), g(rng), g(rng)).normalized();
+    const MonitorRun r = Drive(cfg, 30 * 32, 17 + id, id, move, 20.0);
+    ASSERT_GE(r.flags.size(), 1u) << "receiver " << id;
+    std::printf("reference: receiver %d moved: receiver %d flagged %.1f s after\n", id, r.flags[0].receiver_id,
+                r.flags[0].t_s - 20.0);
+    EXPECT_GT(r.flags[0].t_s, 20.0);
+    EXPECT_LE(r.flags[0].t_s - 20.0, 10.0);
+  }
+}
+
+// action: exclude: from the flag on, the solves leave the receiver out, and
+// the poses are as good as without the moved receiver.
+TEST(SurveyMonitor, ExcludeLeavesTheFlaggedReceiverOut) {
+  const Config cfg = RoomConfig(MonitoringOptions::Action::kExclude);
+  const Vec3 move(0.0, 0.0, 2e-3);
+  const MonitorRun r = Drive(cfg, 30 * 25, 7, 5, move, 8.0);
+  ASSERT_EQ(r.flags.size(), 1u);
+  EXPECT_EQ(r.flags[0].receiver_id, 5);
+  EXPECT_TRUE(r.flags[0].excluded);
+  ASSERT_GT(r.ok_after_flag, 200);
+  EXPECT_GT(r.with_flagged, 200);
+  EXPECT_EQ(r.full_after_flag, 0) << "a solve after the flag used every receiver";
+  EXPECT_LT(r.max_pos_err_after_flag, 1e-3);
+}
+
+// A clean 10-minute drive (18000 revolutions, offline: about 1.5 s each) of
+// each layout: nothing flagged. 3000 tests of 6 receivers, 6000 of 12, at a
+// false-alarm rate of 1e-9 per test.
+TEST(SurveyMonitor, CleanTenMinuteDriveFlagsNothing) {
+  int n = 30 * 600;
+  if (const char* e = std::getenv("LPS_MONITOR_REVOLUTIONS")) n = std::atoi(e);
+  const Config ref = WithMonitoring(MonitoringOptions::Action::kExclude);
+  const Config room = RoomConfig(MonitoringOptions::Action::kExclude);
+  for (const Config* cfg : {&ref, &room}) {
+    const uint64_t seed = cfg == &ref ? 1 : 2;
+    const MonitorRun r = Drive(*cfg, n, seed);
+    std::printf("%s seed %llu: %d revolutions, %d OK, %d monitored, %d tests, largest T/threshold %.3f, %zu flag(s)\n",
+                cfg == &ref ? "reference" : "room", static_cast<unsigned long long>(seed), r.revolutions, r.ok,
+                r.monitored, r.tests, r.max_ratio, r.flags.size());
+    EXPECT_TRUE(r.flags.empty()) << "receiver " << r.flags[0].receiver_id << " flagged at " << r.flags[0].t_s
+                                 << " s, chi2 " << r.flags[0].statistic;
+    EXPECT_GT(r.monitored, r.revolutions * 9 / 10);
+    EXPECT_GT(r.tests, (n / 30 - 10) * static_cast<int>(cfg->landmarks.size()) * 9 / 10);
+  }
+}
+
+TEST(SurveyMonitor, OptionsAreValidatedByField) {
+  const std::string base = std::string("plugin_dir: ") + LPS_PLUGIN_DIR + R"(
+transmitters:
+  - id: 1
+    rev_per_s: 30
+    planes:
+      - {a: 0.0,         b: -0.79452674, c: 0.60722917, d: 0.0}
+      - {a: -0.81989998, b: 0.00766409,  c: 0.57245549, d: 0.0027458}
+    chain: [closed_form_3pt, ml_refine]
+landmarks:
+  - {id: 1, x: 6.610839, y: 0.129120, z: 0.952740}
+)";
+  auto err = [&](const std::string& mon) {
+    try {
+      ParseConfig(base + "monitoring:\n" + mon, "m.yaml");
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(err("  window_s: 0.5\n").find("monitoring.window_s"), std::string::npos) << err("  window_s: 0.5\n");
+  EXPECT_NE(err("  window_s: 4.5\n").find("whole number"), std::string::npos);
+  EXPECT_NE(err("  false_alarm: 0.5\n").find("m.yaml:12: monitoring.false_alarm"), std::string::npos)
+      << err("  false_alarm: 0.5\n");
+  EXPECT_NE(err("  action: drop\n").find("monitoring.action: expected exclude or report"), std::string::npos);
+  EXPECT_NE(err("  min_receivers: 3\n").find("monitoring.min_receivers"), std::string::npos);
+  EXPECT_NE(err("  outlier_sigma: 1\n").find("monitoring.outlier_sigma"), std::string::npos);
+  EXPECT_NE(err("  windows: 5\n").find("monitoring.windows: unknown key"), std::string::npos);
+  EXPECT_EQ(err("  action: exclude\n  window_s: 6\n  block_s: 2\n"), "");
+  const Config c = ParseConfig(base + "monitoring:\n  action: exclude\n  enabled: false\n", "m.yaml");
+  EXPECT_FALSE(c.monitoring.enabled);
+  EXPECT_EQ(c.monitoring.action, MonitoringOptions::Action::kExclude);
+  EXPECT_EQ(ParseConfig(base, "m.yaml").monitoring.action, MonitoringOptions::Action::kReport);
+}
+
+}  // namespace
+}  // namespace lps
