@@ -356,6 +356,113 @@ TEST(Calibrate, NothingToEstimateAndBadOptions) {
   EXPECT_EQ(calib::Calibrate(in, bad).status, CalibrationStatus::kInvalidInput);
 }
 
+// Issue 17 part 2: a receiver with no coordinates (survey: unknown) is
+// located from a 2-minute drive (3600 revolutions, sigma 2"): triangulated
+// from the starting poses (solved without it), then adjusted with the rest.
+Config WithUnknown(const Config& truth, int id) {
+  Config c = truth;
+  LandmarkMap m;
+  for (const auto& l : truth.landmarks.all())
+    if (l.id != id) m.Add(l);
+  c.landmarks = m;
+  c.unsurveyed = {id};
+  c.landmark_survey[id] = LandmarkSurvey();
+  c.landmark_survey[id].kind = LandmarkSurvey::Kind::kUnknown;
+  return c;
+}
+
+TEST(CalibrateNewReceiver, LocatedFromATwoMinuteDrive) {
+  const Config& truth = test::ReferenceConfig();
+  calib::SimRecordingOptions so;
+  so.path = calib::SimRecordingOptions::Path::kDrive;
+  so.revolutions = 3600;
+  so.seed = 21;
+  const auto revs = calib::SimulateRecording(truth.transmitters[0].calib, truth.landmarks, so);
+  const Config start = WithUnknown(truth, 5);
+  calib::RecordingOptions ro;
+  ro.motion = calib::RecordingOptions::Motion::kMoving;
+  calib::CalibrationInput in;
+  calib::RecordingSummary rs;
+  std::string err;
+  ASSERT_TRUE(calib::PrepareRecording(revs, start, test::Plugins(), ro, "drive.csv", &in, &rs, &err)) << err;
+  ASSERT_EQ(in.located, std::vector<int>{5});
+  const Vec3 t5 = truth.landmarks.Find(5)->p;
+  const Vec3 tri = in.landmarks.Find(5)->p;
+  std::printf("landmark 5 triangulated %.3f mm from the truth\n", 1e3 * (tri - t5).norm());
+  EXPECT_LT((tri - t5).norm(), 5e-3);  // a starting value: the lines from single-revolution poses
+  CalibrationOptions co;
+  const CalibrationResult r = calib::Calibrate(in, co);
+  ASSERT_EQ(r.status, CalibrationStatus::kOk) << r.message;
+  const calib::LandmarkEstimate* e = r.Find(5);
+  ASSERT_TRUE(e);
+  EXPECT_EQ(e->role, calib::LandmarkEstimate::Role::kLocated);
+  const Vec3 err5 = e->estimate - t5;
+  std::printf("landmark 5 located: error %.4f mm (%.4f %.4f %.4f), sigma %.4f %.4f %.4f mm\n", 1e3 * err5.norm(),
+              1e3 * err5.x(), 1e3 * err5.y(), 1e3 * err5.z(), 1e3 * std::sqrt(e->cov(0, 0)),
+              1e3 * std::sqrt(e->cov(1, 1)), 1e3 * std::sqrt(e->cov(2, 2)));
+  EXPECT_LT(err5.norm(), 0.2e-3);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_GT(e->cov(k, k), 0);
+    EXPECT_LT(std::fabs(err5[k]), 5 * std::sqrt(e->cov(k, k))) << k;
+  }
+  // The updated configuration gives it coordinates and a sigma, and loads.
+  std::ifstream f(std::string(LPS_SOURCE_DIR) + "/config/lps.yaml");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  std::string yaml = ss.str();
+  const std::string line5 = "{id: 5, x: 4.719113, y: 5.831355, z: 2.150470}";
+  ASSERT_NE(yaml.find(line5), std::string::npos);
+  yaml.replace(yaml.find(line5), line5.size(), "{id: 5, survey: unknown}");
+  const Config parsed = ParseConfig(yaml, "new.yaml");
+  EXPECT_FALSE(parsed.landmarks.Find(5));
+  EXPECT_EQ(parsed.unsurveyed, std::vector<int>{5});
+  const Config out = ParseConfig(calib::UpdatedConfigYaml(yaml, 1, r), "<calibrated>");
+  ASSERT_TRUE(out.landmarks.Find(5));
+  EXPECT_LT((out.landmarks.Find(5)->p - e->estimate).norm(), 1e-7);
+  EXPECT_TRUE(out.landmark_survey.at(5).has_sigma);
+  EXPECT_NE(calib::MarkdownReport(in, r, "test").find("| 5 | located |"), std::string::npos);
+}
+
+TEST(CalibrateNewReceiver, ClearErrors) {
+  const Config& truth = test::ReferenceConfig();
+  // A receiver in the recording that the configuration does not have: an
+  // error naming the line and what to add.
+  calib::SimRecordingOptions so = Stations(3, 4, 10);
+  const auto revs = calib::SimulateRecording(truth.transmitters[0].calib, truth.landmarks, so);
+  Config missing = WithUnknown(truth, 5);
+  missing.unsurveyed.clear();
+  missing.landmark_survey.erase(5);
+  calib::RecordingOptions ro;
+  calib::CalibrationInput in;
+  calib::RecordingSummary rs;
+  std::string err;
+  EXPECT_FALSE(calib::PrepareRecording(revs, missing, test::Plugins(), ro, "rec.csv", &in, &rs, &err));
+  EXPECT_NE(err.find("rec.csv:"), std::string::npos) << err;
+  EXPECT_NE(err.find("receiver_id: 5 is not a landmark"), std::string::npos) << err;
+  EXPECT_NE(err.find("{id: 5, survey: unknown}"), std::string::npos) << err;
+  // Seen from one station only: its lines of sight all meet at the
+  // transmitter, the distance along them is not measured.
+  const auto one = calib::SimulateRecording(truth.transmitters[0].calib, truth.landmarks, Stations(3, 1, 20));
+  EXPECT_FALSE(calib::PrepareRecording(one, WithUnknown(truth, 5), test::Plugins(), ro, "one.csv", &in, &rs, &err));
+  EXPECT_NE(err.find("landmark 5 (survey: unknown)"), std::string::npos) << err;
+  EXPECT_NE(err.find("parallel"), std::string::npos) << err;
+  // Coordinates with survey: unknown are a configuration error.
+  std::ifstream f(std::string(LPS_SOURCE_DIR) + "/config/lps.yaml");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  std::string yaml = ss.str();
+  const std::string line5 = "{id: 5, x: 4.719113, y: 5.831355, z: 2.150470}";
+  yaml.replace(yaml.find(line5), line5.size(), "{id: 5, x: 4.7, survey: unknown}");
+  try {
+    ParseConfig(yaml, "bad.yaml");
+    ADD_FAILURE() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.yaml:70: landmarks[4].x: a landmark with survey: unknown has no coordinates"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(CalibrateConfig, SurveyFieldsParseWithFileLineField) {
   const std::string head =
       "transmitters:\n  - id: 1\n    rev_per_s: 30\n    planes:\n      - {a: 0, b: -0.79452674, c: 0.60722917, d: 0}\n"
@@ -381,9 +488,9 @@ TEST(CalibrateConfig, SurveyFieldsParseWithFileLineField) {
     return std::string("no error");
   };
   EXPECT_EQ(err("  - {id: 1, x: 1, y: 2, z: 3, survey: roughly}\n"),
-            "t.yaml:9: landmarks[0].survey: expected fixed or approximate, got 'roughly'");
+            "t.yaml:9: landmarks[0].survey: expected fixed, approximate or unknown, got 'roughly'");
   EXPECT_EQ(err("  - {id: 1, x: 1, y: 2, z: 3, sigma_mm: 1}\n"),
-            "t.yaml:9: landmarks[0].sigma_mm: a sigma needs survey: approximate (a fixed landmark is exact)");
+            "t.yaml:9: landmarks[0].sigma_mm: a sigma needs survey: approximate (a fixed landmark is exact, an unknown one has none)");
   EXPECT_EQ(err("  - {id: 1, x: 1, y: 2, z: 3, survey: approximate, sigma_mm: -1}\n"),
             "t.yaml:9: landmarks[0].sigma_mm: must be > 0");
   EXPECT_EQ(err("  - {id: 1, x: 1, y: 2, z: 3, survey: approximate, sigma_mm: [1, 2]}\n"),

@@ -1,4 +1,5 @@
 #include <lps/calibration_ba.h>
+#include <lps/model.h>
 #include <lps/pipeline.h>
 #include <lps/plugin_host.h>
 #include <lps/timing.h>
@@ -12,6 +13,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <limits>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -788,6 +790,7 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
       LandmarkEstimate e;
       e.id = l.id;
       e.role = roles.prior.count(l.id) ? LandmarkEstimate::Role::kPrior
+               : std::count(in.located.begin(), in.located.end(), l.id) ? LandmarkEstimate::Role::kLocated
                : roles.free_.count(l.id) ? LandmarkEstimate::Role::kFree
                                          : LandmarkEstimate::Role::kFixed;
       e.start = l.p;
@@ -914,6 +917,78 @@ BlockMotion FitMotion(const std::vector<Pose>& poses, const std::vector<double>&
   return bm;
 }
 
+bool LocateReceiver(const CalibrationInput& in, int id, Vec3* L, std::string* why) {
+  // Each revolution's two hit angles put the receiver on a line of the body
+  // frame (docs/model.md, eq. 26; with the block's motion when moving); at the
+  // block's starting pose that is a line of N. The receiver is the point
+  // closest to all of them (least squares), twice: the second time without
+  // the lines further than 5 x the median distance (wrong starting poses).
+  struct Line {
+    Vec3 a, u;
+  };
+  std::vector<Line> lines;
+  for (const auto& h : in.hits) {
+    if (h.receiver_id != id) continue;
+    const PoseBlock& b = in.blocks[h.block];
+    // The pose at the hit's revolution strobe (a station's is its pose).
+    const double t0 = h.dt[0] - h.theta[0] / in.calib.omega;
+    const Pose p = Propagate(b.pose, b.twist, t0);
+    BodyLine bl;
+    const Vec3 vb = p.C.transpose() * b.twist.v;
+    const double spin = (p.C.transpose() * b.twist.w).z();
+    if (!BodyLineFromAnglesMoving(in.calib, h.theta[0], h.theta[1], in.calib.omega, spin, vb, &bl)) continue;
+    lines.push_back({p.T + p.C * bl.point, p.C * bl.dir});
+  }
+  if (lines.size() < 2) {
+    *why = "seen in " + std::to_string(lines.size()) +
+           " revolution(s) of the recording with a usable pose: it cannot be located (record it from several "
+           "positions metres apart)";
+    return false;
+  }
+  std::vector<double> dist(lines.size(), 0.0);
+  double gate = std::numeric_limits<double>::infinity();
+  for (int pass = 0; pass < 2; ++pass) {
+    Mat3 M = Mat3::Zero();
+    Vec3 q = Vec3::Zero();
+    int n = 0;
+    for (size_t i = 0; i < lines.size(); ++i) {
+      if (dist[i] > gate) continue;
+      const Mat3 P = Mat3::Identity() - lines[i].u * lines[i].u.transpose();
+      M += P;
+      q += P * lines[i].a;
+      ++n;
+    }
+    Eigen::SelfAdjointEigenSolver<Mat3> es(M / n);
+    // The smallest eigenvalue of the mean projector is ~ the spread of the
+    // line directions squared (rad^2): below 1e-4 (0.6 deg) the lines are
+    // nearly parallel and the distance along them is not measured.
+    if (!(es.eigenvalues()(0) > 1e-4)) {
+      *why = "its " + std::to_string(n) +
+             " lines of sight in the recording are (nearly) parallel (spread " +
+             Fmt("%.2g", std::sqrt(std::max(0.0, es.eigenvalues()(0))) / kDeg) +
+             " deg): its distance is not measured; record it from positions metres apart";
+      return false;
+    }
+    *L = M.ldlt().solve(q);
+    for (size_t i = 0; i < lines.size(); ++i) {
+      const Vec3 d = *L - lines[i].a;
+      dist[i] = (d - lines[i].u * lines[i].u.dot(d)).norm();
+    }
+    std::vector<double> s = dist;
+    std::nth_element(s.begin(), s.begin() + s.size() / 2, s.end());
+    gate = std::max(5 * s[s.size() / 2], 1e-4);
+  }
+  // On the lit side of the fans (s > 0 along the lines).
+  int ahead = 0;
+  for (const auto& l : lines) ahead += l.u.dot(*L - l.a) > 0;
+  if (2 * ahead < static_cast<int>(lines.size())) {
+    *why = "the point closest to its lines of sight lies behind the transmitter for most of them: the lines do not "
+           "locate it (check the recording)";
+    return false;
+  }
+  return true;
+}
+
 bool ApplyHold(const std::vector<int>& hold, CalibrationInput* in, std::string* error) {
   if (hold.empty()) return true;
   for (int id : hold)
@@ -965,6 +1040,7 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
   TransmitterConfig t = *tx;
   Config c2 = cfg;
   c2.tracking.estimator = TrackingOptions::Estimator::kChain;
+  c2.monitoring.enabled = false;  // the starting configuration is wrong by design: nothing to monitor
   std::string e;
   auto pipe = Pipeline::Create(host, t, c2, &e);
   if (!pipe) {
@@ -984,6 +1060,7 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
     int64_t t0;
     double omega;
     std::vector<Observation> obs;
+    std::vector<Observation> unsurveyed;  // hits of survey: unknown receivers
     SolveResult res;
   };
   std::vector<Rev> all;  // revolutions with >= 3 receivers (with or without an OK starting pose)
@@ -999,13 +1076,17 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
       const std::string where = source + ":" + std::to_string(rv.first_line) + ": sweep " + std::to_string(rv.sweep) +
                                 " receiver " + std::to_string(h.receiver_id);
       const Landmark* lm = cfg.landmarks.Find(h.receiver_id);
-      if (!lm) {
-        *error = where + ": receiver_id: " + std::to_string(h.receiver_id) + " is not a landmark of " + cfg.path;
+      const bool unsurveyed =
+          !lm && std::find(cfg.unsurveyed.begin(), cfg.unsurveyed.end(), h.receiver_id) != cfg.unsurveyed.end();
+      if (!lm && !unsurveyed) {
+        *error = where + ": receiver_id: " + std::to_string(h.receiver_id) + " is not a landmark of " + cfg.path +
+                 " (a new receiver to locate: add it to landmarks as {id: " + std::to_string(h.receiver_id) +
+                 ", survey: unknown})";
         return false;
       }
       Observation o;
       o.receiver_id = h.receiver_id;
-      o.landmark = lm->p;
+      o.landmark = lm ? lm->p : Vec3::Zero();
       if (h.t0 != t0 || !TimingToAngles(h, r.omega, &o.theta[0], &o.theta[1], &e)) {
         warn(where + ": " + (h.t0 != t0 ? std::string("strobe differs from the revolution's") : e) + "; hit skipped");
         summary->hits_skipped++;
@@ -1013,12 +1094,14 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
       }
       bool dup = false;
       for (const auto& x : r.obs) dup |= x.receiver_id == o.receiver_id;
+      for (const auto& x : r.unsurveyed) dup |= x.receiver_id == o.receiver_id;
       if (dup) {
         warn(where + ": receiver twice in the revolution; hit skipped");
         summary->hits_skipped++;
         continue;
       }
-      r.obs.push_back(o);
+      // A receiver without coordinates takes no part in the starting pose.
+      (unsurveyed ? r.unsurveyed : r.obs).push_back(o);
     }
     std::string stages;
     pipe->Solve(r.obs.data(), static_cast<int>(r.obs.size()), r.omega, (t0 - t_origin) * 1e-9, &r.res, &stages);
@@ -1035,7 +1118,8 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
     info.line = revs[r.index].first_line;
     info.block = block;
     out->revolutions.push_back(info);
-    for (const auto& o : r.obs) {
+    for (int pass = 0; pass < 2; ++pass)
+    for (const auto& o : pass == 0 ? r.obs : r.unsurveyed) {
       HitObservation h;
       h.block = block;
       h.revolution = static_cast<int>(out->revolutions.size()) - 1;
@@ -1162,6 +1246,21 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
     }
   }
   summary->revolutions_used = static_cast<int>(out->revolutions.size());
+  if (!out->blocks.empty())
+    for (int id : cfg.unsurveyed) {
+      Vec3 L;
+      std::string why;
+      if (!LocateReceiver(*out, id, &L, &why)) {
+        *error = cfg.path + ":" + std::to_string(cfg.landmark_survey.at(id).line) + ": landmark " + std::to_string(id) +
+                 " (survey: unknown): " + why;
+        return false;
+      }
+      out->landmarks.Add({id, L});
+      LandmarkSurvey& sv = out->survey[id];
+      sv.kind = LandmarkSurvey::Kind::kApproximate;  // estimated, free
+      sv.has_sigma = false;
+      out->located.push_back(id);
+    }
   if (out->blocks.empty()) {
     *error = source + ": no usable revolutions: " + std::to_string(summary->revolutions_read) + " read, " +
              std::to_string(summary->no_start_pose) + " without a starting pose, " +

@@ -26,6 +26,7 @@ const char* Role(LandmarkEstimate::Role r) {
     case LandmarkEstimate::Role::kFixed: return "fixed";
     case LandmarkEstimate::Role::kPrior: return "prior";
     case LandmarkEstimate::Role::kFree: return "free";
+    case LandmarkEstimate::Role::kLocated: return "located";
   }
   return "?";
 }

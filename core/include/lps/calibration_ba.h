@@ -78,6 +78,10 @@ struct CalibrationInput {
   std::vector<RevolutionInfo> revolutions;
   std::vector<HitObservation> hits;
   std::string source;  // recording name, for messages
+  // Landmarks of the configuration with survey: unknown (no coordinates):
+  // PrepareRecording's starting point by triangulation (LocateReceiver),
+  // estimated free.
+  std::vector<int> located;
 };
 
 struct CalibrationOptions {
@@ -125,7 +129,8 @@ const char* ToString(CalibrationStatus s);
 
 struct LandmarkEstimate {
   int id = 0;
-  enum class Role { kFixed, kPrior, kFree } role = Role::kFixed;
+  // kLocated: survey: unknown, located from the recording (start = triangulated).
+  enum class Role { kFixed, kPrior, kFree, kLocated } role = Role::kFixed;
   Vec3 start = Vec3::Zero(), estimate = Vec3::Zero();
   Mat3 cov = Mat3::Zero();  // m^2 (zero when fixed)
   int hits = 0, outliers = 0;
@@ -226,6 +231,12 @@ struct RecordingSummary {
 bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cfg, const PluginHost& host,
                       const RecordingOptions& opt, const std::string& source, CalibrationInput* out,
                       RecordingSummary* summary, std::string* error);
+
+// The starting position of receiver `id` (hits in `in`, not in its
+// landmarks): the least-squares intersection of its lines of sight from the
+// pose blocks' starting poses. False with *why when the lines do not
+// determine it (fewer than 2, nearly parallel, behind the transmitter).
+bool LocateReceiver(const CalibrationInput& in, int id, Vec3* L, std::string* why);
 
 // The input's survey after `hold`: those ids fixed, every other approximate
 // (free, or with its configured sigma). Empty `hold`: the configuration's.
