@@ -31,6 +31,7 @@
 //   lps_bench_e2e --security PKI --case node:1:30:30 --case node+sec:1:30:30   # DDS Security's cost
 //     (PKI: a scripts/make_demo_pki.sh directory; +sec: the node with the node identity, the driver with the
 //     bench identity; bench/e2e/SECURITY.md)
+#include "child_process.h"
 #include "e2e_dds.h"
 
 #include <lps/config.h>
@@ -150,37 +151,9 @@ void ParseNodeLatency(const std::string& log, Result* r) {
   }
 }
 
-pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
-  pid_t pid = fork();
-  if (pid == 0) {
-    int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (fd >= 0) dup2(fd, 1), dup2(fd, 2);
-    std::vector<char*> argv;
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(argv[0], argv.data());
-    std::perror("execv");
-    _exit(127);
-  }
-  return pid;
-}
-
-void Stop(pid_t pid) {
-  if (pid <= 0) return;
-  kill(pid, SIGINT);
-  for (int i = 0; i < 100; ++i) {
-    int st;
-    if (waitpid(pid, &st, WNOHANG) == pid) return;
-    usleep(50000);
-  }
-  kill(pid, SIGKILL);
-  waitpid(pid, nullptr, 0);
-}
-
-bool Alive(pid_t pid) {
-  int st;
-  return waitpid(pid, &st, WNOHANG) == 0;
-}
+using lps::bench::Alive;
+using lps::bench::Spawn;
+void Stop(pid_t pid) { lps::bench::Stop(pid, 5); }
 
 // utime + stime in seconds.
 double CpuSeconds(pid_t pid) {

@@ -25,6 +25,7 @@
 //
 //   lps_bench_failover --mode failover --rounds 20 --domain 88 --out failover.json
 //   lps_bench_failover --mode shard --duration 3 --domain 88
+#include "child_process.h"
 #include "e2e_dds.h"
 
 #include <lps/config.h>
@@ -64,33 +65,9 @@ struct Options {
   double warm_s = 2.0, lease_s = 0, duration_s = 3.0, timeout_s = 20.0;
 };
 
-pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
-  pid_t pid = fork();
-  if (pid == 0) {
-    int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (fd >= 0) dup2(fd, 1), dup2(fd, 2);
-    std::vector<char*> argv;
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(argv[0], argv.data());
-    std::perror("execv");
-    _exit(127);
-  }
-  return pid;
-}
-
-void Stop(pid_t pid) {
-  if (pid <= 0) return;
-  kill(pid, SIGINT);
-  for (int i = 0; i < 200; ++i) {
-    if (waitpid(pid, nullptr, WNOHANG) == pid) return;
-    usleep(50000);
-  }
-  kill(pid, SIGKILL);
-  waitpid(pid, nullptr, 0);
-}
-
-bool Alive(pid_t pid) { return waitpid(pid, nullptr, WNOHANG) == 0; }
+using lps::bench::Alive;
+using lps::bench::Spawn;
+void Stop(pid_t pid) { lps::bench::Stop(pid, 10); }
 
 std::string Abs(const std::string& p) {
   if (p.empty() || p[0] == '/') return p;

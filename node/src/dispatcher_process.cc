@@ -43,28 +43,7 @@ void Dispatcher::TakeRates(Worker* w, int64_t t0, int64_t t_end, bool use) {
 void Dispatcher::ReportSurveyFlags(SurveyMonitor* mon, const TimingSample& work) {
   // Rare (at most once per receiver until the survey is refreshed): logs and
   // allocates.
-  for (size_t i = 0; i < mon->flags().size(); ++i) {
-    const SurveyFlag& f = mon->flags()[i];
-    if (i < mon->reported() && !f.measured) continue;  // reported, and nothing new
-    if (i < mon->reported()) {
-      // Measured since: the displacement at the poses of the other receivers.
-      SurveyFlagSnapshot s;
-      s.transmitter_id = work.transmitter_id;
-      s.receiver_id = f.receiver_id;
-      s.displacement = f.displacement;
-      s.statistic = f.statistic;
-      s.threshold = f.threshold;
-      s.outliers = f.outliers;
-      s.excluded = f.excluded;
-      s.measured = true;
-      s.sweep = work.sweep;
-      if (health_->OnSurveyFlag(s))
-        spdlog::warn("transmitter {} receiver {}: survey monitoring: displacement measured at the other receivers' "
-                     "poses: ({:.3f}, {:.3f}, {:.3f}) mm",
-                     work.transmitter_id, f.receiver_id, 1e3 * f.displacement.x(), 1e3 * f.displacement.y(),
-                     1e3 * f.displacement.z());
-      continue;
-    }
+  const auto snapshot = [&work](const SurveyFlag& f, bool measured) {
     SurveyFlagSnapshot s;
     s.transmitter_id = work.transmitter_id;
     s.receiver_id = f.receiver_id;
@@ -73,8 +52,23 @@ void Dispatcher::ReportSurveyFlags(SurveyMonitor* mon, const TimingSample& work)
     s.threshold = f.threshold;
     s.outliers = f.outliers;
     s.excluded = f.excluded;
+    s.measured = measured;
     s.sweep = work.sweep;
-    health_->OnSurveyFlag(s);
+    return s;
+  };
+  for (size_t i = 0; i < mon->flags().size(); ++i) {
+    const SurveyFlag& f = mon->flags()[i];
+    if (i < mon->reported() && !f.measured) continue;  // reported, and nothing new
+    if (i < mon->reported()) {
+      // Measured since: the displacement at the poses of the other receivers.
+      if (health_->OnSurveyFlag(snapshot(f, true)))
+        spdlog::warn("transmitter {} receiver {}: survey monitoring: displacement measured at the other receivers' "
+                     "poses: ({:.3f}, {:.3f}, {:.3f}) mm",
+                     work.transmitter_id, f.receiver_id, 1e3 * f.displacement.x(), 1e3 * f.displacement.y(),
+                     1e3 * f.displacement.z());
+      continue;
+    }
+    health_->OnSurveyFlag(snapshot(f, false));
     if (f.outliers)
       spdlog::warn("transmitter {} receiver {}: survey monitoring: {:.0f} % of its last {} hits beyond {} sigma "
                    "(moved far, or broken); displacement fitted to every hit ({:.2f}, {:.2f}, {:.2f}) mm; {}",
