@@ -30,7 +30,7 @@ if(LPS_SANITIZE MATCHES address)
   set(_lps_dds_readers node_dds_test node_live_demo bench_e2e_echo_smoke bench_e2e_node_smoke bench_e2e_paired_smoke
                        bench_pingpong_smoke interop_cyclone_drive interop_cyclone_xcdr2
                        node_interop_test security_e2e security_unauth_writer security_unauth_reader
-                       security_forbidden_writer)
+                       security_forbidden_writer node_shard node_failover)
   foreach(t ${_lps_tests})
     if(t IN_LIST _lps_dds_readers)
       set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT "ASAN_OPTIONS=${_lps_asan}:new_delete_type_mismatch=0" ${_lps_env})

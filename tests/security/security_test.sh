@@ -67,8 +67,18 @@ start_node() {
   done
   fail "lps_node did not subscribe within 30 s"
 }
-stop() {  # pid: SIGINT, wait
+stop() {  # pid: SIGINT, then wait until it has exited (at most 60 s)
   kill -INT "$1" 2>/dev/null || true
+  # start_echo's processes are not this shell's children (started inside
+  # $(...)), so `wait` returns at once for them: poll until the process is
+  # gone or a zombie. Under ASan, lps_echo took long enough to exit that its
+  # JSON summary was read before it was written.
+  local st
+  for _ in $(seq 600); do
+    st=$(ps -o stat= -p "$1" 2>/dev/null) || break
+    [[ $st == Z* ]] && break
+    sleep 0.1
+  done
   wait "$1" 2>/dev/null || true
 }
 # An lps_echo summary as JSON in $work/$1.json; the rest of the arguments go to lps_echo.
