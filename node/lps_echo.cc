@@ -340,6 +340,9 @@ int main(int argc, char** argv) {
   }
   if (json) {
     std::printf("%s\n", j.dump(2).c_str());
+    // Out before the DDS teardown and the exit handlers: a sanitizer's
+    // report at exit ends the process without flushing stdio.
+    std::fflush(stdout);
     return 0;
   }
   std::printf("lps_echo summary over %.1f s:\n", j["duration_s"].get<double>());
@@ -388,5 +391,6 @@ int main(int argc, char** argv) {
     std::printf("  echo reader deadline misses: none requested (profile %s)\n", opt.PoseReaderProfile().c_str());
   else
     std::printf("  echo reader deadline misses %llu\n", static_cast<unsigned long long>(store.own_deadline_missed));
+  std::fflush(stdout);
   return 0;
 }
