@@ -5,6 +5,7 @@
 // displacement; a clean run flags nothing; action exclude leaves the flagged
 // receiver out of the solve; the options are validated by field.
 #include "test_util.h"
+#include "../bench/calibration/room_layout.h"
 
 #include <lps/calibration_ba.h>
 #include <lps/survey_monitor.h>
@@ -162,14 +163,7 @@ TEST(SurveyMonitor, ExactMotionRecoversTheMove) {
 // (bench/calibration's room layout).
 Config RoomConfig(MonitoringOptions::Action a) {
   Config c = WithMonitoring(a);
-  LandmarkMap m;
-  const double pts[12][3] = {{7.8, 0.8, 1.2}, {7.8, 2.4, 2.2}, {7.8, 3.9, 0.9}, {7.8, 5.3, 1.9},
-                             {6.0, 5.9, 1.4}, {4.2, 5.9, 2.3}, {2.0, 5.9, 1.0}, {0.2, 4.6, 2.0},
-                             {0.2, 1.6, 1.3}, {2.2, 0.1, 2.2}, {4.4, 0.1, 1.1}, {6.2, 0.1, 2.0}};
-  for (int i = 0; i < 12; ++i) m.Add({i + 1, Vec3(pts[i][0], pts[i][1], pts[i][2])});
-  c.landmarks = m;
-  c.landmark_survey.clear();
-  for (int i = 1; i <= 12; ++i) c.landmark_survey[i] = LandmarkSurvey();
+  bench::SetRoomLayout(&c);
   return c;
 }
 
