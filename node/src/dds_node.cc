@@ -502,8 +502,9 @@ void DdsNode::Publish(const PoseOut& p) {
   }
   ToMsg(p, stamp, &m);
   const dds::InstanceHandle_t h = PoseHandle(p.transmitter_id, &m);
-  if (pose_writer_->write(&m, h) != ReturnCode_t::RETCODE_OK && write_fail_log_.Allow(SteadyNowNs()))
-    spdlog::warn("transmitter {} sweep {}: pose write failed", p.transmitter_id, p.sweep);
+  const ReturnCode_t rc = pose_writer_->write(&m, h);
+  if (rc != ReturnCode_t::RETCODE_OK && write_fail_log_.Allow(SteadyNowNs()))
+    spdlog::warn("transmitter {} sweep {}: pose write failed (return code {})", p.transmitter_id, p.sweep, rc());
   if (ros2_) ros2_->Publish(p);
 }
 
