@@ -292,6 +292,7 @@ int main(int argc, char** argv) {
     j["reloads_ok"] = h.reloads_ok();
     j["reloads_failed"] = h.reloads_failed();
     j["survey_flags"] = h.survey_flags();
+    j["pose_writes_failed"] = h.pose_writes_failed();
     j["flagged_receivers"] = nlohmann::json::array();
     for (const auto& f : h.flagged_receivers()) {
       nlohmann::json x;
@@ -371,11 +372,12 @@ int main(int argc, char** argv) {
                 static_cast<unsigned long long>(store.health.requested_deadline_missed()),
                 static_cast<unsigned long long>(store.health.offered_deadline_missed()));
   if (store.have_health)
-    std::printf("  node health      rejected %llu, dropped %llu, sweeps missing %llu, hits rejected %llu\n",
+    std::printf("  node health      rejected %llu, dropped %llu, sweeps missing %llu, hits rejected %llu, pose writes failed %llu\n",
                 static_cast<unsigned long long>(store.health.rejected()),
                 static_cast<unsigned long long>(store.health.dropped_stale()),
                 static_cast<unsigned long long>(store.health.sweeps_missed()),
-                static_cast<unsigned long long>(store.health.hits_rejected()));
+                static_cast<unsigned long long>(store.health.hits_rejected()),
+                static_cast<unsigned long long>(store.health.pose_writes_failed()));
   else
     std::printf("  deadline misses  (no health sample received)\n");
   if (store.have_health) {

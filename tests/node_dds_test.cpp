@@ -407,6 +407,9 @@ TEST(NodeDds, EndToEndTwoTransmittersTwoChainsMatchOffline) {
     EXPECT_GE(same_status[id], need) << "transmitter " << id << ":" << st;
     RecordProperty("ok_poses_tx" + std::to_string(id), ok[id]);
   }
+  // Every pose solved went out: the pose writer refused none (two workers
+  // write at once here; Fast DDS's key hashing is not thread-safe, dds_node.h).
+  EXPECT_EQ(node.dds()->PoseWritesFailed(), 0u);
   const auto h = node.core->health().Snapshot();
   EXPECT_EQ(h.samples_in, 2u * kRevs);
   EXPECT_EQ(h.rejected, 0u);

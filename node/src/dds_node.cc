@@ -501,8 +501,13 @@ void DdsNode::Publish(const PoseOut& p) {
     lat_filled_ = std::min(lat_filled_ + 1, kLatencyWindow);
   }
   ToMsg(p, stamp, &m);
-  const dds::InstanceHandle_t h = PoseHandle(p.transmitter_id, &m);
-  const ReturnCode_t rc = pose_writer_->write(&m, h);
+  ReturnCode_t rc;
+  {
+    std::lock_guard<std::mutex> w(pose_write_m_);  // see dds_node.h: the type support's key buffer is shared
+    const dds::InstanceHandle_t h = PoseHandle(p.transmitter_id, &m);
+    rc = pose_writer_->write(&m, h);
+  }
+  if (rc != ReturnCode_t::RETCODE_OK) pose_writes_failed_.fetch_add(1, std::memory_order_relaxed);
   if (rc != ReturnCode_t::RETCODE_OK && write_fail_log_.Allow(SteadyNowNs()))
     spdlog::warn("transmitter {} sweep {}: pose write failed (return code {})", p.transmitter_id, p.sweep, rc());
   if (ros2_) ros2_->Publish(p);
@@ -515,6 +520,7 @@ void DdsNode::PublishHealth() {
   ToMsg(s, HostNowNs(), &m);
   CheckSilentWriters();
   ToMsg(qos_.Snapshot(), &m);
+  m.pose_writes_failed(pose_writes_failed_.load(std::memory_order_relaxed));
   health_writer_->write(&m);
   for (const auto& t : s.transmitters)
     spdlog::debug("health tx {}: in {} ok {} rejected {} dropped {} deadline missed {}/{} solve p50 {} us p99 {} us",

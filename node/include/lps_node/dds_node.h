@@ -68,6 +68,7 @@ class DdsNode : public PoseSink {
   // node.shard: timing / gyro samples of transmitters outside this node's
   // shard, dropped by the readers' content filter (expected: another node
   // serves them; not counted as unknown transmitters).
+  uint64_t PoseWritesFailed() const { return pose_writes_failed_.load(std::memory_order_relaxed); }
   uint64_t OutsideShard() const { return outside_shard_.load(std::memory_order_relaxed); }
   uint64_t OutsideShardRate() const { return outside_shard_rate_.load(std::memory_order_relaxed); }
   Ros2Output* ros2() { return ros2_.get(); }
@@ -105,9 +106,18 @@ class DdsNode : public PoseSink {
   std::unique_ptr<QosWriterListener> health_listener_;
   std::unique_ptr<Ros2Output> ros2_;
 
+  // Serialises register_instance and write on the pose writer. Fast DDS 2.9's
+  // generated PoseTypeSupport::getKey serialises the key into one buffer that
+  // is a member of the type support, so two workers writing at once can hash
+  // each other's key: the write then fails with PRECONDITION_NOT_MET (the key
+  // does not match the handle), and without a handle it would go out on the
+  // wrong instance. Lock order: pose_write_m_, then (briefly, released before
+  // any DDS call) inst_m_; no Fast DDS callback takes pose_write_m_.
+  std::mutex pose_write_m_;
   std::mutex inst_m_;  // guards pose_instances_; never held across a DDS call
   std::vector<std::pair<dds::InstanceHandle_t, int>> pose_instances_;
   LogRateLimit write_fail_log_;
+  std::atomic<uint64_t> pose_writes_failed_{0};  // Health.pose_writes_failed
 
   mutable std::mutex lat_m_;  // guards the two rings (Publish runs on several threads in worker mode)
   std::vector<int64_t> lat_inside_, lat_before_;
