@@ -115,6 +115,7 @@ node:
   #   child_frame_id: lps_tx{id}    # the transmitter's frame ({id}: its id)
   #   publish_twist: true
   #   publish_tf: false
+  #   imu_input: true               # sensor_msgs/Imu on <namespace>/tx<id>/imu: the tracker's gyro
   # DDS Security (docs/security.md): uncomment to authenticate every
   # participant (PKI-DH), enforce signed governance and permissions
   # (Access-Permissions) and encrypt (AES-GCM-GMAC). Paths are relative to

@@ -293,6 +293,20 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
       </qos>
     </data_writer>
 
+    <!-- ROS 2 IMU input (node.ros2.imu_input): best effort matches both
+         rclcpp's default (reliable) and sensor-data (best effort) IMU
+         publishers; no deadline (an IMU is optional), no liveliness lease
+         requested. Optional in a QoS file: without it the node uses this. -->
+    <data_reader profile_name="lps_ros2_imu_reader">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos>
+      </topic>
+      <qos>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
+    </data_reader>
+
     <!-- Simulated truth (lps_sim_pub -> lps_echo, tests) -->
     <data_writer profile_name="lps_truth_writer">
       <topic>

@@ -32,7 +32,8 @@ add_library(lps_node_dds SHARED
   src/dds_common.cc
   src/dds_node.cc
   src/dds_qos.cc
-  src/ros2_output.cc)
+  src/ros2_output.cc
+  src/ros2_imu_input.cc)
 add_library(lps::node_dds ALIAS lps_node_dds)
 target_link_libraries(lps_node_dds PUBLIC lps::node_core lps::dds_types PRIVATE lps::warnings)
 install(TARGETS lps_node_dds LIBRARY DESTINATION lib)

@@ -3,9 +3,11 @@
 // named and counted per policy in health; an XCDR2 writer is refused and
 // reported; a matched writer that sends nothing is reported; the ROS 2 pose
 // topic matches ROS 2's default and sensor-data subscribers and carries the
-// pose. Domains 183-188 (tests/ros2_tests.cmake).
+// pose; a ROS 2 IMU (sensor_msgs/Imu) is the tracker's gyro input. Domains
+// 183-189 (tests/ros2_tests.cmake).
 #include <lps_node/dds_node.h>
 #include <lps_node/node_core.h>
+#include <lps_node/ros2_imu_input.h>
 #include <lps_node/ros2_output.h>
 #include <lps_node/sim_source.h>
 
@@ -14,6 +16,8 @@
 
 #include <ros2_msgs.h>
 #include <ros2_msgsPubSubTypes.h>
+
+#include "sanitizer_build.h"
 
 #include <gtest/gtest.h>
 
@@ -28,6 +32,7 @@ namespace {
 
 using eprosima::fastrtps::types::ReturnCode_t;
 namespace gm = geometry_msgs::msg::dds_;
+namespace sm = sensor_msgs::msg::dds_;
 
 std::string Yaml(int domain, const std::string& node_extra = "") {
   return "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + R"(
@@ -348,6 +353,121 @@ TEST(NodeInterop, Ros2PoseMatchesDefaultAndSensorDataSubscribersAndCarriesThePos
   for (int i = 0; i < 200 && node.dds()->ros2()->poses_out() < static_cast<uint64_t>(ok); ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_EQ(node.dds()->ros2()->poses_out(), static_cast<uint64_t>(ok));
+}
+
+// sensor_msgs/Imu on rt/lps/tx1/imu, stamped on the host clock as a ROS 2
+// driver stamps it, is the tracker's angular-rate input. The peer runs the
+// hub clock at a fixed offset C from the host clock and publishes each
+// revolution just after its last hit (real time, 30 Hz), its IMU samples
+// (200 Hz) first. The node learns host - hub from its own ROS 2 pose stamps
+// and maps each IMU stamp back: if the mapping were wrong by more than a few
+// milliseconds (or its sign), the samples would fall outside their
+// revolutions and count as late or unused, not used. Samples before the
+// first OK pose are unused (no clock yet); a sample in another frame is
+// rejected and counted.
+TEST(NodeInterop, Ros2ImuIsTheTrackersGyroInput) {
+  const Config cfg = Cfg(Yaml(189, "  ros2:\n    namespace: /lps\n"));
+  InProcessNode node(cfg);
+  ASSERT_TRUE(node.core);
+  ASSERT_TRUE(node.dds()->ros2_imu());
+  Peer peer(node.opt);
+  dds::TypeSupport ts(new sm::Imu_PubSubType());
+  ASSERT_EQ(ts.get_type_name(), "sensor_msgs::msg::dds_::Imu_");
+  ASSERT_EQ(ts.register_type(peer.part->participant()), ReturnCode_t::RETCODE_OK);
+  dds::Topic* t = peer.part->participant()->create_topic("rt/lps/tx1/imu", ts.get_type_name(), dds::TOPIC_QOS_DEFAULT);
+  ASSERT_TRUE(t);
+  dds::DataWriterQos q = dds::DATAWRITER_QOS_DEFAULT;  // rclcpp's default publisher: reliable, keep last 10
+  q.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+  q.history().depth = 10;
+  dds::DataWriter* imu = peer.part->participant()->create_publisher(dds::PUBLISHER_QOS_DEFAULT)->create_datawriter(t, q);
+  ASSERT_TRUE(imu);
+  dds::DataWriter* w = peer.TimingWriter(dds::DATAWRITER_QOS_DEFAULT);
+  ASSERT_TRUE(Peer::WaitMatched(imu));
+  ASSERT_TRUE(Peer::WaitMatched(node.dds()->ros2_imu()->reader(1)));
+  ASSERT_TRUE(Peer::WaitMatched(w));
+  ASSERT_TRUE(Peer::WaitMatched(node.dds()->timing_reader()));
+  ASSERT_TRUE(Peer::WaitMatched(peer.pose_reader));
+  ASSERT_TRUE(Peer::WaitMatched(node.dds()->pose_writer()));
+
+  SimSourceOptions so;
+  so.seed = 5;
+  so.speed = 0.5;
+  SimSource src(cfg, {}, so);
+  const int kRevs = 40;
+  sm::Imu_ m;
+  m.header().frame_id("lps_tx1");
+  msg::Timing tm;
+  int64_t host_minus_hub = 0;
+  uint64_t sent = 0, sent_wrong_frame = 0;
+  int first_ok = -1;
+  for (int k = 0; k < kRevs; ++k) {
+    const std::vector<TimedRate> g = src.GyroOfNext(0, GyroSimOptions());
+    const SimRevolution r = src.Next(0);
+    int64_t last = 0;
+    for (const auto& h : r.hits) last = std::max({last, h.t0, h.t1, h.t2});
+    if (k == 0) host_minus_hub = HostNowNs() - (g.empty() ? r.hits[0].t0 : g.front().t_ns);
+    // Publish once the revolution (and its gyro samples) has happened, on the host clock.
+    while (HostNowNs() < last + host_minus_hub) std::this_thread::sleep_for(std::chrono::microseconds(200));
+    for (const auto& x : g) {
+      const int64_t host = x.t_ns + host_minus_hub;
+      m.header().stamp().sec(static_cast<int32_t>(host / 1'000'000'000));
+      m.header().stamp().nanosec(static_cast<uint32_t>(host % 1'000'000'000));
+      m.angular_velocity().x(x.w.x());
+      m.angular_velocity().y(x.w.y());
+      m.angular_velocity().z(x.w.z());
+      ASSERT_TRUE(imu->write(&m));
+      ++sent;
+    }
+    if (k % 10 == 5) {  // an IMU in another frame: rejected, named in the log, counted
+      m.header().frame_id("imu_link");
+      ASSERT_TRUE(imu->write(&m));
+      m.header().frame_id("lps_tx1");
+      ++sent_wrong_frame;
+    }
+    TimingSample s;
+    s.transmitter_id = r.transmitter_id;
+    s.sweep = r.sweep;
+    s.source_stamp_ns = HostNowNs();
+    s.hits = r.hits;
+    ToMsg(s, &tm);
+    ASSERT_TRUE(w->write(&tm));
+    if (first_ok < 0 && node.dds()->ros2()->poses_out() > 0) first_ok = k;
+  }
+  ASSERT_TRUE(peer.poses.Wait([&](const std::vector<msg::Pose>& v) { return static_cast<int>(v.size()) >= kRevs; }))
+      << peer.poses.Copy().size() << " poses";
+  ASSERT_GE(first_ok, 0) << "no OK pose: the node never had a hub clock";
+  int ok = 0;
+  for (const auto& p : peer.poses.Copy()) ok += p.status() == msg::OK;
+  EXPECT_GE(ok, kRevs - 3);
+  // The node's host - hub is the peer's C plus the smallest delay from a
+  // revolution's last hit to the node taking it: never less than C.
+  int64_t node_offset = 0;
+  ASSERT_TRUE(node.dds()->ros2()->HostMinusHub(1, &node_offset));
+  EXPECT_GE(node_offset, host_minus_hub);
+  EXPECT_LT(node_offset - host_minus_hub, 20'000'000) << "the clock map is more than 20 ms off";
+  RecordProperty("clock_map_bias_us", static_cast<int>((node_offset - host_minus_hub) / 1000));
+  const auto h = node.core->health().Snapshot();
+  const auto* t1 = h.Find(1);
+  ASSERT_TRUE(t1);
+  // Best effort on loopback: every sample arrives (a loss would show here).
+  EXPECT_EQ(t1->rate_samples_in, sent + sent_wrong_frame);
+  EXPECT_EQ(t1->rate_samples_rejected, sent_wrong_frame);
+  // Before the clock: unused. After it: used, but for a few at revolution
+  // boundaries, placed early by the clock map's bias into the revolution
+  // before, already solved: late (about bias / 5 ms per revolution at
+  // 200 Hz; the bias grows under a sanitizer).
+  const uint64_t after_clock = sent * static_cast<uint64_t>(kRevs - first_ok - 1) / kRevs;
+  const uint64_t late_max = test::kSanitizerBuild ? sent / 4 : sent / 10;
+  EXPECT_GE(t1->rate_samples_used + late_max, after_clock)
+      << "used " << t1->rate_samples_used << ", late " << t1->rate_samples_late << ", unused "
+      << t1->rate_samples_unused << " of " << sent << " (first OK pose after revolution " << first_ok << ")";
+  EXPECT_LE(t1->rate_samples_late, late_max);
+  RecordProperty("imu_sent", static_cast<int>(sent));
+  RecordProperty("imu_used", static_cast<int>(t1->rate_samples_used));
+  RecordProperty("imu_late", static_cast<int>(t1->rate_samples_late));
+  RecordProperty("imu_unused", static_cast<int>(t1->rate_samples_unused));
+  RecordProperty("first_ok_revolution", first_ok);
+  EXPECT_LE(t1->rate_samples_used + t1->rate_samples_late + t1->rate_samples_unused, sent);
 }
 
 }  // namespace

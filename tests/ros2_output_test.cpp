@@ -1,10 +1,12 @@
 // Issue 16 without a DDS participant: the hub -> host clock map of the ROS 2
 // stamps, the QoS bookkeeping (policy names, per-policy counts, silent
 // writers, encodings), the `node.ros2` configuration and its errors, and the
-// ROS 2 messages filled from a pose (field by field).
+// ROS 2 messages filled from a pose (field by field), and a ROS 2 IMU
+// message turned into a gyro sample on the hub clock.
 #include <lps_node/hub_clock.h>
 #include <lps_node/node_options.h>
 #include <lps_node/qos_watch.h>
+#include <lps_node/ros2_imu_input.h>
 #include <lps_node/ros2_output.h>
 
 #include <ros2_msgs.h>
@@ -213,6 +215,9 @@ TEST(Ros2Options, OffWithoutTheSectionOnWithIt) {
   EXPECT_EQ(a.ros2.ChildFrame(1), "lps_tx1");
   EXPECT_FALSE(a.ros2.publish_tf);
   EXPECT_TRUE(a.ros2.publish_twist);
+  EXPECT_TRUE(a.ros2.imu_input);
+  EXPECT_EQ(Ros2Options::DdsTopic(a.ros2.RosImuTopic(3)), "rt/lps/tx3/imu");
+  EXPECT_FALSE(Parse("  ros2:\n    imu_input: false\n").ros2.imu_input);
   const NodeOptions b = Parse(
       "  ros2:\n    namespace: /robot_1/lps\n    frame_id: world\n    child_frame_id: laser_{id}_base\n"
       "    publish_tf: true\n    publish_twist: false\n",
@@ -327,6 +332,49 @@ TEST(Ros2Messages, TwistAndTransform) {
   EXPECT_EQ(x.transform().translation().y(), -2.25);
   EXPECT_EQ(x.transform().rotation().w(), p.pose.Quaternion().w());
   EXPECT_EQ(x.transform().rotation().x(), p.pose.Quaternion().x());
+}
+
+// sensor_msgs/Imu -> a gyro sample: stamp (host clock) minus the hub
+// clock's offset, angular_velocity as it is; the frame must be the
+// transmitter's; nothing is converted before the hub clock is known.
+TEST(Ros2Imu, StampMapsBackToTheHubClockAndTheFrameIsChecked) {
+  sensor_msgs::msg::dds_::Imu_ m;
+  m.header().frame_id("lps_tx1");
+  m.header().stamp().sec(1'700'000'000);
+  m.header().stamp().nanosec(123'456'789);
+  m.angular_velocity().x(0.1);
+  m.angular_velocity().y(-0.2);
+  m.angular_velocity().z(3.5);
+  const int64_t host = 1'700'000'000'123'456'789LL;
+  const int64_t offset = host - 42'000'000'000LL;  // host - hub: the hub clock started 42 s ago
+  TimedRate g;
+  std::string why;
+  ASSERT_EQ(FromRos2Imu(m, "lps_tx1", true, offset, &g, &why), ImuVerdict::OK) << why;
+  EXPECT_EQ(g.t_ns, 42'000'000'000LL);
+  EXPECT_EQ(g.w, Vec3(0.1, -0.2, 3.5));
+  // The inverse of the ROS 2 output's stamp: hub -> host -> hub is exact.
+  HubClockMap map;
+  map.Observe(42'000'000'000LL - 1'000'000, host - 1'000'000);  // a revolution taken at once
+  ASSERT_TRUE(map.have());
+  ASSERT_EQ(FromRos2Imu(m, "lps_tx1", true, map.offset_ns(), &g, &why), ImuVerdict::OK);
+  EXPECT_EQ(map.ToHost(g.t_ns), host);
+
+  const TimedRate before = g;
+  EXPECT_EQ(FromRos2Imu(m, "lps_tx1", false, offset, &g, &why), ImuVerdict::NO_HUB_CLOCK);
+  EXPECT_EQ(g.t_ns, before.t_ns);
+  EXPECT_NE(why.find("first OK pose"), std::string::npos) << why;
+  why.clear();
+  EXPECT_EQ(FromRos2Imu(m, "lps_tx2", true, offset, &g, &why), ImuVerdict::WRONG_FRAME);
+  EXPECT_NE(why.find("'lps_tx1' is not the transmitter's frame 'lps_tx2'"), std::string::npos) << why;
+  m.header().frame_id("");
+  EXPECT_EQ(FromRos2Imu(m, "lps_tx1", true, offset, &g, &why), ImuVerdict::WRONG_FRAME);
+  m.header().frame_id("lps_tx1");
+  m.header().stamp().nanosec(1'000'000'000u);
+  why.clear();
+  EXPECT_EQ(FromRos2Imu(m, "lps_tx1", true, offset, &g, &why), ImuVerdict::BAD_STAMP);
+  EXPECT_NE(why.find("nanosec = 1000000000"), std::string::npos) << why;
+  EXPECT_EQ(g.t_ns, before.t_ns);
+  EXPECT_STREQ(ToString(ImuVerdict::WRONG_FRAME), "WRONG_FRAME");
 }
 
 }  // namespace

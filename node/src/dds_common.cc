@@ -244,13 +244,20 @@ dds::DataWriter* LpsParticipant::CreateRateWriter(const std::string& profile, st
 
 dds::DataReader* LpsParticipant::CreateRateReader(dds::TopicDescription* topic, const std::string& profile,
                                                   dds::DataReaderListener* l, std::string* error) {
+  dds::DataReaderQos q = dds::DATAREADER_QOS_DEFAULT;
+  q.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
+  q.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+  q.history().depth = 16;
+  return CreateReaderOr(topic, profile, q, "the gyro reader uses BEST_EFFORT, KEEP_LAST 16", l, error);
+}
+
+dds::DataReader* LpsParticipant::CreateReaderOr(dds::TopicDescription* topic, const std::string& profile,
+                                                const dds::DataReaderQos& fallback, const std::string& what,
+                                                dds::DataReaderListener* l, std::string* error) {
   dds::DataReaderQos q;
   if (sub_->get_datareader_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK) {
-    spdlog::info("QoS file has no data_reader profile '{}': the gyro reader uses BEST_EFFORT, KEEP_LAST 16", profile);
-    q = dds::DATAREADER_QOS_DEFAULT;
-    q.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
-    q.history().kind = dds::KEEP_LAST_HISTORY_QOS;
-    q.history().depth = 16;
+    spdlog::info("QoS file has no data_reader profile '{}': {}", profile, what);
+    q = fallback;
   }
   dds::DataReader* r = sub_->create_datareader(topic, q, l, dds::StatusMask::all());
   if (!r)

@@ -1,6 +1,7 @@
 #include <lps_node/dds_node.h>
 #include <lps_node/dds_qos.h>
 #include <lps_node/ros2_output.h>
+#include <lps_node/ros2_imu_input.h>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -406,6 +407,10 @@ bool DdsNode::StartInput(NodeCore* core, std::string* error) {
     spdlog::info("subscribed to {} (gyro samples: the tracker's angular-rate input; node.rate_input)",
                  opt_.RateTopic());
   }
+  if (ros2_ && opt_.ros2.imu_input) {
+    ros2_imu_ = Ros2ImuInput::Create(part_.get(), opt_, ros2_.get(), core, &qos_, error);
+    if (!ros2_imu_) return false;
+  }
   const auto& dl = timing_reader_->get_qos().deadline().period;
   if (dl == eprosima::fastrtps::c_TimeInfinite)
     spdlog::info("subscribed to {}; timing deadline checked by the node (node.timing_deadline_s), none in DDS",
@@ -421,6 +426,7 @@ bool DdsNode::StartInput(NodeCore* core, std::string* error) {
 }
 
 void DdsNode::StopInput() {
+  ros2_imu_.reset();  // its readers first: their callbacks use core_
   if (rate_reader_) {
     part_->Delete(rate_reader_);
     rate_reader_ = nullptr;

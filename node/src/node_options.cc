@@ -95,6 +95,9 @@ std::string Ros2Options::RosPoseTopic(int id) const {
 std::string Ros2Options::RosTwistTopic(int id) const {
   return (ns == "/" ? std::string() : ns) + "/tx" + std::to_string(id) + "/twist";
 }
+std::string Ros2Options::RosImuTopic(int id) const {
+  return (ns == "/" ? std::string() : ns) + "/tx" + std::to_string(id) + "/imu";
+}
 std::string Ros2Options::ChildFrame(int id) const {
   std::string s = child_frame_id;
   for (size_t at = s.find("{id}"); at != std::string::npos; at = s.find("{id}", at))
@@ -145,7 +148,8 @@ static void ParseRos2(const Config& cfg, const YAML::Node& r, Ros2Options* o) {
   if (r.IsNull()) {  // `ros2:` with nothing under it: on, with the defaults
     o->enabled = true;
   } else {
-    CheckKeys(cfg, r, "ros2", {"enabled", "namespace", "frame_id", "child_frame_id", "publish_twist", "publish_tf"});
+    CheckKeys(cfg, r, "ros2", {"enabled", "namespace", "frame_id", "child_frame_id", "publish_twist", "publish_tf",
+                            "imu_input"});
     o->enabled = r["enabled"] ? Bool(cfg, r["enabled"], "ros2.enabled") : true;
     if (r["namespace"]) o->ns = Str(cfg, r["namespace"], "ros2.namespace");
     CheckNamespace(cfg, r["namespace"] ? r["namespace"] : r, o->ns);
@@ -160,6 +164,7 @@ static void ParseRos2(const Config& cfg, const YAML::Node& r, Ros2Options* o) {
                " transmitters are configured and each needs its own frame");
     if (r["publish_twist"]) o->publish_twist = Bool(cfg, r["publish_twist"], "ros2.publish_twist");
     if (r["publish_tf"]) o->publish_tf = Bool(cfg, r["publish_tf"], "ros2.publish_tf");
+    if (r["imu_input"]) o->imu_input = Bool(cfg, r["imu_input"], "ros2.imu_input");
   }
   for (const auto& t : cfg.transmitters) {
     if (o->ChildFrame(t.calib.id) == o->frame_id)
@@ -318,7 +323,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
       CheckKeys(cfg, p, "profiles",
                 {"participant", "timing_reader", "timing_writer", "pose_writer", "pose_reader", "health_writer",
                  "health_reader", "truth_writer", "truth_reader", "rate_writer", "rate_reader", "ros2_writer",
-                 "ros2_tf_writer", "pose_writer_exclusive", "pose_reader_exclusive"});
+                 "ros2_tf_writer", "ros2_imu_reader", "pose_writer_exclusive", "pose_reader_exclusive"});
       auto get = [&](const char* k, std::string* v) {
         if (p[k]) *v = Str(cfg, p[k], std::string("profiles.") + k);
       };
@@ -337,6 +342,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
       get("rate_reader", &o.profiles.rate_reader);
       get("ros2_writer", &o.profiles.ros2_writer);
       get("ros2_tf_writer", &o.profiles.ros2_tf_writer);
+      get("ros2_imu_reader", &o.profiles.ros2_imu_reader);
     }
     if (n["dispatch"]) {
       const std::string d = Str(cfg, n["dispatch"], "dispatch");

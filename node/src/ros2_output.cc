@@ -81,6 +81,9 @@ struct Ros2Output::Slot {
   int id = 0;
   std::mutex m;  // the messages and the clock map (a transmitter's poses come from one thread; a reload may overlap)
   HubClockMap clock;
+  // clock.offset_ns() for readers that do not take m (HostMinusHub).
+  std::atomic<int64_t> offset_ns{0};
+  std::atomic<bool> have_clock{false};
   dds::DataWriter* pose = nullptr;
   dds::DataWriter* twist = nullptr;
   gm::PoseWithCovarianceStamped_ pose_msg;
@@ -155,6 +158,13 @@ dds::DataWriter* Ros2Output::pose_writer(int id) const {
   const Slot* s = Find(id);
   return s ? s->pose : nullptr;
 }
+bool Ros2Output::HostMinusHub(int id, int64_t* offset_ns) const {
+  const Slot* s = Find(id);
+  if (!s || !s->have_clock.load(std::memory_order_acquire)) return false;
+  *offset_ns = s->offset_ns.load(std::memory_order_relaxed);
+  return true;
+}
+
 dds::DataWriter* Ros2Output::twist_writer(int id) const {
   const Slot* s = Find(id);
   return s ? s->twist : nullptr;
@@ -172,6 +182,8 @@ void Ros2Output::Publish(const PoseOut& p) {
   std::lock_guard<std::mutex> l(s->m);
   if (p.last_hit_ns > 0) s->clock.Observe(p.last_hit_ns, p.taken_ns > 0 ? p.taken_ns : HostNowNs());
   if (!s->clock.have()) return;  // no hub time to map yet
+  s->offset_ns.store(s->clock.offset_ns(), std::memory_order_relaxed);
+  s->have_clock.store(true, std::memory_order_release);
   const int64_t stamp = s->clock.ToHost(p.t0_ns);
   bool ok = true;
   ToRos2(p, stamp, &s->pose_msg);

@@ -68,6 +68,11 @@ class LpsParticipant {
   // otherwise (an older QoS file) with the QoS named in the log line.
   dds::DataWriter* CreateRateWriter(const std::string& profile, std::string* error);
   dds::DataReader* CreateRateReader(dds::TopicDescription* topic, const std::string& profile, dds::DataReaderListener* l, std::string* error);
+  // A reader for an optional input (the gyro, the ROS 2 IMU): `profile` when
+  // the QoS file has it, otherwise `fallback` (`what` names it in the log line).
+  dds::DataReader* CreateReaderOr(dds::TopicDescription* topic, const std::string& profile,
+                                  const dds::DataReaderQos& fallback, const std::string& what,
+                                  dds::DataReaderListener* l, std::string* error);
   // Deletes one entity early (listeners stop before the caller's state goes).
   void Delete(dds::DataReader* r);
   void Delete(dds::DataWriter* w);

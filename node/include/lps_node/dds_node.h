@@ -24,6 +24,7 @@
 namespace lps::node {
 
 class Ros2Output;
+class Ros2ImuInput;
 class QosWriterListener;
 
 class DdsNode : public PoseSink {
@@ -72,6 +73,7 @@ class DdsNode : public PoseSink {
   uint64_t OutsideShard() const { return outside_shard_.load(std::memory_order_relaxed); }
   uint64_t OutsideShardRate() const { return outside_shard_rate_.load(std::memory_order_relaxed); }
   Ros2Output* ros2() { return ros2_.get(); }
+  Ros2ImuInput* ros2_imu() { return ros2_imu_.get(); }
 
  private:
   class ReaderListener;
@@ -105,6 +107,7 @@ class DdsNode : public PoseSink {
   QosWatch qos_;  // used by the listeners only while the entities live (~DdsNode deletes those first)
   std::unique_ptr<QosWriterListener> health_listener_;
   std::unique_ptr<Ros2Output> ros2_;
+  std::unique_ptr<Ros2ImuInput> ros2_imu_;  // node.ros2.imu_input (StartInput .. StopInput)
 
   // Serialises register_instance and write on the pose writer. Fast DDS 2.9's
   // generated PoseTypeSupport::getKey serialises the key into one buffer that

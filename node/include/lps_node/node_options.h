@@ -30,6 +30,7 @@
 //       child_frame_id: lps_tx{id}   # the transmitter's frame ({id}: its id) in /tf
 //       publish_twist: true          # TwistWithCovarianceStamped when the estimator has a twist
 //       publish_tf: false            # tf2_msgs/TFMessage on /tf
+//       imu_input: true              # read sensor_msgs/Imu on <namespace>/tx<id>/imu as the gyro input
 //     security: {...}                # optional: DDS Security (lps_node/security_options.h, docs/security.md)
 #pragma once
 
@@ -69,6 +70,7 @@ struct QosProfiles {
   std::string rate_reader = "lps_rate_reader";
   std::string ros2_writer = "lps_ros2_writer";        // ROS 2 pose and twist topics
   std::string ros2_tf_writer = "lps_ros2_tf_writer";  // /tf
+  std::string ros2_imu_reader = "lps_ros2_imu_reader";  // <ns>/tx<id>/imu (optional in the QoS file)
 };
 
 // The `node.ros2:` section (issue 16, docs/ros2.md): the node also publishes
@@ -82,11 +84,13 @@ struct Ros2Options {
   std::string child_frame_id = "lps_tx{id}";
   bool publish_twist = true;
   bool publish_tf = false;
+  bool imu_input = true;        // subscribe to <ns>/tx<id>/imu (sensor_msgs/Imu): the tracker's gyro input
   std::vector<int> transmitter_ids;  // the configured transmitters (one pose and twist topic each)
 
   // ROS topic names, and the DDS topic names ("rt" + ROS name).
   std::string RosPoseTopic(int id) const;   // <ns>/tx<id>/pose
   std::string RosTwistTopic(int id) const;  // <ns>/tx<id>/twist
+  std::string RosImuTopic(int id) const;    // <ns>/tx<id>/imu
   static std::string DdsTopic(const std::string& ros_topic) { return "rt" + ros_topic; }
   std::string ChildFrame(int id) const;     // child_frame_id with {id} replaced
 };

@@ -51,6 +51,10 @@ class Ros2Output {
   void Publish(const PoseOut& p);
 
   uint64_t poses_out() const { return poses_out_.load(std::memory_order_relaxed); }
+  // The transmitter's hub-clock map (host minus hub, ns) once its first OK
+  // pose has been published; false before. Thread-safe, lock-free (the IMU
+  // input maps ROS stamps back to the hub clock with it).
+  bool HostMinusHub(int id, int64_t* offset_ns) const;
   // The writers, for tests (nullptr if none).
   dds::DataWriter* pose_writer(int id) const;
   dds::DataWriter* twist_writer(int id) const;
