@@ -153,6 +153,16 @@ struct Peer {
     }
     return false;
   }
+  // A ROS 2 topic on the peer: registers the type (whose DDS name must be
+  // `type_name`) and creates the topic; nullptr (and a test failure) if not.
+  dds::Topic* Ros2Topic(dds::TopicDataType* type, const std::string& type_name, const std::string& topic) {
+    dds::TypeSupport ts(type);
+    EXPECT_EQ(ts.get_type_name(), type_name);
+    EXPECT_EQ(ts.register_type(part->participant()), ReturnCode_t::RETCODE_OK);
+    dds::Topic* t = part->participant()->create_topic(topic, ts.get_type_name(), dds::TOPIC_QOS_DEFAULT);
+    EXPECT_TRUE(t) << topic;
+    return ts.get_type_name() == type_name ? t : nullptr;
+  }
   // Health of the node satisfying pred (the latest sample).
   template <class F>
   bool WaitHealth(F pred, double seconds = 10) {
@@ -168,6 +178,17 @@ struct Peer {
   std::vector<dds::DataReader*> readers;
 };
 
+// One simulated revolution as a Timing sample, stamped now, written by w.
+bool WriteRevolution(dds::DataWriter* w, const SimRevolution& r, msg::Timing* m) {
+  TimingSample s;
+  s.transmitter_id = r.transmitter_id;
+  s.sweep = r.sweep;
+  s.source_stamp_ns = HostNowNs();
+  s.hits = r.hits;
+  ToMsg(s, m);
+  return w->write(m);
+}
+
 // n revolutions of transmitter 1, in real time (30 Hz), through w.
 void Publish(dds::DataWriter* w, const Config& cfg, int n) {
   SimSourceOptions so;
@@ -176,14 +197,7 @@ void Publish(dds::DataWriter* w, const Config& cfg, int n) {
   const auto start = std::chrono::steady_clock::now();
   for (int k = 0; k < n; ++k) {
     std::this_thread::sleep_until(start + std::chrono::microseconds(33333 * (k + 1)));
-    const SimRevolution r = src.Next(0);
-    TimingSample s;
-    s.transmitter_id = r.transmitter_id;
-    s.sweep = r.sweep;
-    s.source_stamp_ns = HostNowNs();
-    s.hits = r.hits;
-    ToMsg(s, &m);
-    w->write(&m);
+    WriteRevolution(w, src.Next(0), &m);
   }
 }
 
@@ -296,10 +310,8 @@ TEST(NodeInterop, Ros2PoseMatchesDefaultAndSensorDataSubscribersAndCarriesThePos
   ASSERT_TRUE(node.core);
   ASSERT_TRUE(node.dds()->ros2());
   Peer peer(node.opt);
-  dds::TypeSupport ts(new gm::PoseWithCovarianceStamped_PubSubType());
-  ASSERT_EQ(ts.get_type_name(), "geometry_msgs::msg::dds_::PoseWithCovarianceStamped_");
-  ASSERT_EQ(ts.register_type(peer.part->participant()), ReturnCode_t::RETCODE_OK);
-  dds::Topic* t = peer.part->participant()->create_topic("rt/lps/tx1/pose", ts.get_type_name(), dds::TOPIC_QOS_DEFAULT);
+  dds::Topic* t = peer.Ros2Topic(new gm::PoseWithCovarianceStamped_PubSubType(),
+                                 "geometry_msgs::msg::dds_::PoseWithCovarianceStamped_", "rt/lps/tx1/pose");
   ASSERT_TRUE(t);
   auto* sub = peer.part->participant()->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
   dds::DataReaderQos def = dds::DATAREADER_QOS_DEFAULT;  // rclcpp default: reliable, volatile, keep last 10
@@ -371,10 +383,7 @@ TEST(NodeInterop, Ros2ImuIsTheTrackersGyroInput) {
   ASSERT_TRUE(node.core);
   ASSERT_TRUE(node.dds()->ros2_imu());
   Peer peer(node.opt);
-  dds::TypeSupport ts(new sm::Imu_PubSubType());
-  ASSERT_EQ(ts.get_type_name(), "sensor_msgs::msg::dds_::Imu_");
-  ASSERT_EQ(ts.register_type(peer.part->participant()), ReturnCode_t::RETCODE_OK);
-  dds::Topic* t = peer.part->participant()->create_topic("rt/lps/tx1/imu", ts.get_type_name(), dds::TOPIC_QOS_DEFAULT);
+  dds::Topic* t = peer.Ros2Topic(new sm::Imu_PubSubType(), "sensor_msgs::msg::dds_::Imu_", "rt/lps/tx1/imu");
   ASSERT_TRUE(t);
   dds::DataWriterQos q = dds::DATAWRITER_QOS_DEFAULT;  // rclcpp's default publisher: reliable, keep last 10
   q.history().kind = dds::KEEP_LAST_HISTORY_QOS;
@@ -424,13 +433,7 @@ TEST(NodeInterop, Ros2ImuIsTheTrackersGyroInput) {
       m.header().frame_id("lps_tx1");
       ++sent_wrong_frame;
     }
-    TimingSample s;
-    s.transmitter_id = r.transmitter_id;
-    s.sweep = r.sweep;
-    s.source_stamp_ns = HostNowNs();
-    s.hits = r.hits;
-    ToMsg(s, &tm);
-    ASSERT_TRUE(w->write(&tm));
+    ASSERT_TRUE(WriteRevolution(w, r, &tm));
     if (first_ok < 0 && node.dds()->ros2()->poses_out() > 0) first_ok = k;
   }
   ASSERT_TRUE(peer.poses.Wait([&](const std::vector<msg::Pose>& v) { return static_cast<int>(v.size()) >= kRevs; }))
