@@ -203,6 +203,11 @@ TEST(NodeOptions, ParsesTheSection) {
   EXPECT_EQ(o.queue_depth, 5);
   EXPECT_EQ(o.max_hits, 8);
   EXPECT_DOUBLE_EQ(o.timing_deadline_s, 0);
+  const NodeOptions p = ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  dispatch: pool\n  pool_threads: 3\n")));
+  EXPECT_EQ(p.dispatch, DispatchMode::POOL);
+  EXPECT_EQ(p.pool_threads, 3);
+  EXPECT_EQ(ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, ""))).pool_threads, 0);  // two per core
+  EXPECT_THROW(ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  pool_threads: -1\n"))), ConfigError);
 }
 
 TEST(NodeOptions, ErrorsNameFileLineAndField) {
@@ -231,7 +236,7 @@ TEST(NodeOptions, ErrorsNameFileLineAndField) {
     ParseNodeOptions(Cfg(Yaml(kChainA, kChainB, "node:\n  dispatch: threads\n")));
     FAIL() << "accepted an unknown dispatch mode";
   } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("node.dispatch: unknown mode 'threads' (worker, inline)"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("node.dispatch: unknown mode 'threads' (worker, inline, pool)"), std::string::npos)
         << e.what();
   }
 }
@@ -512,6 +517,74 @@ TEST(Dispatcher, DropsStaleRevolutionsWhenBehindAndKeepsOrder) {
   EXPECT_FALSE(d.Submit([] { TimingSample s; s.transmitter_id = 3; return s; }()));
 }
 
+// POOL: a few threads serve many transmitters. Every revolution gets exactly
+// one pose, each transmitter's in sweep order (one pool thread at a time per
+// transmitter), from two submitting threads; a transmitter that is blocked in
+// its solve does not block the others; Remove and Stop with work queued.
+TEST(Dispatcher, PoolServesManyTransmittersInOrderWithFewThreads) {
+  const Config base = Cfg(Yaml(kChainA, kChainB));
+  Collector sink;
+  HealthRegistry health;
+  constexpr int kTx = 40, kRevs = 10;
+  Dispatcher d(&sink, &health, kRevs + 2, 64, DispatchMode::POOL, 0, 0, 2);
+  EXPECT_EQ(d.pool_threads(), 2);
+  std::string e;
+  std::vector<std::unique_ptr<SimSource>> src;
+  for (int id = 1; id <= kTx; ++id) {
+    TransmitterConfig tx = base.transmitters[0];
+    tx.calib.id = id;
+    health.SetTransmitter(id, "closed_form_3pt>ml_refine");
+    auto p = Pipeline::Create(test::Plugins(), tx, base, &e);
+    ASSERT_TRUE(p) << e;
+    d.SetPipeline(std::move(p));
+    Config c = base;
+    c.transmitters[0] = tx;
+    src.push_back(std::make_unique<SimSource>(c, std::vector<int>{id}, Static()));
+  }
+  std::vector<TimingSample> a, b;
+  for (int k = 0; k < kRevs; ++k)
+    for (int id = 1; id <= kTx; ++id) (id % 2 ? a : b).push_back(ToSample(src[static_cast<size_t>(id - 1)]->Next(0)));
+  std::thread t1([&] { for (const auto& s : a) EXPECT_TRUE(d.Submit(s)); });
+  std::thread t2([&] { for (const auto& s : b) EXPECT_TRUE(d.Submit(s)); });
+  t1.join();
+  t2.join();
+  ASSERT_TRUE(d.WaitIdle(std::chrono::seconds(30)));
+  const auto poses = sink.poses();
+  ASSERT_EQ(poses.size(), static_cast<size_t>(kTx * kRevs));
+  std::map<int, int64_t> last;
+  std::map<int, int> n;
+  for (const auto& q : poses) {
+    EXPECT_EQ(q.status, SolveStatus::OK) << "tx " << q.transmitter_id << " sweep " << q.sweep << ": " << q.message;
+    auto it = last.find(q.transmitter_id);
+    if (it != last.end()) {
+      EXPECT_GT(q.sweep, it->second) << "tx " << q.transmitter_id << " out of order";
+    }
+    last[q.transmitter_id] = q.sweep;
+    ++n[q.transmitter_id];
+  }
+  for (int id = 1; id <= kTx; ++id) EXPECT_EQ(n[id], kRevs) << "tx " << id;
+  for (int id = 1; id <= kTx; ++id) EXPECT_EQ(health.Snapshot().Find(id)->dropped_stale, 0u);
+
+  // Two transmitters are solved at once, on the two pool threads: both are
+  // inside Publish together while the sink holds them.
+  sink.SetOpen(false);
+  ASSERT_TRUE(d.Submit(ToSample(src[0]->Next(0))));
+  ASSERT_TRUE(d.Submit(ToSample(src[1]->Next(0))));
+  EXPECT_TRUE(sink.WaitEntered(poses.size() + 2)) << "the second transmitter waited for the first";
+  sink.SetOpen(true);
+  ASSERT_TRUE(d.WaitIdle(std::chrono::seconds(10)));
+  EXPECT_EQ(sink.poses().size(), poses.size() + 2);
+  // Remove with revolutions queued, then Stop with more queued: no hang, no crash.
+  for (int id = 1; id <= kTx; ++id) d.Submit(ToSample(src[static_cast<size_t>(id - 1)]->Next(0)));
+  d.Remove(3);
+  EXPECT_FALSE(d.Has(3));
+  EXPECT_FALSE(d.Submit(ToSample(src[2]->Next(0))));
+  for (int id = 1; id <= kTx; ++id)
+    if (id != 3) d.Submit(ToSample(src[static_cast<size_t>(id - 1)]->Next(0)));
+  d.Stop();
+  EXPECT_FALSE(d.Submit(ToSample(src[0]->Next(0))));
+}
+
 // node.prewarm_lead_s: the twin pipeline runs between revolutions (counted:
 // the warmer thread inline, the worker itself in worker mode), and the
 // published poses are exactly those of a dispatcher without pre-warming fed
@@ -644,7 +717,8 @@ TEST_P(PrewarmTest, TrackerTwinFollowsAndAReloadGivesNoWrongPose) {
   warm.Remove(1);
 }
 
-INSTANTIATE_TEST_SUITE_P(Dispatch, PrewarmTest, ::testing::Values(DispatchMode::INLINE, DispatchMode::WORKER),
+INSTANTIATE_TEST_SUITE_P(Dispatch, PrewarmTest,
+                         ::testing::Values(DispatchMode::INLINE, DispatchMode::WORKER, DispatchMode::POOL),
                          [](const ::testing::TestParamInfo<DispatchMode>& i) {
                            return std::string(DispatchModeName(i.param));
                          });
@@ -690,7 +764,7 @@ class NodeCoreTest : public ::testing::TestWithParam<std::string> {
     return Yaml(c1, c2, "node:\n  dispatch: " + GetParam() + "\n  max_rate_factor: 0\n");
   }
 };
-INSTANTIATE_TEST_SUITE_P(Dispatch, NodeCoreTest, ::testing::Values("worker", "inline"),
+INSTANTIATE_TEST_SUITE_P(Dispatch, NodeCoreTest, ::testing::Values("worker", "inline", "pool"),
                          [](const auto& info) { return info.param; });
 
 TEST_P(NodeCoreTest, SolvesRejectsAndIsolatesTransmitters) {
@@ -1032,7 +1106,8 @@ TEST_P(FloodGuardTest, AFloodOnOneTransmitterIsDroppedAndCountedAndSparesTheOthe
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Dispatch, FloodGuardTest, ::testing::Values(DispatchMode::INLINE, DispatchMode::WORKER),
+INSTANTIATE_TEST_SUITE_P(Dispatch, FloodGuardTest,
+                         ::testing::Values(DispatchMode::INLINE, DispatchMode::WORKER, DispatchMode::POOL),
                          [](const ::testing::TestParamInfo<DispatchMode>& i) {
                            return std::string(DispatchModeName(i.param));
                          });

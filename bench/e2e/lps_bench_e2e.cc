@@ -727,8 +727,8 @@ int main(int argc, char** argv) {
   app.add_flag("--echo-waitset", o.echo_waitset, "echo takes timing samples on a WaitSet thread");
   app.add_option("--config", o.config, "base configuration (default: " + o.config + ")");
   app.add_option("--prewarm", o.prewarm, "node.prewarm_lead_s override in seconds, 0 = off (default: the configuration's)");
-  app.add_option("--dispatch", o.dispatch, "node.dispatch override: worker | inline (default: the configuration's)")
-      ->check(CLI::IsMember({"worker", "inline"}));
+  app.add_option("--dispatch", o.dispatch, "node.dispatch override: worker | inline | pool (default: the configuration's)")
+      ->check(CLI::IsMember({"worker", "inline", "pool"}));
   app.add_option("--estimator", o.estimator, "tracking.estimator override: tracker | chain (default: the configuration's)")
       ->check(CLI::IsMember({"tracker", "chain"}));
   app.add_option("--chain", o.chain, "node chain override, comma-separated (default: the configuration's)");

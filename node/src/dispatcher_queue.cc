@@ -57,7 +57,14 @@ bool Dispatcher::Submit(const TimingSample& s) {
     slot.taken_ns = s.taken_ns;
     slot.hits.assign(s.hits.begin(), s.hits.end());
     ++w->count;
-    w->cv.notify_one();
+    if (mode_ == DispatchMode::POOL) {
+      if (!w->scheduled) {
+        w->scheduled = true;
+        Schedule(w);
+      }
+    } else {
+      w->cv.notify_one();
+    }
   }
   if (dropped) {
     const uint64_t n = health_->OnDropped(s.transmitter_id);
@@ -152,6 +159,69 @@ bool Dispatcher::WaitIdle(std::chrono::milliseconds timeout) const {
       return false;
   }
   return true;
+}
+
+void Dispatcher::Schedule(Worker* w) {
+  {
+    std::lock_guard<std::mutex> rl(ready_m_);
+    ready_[(ready_head_ + ready_count_) % ready_.size()] = w;  // room for every transmitter (SetPipeline)
+    ++ready_count_;
+  }
+  ready_cv_.notify_one();
+}
+
+// A pool thread: takes the next transmitter off the ready list and solves
+// one of its revolutions; if it has more, it goes to the back of the list
+// (transmitters take turns), else it leaves the list until its next sample.
+// Lock order: ready_m_ is never held while taking a worker's lock.
+void Dispatcher::PoolRun() {
+  for (;;) {
+    Worker* w = nullptr;
+    {
+      std::unique_lock<std::mutex> rl(ready_m_);
+      ready_cv_.wait(rl, [this] { return pool_stop_ || ready_count_ > 0; });
+      if (ready_count_ == 0) return;  // stopping, nothing left to clear
+      w = ready_[ready_head_];
+      ready_head_ = (ready_head_ + 1) % ready_.size();
+      --ready_count_;
+    }
+    std::unique_ptr<Pipeline> retired;
+    {
+      std::lock_guard<std::mutex> l(w->m);
+      if (w->stop || (w->count == 0 && !w->pending)) {
+        w->scheduled = false;
+        w->idle_cv.notify_all();
+        continue;
+      }
+      retired = w->InstallPending();  // chain swap between two revolutions
+      if (w->count == 0) {
+        w->scheduled = false;
+        w->idle_cv.notify_all();
+        continue;
+      }
+      TimingSample& slot = w->ring[w->head];
+      w->work.transmitter_id = slot.transmitter_id;
+      w->work.sweep = slot.sweep;
+      w->work.source_stamp_ns = slot.source_stamp_ns;
+      w->work.taken_ns = slot.taken_ns;
+      w->work.hits.assign(slot.hits.begin(), slot.hits.end());
+      w->head = (w->head + 1) % w->ring.size();
+      --w->count;
+      w->busy = true;
+    }
+    retired.reset();  // outside the lock
+    Process(w, w->work);
+    {
+      std::lock_guard<std::mutex> l(w->m);
+      w->busy = false;
+      if (!w->stop && (w->count > 0 || w->pending)) {
+        Schedule(w);  // still scheduled: its next revolution, after the others'
+      } else {
+        w->scheduled = false;
+      }
+      w->idle_cv.notify_all();
+    }
+  }
 }
 
 void Dispatcher::Run(Worker* w) {

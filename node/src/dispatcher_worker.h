@@ -28,6 +28,9 @@ struct Dispatcher::Worker {
   std::vector<TimingSample> ring;   // preallocated slots (hits reserved to max_hits), worker mode
   size_t head = 0, count = 0;
   bool busy = false, stop = false;
+  // POOL mode: on the ready list or being solved by a pool thread. Only a
+  // pool thread clears it; Remove and Stop wait for it to clear.
+  bool scheduled = false;
   int inline_calls = 0;                // inline mode: Submit calls inside Process (guards destruction)
   double tokens = Dispatcher::kRateBurst;  // flood guard (under `m`)
   int64_t tokens_ns = -1;                  // steady time of the last refill

@@ -202,14 +202,16 @@ bool NodeCore::Start(const Config& cfg_in, std::string* error) {
   hosts_.push_back(host);
   const DispatchMode mode = opts.dispatch;
   dispatcher_ = std::make_unique<Dispatcher>(sink_, &health_, opts.queue_depth, opts.max_hits, mode,
-                                             opts.prewarm_lead_s, opts.max_rate_factor);
+                                             opts.prewarm_lead_s, opts.max_rate_factor, opts.pool_threads);
   if (opts.prewarm_lead_s > 0)
     spdlog::info("pre-warming: each transmitter's chain runs on its previous revolution {} ms before the next "
                  "(node.prewarm_lead_s)", opts.prewarm_lead_s * 1e3);
   spdlog::info("dispatch: {} ({})", DispatchModeName(mode),
-               mode == DispatchMode::INLINE ? "solving on the DDS receive thread"
-                                            : "one solver thread per transmitter, queue depth " +
-                                                  std::to_string(opts.queue_depth));
+               mode == DispatchMode::INLINE ? std::string("solving on the DDS receive thread")
+               : mode == DispatchMode::POOL
+                   ? std::to_string(dispatcher_->pool_threads()) + " solver threads shared by all transmitters, queue depth " +
+                         std::to_string(opts.queue_depth)
+                   : "one solver thread per transmitter, queue depth " + std::to_string(opts.queue_depth));
   health_.SetNodeName(opts.name);
   Apply(cfg, std::move(pipelines), opts);
   deadline_ns_ = DeadlineNs(opts);

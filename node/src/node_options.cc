@@ -79,11 +79,19 @@ void CheckKeys(const Config& cfg, const YAML::Node& map, const std::string& fiel
 
 }  // namespace
 
-const char* DispatchModeName(DispatchMode m) { return m == DispatchMode::INLINE ? "inline" : "worker"; }
+const char* DispatchModeName(DispatchMode m) {
+  switch (m) {
+    case DispatchMode::INLINE: return "inline";
+    case DispatchMode::POOL: return "pool";
+    case DispatchMode::WORKER: break;
+  }
+  return "worker";
+}
 
 bool ParseDispatchMode(const std::string& s, DispatchMode* m) {
   if (s == "worker") return *m = DispatchMode::WORKER, true;
   if (s == "inline") return *m = DispatchMode::INLINE, true;
+  if (s == "pool") return *m = DispatchMode::POOL, true;
   return false;
 }
 
@@ -298,7 +306,7 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
       throw ConfigError(os.str());
     }
     CheckKeys(cfg, n, "",
-              {"name", "domain_id", "topic_prefix", "qos_file", "profiles", "dispatch", "queue_depth", "max_hits",
+              {"name", "domain_id", "topic_prefix", "qos_file", "profiles", "dispatch", "queue_depth", "pool_threads", "max_hits",
                "max_strobe_spread_ns", "health_period_s", "timing_deadline_s", "prewarm_lead_s", "max_rate_factor",
                "rate_input", "log_level", "ros2", "shard", "standby", "security"});
     if (n["name"]) {
@@ -347,9 +355,10 @@ static NodeOptions ParseNodeOptionsUnchecked(const Config& cfg) {
     if (n["dispatch"]) {
       const std::string d = Str(cfg, n["dispatch"], "dispatch");
       if (!ParseDispatchMode(d, &o.dispatch))
-        Fail(cfg, n["dispatch"], "dispatch", "unknown mode '" + d + "' (worker, inline)");
+        Fail(cfg, n["dispatch"], "dispatch", "unknown mode '" + d + "' (worker, inline, pool)");
     }
     if (n["queue_depth"]) o.queue_depth = static_cast<int>(Int(cfg, n["queue_depth"], "queue_depth", 1, 1024));
+    if (n["pool_threads"]) o.pool_threads = static_cast<int>(Int(cfg, n["pool_threads"], "pool_threads", 0, 256));
     if (n["max_hits"]) o.max_hits = static_cast<int>(Int(cfg, n["max_hits"], "max_hits", 1, kMaxHitsLimit));
     if (n["max_strobe_spread_ns"])
       o.max_strobe_spread_ns = Int(cfg, n["max_strobe_spread_ns"], "max_strobe_spread_ns", 0, 1000000000);

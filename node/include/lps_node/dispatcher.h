@@ -13,6 +13,12 @@
 //    the next samples instead, and DDS history absorbs them), and every
 //    transmitter is solved on the DDS receive thread(s), so one core at most.
 //    For few transmitters and the lowest latency.
+//  - POOL: the listener queues as in WORKER mode, and a fixed pool of solver
+//    threads (two per core by default, node.pool_threads) serves every
+//    transmitter: a transmitter with queued revolutions is on a ready list
+//    once, and one pool thread at a time solves its revolutions, in order.
+//    For many transmitters: no thread per transmitter, and a thread that
+//    finds more work does not sleep (bench/e2e/PROFILE.md).
 //
 // A pipeline swapped in with SetPipeline is used from the next revolution on.
 //
@@ -21,8 +27,8 @@
 // ~3x the back-to-back time (bench/README.md, PipelineAtRate). A warmer thread
 // then runs each transmitter's twin pipeline (same chain, its own state) on
 // the transmitter's previous revolution `lead` before the next one is due,
-// on the CPU that solved last (inline mode; in worker mode each worker warms
-// up itself while it waits). The twin sees every revolution once, in order,
+// on the CPU that solved last (inline and pool modes; in worker mode each
+// worker warms up itself while it waits). The twin sees every revolution once, in order,
 // so its tracking follows the real one. A warm-up is skipped when another
 // solve ran within 2 x lead (the caches are warm anyway: many transmitters),
 // when the chain's last solve took longer than lead / 2, or when the
@@ -49,7 +55,10 @@ class Dispatcher {
  public:
   // max_rate_factor > 0: the flood guard (NodeOptions::max_rate_factor).
   Dispatcher(PoseSink* sink, HealthRegistry* health, int queue_depth, int max_hits,
-             DispatchMode mode = DispatchMode::WORKER, double prewarm_lead_s = 0, double max_rate_factor = 0);
+             DispatchMode mode = DispatchMode::WORKER, double prewarm_lead_s = 0, double max_rate_factor = 0,
+             int pool_threads = 0);
+  // POOL mode: the number of solver threads (0 in the other modes).
+  int pool_threads() const { return static_cast<int>(pool_.size()); }
   // Flood guard: a token bucket per transmitter, refilled at max_rate_factor
   // x its revolution rate, holding at most this many samples.
   static constexpr double kRateBurst = 32;
@@ -94,6 +103,9 @@ class Dispatcher {
  private:
   struct Worker;
   void Run(Worker* w);
+  void PoolRun();
+  // POOL: puts w on the ready list (the caller has set w->scheduled under w->m).
+  void Schedule(Worker* w);
   void Process(Worker* w, const TimingSample& s);
   // New flags of a pipeline's survey monitor: health and the log.
   void ReportSurveyFlags(SurveyMonitor* mon, const TimingSample& work);
@@ -124,6 +136,15 @@ class Dispatcher {
   std::condition_variable warm_cv_;
   bool warm_stop_ = false;
   std::thread warm_thread_;
+
+  // POOL mode: the ready list, a ring with room for every transmitter (each
+  // is on it at most once: Worker::scheduled), and the solver threads.
+  std::mutex ready_m_;
+  std::condition_variable ready_cv_;
+  std::vector<Worker*> ready_;
+  size_t ready_head_ = 0, ready_count_ = 0;
+  bool pool_stop_ = false;
+  std::vector<std::thread> pool_;
 };
 
 }  // namespace lps::node

@@ -10,6 +10,7 @@
 //                                    #   revolution); inline: solve on the DDS receive thread (lowest
 //                                    #   latency, one core, no queue). See lps_node/dispatcher.h.
 //     queue_depth: 2                 # worker mode: revolutions queued per transmitter before the oldest is dropped
+//     pool_threads: 0                # pool mode: solver threads shared by all transmitters (0: two per core)
 //     max_hits: 64                   # more hits in one sample => rejected (TOO_MANY_HITS)
 //     max_strobe_spread_ns: 1000     # hits of one sample must share the strobe t0 within this
 //     health_period_s: 1.0
@@ -122,8 +123,8 @@ struct StandbyOptions {
 };
 
 // Where solving runs (node.dispatch; lps_node/dispatcher.h).
-enum class DispatchMode { WORKER, INLINE };
-const char* DispatchModeName(DispatchMode m);                    // "worker", "inline"
+enum class DispatchMode { WORKER, INLINE, POOL };
+const char* DispatchModeName(DispatchMode m);                    // "worker", "inline", "pool"
 bool ParseDispatchMode(const std::string& s, DispatchMode* m);  // false: unknown name
 
 struct NodeOptions {
@@ -134,6 +135,7 @@ struct NodeOptions {
   QosProfiles profiles;
   DispatchMode dispatch = DispatchMode::WORKER;
   int queue_depth = 2;
+  int pool_threads = 0;  // dispatch: pool: solver threads (0: two per core)
   int max_hits = 64;
   int64_t max_strobe_spread_ns = 1000;
   double health_period_s = 1.0;
