@@ -597,8 +597,11 @@ TEST_P(PrewarmTest, RunsTheTwinBetweenRevolutionsAndChangesNoPose) {
   Collector warm_sink, cold_sink;
   HealthRegistry health;
   health.SetTransmitter(1, "closed_form_3pt>ml_refine");
-  Dispatcher warm(&warm_sink, &health, 2, 64, mode, 0.005);
-  Dispatcher cold(&cold_sink, &health, 2, 64, mode);
+  // Queues as deep as the test (32): on a loaded machine under a sanitizer a
+  // solve can stall past two revolutions, and a dropped revolution (counted,
+  // another test's subject) would make the two dispatchers' poses differ.
+  Dispatcher warm(&warm_sink, &health, 32, 64, mode, 0.005);
+  Dispatcher cold(&cold_sink, &health, 32, 64, mode);
   EXPECT_TRUE(warm.prewarming());
   EXPECT_FALSE(cold.prewarming());
   std::string e;
@@ -657,8 +660,11 @@ TEST_P(PrewarmTest, TrackerTwinFollowsAndAReloadGivesNoWrongPose) {
   Collector warm_sink, cold_sink;
   HealthRegistry health;
   health.SetTransmitter(1, "closed_form_3pt>ml_refine");
-  Dispatcher warm(&warm_sink, &health, 2, 64, mode, 0.005);
-  Dispatcher cold(&cold_sink, &health, 2, 64, mode);
+  // Queues as deep as the test (32): on a loaded machine under a sanitizer a
+  // solve can stall past two revolutions, and a dropped revolution (counted,
+  // another test's subject) would make the two dispatchers' poses differ.
+  Dispatcher warm(&warm_sink, &health, 32, 64, mode, 0.005);
+  Dispatcher cold(&cold_sink, &health, 32, 64, mode);
   auto install = [&] {
     std::string e;
     auto p1 = Pipeline::Create(test::Plugins(), cfg.transmitters[0], cfg, &e);
