@@ -199,15 +199,7 @@ void Dispatcher::PoolRun() {
         w->idle_cv.notify_all();
         continue;
       }
-      TimingSample& slot = w->ring[w->head];
-      w->work.transmitter_id = slot.transmitter_id;
-      w->work.sweep = slot.sweep;
-      w->work.source_stamp_ns = slot.source_stamp_ns;
-      w->work.taken_ns = slot.taken_ns;
-      w->work.hits.assign(slot.hits.begin(), slot.hits.end());
-      w->head = (w->head + 1) % w->ring.size();
-      --w->count;
-      w->busy = true;
+      w->TakeNext();
     }
     retired.reset();  // outside the lock
     Process(w, w->work);
@@ -253,15 +245,7 @@ void Dispatcher::Run(Worker* w) {
       if (w->stop) break;
       retired = w->InstallPending();  // chain swap between two revolutions
       if (w->count == 0) continue;
-      TimingSample& slot = w->ring[w->head];
-      w->work.transmitter_id = slot.transmitter_id;
-      w->work.sweep = slot.sweep;
-      w->work.source_stamp_ns = slot.source_stamp_ns;
-      w->work.taken_ns = slot.taken_ns;
-      w->work.hits.assign(slot.hits.begin(), slot.hits.end());
-      w->head = (w->head + 1) % w->ring.size();
-      --w->count;
-      w->busy = true;
+      w->TakeNext();
     }
     retired.reset();  // outside the lock
     Process(w, w->work);

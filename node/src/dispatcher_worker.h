@@ -102,6 +102,19 @@ struct Dispatcher::Worker {
     have_origin = false;
     return retired;
   }
+  // Under `m`, with count > 0: the oldest queued revolution into `work`
+  // (copied: the slot is free for the listener again), and busy.
+  void TakeNext() {
+    const TimingSample& slot = ring[head];
+    work.transmitter_id = slot.transmitter_id;
+    work.sweep = slot.sweep;
+    work.source_stamp_ns = slot.source_stamp_ns;
+    work.taken_ns = slot.taken_ns;
+    work.hits.assign(slot.hits.begin(), slot.hits.end());
+    head = (head + 1) % ring.size();
+    --count;
+    busy = true;
+  }
 };
 
 }  // namespace lps::node
