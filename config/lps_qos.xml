@@ -46,11 +46,15 @@
   data (best effort, keep last 5). lps_ros2_tf_writer mirrors tf2's
   broadcaster (KEEP_LAST 100).
 
-Resource limits: up to 256 instances (transmitters) per keyed topic (the
-node's limit, lps_node/node_options.h kMaxTransmitters, and the Health
-sample's bound, idl/lps.idl MAX_TRANSMITTERS). Health samples (up to ~200 kB
-with 256 transmitters) use DYNAMIC_REUSABLE payloads sized by the data, not
-preallocated at the bound. More keys than this on the timing topic are
+Resource limits: up to 2048 instances (transmitters) per keyed topic (the
+node's limit, lps_node/node_options.h kMaxTransmitters = idl/lps.idl
+MAX_TRANSMITTERS; the node checks at start that every configured transmitter
+fits these profiles, and names the profile to raise otherwise). max_samples
+is max_instances x max_samples_per_instance, as Fast DDS requires; it is a
+bound, not an allocation (allocated_samples is what is preallocated). Health is paged, 256 transmitters per sample
+(HEALTH_PAGE_TRANSMITTERS, one instance per page: at most 8 pages, well
+inside the health profiles' 256 instances); its samples (up to ~100 kB) use
+DYNAMIC_REUSABLE payloads sized by the data, not preallocated at the bound. More keys than this on the timing topic are
 rejected by the node's reader (counted: Health samples_rejected_in_dds). Fast
 DDS's default of 10 instances lost 90 % of the poses with 100 transmitters
 (bench/README.md). Transport: UDPv4 only (any DDS on any host matches it). With
@@ -105,7 +109,7 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
     <data_writer profile_name="lps_timing_writer">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos>
-          <resourceLimitsQos><max_samples>1024</max_samples><max_instances>256</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>8192</max_samples><max_instances>2048</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
@@ -120,7 +124,7 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
     <data_reader profile_name="lps_timing_reader">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos>
-          <resourceLimitsQos><max_samples>1024</max_samples><max_instances>256</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>8192</max_samples><max_instances>2048</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
         <reliability><kind>BEST_EFFORT</kind></reliability>
@@ -138,7 +142,7 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
     <data_writer profile_name="lps_pose_writer">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos>
-          <resourceLimitsQos><max_samples>256</max_samples><max_instances>256</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>2048</max_samples><max_instances>2048</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
@@ -155,7 +159,7 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
     <data_reader profile_name="lps_pose_reader">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos>
-          <resourceLimitsQos><max_samples>16384</max_samples><max_instances>256</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>131072</max_samples><max_instances>2048</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
         <reliability><kind>BEST_EFFORT</kind></reliability>
@@ -180,7 +184,7 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
     <data_writer profile_name="lps_pose_writer_exclusive">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos>
-          <resourceLimitsQos><max_samples>256</max_samples><max_instances>256</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>2048</max_samples><max_instances>2048</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
@@ -201,7 +205,7 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
     <data_reader profile_name="lps_pose_reader_exclusive">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos>
-          <resourceLimitsQos><max_samples>16384</max_samples><max_instances>256</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>131072</max_samples><max_instances>2048</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
         <reliability><kind>BEST_EFFORT</kind></reliability>
@@ -254,7 +258,7 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
     <data_writer profile_name="lps_rate_writer">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos>
-          <resourceLimitsQos><max_samples>4096</max_samples><max_instances>256</max_instances><max_samples_per_instance>16</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>32768</max_samples><max_instances>2048</max_instances><max_samples_per_instance>16</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
@@ -264,7 +268,7 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
     <data_reader profile_name="lps_rate_reader">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos>
-          <resourceLimitsQos><max_samples>4096</max_samples><max_instances>256</max_instances><max_samples_per_instance>16</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>32768</max_samples><max_instances>2048</max_instances><max_samples_per_instance>16</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
         <reliability><kind>BEST_EFFORT</kind></reliability>
@@ -311,7 +315,7 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
     <data_writer profile_name="lps_truth_writer">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos>
-          <resourceLimitsQos><max_samples>16384</max_samples><max_instances>256</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>131072</max_samples><max_instances>2048</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
@@ -321,7 +325,7 @@ never restarts hard can use bench/e2e/profiles/baseline.xml's participant
     <data_reader profile_name="lps_truth_reader">
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos>
-          <resourceLimitsQos><max_samples>16384</max_samples><max_instances>256</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
+          <resourceLimitsQos><max_samples>131072</max_samples><max_instances>2048</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
       </topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>

@@ -50,7 +50,8 @@ struct Store {
   uint64_t poses = 0;
   int64_t first_ns = 0, last_ns = 0;
   bool have_health = false;
-  msg::Health health;
+  msg::Health health;  // the newest sample (node-wide counters are the same in every page)
+  std::map<int32_t, msg::TransmitterHealth> health_tx;  // per transmitter, from every page
   // The newest health sample that arrived before some pose: its counters
   // cannot include the silence after the publisher stopped (a timing
   // deadline is missed only 50 ms after the last sample, and that sample's
@@ -170,6 +171,7 @@ class HealthListener : public QosReaderListener {
       if (!info.valid_data) continue;
       std::lock_guard<std::mutex> l(s_->m);
       s_->health = m_;
+      for (const auto& t : m_.transmitters()) s_->health_tx[t.transmitter_id()] = t;
       s_->have_health = true;
       s_->health_fresh = true;
     }
@@ -306,7 +308,7 @@ int main(int argc, char** argv) {
       x["sweep"] = f.sweep();
       j["flagged_receivers"].push_back(x);
     }
-    for (const auto& t : h.transmitters()) {  // the node's own per-transmitter counters
+    for (const auto& [id, t] : store.health_tx) {  // the node's own per-transmitter counters, all pages
       nlohmann::json x;
       x["samples_in"] = t.samples_in();
       x["poses_out"] = t.poses_out();

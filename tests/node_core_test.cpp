@@ -1047,7 +1047,9 @@ TEST(NodeCore, MoreTransmittersThanTheInstanceLimitAreAConfigurationError) {
   NodeCore core(&sink);
   std::string e;
   EXPECT_FALSE(core.Start(Cfg(y), &e));
-  EXPECT_NE(e.find("257 configured, at most 256"), std::string::npos) << e;
+  EXPECT_NE(e.find(std::to_string(kMaxTransmitters + 1) + " configured, at most " + std::to_string(kMaxTransmitters)),
+            std::string::npos)
+      << e;
 }
 
 // The flood guard (issue 14, node.max_rate_factor): 200 revolutions of

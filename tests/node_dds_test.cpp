@@ -117,7 +117,8 @@ struct Received {
   std::condition_variable cv;
   std::map<std::pair<int, int64_t>, msg::Pose> poses;  // by (transmitter, sweep)
   std::vector<msg::Pose> all;
-  msg::Health health;
+  msg::Health health;                       // the newest sample (any page)
+  std::map<uint32_t, msg::Health> health_pages;  // the newest sample of each page
   int health_samples = 0;
 };
 
@@ -149,6 +150,7 @@ class HealthL : public dds::DataReaderListener {
       if (!info.valid_data) continue;
       std::lock_guard<std::mutex> l(r_->m);
       r_->health = m_;
+      r_->health_pages[m_.page()] = m_;
       ++r_->health_samples;
       r_->cv.notify_all();
     }
@@ -914,26 +916,43 @@ TEST(NodeDds, ASecondSourceForATransmitterIsReportedAndIgnored) {
   RecordProperty("duplicate_samples_ignored", static_cast<int>(h.Find(1)->duplicate_source_samples));
 }
 
-// Health carries every configured transmitter (the IDL bound was 64).
-TEST(NodeDds, HealthCoversMoreThan64Transmitters) {
+// Health carries every configured transmitter (the IDL bound was 64, then
+// 256): 600 transmitters go out as 3 pages of at most HEALTH_PAGE_TRANSMITTERS,
+// each its own instance, with the node-wide counters and stamp in each, and
+// every transmitter in exactly one page.
+TEST(NodeDds, HealthIsPagedAndCoversEveryTransmitter) {
+  constexpr int kTx = 600;
   std::string y = Yaml(kChainA, kChainB, kDomainBase + 7);
   std::string more;
-  for (int id = 3; id <= 100; ++id)
+  for (int id = 3; id <= kTx; ++id)
     more += "  - id: " + std::to_string(id) + "\n    rev_per_s: 30\n" + std::string(kPlanes) + "    chain: " + kChainA + "\n";
   y.insert(y.find("landmarks:"), more);
   const Config cfg = Cfg(y);
-  ASSERT_EQ(cfg.transmitters.size(), 100u);
+  ASSERT_EQ(cfg.transmitters.size(), static_cast<size_t>(kTx));
   InProcessNode node(cfg);
   ASSERT_TRUE(node.core);
   Peer peer(node.opt);
   ASSERT_TRUE(peer.WaitMatched(node.dds()));
-  ASSERT_TRUE(peer.WaitHealth([](const msg::Health& h) { return h.transmitters().size() >= 100; }))
-      << "health carries " << peer.rx.health.transmitters().size() << " transmitters";
+  ASSERT_TRUE(peer.WaitHealth([&](const msg::Health&) {
+    if (peer.rx.health_pages.size() < 3) return false;
+    const int64_t stamp = peer.rx.health_pages.begin()->second.stamp_ns();
+    for (const auto& [p, h] : peer.rx.health_pages)
+      if (h.stamp_ns() != stamp) return false;  // pages of one period
+    return true;
+  })) << "health pages seen: " << peer.rx.health_pages.size();
   std::lock_guard<std::mutex> l(peer.rx.m);
-  std::set<int> ids;
-  for (const auto& t : peer.rx.health.transmitters()) ids.insert(t.transmitter_id());
-  EXPECT_EQ(ids.size(), 100u);
-  EXPECT_EQ(*ids.rbegin(), 100);
+  ASSERT_EQ(peer.rx.health_pages.size(), 3u);
+  std::multiset<int> ids;
+  for (const auto& [p, h] : peer.rx.health_pages) {
+    EXPECT_EQ(h.pages(), 3u);
+    EXPECT_EQ(h.page(), p);
+    EXPECT_EQ(h.transmitters().size(), p < 2 ? msg::HEALTH_PAGE_TRANSMITTERS : kTx - 2 * msg::HEALTH_PAGE_TRANSMITTERS);
+    EXPECT_EQ(h.samples_in(), peer.rx.health_pages.at(0).samples_in());
+    for (const auto& t : h.transmitters()) ids.insert(t.transmitter_id());
+  }
+  ASSERT_EQ(ids.size(), static_cast<size_t>(kTx));
+  int expect = 1;
+  for (int id : ids) EXPECT_EQ(id, expect++);  // 1..600, each once
 }
 
 // Issue 13, the gyro over DDS: Rate samples on <prefix>rate reach the
@@ -1021,9 +1040,9 @@ TEST(NodeDds, TransmittersBeyondTheQosInstanceLimitAreNamed) {
   const std::string tag = "<data_writer profile_name=\"lps_pose_writer\">";
   const size_t at = xml.find(tag);
   ASSERT_NE(at, std::string::npos);
-  const size_t lim = xml.find("<max_instances>256</max_instances>", at);
+  const size_t lim = xml.find("<max_instances>2048</max_instances>", at);
   ASSERT_NE(lim, std::string::npos);
-  xml.replace(lim, std::string("<max_instances>256</max_instances>").size(), "<max_instances>2</max_instances>");
+  xml.replace(lim, std::string("<max_instances>2048</max_instances>").size(), "<max_instances>2</max_instances>");
   // Its own profile names: Fast DDS loads a profiles file once per process.
   for (const char* name : {"lps_pose_writer", "lps_participant"}) {
     for (size_t p = xml.find(std::string("\"") + name + "\""); p != std::string::npos;

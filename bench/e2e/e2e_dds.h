@@ -50,8 +50,10 @@ struct Dds {
   fdds::Subscriber* sub = nullptr;
   fdds::Topic* timing = nullptr;
   fdds::Topic* pose = nullptr;
+  fdds::Topic* health = nullptr;  // the node's Health (the driver's loss ledger)
   fdds::TypeSupport timing_type{new lps::msg::TimingPubSubType()};
   fdds::TypeSupport pose_type{new lps::msg::PosePubSubType()};
+  fdds::TypeSupport health_type{new lps::msg::HealthPubSubType()};
   std::string qos_file;
 
   // qos_file "" = Fast DDS defaults. Profiles missing from the file fall back to defaults.
@@ -72,11 +74,13 @@ struct Dds {
     if (!participant) return *error = "cannot create participant" + std::string(properties.empty() ? "" : " (with DDS Security: see Fast DDS's log)"), false;
     timing_type.register_type(participant);
     pose_type.register_type(participant);
+    health_type.register_type(participant);
     timing = participant->create_topic(prefix + "timing", timing_type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
     pose = participant->create_topic(prefix + "pose", pose_type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
+    health = participant->create_topic(prefix + "health", health_type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
     pub = participant->create_publisher(fdds::PUBLISHER_QOS_DEFAULT);
     sub = participant->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
-    if (!timing || !pose || !pub || !sub) return *error = "cannot create topics", false;
+    if (!timing || !pose || !health || !pub || !sub) return *error = "cannot create topics", false;
     return true;
   }
   fdds::DataWriter* Writer(fdds::Topic* t, const std::string& profile, fdds::DataWriterListener* l = nullptr) {

@@ -57,6 +57,8 @@
 #include <regex>
 #include <sstream>
 #include <thread>
+#include <map>
+#include <mutex>
 #include <vector>
 
 namespace {
@@ -102,6 +104,20 @@ struct Result {
   // transmitters that got no pose at all (their ids, the first 20).
   uint64_t unanswered = 0, unanswered_worst = 0, silent_transmitters = 0;
   std::vector<int> silent_ids;
+  // The loss ledger over the whole run (warm-up included), from the driver's
+  // counts and the nodes' final Health (node target only; have_ledger false
+  // when no fresh Health came). Three legs, each "actual" from counts of
+  // samples on both sides and "counted" from the loss counters of the side
+  // that saw it: driver -> node (published - node samples_in; counted: node
+  // samples_lost_in_dds + samples_rejected_in_dds), inside the node
+  // (samples_in - poses_out; counted: dropped_stale + dropped_over_rate +
+  // rejected_unknown_transmitter), node -> driver (poses_out - answered;
+  // counted: pose_writes_failed + the driver reader's sample-lost count).
+  // silent = what no counter saw: sum over legs of max(0, actual - counted).
+  bool have_ledger = false;
+  uint64_t published_all = 0, answered_all = 0, node_samples_in = 0, node_poses_out = 0;
+  uint64_t lost_to_node = 0, counted_to_node = 0, lost_in_node = 0, counted_in_node = 0, lost_to_driver = 0,
+           counted_to_driver = 0, node_sweeps_missed = 0, silent_loss = 0;
   uint64_t status_ok = 0, status_flagged = 0, status_failed = 0;
   // Shards (issue 18): poses received twice for one (transmitter, sweep),
   // and an order-independent digest of the measured poses (transmitter,
@@ -227,6 +243,8 @@ std::vector<TxTrack> Simulate(const lps::Config& cfg, int ntx, double rate, bool
   return out;
 }
 
+constexpr double kBenchHealthPeriodS = 0.5;
+
 std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& path, int shard = -1) {
   YAML::Node root = YAML::LoadFile(o.config);
   YAML::Node tx0 = root["transmitters"][0];
@@ -258,6 +276,7 @@ std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& 
     node.remove("qos_file");  // Fast DDS defaults
   node["domain_id"] = o.domain;
   node["log_level"] = "warn";
+  node["health_period_s"] = kBenchHealthPeriodS;  // the driver's loss ledger waits for one after the run
   if (!o.dispatch.empty()) node["dispatch"] = o.dispatch;
   if (o.prewarm >= 0) node["prewarm_lead_s"] = o.prewarm;
   node["topic_prefix"] = o.prefix;
@@ -303,6 +322,10 @@ struct Rx : public fdds::DataReaderListener {
   std::vector<int64_t> lat, in_leg, out_leg, solve;
   std::atomic<size_t> nlat{0};
   std::atomic<uint64_t> deadline_missed{0}, unmatched{0}, ok{0}, flagged{0}, failed{0}, duplicates{0}, digest{0};
+  // The loss ledger (whole run, warm-up included): revolutions answered at
+  // least once, and poses the pose reader knows it lost (DDS sample-lost
+  // status: gaps in the node writer's sequence numbers).
+  std::atomic<uint64_t> answered_all{0}, pose_samples_lost{0};
   std::string chain;  // of the first pose with a pose (else of the first pose)
   bool chain_ok = false;
   lps::msg::Pose p;
@@ -334,6 +357,7 @@ struct Rx : public fdds::DataReaderListener {
         continue;
       }
       const int64_t w = written_at[k].exchange(0, std::memory_order_relaxed);
+      if (w != 0) ++answered_all;
       if (w == 0 && sw >= first_measured.load(std::memory_order_acquire)) ++duplicates;  // answered already
       if (w == 0 || sw < first_measured.load(std::memory_order_acquire)) continue;
       {
@@ -373,6 +397,32 @@ struct Rx : public fdds::DataReaderListener {
     }
   }
   void on_data_available(fdds::DataReader* r) override { Drain(r); }
+  void on_sample_lost(fdds::DataReader*, const fdds::SampleLostStatus& st) override {
+    pose_samples_lost += static_cast<uint64_t>(st.total_count_change);
+  }
+};
+
+// The node's Health, newest sample per (node name, page): the node side of
+// the loss ledger.
+struct HealthRx : public fdds::DataReaderListener {
+  std::mutex m;
+  std::map<std::pair<std::string, uint32_t>, lps::msg::Health> latest;
+  lps::msg::Health h;
+  void on_data_available(fdds::DataReader* r) override {
+    fdds::SampleInfo info;
+    while (r->take_next_sample(&h, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      std::lock_guard<std::mutex> l(m);
+      latest[{h.node_name().to_string(), h.page()}] = h;
+    }
+  }
+  // True when nodes >= n distinct node names have page 0 stamped after t_rt.
+  bool FreshFrom(size_t n, int64_t t_rt) {
+    std::lock_guard<std::mutex> l(m);
+    size_t fresh = 0;
+    for (const auto& [k, v] : latest) fresh += k.second == 0 && v.stamp_ns() > t_rt;
+    return fresh >= n;
+  }
 };
 
 double Pct(std::vector<int64_t>& v, double q) {
@@ -415,8 +465,10 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   const bool waitset = o.recv == "waitset";
   fdds::DataReader* r = waitset ? d.Reader(d.pose, "lps_pose_reader", &rx, fdds::StatusMask::none())
                                : d.Reader(d.pose, "lps_pose_reader", &rx);
-  if (!w || !r) {
-    res.error = "cannot create timing writer / pose reader";
+  HealthRx hrx;
+  fdds::DataReader* hr = s.target == "node" ? d.Reader(d.health, "lps_health_reader", &hrx) : nullptr;
+  if (!w || !r || (s.target == "node" && !hr)) {
+    res.error = "cannot create timing writer / pose reader / health reader";
     return res;
   }
   std::atomic<bool> stop_rx{false};
@@ -468,6 +520,8 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
     res.error = e + " (log " + logs[0] + ")";
     stop_rx = true;
     if (ws_thread.joinable()) ws_thread.join();
+    d.sub->delete_datareader(r);  // before rx and hrx, their listeners, go out of scope
+    if (hr) d.sub->delete_datareader(hr);
     stop_all();
     return res;
   };
@@ -534,10 +588,33 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   // Drain.
   const int64_t t_drain = MonoNs();
   while (rx.nlat.load() < res.published && MonoNs() - t_drain < static_cast<int64_t>(o.drain_s * 1e9)) usleep(10000);
+  // The nodes' final Health (period kBenchHealthPeriodS): stamped after the
+  // drain, so every counter includes every revolution of the run.
+  if (hr) {
+    const int64_t after = RealNs();
+    const int64_t t_h = MonoNs();
+    while (!hrx.FreshFrom(static_cast<size_t>(nproc), after) && MonoNs() - t_h < 3'000'000'000LL) usleep(20000);
+    std::lock_guard<std::mutex> l(hrx.m);
+    size_t fresh = 0;
+    for (const auto& [k, h] : hrx.latest) {
+      if (h.stamp_ns() <= after) continue;
+      if (k.second == 0) {  // node-wide counters: once per node
+        ++fresh;
+        res.node_samples_in += h.samples_in();
+        res.node_poses_out += h.poses_out();
+        res.counted_to_node += h.samples_lost_in_dds() + h.samples_rejected_in_dds();
+        res.counted_in_node += h.dropped_stale() + h.dropped_over_rate() + h.rejected_unknown_transmitter();
+        res.counted_to_driver += h.pose_writes_failed();
+        res.node_sweeps_missed += h.sweeps_missed();
+      }
+    }
+    res.have_ledger = fresh >= static_cast<size_t>(nproc);
+  }
   stop_rx = true;
   if (ws_thread.joinable()) ws_thread.join();
   const bool alive = all_alive();
   d.sub->delete_datareader(r);  // waits for a running listener: Rx's per-transmitter state is ours now
+  if (hr) d.sub->delete_datareader(hr);  // before hrx goes out of scope
   stop_all();
   (void)pid;
   // Per transmitter: the deadline misses of one that went silent (or never
@@ -559,6 +636,17 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   }
   if (!alive) res.error = "target died during the run (log " + logs[0] + ")";
   ParseNodeLatency(logs[0], &res);
+  res.published_all = static_cast<uint64_t>(total_revs) * static_cast<uint64_t>(s.ntx);
+  res.answered_all = rx.answered_all;
+  if (res.have_ledger) {
+    auto diff = [](uint64_t a, uint64_t b) { return a > b ? a - b : 0; };
+    res.lost_to_node = diff(res.published_all, res.node_samples_in);
+    res.lost_in_node = diff(res.node_samples_in, res.node_poses_out);
+    res.lost_to_driver = diff(res.node_poses_out, res.answered_all);
+    res.counted_to_driver += rx.pose_samples_lost;
+    res.silent_loss = diff(res.lost_to_node, res.counted_to_node) + diff(res.lost_in_node, res.counted_in_node) +
+                      diff(res.lost_to_driver, res.counted_to_driver);
+  }
 
   const size_t nrx = std::min(rx.nlat.load(), rx.lat.size());
   std::vector<int64_t> lat(rx.lat.begin(), rx.lat.begin() + nrx);
@@ -629,6 +717,12 @@ json ToJson(const Result& r) {
                              {"before_p50", r.before_p50}, {"before_p99", r.before_p99}}},
           {"target_cpu_pct", r.cpu_pct}, {"shards", r.shards}, {"shard_cpu_pct", r.shard_cpu_pct},
           {"duplicates", r.duplicates}, {"pose_digest", fmt_hex(r.digest)},
+          {"ledger", {{"have", r.have_ledger}, {"published", r.published_all}, {"answered", r.answered_all},
+                      {"node_samples_in", r.node_samples_in}, {"node_poses_out", r.node_poses_out},
+                      {"lost_to_node", r.lost_to_node}, {"counted_to_node", r.counted_to_node},
+                      {"lost_in_node", r.lost_in_node}, {"counted_in_node", r.counted_in_node},
+                      {"lost_to_driver", r.lost_to_driver}, {"counted_to_driver", r.counted_to_driver},
+                      {"node_sweeps_missed", r.node_sweeps_missed}, {"silent", r.silent_loss}}},
           {"latency_distribution_us", r.dist}};
 }
 
@@ -813,6 +907,16 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "  unanswered revolutions %llu (worst transmitter %llu); %llu transmitter(s) got no pose%s%s\n",
                    (unsigned long long)r.unanswered, (unsigned long long)r.unanswered_worst,
                    (unsigned long long)r.silent_transmitters, ids.empty() ? "" : ": ", ids.c_str());
+    }
+    if (r.have_ledger) {
+      auto u = [](uint64_t v) { return static_cast<unsigned long long>(v); };
+      std::fprintf(stderr,
+                   "  loss ledger (whole run): published %llu, answered %llu; driver->node lost %llu counted %llu, "
+                   "in the node lost %llu counted %llu, node->driver lost %llu counted %llu; silent %llu\n",
+                   u(r.published_all), u(r.answered_all), u(r.lost_to_node), u(r.counted_to_node), u(r.lost_in_node),
+                   u(r.counted_in_node), u(r.lost_to_driver), u(r.counted_to_driver), u(r.silent_loss));
+    } else if (r.spec.target == "node") {
+      std::fprintf(stderr, "  loss ledger: no fresh node health after the run (not checked)\n");
     }
     if (r.inside_p50 >= 0)
       std::fprintf(stderr, "  node's own split: source stamp -> taken p50 %.0f p99 %.0f us, inside the node p50 %.0f p99 %.0f us\n",

@@ -359,8 +359,15 @@ Pose PoseOf(const msg::Truth& m) {
       Vec3(m.position().x(), m.position().y(), m.position().z()));
 }
 
-void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
+size_t HealthPages(const HealthSnapshot& h) {
+  const size_t per = msg::HEALTH_PAGE_TRANSMITTERS;
+  return std::max<size_t>(1, (h.transmitters.size() + per - 1) / per);
+}
+
+void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, size_t page, msg::Health* m) {
   m->node_name(h.node_name.c_str());
+  m->page(static_cast<uint32_t>(page));
+  m->pages(static_cast<uint32_t>(HealthPages(h)));
   m->stamp_ns(stamp_ns);
   m->uptime_ns(h.uptime_ns);
   m->samples_in(h.samples_in);
@@ -385,9 +392,10 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m) {
   m->reloads_ok(h.reloads_ok);
   m->reloads_failed(h.reloads_failed);
   m->last_reload(h.last_reload.c_str());
-  m->transmitters().resize(std::min<size_t>(h.transmitters.size(), msg::MAX_TRANSMITTERS));
+  const size_t first = std::min(h.transmitters.size(), page * msg::HEALTH_PAGE_TRANSMITTERS);
+  m->transmitters().resize(std::min<size_t>(h.transmitters.size() - first, msg::HEALTH_PAGE_TRANSMITTERS));
   for (size_t i = 0; i < m->transmitters().size(); ++i) {
-    const TransmitterHealthSnapshot& t = h.transmitters[i];
+    const TransmitterHealthSnapshot& t = h.transmitters[first + i];
     msg::TransmitterHealth& o = m->transmitters()[i];
     o.transmitter_id(t.transmitter_id);
     o.chain(t.chain.c_str());

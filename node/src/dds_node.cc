@@ -522,12 +522,17 @@ void DdsNode::Publish(const PoseOut& p) {
 void DdsNode::PublishHealth() {
   if (!core_) return;
   const HealthSnapshot s = core_->health().Snapshot();
-  msg::Health m;
-  ToMsg(s, HostNowNs(), &m);
   CheckSilentWriters();
-  ToMsg(qos_.Snapshot(), &m);
-  m.pose_writes_failed(pose_writes_failed_.load(std::memory_order_relaxed));
-  health_writer_->write(&m);
+  const auto qos = qos_.Snapshot();
+  const int64_t stamp = HostNowNs();
+  const uint64_t writes_failed = pose_writes_failed_.load(std::memory_order_relaxed);
+  msg::Health m;
+  for (size_t page = 0, pages = HealthPages(s); page < pages; ++page) {
+    ToMsg(s, stamp, page, &m);
+    ToMsg(qos, &m);
+    m.pose_writes_failed(writes_failed);
+    health_writer_->write(&m);
+  }
   for (const auto& t : s.transmitters)
     spdlog::debug("health tx {}: in {} ok {} rejected {} dropped {} deadline missed {}/{} solve p50 {} us p99 {} us",
                   t.transmitter_id, t.samples_in, t.poses(SolveStatus::OK), t.rejected, t.dropped_stale,

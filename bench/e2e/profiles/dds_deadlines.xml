@@ -6,7 +6,7 @@
       <rtps><name>lps</name><builtin><discovery_config><leaseDuration><sec>2</sec><nanosec>0</nanosec></leaseDuration><leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement><initialAnnouncements><count>10</count><period><sec>0</sec><nanosec>20000000</nanosec></period></initialAnnouncements></discovery_config></builtin></rtps>
     </participant>
     <data_writer profile_name="lps_timing_writer">
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos><resourceLimitsQos><max_samples>1024</max_samples><max_instances>256</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos><resourceLimitsQos><max_samples>8192</max_samples><max_instances>2048</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
@@ -14,7 +14,7 @@
       </qos>
     </data_writer>
     <data_reader profile_name="lps_timing_reader">
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos><resourceLimitsQos><max_samples>1024</max_samples><max_instances>256</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos><resourceLimitsQos><max_samples>8192</max_samples><max_instances>2048</max_instances><max_samples_per_instance>4</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>
       <qos>
         <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
@@ -22,7 +22,7 @@
       </qos>
     </data_reader>
     <data_writer profile_name="lps_pose_writer">
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos><resourceLimitsQos><max_samples>256</max_samples><max_instances>256</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos><resourceLimitsQos><max_samples>2048</max_samples><max_instances>2048</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos></topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
@@ -30,7 +30,7 @@
       </qos>
     </data_writer>
     <data_reader profile_name="lps_pose_reader">
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos><resourceLimitsQos><max_samples>4096</max_samples><max_instances>256</max_instances><max_samples_per_instance>16</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos><resourceLimitsQos><max_samples>32768</max_samples><max_instances>2048</max_instances><max_samples_per_instance>16</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>
       <qos>
         <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
@@ -54,7 +54,7 @@
       </qos>
     </data_reader>
     <data_writer profile_name="lps_truth_writer">
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos><resourceLimitsQos><max_samples>16384</max_samples><max_instances>256</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos><resourceLimitsQos><max_samples>131072</max_samples><max_instances>2048</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
@@ -62,7 +62,7 @@
       </qos>
     </data_writer>
     <data_reader profile_name="lps_truth_reader">
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos><resourceLimitsQos><max_samples>16384</max_samples><max_instances>256</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos><resourceLimitsQos><max_samples>131072</max_samples><max_instances>2048</max_instances><max_samples_per_instance>64</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos></topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>

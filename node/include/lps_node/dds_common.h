@@ -105,7 +105,11 @@ void FromMsg(const msg::Rate& m, RateBatch* b);
 void ToMsg(const RateBatch& b, msg::Rate* m);  // at most MAX_RATE_SAMPLES of b.samples
 Pose PoseOf(const msg::Pose& m);
 Pose PoseOf(const msg::Truth& m);
-void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, msg::Health* m);
+// Health is paged (idl/lps.idl HEALTH_PAGE_TRANSMITTERS transmitters per
+// sample): HealthPages(h) samples, page 0..pages-1, each with the node-wide
+// counters and its slice of h.transmitters (configuration order).
+size_t HealthPages(const HealthSnapshot& h);
+void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, size_t page, msg::Health* m);
 const char* StatusName(msg::PoseStatus s);
 
 }  // namespace lps::node

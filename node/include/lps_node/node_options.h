@@ -44,10 +44,12 @@
 
 namespace lps::node {
 
-// Most transmitters one node serves: the QoS instance limit of the keyed
-// topics (config/lps_qos.xml max_instances) and the Health sample's bound
-// (idl/lps.idl MAX_TRANSMITTERS). A configuration with more is rejected.
-constexpr int kMaxTransmitters = 256;
+// Most transmitters one node serves: the QoS instance limit of the shipped
+// profiles' keyed topics (config/lps_qos.xml max_instances; a QoS file with
+// less is refused at start, naming the profile) and idl/lps.idl
+// MAX_TRANSMITTERS. Health is paged (HEALTH_PAGE_TRANSMITTERS per sample), so
+// it carries all of them. A configuration with more is rejected.
+constexpr int kMaxTransmitters = 2048;
 // Most hits (receivers) of one revolution any solver gets: node.max_hits is
 // at most this, and the validator rejects larger samples as TOO_MANY_HITS
 // (the wire bound MAX_HITS is larger, so they reach the validator).
