@@ -72,6 +72,7 @@ struct Options {
   std::string dispatch;  // node.dispatch override ("" = the configuration's)
   std::string estimator;  // tracking.estimator override: tracker | chain ("" = the configuration's)
   double prewarm = -1;   // node.prewarm_lead_s override (< 0 = the configuration's)
+  int queue_depth = 0;   // node.queue_depth override (0 = the configuration's)
   std::string label;
   std::string security;  // a make_demo_pki.sh directory, for the +sec cases
   int domain = 77;
@@ -244,6 +245,8 @@ std::vector<TxTrack> Simulate(const lps::Config& cfg, int ntx, double rate, bool
 }
 
 constexpr double kBenchHealthPeriodS = 0.5;
+constexpr int64_t kLedgerRounds = 3;
+constexpr int64_t kLedgerSpacingNs = 200'000'000;
 
 std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& path, int shard = -1) {
   YAML::Node root = YAML::LoadFile(o.config);
@@ -279,6 +282,7 @@ std::string WriteNodeConfig(const Options& o, const Spec& s, const std::string& 
   node["health_period_s"] = kBenchHealthPeriodS;  // the driver's loss ledger waits for one after the run
   if (!o.dispatch.empty()) node["dispatch"] = o.dispatch;
   if (o.prewarm >= 0) node["prewarm_lead_s"] = o.prewarm;
+  if (o.queue_depth > 0) node["queue_depth"] = o.queue_depth;
   node["topic_prefix"] = o.prefix;
   if (s.secure) {
     YAML::Node sec(YAML::NodeType::Map);
@@ -319,6 +323,7 @@ struct Rx : public fdds::DataReaderListener {
   int ntx = 1;
   std::vector<std::atomic<int64_t>> sweep_of, written_at;  // [tx * kRing + sweep % kRing]
   std::atomic<int64_t> first_measured{INT64_MAX};
+  int64_t end_measured = INT64_MAX;  // sweeps >= this (the ledger's slow tail) count only in answered_all; set before publishing
   std::vector<int64_t> lat, in_leg, out_leg, solve;
   std::atomic<size_t> nlat{0};
   std::atomic<uint64_t> deadline_missed{0}, unmatched{0}, ok{0}, flagged{0}, failed{0}, duplicates{0}, digest{0};
@@ -359,7 +364,7 @@ struct Rx : public fdds::DataReaderListener {
       const int64_t w = written_at[k].exchange(0, std::memory_order_relaxed);
       if (w != 0) ++answered_all;
       if (w == 0 && sw >= first_measured.load(std::memory_order_acquire)) ++duplicates;  // answered already
-      if (w == 0 || sw < first_measured.load(std::memory_order_acquire)) continue;
+      if (w == 0 || sw < first_measured.load(std::memory_order_acquire) || sw >= end_measured) continue;
       {
         uint64_t h = 1469598103934665603ULL;
         auto mix = [&h](uint64_t v) {
@@ -540,60 +545,85 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   usleep(300000);
 
   // Publish.
+  // Node target: kLedgerRounds slow rounds (one per kLedgerSpacingNs) before
+  // and after the measured run, outside it. A revolution lost at the very
+  // start or end of a transmitter's stream has no received neighbour on one
+  // side, so no receiver can see its gap; these make every loss of the run
+  // visible to the node's counters (the loss ledger) without loading it.
+  const int64_t head = s.target == "node" ? kLedgerRounds : 0;
   const double period_ns = 1e9 / s.rate;
   const int64_t warm_revs = static_cast<int64_t>(std::ceil(o.warmup_s * s.rate));
   const int64_t total_revs = warm_revs + static_cast<int64_t>(std::llround(s.duration * s.rate));
   const int64_t hub_base = 1'700'000'000'000'000'000LL;
   lps::msg::Timing m;
   m.hits().reserve(64);
+  auto sleep_until = [](int64_t due) {
+    timespec ts{static_cast<time_t>(due / 1000000000LL), static_cast<long>(due % 1000000000LL)};
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+    }
+  };
+  // Revolution k of transmitter i + 1 (hub time k periods after hub_base).
+  auto write_rev = [&](int i, int64_t k) {
+    const int64_t t0 = hub_base + std::llround(static_cast<double>(k) * period_ns);
+    const auto& hits = tracks[i].revs[k % tracks[i].revs.size()];
+    m.transmitter_id(i + 1);
+    m.sweep(k);
+    auto& mh = m.hits();
+    mh.resize(hits.size());
+    for (size_t h = 0; h < hits.size(); ++h) {
+      mh[h] = hits[h];
+      mh[h].t0(t0);
+      mh[h].t1(t0 + hits[h].t1());
+      mh[h].t2(t0 + hits[h].t2());
+    }
+    m.source_stamp_ns(RealNs());
+    const int64_t now = MonoNs();
+    rx.Written(i + 1, k, now);
+    w->write(&m);
+    return now;
+  };
+  auto slow_round = [&](int64_t k) {
+    sleep_until(MonoNs() + kLedgerSpacingNs);
+    for (int i = 0; i < s.ntx; ++i) write_rev(i, k);
+  };
+  rx.end_measured = head + total_revs;
+  for (int64_t k = 0; k < head; ++k) slow_round(k);
   const int64_t start = MonoNs() + 10'000'000;
   std::vector<double> cpu0(pids.size(), 0.0);
   int64_t wall0 = 0;
-  for (int64_t k = 0; k < total_revs; ++k) {
-    if (k == warm_revs) {
+  for (int64_t k = head; k < head + total_revs; ++k) {
+    if (k == head + warm_revs) {
       rx.measure_start_ns = MonoNs();
       rx.first_measured.store(k, std::memory_order_release);
       for (size_t q = 0; q < pids.size(); ++q) cpu0[q] = CpuSeconds(pids[q]);
       wall0 = MonoNs();
     }
-    const int64_t t0 = hub_base + std::llround(static_cast<double>(k) * period_ns);
     for (int i = 0; i < s.ntx; ++i) {
-      const int64_t due = start + std::llround((static_cast<double>(k) + static_cast<double>(i) / s.ntx) * period_ns);
-      timespec ts{static_cast<time_t>(due / 1000000000LL), static_cast<long>(due % 1000000000LL)};
-      while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
-      }
-      const auto& hits = tracks[i].revs[k % tracks[i].revs.size()];
-      m.transmitter_id(i + 1);
-      m.sweep(k);
-      auto& mh = m.hits();
-      mh.resize(hits.size());
-      for (size_t h = 0; h < hits.size(); ++h) {
-        mh[h] = hits[h];
-        mh[h].t0(t0);
-        mh[h].t1(t0 + hits[h].t1());
-        mh[h].t2(t0 + hits[h].t2());
-      }
-      m.source_stamp_ns(RealNs());
-      const int64_t now = MonoNs();
+      const int64_t due = start + std::llround((static_cast<double>(k - head) + static_cast<double>(i) / s.ntx) * period_ns);
+      sleep_until(due);
+      const int64_t now = write_rev(i, k);
       if (now - due > 1'000'000) ++res.driver_late;
-      rx.Written(i + 1, k, now);
-      w->write(&m);
-      if (k >= warm_revs) ++res.published;
+      if (k >= head + warm_revs) ++res.published;
     }
   }
   const int64_t publish_end_ns = MonoNs();
   const double wall = static_cast<double>(publish_end_ns - wall0) * 1e-9;
   std::vector<double> cpu1(pids.size(), 0.0);
   for (size_t q = 0; q < pids.size(); ++q) cpu1[q] = CpuSeconds(pids[q]);
+  for (int64_t k = head + total_revs; k < 2 * head + total_revs; ++k) slow_round(k);
+  const int64_t published_revs = 2 * head + total_revs;
   // Drain.
   const int64_t t_drain = MonoNs();
   while (rx.nlat.load() < res.published && MonoNs() - t_drain < static_cast<int64_t>(o.drain_s * 1e9)) usleep(10000);
   // The nodes' final Health (period kBenchHealthPeriodS): stamped after the
   // drain, so every counter includes every revolution of the run.
   if (hr) {
-    const int64_t after = RealNs();
+    // One period later than now: the node stamps a Health after taking its
+    // snapshot, so a stamp just after now may still hold counts from before
+    // the last pose's bookkeeping.
+    const int64_t after = RealNs() + static_cast<int64_t>(kBenchHealthPeriodS * 1e9);
     const int64_t t_h = MonoNs();
-    while (!hrx.FreshFrom(static_cast<size_t>(nproc), after) && MonoNs() - t_h < 3'000'000'000LL) usleep(20000);
+    while (!hrx.FreshFrom(static_cast<size_t>(nproc), after) && MonoNs() - t_h < 4'000'000'000LL) usleep(20000);
     std::lock_guard<std::mutex> l(hrx.m);
     size_t fresh = 0;
     for (const auto& [k, h] : hrx.latest) {
@@ -636,7 +666,7 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
   }
   if (!alive) res.error = "target died during the run (log " + logs[0] + ")";
   ParseNodeLatency(logs[0], &res);
-  res.published_all = static_cast<uint64_t>(total_revs) * static_cast<uint64_t>(s.ntx);
+  res.published_all = static_cast<uint64_t>(published_revs) * static_cast<uint64_t>(s.ntx);
   res.answered_all = rx.answered_all;
   if (res.have_ledger) {
     auto diff = [](uint64_t a, uint64_t b) { return a > b ? a - b : 0; };
@@ -820,6 +850,7 @@ int main(int argc, char** argv) {
   app.add_option("--recv", o.recv, "pose reception in the driver: listener | waitset")->check(CLI::IsMember({"listener", "waitset"}));
   app.add_flag("--echo-waitset", o.echo_waitset, "echo takes timing samples on a WaitSet thread");
   app.add_option("--config", o.config, "base configuration (default: " + o.config + ")");
+  app.add_option("--queue-depth", o.queue_depth, "node.queue_depth override (worker and pool dispatch; default: the configuration's)");
   app.add_option("--prewarm", o.prewarm, "node.prewarm_lead_s override in seconds, 0 = off (default: the configuration's)");
   app.add_option("--dispatch", o.dispatch, "node.dispatch override: worker | inline | pool (default: the configuration's)")
       ->check(CLI::IsMember({"worker", "inline", "pool"}));
@@ -956,7 +987,7 @@ int main(int argc, char** argv) {
   }
 
   json j = {{"cpu", CpuModel()}, {"qos", o.qos.empty() ? "(Fast DDS defaults)" : o.qos}, {"recv", o.recv},
-            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"dispatch", o.dispatch}, {"estimator", o.estimator}, {"prewarm", o.prewarm}, {"security_pki", o.security}, {"cases", json::array()},
+            {"echo_waitset", o.echo_waitset}, {"moving", o.moving}, {"label", o.label}, {"dispatch", o.dispatch}, {"estimator", o.estimator}, {"prewarm", o.prewarm}, {"queue_depth", o.queue_depth}, {"security_pki", o.security}, {"cases", json::array()},
             {"searches", searches}};
   for (const auto& r : results) j["cases"].push_back(ToJson(r));
   if (!o.out.empty()) std::ofstream(o.out) << j.dump(2) << "\n";
