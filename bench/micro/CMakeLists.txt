@@ -1,6 +1,6 @@
 # lps_bench_micro: solver micro-benchmarks (Google Benchmark). See bench/README.md.
 add_executable(lps_bench_micro lps_bench_micro.cc)
-target_link_libraries(lps_bench_micro PRIVATE lps::core lps::warnings benchmark::benchmark ${CMAKE_DL_LIBS})
+target_link_libraries(lps_bench_micro PRIVATE lps::core lps::node_core lps::warnings benchmark::benchmark ${CMAKE_DL_LIBS})
 # Export the counting operator new/delete so that dlopen'ed plugins resolve to it.
 set_target_properties(lps_bench_micro PROPERTIES ENABLE_EXPORTS ON)
 if(LPS_SANITIZE MATCHES address)

@@ -53,6 +53,8 @@
 #include <lps/solver.h>
 #include <lps/timing.h>
 #include <lps/tracker.h>
+#include <lps_node/node_core.h>
+#include <lps_node/sim_source.h>
 
 #include <dlfcn.h>
 
@@ -542,6 +544,64 @@ void BM_Tracker(benchmark::State& st, const Scenario* sc) {
   st.counters["receivers"] = static_cast<double>(sc->revs[0].obs.size());
 }
 
+// The node's own path per revolution, without DDS (issue 18: no per-sample
+// allocation): NodeCore::OnTiming -> validation -> dispatch -> the default
+// tracker -> PoseOut -> the sink, for the first transmitter of the
+// configuration, moving at 0.5 m/s (SimSource). Inline: solved on the calling
+// thread. Pool: handed to a pool thread; each iteration waits for its pose,
+// so the time includes the hand-off and the wake-up. allocs/news: per
+// revolution, every thread of the process, after 300 revolutions of warm-up.
+struct CountingSink : lps::node::PoseSink {
+  std::atomic<uint64_t> n{0}, ok{0};
+  void Publish(const lps::node::PoseOut& p) override {
+    ok.fetch_add(p.status == SolveStatus::OK, std::memory_order_relaxed);
+    n.fetch_add(1, std::memory_order_release);
+  }
+};
+
+void BM_NodeRevolution(benchmark::State& st, std::string dispatch) {
+  using namespace lps::node;
+  constexpr int kWarm = 300;
+  Config cfg = G->cfg;
+  cfg.transmitters.resize(1);
+  cfg.node = cfg.node ? YAML::Clone(cfg.node) : YAML::Node(YAML::NodeType::Map);
+  cfg.node["dispatch"] = dispatch;
+  cfg.node["prewarm_lead_s"] = 0;
+  cfg.node["timing_deadline_s"] = 0;  // offline: faster than real time
+  cfg.node["max_rate_factor"] = 0;
+  cfg.node["log_level"] = "warn";
+  CountingSink sink;
+  NodeCore core(&sink);
+  std::string err;
+  if (!core.Start(cfg, &err)) {
+    st.SkipWithError(("NodeCore: " + err).c_str());
+    return;
+  }
+  SimSourceOptions so;
+  so.speed = 0.5;
+  SimSource src(cfg, {}, so);
+  const int64_t n = st.max_iterations;
+  std::vector<TimingSample> revs(static_cast<size_t>(kWarm + n));
+  for (auto& t : revs) {
+    const SimRevolution r = src.Next(0);
+    t.transmitter_id = r.transmitter_id;
+    t.sweep = r.sweep;
+    t.hits = r.hits;
+  }
+  size_t i = 0;
+  auto one = [&] {
+    core.OnTiming(revs[i++]);
+    while (sink.n.load(std::memory_order_acquire) < i) std::this_thread::yield();
+  };
+  for (int k = 0; k < kWarm; ++k) one();
+  const uint64_t ok0 = sink.ok;
+  AllocWindow aw;
+  for (auto _ : st) one();
+  aw.Report(st, st.iterations());
+  st.counters["ok"] = static_cast<double>(sink.ok - ok0) / static_cast<double>(std::max<int64_t>(1, st.iterations()));
+  core.Stop();
+}
+
 // Forward model: both hit angles of every receiver of a revolution (ToBody + HitAngles).
 void BM_HitAngles(benchmark::State& st, const Scenario* sc) {
   size_t i = 0;
@@ -688,6 +748,12 @@ int Setup(int* argc, char** argv) {
     benchmark::RegisterBenchmark(("HitAngles/" + std::to_string(n)).c_str(), BM_HitAngles, sc);
     benchmark::RegisterBenchmark(("TimingToAngles/" + std::to_string(n)).c_str(), BM_TimingToAngles, sc);
     benchmark::RegisterBenchmark(("FinalizeResult/" + std::to_string(n)).c_str(), BM_FinalizeResult, sc);
+    if (n == 6) {
+      for (const char* d : {"inline", "pool"})
+        benchmark::RegisterBenchmark((std::string("NodeRevolution/") + d).c_str(), BM_NodeRevolution, std::string(d))
+            ->Iterations(3000)
+            ->Unit(benchmark::kMicrosecond);
+    }
     benchmark::RegisterBenchmark(("Tracker/moving/" + std::to_string(n)).c_str(), BM_Tracker,
                                  GetScenario("moving", n))
         ->Unit(benchmark::kMicrosecond);
