@@ -119,6 +119,10 @@ struct Result {
   uint64_t published_all = 0, answered_all = 0, node_samples_in = 0, node_poses_out = 0;
   uint64_t lost_to_node = 0, counted_to_node = 0, lost_in_node = 0, counted_in_node = 0, lost_to_driver = 0,
            counted_to_driver = 0, node_sweeps_missed = 0, silent_loss = 0;
+  // Per transmitter, from the Health pages: those whose samples_in +
+  // sweeps_missed differs from what was published to them, and the sum of
+  // the shortfalls (losses no sweep gap revealed).
+  uint64_t tx_gap_mismatch = 0, tx_gap_shortfall = 0, tx_sweeps_backwards = 0, tx_sweep_jumps = 0;
   uint64_t status_ok = 0, status_flagged = 0, status_failed = 0;
   // Shards (issue 18): poses received twice for one (transmitter, sweep),
   // and an order-independent digest of the measured poses (transmitter,
@@ -582,9 +586,16 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
     w->write(&m);
     return now;
   };
+  // Paced across the round as well: a burst of ntx samples at the node's
+  // start lost its first samples before any had arrived, where neither a
+  // sweep gap nor DDS's sample-lost count (which starts at the writer's
+  // first received sample) can see them.
   auto slow_round = [&](int64_t k) {
-    sleep_until(MonoNs() + kLedgerSpacingNs);
-    for (int i = 0; i < s.ntx; ++i) write_rev(i, k);
+    const int64_t t = MonoNs();
+    for (int i = 0; i < s.ntx; ++i) {
+      sleep_until(t + kLedgerSpacingNs * (i + 1) / s.ntx);
+      write_rev(i, k);
+    }
   };
   rx.end_measured = head + total_revs;
   for (int64_t k = 0; k < head; ++k) slow_round(k);
@@ -639,6 +650,17 @@ Result RunCase(const Options& o, const lps::Config& cfg, const Spec& s, int inde
       }
     }
     res.have_ledger = fresh >= static_cast<size_t>(nproc);
+    const uint64_t per_tx_all = static_cast<uint64_t>(2 * kLedgerRounds + total_revs);
+    for (const auto& [k, h] : hrx.latest) {
+      if (h.stamp_ns() <= after) continue;
+      for (const auto& t : h.transmitters()) {
+        const uint64_t seen = t.samples_in() + t.sweeps_missed();
+        if (seen != per_tx_all) ++res.tx_gap_mismatch;
+        if (seen < per_tx_all) res.tx_gap_shortfall += per_tx_all - seen;
+        res.tx_sweeps_backwards += t.sweeps_backwards() + t.sweeps_repeated();
+        res.tx_sweep_jumps += t.sweep_jumps();
+      }
+    }
   }
   stop_rx = true;
   if (ws_thread.joinable()) ws_thread.join();
@@ -752,7 +774,9 @@ json ToJson(const Result& r) {
                       {"lost_to_node", r.lost_to_node}, {"counted_to_node", r.counted_to_node},
                       {"lost_in_node", r.lost_in_node}, {"counted_in_node", r.counted_in_node},
                       {"lost_to_driver", r.lost_to_driver}, {"counted_to_driver", r.counted_to_driver},
-                      {"node_sweeps_missed", r.node_sweeps_missed}, {"silent", r.silent_loss}}},
+                      {"node_sweeps_missed", r.node_sweeps_missed}, {"silent", r.silent_loss},
+                      {"tx_gap_mismatch", r.tx_gap_mismatch}, {"tx_gap_shortfall", r.tx_gap_shortfall},
+                      {"tx_sweeps_backwards_or_repeated", r.tx_sweeps_backwards}, {"tx_sweep_jumps", r.tx_sweep_jumps}}},
           {"latency_distribution_us", r.dist}};
 }
 
