@@ -197,7 +197,9 @@ int main(int argc, char** argv) {
   app.add_option("--revolutions", drive, "revolutions of the drive")->check(CLI::PositiveNumber);
   app.add_option("--big", big, "revolutions of the timing run (0: none)");
   app.add_option("--write-dir", write_dir, "write a drive recording of --big revolutions and its start configuration");
-  app.add_flag("--room", room_layout, "also the 12-receiver room layout (4 held; does not converge yet, REPORT.md)");
+  app.add_flag("--room", room_layout, "also the 12-receiver room layout (4 held)");
+  std::string csv_path;
+  app.add_option("--csv", csv_path, "write the first seed's per-landmark errors and sigma of every case (for lps_calib_plot)");
   CLI11_PARSE(app, argc, argv);
   const Config ref = LoadConfig(config);
   std::string ref_yaml;
@@ -240,6 +242,15 @@ int main(int argc, char** argv) {
       cases.push_back(r);
     }
   }
+  std::ofstream csv;
+  if (!csv_path.empty()) {
+    csv.open(csv_path);
+    if (!csv) {
+      std::fprintf(stderr, "error: --csv %s: cannot write\n", csv_path.c_str());
+      return 1;
+    }
+    csv << "case,landmark,before_mm,after_mm,sigma_mm\n";
+  }
   for (const auto& c : cases) {
     std::printf("\n### %s (%d seeds; planes estimated; held: ", c.name.c_str(), seeds);
     for (size_t i = 0; i < c.held.size(); ++i) std::printf("%s%d", i ? ", " : "", c.held[i]);
@@ -280,7 +291,10 @@ int main(int argc, char** argv) {
     std::printf("\nLandmark NEES (3 dof) averaged over %d estimates: **%.2f** (ideal 3; the issue asks within 30 %%).\n\n",
                 nn, nn ? nees / nn : 0.0);
     std::printf("Seed 1, per landmark: error before -> after (sqrt of the covariance trace):\n\n| id | before mm | after mm | sigma mm |\n| ---: | ---: | ---: | ---: |\n");
-    for (const auto& l : per_lm) std::printf("| %d | %.2f | %.4f | %.4f |\n", int(l[0]), l[1], l[2], l[3]);
+    for (const auto& l : per_lm) {
+      std::printf("| %d | %.2f | %.4f | %.4f |\n", int(l[0]), l[1], l[2], l[3]);
+      if (csv) csv << c.name << ',' << int(l[0]) << ',' << l[1] << ',' << l[2] << ',' << l[3] << '\n';
+    }
     if (first.res.status == calib::CalibrationStatus::kOk) {
       const Config cal = Calibrated(first.start, first.res);
       const double e_true = PoseRmse(*c.truth, *c.truth, host, 77, 300);

@@ -16,3 +16,7 @@ get_property(_lps_plugins GLOBAL PROPERTY LPS_PLUGIN_TARGETS)
 if(_lps_plugins)
   add_dependencies(lps_track_plot ${_lps_plugins})
 endif()
+# lps_calib_plot: per-landmark calibration error before/after with the
+# reported sigma (issue 17; bench/calibration/landmarks.png).
+add_executable(lps_calib_plot lps_calib_plot.cc)
+target_link_libraries(lps_calib_plot PRIVATE lps::warnings CLI11::CLI11 PkgConfig::CAIRO)
