@@ -23,6 +23,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -55,6 +56,8 @@ struct Outcome {
   int revolutions = 0;
 };
 
+int g_twist_window = 0, g_twist_refits = -1;  // --twist-window, --twist-refits (0 / -1: the library's defaults)
+
 Outcome RunCase(const Case& c, uint64_t seed, const PluginHost& host, bool planes, int max_iterations = 100) {
   Outcome o;
   calib::SimRecordingOptions so = c.sim;
@@ -78,6 +81,8 @@ Outcome RunCase(const Case& c, uint64_t seed, const PluginHost& host, bool plane
   calib::CalibrationOptions co;
   co.estimate_planes = planes;
   co.max_iterations = max_iterations;
+  if (g_twist_window > 0) co.twist_window = g_twist_window;
+  if (g_twist_refits >= 0) co.twist_refits = g_twist_refits;
   if (std::getenv("LPS_CALIB_BENCH_VERBOSE")) co.progress = [](const std::string& m) { std::fprintf(stderr, "%s\n", m.c_str()); };
   o.res = calib::Calibrate(in, co);
   if (o.res.status != calib::CalibrationStatus::kOk)
@@ -144,10 +149,17 @@ Config Calibrated(const Config& start, const calib::CalibrationResult& r) {
   return c;
 }
 
-void WriteRecording(const std::string& dir, const Config& truth, const Config& start, const std::string& ref_yaml,
+bool WriteRecording(const std::string& dir, const Config& truth, const Config& start, const std::string& ref_yaml,
                     const calib::SimRecordingOptions& so) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
   const auto revs = calib::SimulateRecording(truth.transmitters[0].calib, truth.landmarks, so);
   std::ofstream t(dir + "/recording.csv");
+  if (!t) {
+    std::fprintf(stderr, "error: --write-dir %s: cannot write recording.csv there%s%s\n", dir.c_str(), ec ? ": " : "",
+                 ec ? ec.message().c_str() : "");
+    return false;
+  }
   t << "transmitter_id,sweep,receiver_id,t0_ns,t1_ns,t2_ns\n";
   for (const auto& r : revs)
     for (const auto& h : r.hits)
@@ -179,7 +191,14 @@ void WriteRecording(const std::string& dir, const Config& truth, const Config& s
   em << root;
   std::ofstream c(dir + "/start.yaml");
   c << em.c_str() << "\n";
+  t.close();
+  c.close();
+  if (!t || !c) {
+    std::fprintf(stderr, "error: --write-dir %s: writing recording.csv or start.yaml failed\n", dir.c_str());
+    return false;
+  }
   std::printf("wrote %s/recording.csv (%zu revolutions) and %s/start.yaml\n", dir.c_str(), revs.size(), dir.c_str());
+  return true;
 }
 
 }  // namespace
@@ -199,6 +218,8 @@ int main(int argc, char** argv) {
   app.add_option("--write-dir", write_dir, "write a drive recording of --big revolutions and its start configuration");
   app.add_flag("--room", room_layout, "also the 12-receiver room layout (4 held)");
   std::string csv_path;
+  app.add_option("--twist-window", g_twist_window, "CalibrationOptions::twist_window (moving: neighbours either side in each motion fit)");
+  app.add_option("--twist-refits", g_twist_refits, "CalibrationOptions::twist_refits (moving: motion refits)");
   app.add_option("--csv", csv_path, "write the first seed's per-landmark errors and sigma of every case (for lps_calib_plot)");
   CLI11_PARSE(app, argc, argv);
   const Config ref = LoadConfig(config);
@@ -221,8 +242,7 @@ int main(int argc, char** argv) {
     so.revolutions = big;
     so.seed = 1;
     calib::Perturbation p;
-    WriteRecording(write_dir, ref, calib::PerturbedConfig(ref, {1, 3, 6}, p), ref_yaml, so);
-    return 0;
+    return WriteRecording(write_dir, ref, calib::PerturbedConfig(ref, {1, 3, 6}, p), ref_yaml, so) ? 0 : 1;
   }
   const Config room = RoomConfig(ref);
   std::vector<Case> cases;

@@ -71,7 +71,8 @@ int main(int argc, char** argv) {
                                                       plugin_dir;
   std::vector<int> hold;
   std::vector<std::string> distances;
-  int tx_id = -1, min_station = 10, threads = 1, max_iter = 100, motion_window = 15, motion_refits = 2;
+  int tx_id = -1, min_station = 10, threads = 1, max_iter = 100, motion_window = lps::calib::CalibrationOptions().twist_window,
+      motion_refits = lps::calib::CalibrationOptions().twist_refits;
   double station_arcsec = 30, loss_scale = 3, outlier = 5;
   bool planes = false, quiet = false, one_pass = false;
   app.add_option("--config", config, "configuration YAML: starting values and survey marks (default: the reference)");

@@ -110,8 +110,16 @@ struct CalibrationOptions {
   // motion (twist and accelerations, FitMotion) is refitted from the adjusted
   // poses of its neighbours (+-twist_window blocks within 1 s) and the
   // adjustment repeated, this many times.
-  int twist_refits = 2;
-  int twist_window = 15;  // 0.5 s either side: the starting poses scatter by up to a millimetre
+  // The window trades noise for model error: a quadratic fitted over
+  // +-15 revolutions (0.5 s) of the reference drive misses its turning by
+  // ~0.7 arcsec per hit, a bias shared by neighbouring revolutions, which
+  // made the moving landmark sigma ~1.7x optimistic (NEES 9.1 for 3);
+  // +-5 with 4 refits: NEES 2.6 (reference) and 3.1 (room layout), and the
+  // landmarks 2x closer (bench/calibration/REPORT.md). The first pass's
+  // motion comes from the starting poses, fitted over +-15 (they scatter by up
+  // to a millimetre); the refits use the adjusted ones.
+  int twist_refits = 4;
+  int twist_window = 5;
   std::function<void(const std::string&)> progress;  // one line per event (null: silent)
 
   bool IsValid(std::string* why) const;
