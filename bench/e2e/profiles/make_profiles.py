@@ -2,7 +2,7 @@
 """Writes the Fast DDS 2.9 XML profile variants used by the end-to-end
 benchmark (bench/README.md). Every variant defines the profile names lps_node
 uses (config/lps_qos.xml) with the same reliability, history, deadline and
-liveliness, plus resource limits for up to 256 transmitters (instances) per
+liveliness, plus resource limits for up to 2048 transmitters (instances) per
 keyed topic (Fast DDS defaults to max_instances = 10) and the shipped
 participant discovery settings (DISCOVERY below); each variant changes one
 Fast DDS setting:
@@ -52,7 +52,7 @@ def liveliness(lease_s, announce_ns=None):
             f"</lease_duration>{a}</liveliness>")
 
 
-MAX_INSTANCES = 256  # transmitters per keyed topic; Fast DDS's default of 10 loses the 11th transmitter on
+MAX_INSTANCES = 2048  # transmitters per keyed topic (lps_node kMaxTransmitters); Fast DDS's default of 10 loses the 11th transmitter on
 
 
 def endpoint(kind, name, depth, rel, extra, durability="VOLATILE", keyed=True):
