@@ -4,6 +4,7 @@
 #include "test_util.h"
 
 #include <lps/calibration_ba.h>
+#include <lps/so3.h>
 
 #include <cmath>
 #include <cstdio>
@@ -141,6 +142,79 @@ TEST(Calibrate, RecoversLandmarksAndPlanesFromADrive) {
   // Each revolution's pose takes 6 of its 12 residuals: RMS ~ sqrt(1/2), chi2/dof ~ 1.
   EXPECT_NEAR(r.res.chi2_per_dof, 1.0, 0.15);
   EXPECT_NEAR(r.res.final_.rms_sigma, std::sqrt(0.5), 0.1);
+}
+
+// FitMotion on poses exactly cubic in time (position and rotation vector):
+// degree 3 recovers the twist and accelerations at the centre; the quadratic
+// takes a bias from the jerk (x += j/6 sum tau^4 / sum tau^2 on a symmetric
+// window), which is what a turning drive does to it.
+TEST(CalibrateMotion, CubicFitIsExactOnACubicPath) {
+  const Vec3 v(0.3, -0.2, 0.1), a(0.5, 0.2, -0.4), j(2.0, -1.0, 1.5);
+  const Vec3 w(0.2, 0.1, 0.6), al(0.3, -0.5, 0.2), z(1.0, 2.0, -1.5);
+  const Mat3 C0 = so3::Exp(Vec3(0.1, -0.2, 0.3));
+  const Vec3 T0(1, 2, 1);
+  std::vector<Pose> poses;
+  std::vector<double> ts;
+  for (int i = 0; i < 21; ++i) {
+    const double tau = (i - 10) / 30.0;
+    Pose p;
+    p.T = T0 + v * tau + a * (tau * tau / 2) + j * (tau * tau * tau / 6);
+    p.C = so3::Exp(w * tau + al * (tau * tau / 2) + z * (tau * tau * tau / 6)) * C0;
+    poses.push_back(p);
+    ts.push_back(100.0 + tau);
+  }
+  const calib::BlockMotion m3 = calib::FitMotion(poses, ts, 10, 5, 1.0, 3);
+  EXPECT_LT((m3.twist.v - v).norm(), 1e-9);
+  EXPECT_LT((m3.accel - a).norm(), 1e-8);
+  EXPECT_LT((m3.twist.w - w).norm(), 1e-9);
+  EXPECT_LT((m3.ang_accel - al).norm(), 1e-8);
+  const calib::BlockMotion m2 = calib::FitMotion(poses, ts, 10, 5, 1.0, 2);
+  // 5 neighbours each side: sum k^4 / sum k^2 = 1958 / 110 revolutions^2.
+  const double bias = 1958.0 / 110.0 / (30.0 * 30.0) / 6;
+  EXPECT_NEAR((m2.twist.v - v).norm(), bias * j.norm(), 1e-6);
+  EXPECT_NEAR((m2.twist.w - w).norm(), bias * z.norm(), 1e-6);
+  // Too few neighbours for a cubic (5 < 6): the quadratic, not a failure.
+  const calib::BlockMotion m_few = calib::FitMotion(poses, ts, 10, 2, 1.0, 3);
+  EXPECT_TRUE(m_few.twist.v.allFinite());
+  EXPECT_GT(m_few.twist.v.norm(), 0.0);
+}
+
+// The calibration drive of bench/calibration/REPORT.md (the same path with
+// the transmitter tilted +-30 deg in pitch and roll): 3600 revolutions
+// determine both plane normals to the 2 arcsec in the reference
+// layout, which the +-6 deg of an AGV does not (sigma 3.4 arcsec there).
+TEST(Calibrate, TiltedDriveDeterminesThePlanesWithinTwoArcsec) {
+  calib::SimRecordingOptions so;
+  so.path = calib::SimRecordingOptions::Path::kDrive;
+  so.revolutions = 3600;
+  so.drive.tilt = 30 * kDeg;
+  so.seed = 2;
+  calib::Perturbation pert;
+  pert.seed = 2;
+  CalibrationOptions co;
+  co.estimate_planes = true;
+  CalRun r = Calibrate(so, pert, co, kHeld, calib::RecordingOptions::Motion::kMoving);
+  ASSERT_TRUE(r.prepare_error.empty()) << r.prepare_error;
+  ASSERT_EQ(r.res.status, CalibrationStatus::kOk) << r.res.message;
+  const Config& truth = test::ReferenceConfig();
+  double ss = 0;
+  for (const auto& e : r.res.landmarks) {
+    if (e.role == calib::LandmarkEstimate::Role::kFixed) continue;
+    ss += (e.estimate - truth.landmarks.Find(e.id)->p).squaredNorm();
+  }
+  std::printf("tilted drive: landmark RMS error %.4f mm\n", 1e3 * std::sqrt(ss / 3));
+  EXPECT_LT(std::sqrt(ss / 3), 0.1e-3);
+  for (int m = 0; m < 2; ++m) {
+    const Plane& t = truth.transmitters[0].calib.planes[m];
+    const auto& p = r.res.planes[m];
+    const double dn = NormalAngle(t, p.estimate) / kArcsec, dd = 1e3 * std::fabs(t.d - p.estimate.d);
+    std::printf("tilted drive plane %d: normal error %.3f arcsec (sigma %.3f), d error %.4f mm\n", m + 1, dn,
+                p.sigma_normal / kArcsec, dd);
+    EXPECT_LT(dn, 2.0);
+    EXPECT_LT(p.sigma_normal / kArcsec, 1.5);
+    EXPECT_LT(dd, 0.05);
+  }
+  EXPECT_NEAR(r.res.chi2_per_dof, 1.0, 0.05);
 }
 
 // Sigma honesty: the landmark NEES (3 dof each) averaged over seeds and the

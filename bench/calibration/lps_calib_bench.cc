@@ -56,7 +56,7 @@ struct Outcome {
   int revolutions = 0;
 };
 
-int g_twist_window = 0, g_twist_refits = -1;  // --twist-window, --twist-refits (0 / -1: the library's defaults)
+int g_twist_window = 0, g_twist_refits = -1, g_twist_degree = 0;  // --twist-window, --twist-refits (0 / -1: the library's defaults)
 
 Outcome RunCase(const Case& c, uint64_t seed, const PluginHost& host, bool planes, int max_iterations = 100) {
   Outcome o;
@@ -83,6 +83,7 @@ Outcome RunCase(const Case& c, uint64_t seed, const PluginHost& host, bool plane
   co.max_iterations = max_iterations;
   if (g_twist_window > 0) co.twist_window = g_twist_window;
   if (g_twist_refits >= 0) co.twist_refits = g_twist_refits;
+  if (g_twist_degree > 0) co.twist_degree = g_twist_degree;
   if (std::getenv("LPS_CALIB_BENCH_VERBOSE")) co.progress = [](const std::string& m) { std::fprintf(stderr, "%s\n", m.c_str()); };
   o.res = calib::Calibrate(in, co);
   if (o.res.status != calib::CalibrationStatus::kOk)
@@ -220,8 +221,18 @@ int main(int argc, char** argv) {
   std::string csv_path;
   app.add_option("--twist-window", g_twist_window, "CalibrationOptions::twist_window (moving: neighbours either side in each motion fit)");
   app.add_option("--twist-refits", g_twist_refits, "CalibrationOptions::twist_refits (moving: motion refits)");
+  app.add_option("--twist-degree", g_twist_degree, "CalibrationOptions::twist_degree (2 quadratic, 3 cubic)")->check(CLI::Range(2, 3));
   app.add_option("--csv", csv_path, "write the first seed's per-landmark errors and sigma of every case (for lps_calib_plot)");
+  calib::SimRecordingOptions::DriveShape shape;
+  double tilt_deg = 30;  // the calibration drive (REPORT.md); an AGV: 6
+  bool skip_stations = false;
+  app.add_option("--drive-tilt", tilt_deg, "pitch and roll amplitude of the drive, degrees (an AGV: 6)")->check(CLI::Range(0.0, 40.0));
+  app.add_option("--drive-pitch-period", shape.pitch_period_s, "s")->check(CLI::PositiveNumber);
+  app.add_option("--drive-roll-period", shape.roll_period_s, "s")->check(CLI::PositiveNumber);
+  app.add_option("--drive-yaw-period", shape.yaw_period_s, "s, one turn about the spin axis")->check(CLI::PositiveNumber);
+  app.add_flag("--skip-stations", skip_stations, "leave out the stations case");
   CLI11_PARSE(app, argc, argv);
+  shape.tilt = tilt_deg * kDeg;
   const Config ref = LoadConfig(config);
   std::string ref_yaml;
   {
@@ -240,6 +251,7 @@ int main(int argc, char** argv) {
     calib::SimRecordingOptions so;
     so.path = calib::SimRecordingOptions::Path::kDrive;
     so.revolutions = big;
+    so.drive = shape;
     so.seed = 1;
     calib::Perturbation p;
     return WriteRecording(write_dir, ref, calib::PerturbedConfig(ref, {1, 3, 6}, p), ref_yaml, so) ? 0 : 1;
@@ -250,15 +262,17 @@ int main(int argc, char** argv) {
     Case c{"reference, drive", &ref, {1, 3, 6}, {}, calib::RecordingOptions::Motion::kMoving};
     c.sim.path = calib::SimRecordingOptions::Path::kDrive;
     c.sim.revolutions = drive;
+    c.sim.drive = shape;
     cases.push_back(c);
     Case s{"reference, 100 stations x 10", &ref, {1, 3, 6}, {}, calib::RecordingOptions::Motion::kStations};
     s.sim.stations = 100;
     s.sim.revolutions_per_station = 10;
-    cases.push_back(s);
+    if (!skip_stations) cases.push_back(s);
     if (room_layout) {
       Case r{"room 12, drive", &room, {1, 5, 8, 11}, {}, calib::RecordingOptions::Motion::kMoving};
       r.sim.path = calib::SimRecordingOptions::Path::kDrive;
       r.sim.revolutions = drive;
+      r.sim.drive = shape;
       cases.push_back(r);
     }
   }
@@ -330,6 +344,7 @@ int main(int argc, char** argv) {
     Case c{"reference, drive (timing)", &ref, {1, 3, 6}, {}, calib::RecordingOptions::Motion::kMoving};
     c.sim.path = calib::SimRecordingOptions::Path::kDrive;
     c.sim.revolutions = big;
+    c.sim.drive = shape;
     const Outcome o = RunCase(c, 1, host, true);
     std::printf("\n### Time, %d revolutions of the drive, planes estimated (1 thread)\n\n", o.revolutions);
     std::printf("starting poses (chain) %.2f s; calibration %.2f s (adjustment %.2f s, %d iterations in all passes, "

@@ -48,6 +48,7 @@ bool CalibrationOptions::IsValid(std::string* why) const {
     return fail("rejected_receiver_fraction must be in (0, 1]");
   if (max_iterations < 1 || intermediate_iterations < 1) return fail("max_iterations and intermediate_iterations must be >= 1");
   if (twist_refits < 0 || twist_window < 1) return fail("twist_refits must be >= 0 and twist_window >= 1");
+  if (twist_degree < 2 || twist_degree > 3) return fail("twist_degree must be 2 or 3");
   if (!(function_tolerance >= 0 && gradient_tolerance >= 0 && parameter_tolerance >= 0))
     return fail("tolerances must be >= 0");
   if (num_threads < 1) return fail("num_threads must be >= 1");
@@ -710,7 +711,7 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
       ts[b] = in.blocks[b].t_s;
     }
     for (size_t b = 0; b < in.blocks.size(); ++b)
-      m.motion[b] = FitMotion(poses, ts, static_cast<int>(b), opt.twist_window);
+      m.motion[b] = FitMotion(poses, ts, static_cast<int>(b), opt.twist_window, 1.0, opt.twist_degree);
     BuildProblem(in, opt, roles, use, &m);
     solve("motion refitted from the adjusted poses", k + 1 == refits && !opt.two_pass);
   }
@@ -882,37 +883,38 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
 }
 
 BlockMotion FitMotion(const std::vector<Pose>& poses, const std::vector<double>& t_s, int k, int window,
-                      double max_gap_s) {
+                      double max_gap_s, int degree) {
   BlockMotion bm;
-  // Least squares of d_i = x tau_i + y tau_i^2 / 2 per axis.
-  double s2 = 0, s3 = 0, s4 = 0;
-  Vec3 p1 = Vec3::Zero(), p2 = Vec3::Zero(), r1 = Vec3::Zero(), r2 = Vec3::Zero();
+  // Least squares of d_i = x tau_i + y tau_i^2 / 2 (+ z tau_i^3 / 6) per
+  // axis: G c = q with the basis f(tau) = (tau, tau^2/2, tau^3/6).
+  Mat3 G = Mat3::Zero();
+  Mat3 qp = Mat3::Zero(), qr = Mat3::Zero();  // rows: basis function; columns: axis
   int n_nb = 0;
   const int n = static_cast<int>(poses.size());
   for (int i = std::max(0, k - window); i <= std::min(n - 1, k + window); ++i) {
     const double tau = t_s[i] - t_s[k];
     if (i == k || std::fabs(tau) > max_gap_s) continue;
     ++n_nb;
-    const double h = 0.5 * tau * tau;
-    s2 += tau * tau;
-    s3 += tau * h;
-    s4 += h * h;
+    const Vec3 f(tau, 0.5 * tau * tau, tau * tau * tau / 6);
+    G += f * f.transpose();
     const Vec3 dp = poses[i].T - poses[k].T, dr = so3::Log(poses[i].C * poses[k].C.transpose());
-    p1 += dp * tau;
-    p2 += dp * h;
-    r1 += dr * tau;
-    r2 += dr * h;
+    qp += f * dp.transpose();
+    qr += f * dr.transpose();
   }
-  if (n_nb == 0 || !(s2 > 0)) return bm;
-  const double det = s2 * s4 - s3 * s3;
-  if (n_nb >= 4 && det > 1e-12 * s2 * s4) {
-    bm.twist.v = (p1 * s4 - p2 * s3) / det;
-    bm.accel = (p2 * s2 - p1 * s3) / det;
-    bm.twist.w = (r1 * s4 - r2 * s3) / det;
-    bm.ang_accel = (r2 * s2 - r1 * s3) / det;
-  } else {
-    bm.twist.v = p1 / s2;
-    bm.twist.w = r1 / s2;
+  if (n_nb == 0 || !(G(0, 0) > 0)) return bm;
+  const int m = degree >= 3 && n_nb >= 6 ? 3 : (n_nb >= 4 ? 2 : 1);
+  for (int order = m; order >= 1; --order) {
+    const Eigen::MatrixXd Gm = G.topLeftCorner(order, order);
+    Eigen::LDLT<Eigen::MatrixXd> ldlt(Gm);
+    if (order > 1 && (ldlt.info() != Eigen::Success || !(ldlt.rcond() > 1e-12))) continue;
+    const Eigen::MatrixXd cp = ldlt.solve(qp.topRows(order)), cr = ldlt.solve(qr.topRows(order));
+    bm.twist.v = cp.row(0).transpose();
+    bm.twist.w = cr.row(0).transpose();
+    if (order >= 2) {
+      bm.accel = cp.row(1).transpose();
+      bm.ang_accel = cr.row(1).transpose();
+    }
+    break;
   }
   return bm;
 }

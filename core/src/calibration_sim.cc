@@ -9,13 +9,15 @@
 
 namespace lps::calib {
 
-Pose DrivePath(double t) {
+Pose DrivePath(double t) { return DrivePath(t, SimRecordingOptions::DriveShape{}); }
+
+Pose DrivePath(double t, const SimRecordingOptions::DriveShape& s) {
   const double w = kTwoPi;
   const Vec3 T(2.1 + 1.5 * std::sin(w * t / 60), 3.1 + 2.2 * std::sin(w * t / 40 + 0.5), 1.15 + 0.6 * std::sin(w * t / 30));
   EulerAngles e;
-  e.yaw = std::fmod(w * t / 20, kTwoPi);
-  e.pitch = 6 * kDeg * std::sin(w * t / 17);
-  e.roll = 6 * kDeg * std::sin(w * t / 23 + 1.0);
+  e.yaw = std::fmod(w * t / s.yaw_period_s, kTwoPi);
+  e.pitch = s.tilt * std::sin(w * t / s.pitch_period_s);
+  e.roll = s.tilt * std::sin(w * t / s.roll_period_s + 1.0);
   Pose p;
   p.C = FromEuler(e);
   p.T = T;
@@ -44,7 +46,7 @@ std::vector<TimedRevolution> SimulateRecording(const TransmitterCalibration& tru
       sweep += 150;
     }
   } else {
-    revs = sim.Run(DrivePath, o.revolutions);
+    revs = sim.Run([&](double t) { return DrivePath(t, o.drive); }, o.revolutions);
   }
   std::vector<TimedRevolution> out;
   int line = 2;  // after the header

@@ -72,7 +72,8 @@ int main(int argc, char** argv) {
   std::vector<int> hold;
   std::vector<std::string> distances;
   int tx_id = -1, min_station = 10, threads = 1, max_iter = 100, motion_window = lps::calib::CalibrationOptions().twist_window,
-      motion_refits = lps::calib::CalibrationOptions().twist_refits;
+      motion_refits = lps::calib::CalibrationOptions().twist_refits,
+      motion_degree = lps::calib::CalibrationOptions().twist_degree;
   double station_arcsec = 30, loss_scale = 3, outlier = 5;
   bool planes = false, quiet = false, one_pass = false;
   app.add_option("--config", config, "configuration YAML: starting values and survey marks (default: the reference)");
@@ -86,6 +87,9 @@ int main(int argc, char** argv) {
   app.add_option("--motion-window", motion_window,
                  "moving: revolutions either side over which each revolution's motion is fitted")
       ->check(CLI::PositiveNumber);
+  app.add_option("--motion-degree", motion_degree,
+                 "moving: 3 fits cubics in time to the neighbours (unbiased on a turning path), 2 quadratics")
+      ->check(CLI::Range(2, 3));
   app.add_option("--motion-refits", motion_refits, "moving: adjustments with the motion refitted from the adjusted poses")
       ->check(CLI::NonNegativeNumber);
   app.add_flag("--planes", planes, "also estimate the two planes (plane 1: tilt; plane 2: normal and d)");
@@ -194,6 +198,7 @@ int main(int argc, char** argv) {
   o.max_iterations = max_iter;
   o.twist_window = motion_window;
   o.twist_refits = motion_refits;
+  o.twist_degree = motion_degree;
   if (!quiet) o.progress = [](const std::string& s) { std::cerr << s << "\n"; };
   const lps::calib::CalibrationResult r = lps::calib::Calibrate(in, o);
 

@@ -120,6 +120,12 @@ struct CalibrationOptions {
   // to a millimetre); the refits use the adjusted ones.
   int twist_refits = 4;
   int twist_window = 5;
+  // 3: cubics in time (FitMotion), 2: quadratics. The quadratic's twist
+  // takes a bias from the path's jerk (j/6 * 17.8 revolutions^2 at +-5): on
+  // the calibration drive tilted +-25 deg it made the landmark sigma
+  // optimistic (NEES 4.8); the cubic's is unbiased (2.6), at the same NEES and
+  // errors on the +-6 deg drive.
+  int twist_degree = 3;
   std::function<void(const std::string&)> progress;  // one line per event (null: silent)
 
   bool IsValid(std::string* why) const;
@@ -204,8 +210,11 @@ struct BlockMotion {
   Twist twist;
   Vec3 accel = Vec3::Zero(), ang_accel = Vec3::Zero();
 };
+// degree 3: cubics (the jerk term fitted and dropped), which leaves the
+// twist at k free of the bias a quadratic takes from a turning path
+// (needs 6 neighbours, else quadratic).
 BlockMotion FitMotion(const std::vector<Pose>& poses, const std::vector<double>& t_s, int k, int window,
-                      double max_gap_s = 1.0);
+                      double max_gap_s = 1.0, int degree = 2);
 
 // ---------------------------------------------------------------------------
 // From a timing recording to CalibrationInput: angles from the timings, a
@@ -259,13 +268,21 @@ struct SimRecordingOptions {
   int revolutions_per_station = 30;  // ... each held for this many consecutive revolutions
   double max_tilt = 10 * kDeg;       // pitch and roll of the station poses
   int revolutions = 3600;            // kDrive: consecutive revolutions along DrivePath
+  struct DriveShape {                // kDrive: the drive's rotation (DrivePath)
+    double tilt = 6 * kDeg;          // pitch and roll amplitude: an AGV's; larger determines the planes better
+    double pitch_period_s = 17;      // pitch and roll are sinusoids of these periods
+    double roll_period_s = 23;
+    double yaw_period_s = 20;        // one turn about the spin axis
+  } drive;
   double sigma = 2 * kArcsec;
   double outlier_probability = 0;    // lps::SimOptions
   uint64_t seed = 1;
 };
 // The drive of kDrive: a Lissajous figure through the volume (x 0.6-3.6,
 // y 0.9-5.3, z 0.55-1.75 m, up to 0.35 m/s), turning about its spin axis
-// once every 20 s, pitch and roll +-6 deg.
+// once every yaw_period_s (20 s), pitch and roll +-tilt (6 deg) with periods
+// of 17 s and 23 s. DrivePath(t): the default shape.
+Pose DrivePath(double t, const SimRecordingOptions::DriveShape& shape);
 Pose DrivePath(double t);
 // Timing rows as lps_sim writes them (first_line: the CSV line of the row);
 // truth poses at the strobes.
