@@ -42,7 +42,9 @@ SurveyMonitor::SurveyMonitor(const MonitoringOptions& opt, const TransmitterCali
     index_[l.id] = static_cast<int>(rx_.size());
     rx_.push_back(r);
   }
-  const double p = 1.0 - std::clamp(opt_.false_alarm, 1e-15, 0.5);
+  // T is the largest of up to `blocks_` spans' statistics (EndBlock): each
+  // at false_alarm / blocks_, so that the test's is at most false_alarm.
+  const double p = 1.0 - std::clamp(opt_.false_alarm / blocks_, 1e-15, 0.5);
   for (int k = 1; k <= 3; ++k) threshold_[k] = Tracker::ChiSquareQuantile(k, p);
   flags_.reserve(rx_.size());
   rows_.reserve(4 * static_cast<size_t>(kMaxReceivers));
@@ -114,16 +116,38 @@ void SurveyMonitor::EndBlock(double t) {
   for (int k = 0; k < static_cast<int>(rx_.size()); ++k) {
     Receiver& r = rx_[k];
     if (r.flagged) continue;
-    Sums w;
-    for (const auto& s : r.ring) w.Add(s);
-    r.last.hits = w.hits;
+    // The spans ending now, newest block first: span i is the window's last
+    // i + 1 blocks. A move starts at some time inside the window; before it
+    // the receiver's residuals are unbiased, and summing them into A (not b)
+    // underweights the moved receiver's explanation against its neighbours'
+    // (in the reference layout enough to name a neighbour). So T is the
+    // largest over the spans (the GLR over the onset, to a block); the
+    // receiver can be flagged when the span of its T has min_hits.
+    Sums w, span;
+    double T = 0;
+    Vec3 d = Vec3::Zero();
+    int dof = 0, span_blocks = 0;
+    bool have = false;
+    for (int i = 0; i < blocks_; ++i) {
+      const Sums& s = r.ring[static_cast<size_t>((ring_pos_ - 1 - i + 2 * blocks_) % blocks_)];
+      w.Add(s);
+      const bool fresh = i == 0 || s.hits + s.outliers > 0;  // else the same span as the last
+      if (!fresh || w.hits < 6) continue;
+      double Ti = 0;
+      Vec3 di;
+      const int dofi = Test(w.A, w.b, &Ti, &di);
+      if (dofi == 0 || (have && !(Ti > T))) continue;
+      T = Ti, d = di, dof = dofi, span = w, span_blocks = i + 1, have = true;
+    }
     r.window = w;
     const int total = w.hits + w.outliers;
     const double frac = total > 0 ? static_cast<double>(w.outliers) / total : 0.0;
     if (total >= opt_.min_hits && frac > opt_.max_outlier_fraction) {
       // Mostly beyond the outlier gate: moved far, or broken; the
-      // displacement from every hit.
+      // displacement from every hit of the window.
+      r.last.hits = w.hits;
       r.last.dof = Test(w.A_all, w.b_all, &r.last.statistic, &r.last.displacement);
+      r.span_blocks = blocks_;
       ++tests_;
       if (gated < 0 || frac > static_cast<double>(rx_[gated].window.outliers) /
                                   (rx_[gated].window.hits + rx_[gated].window.outliers))
@@ -132,21 +156,26 @@ void SurveyMonitor::EndBlock(double t) {
     }
     // Every receiver with hits competes (an untested one could be the
     // moved one); only one with min_hits can be flagged.
-    r.last.statistic = 0;
-    r.last.dof = w.hits >= 6 ? Test(w.A, w.b, &r.last.statistic, &r.last.displacement) : 0;
-    if (r.last.dof == 0) continue;
-    const double ratio = r.last.statistic / threshold_[r.last.dof];
-    if (w.hits >= opt_.min_hits) {
+    r.last.statistic = T;
+    r.last.dof = dof;
+    r.last.displacement = d;
+    r.last.hits = have ? span.hits : w.hits;
+    r.span = span;
+    r.span_blocks = span_blocks;
+    if (dof == 0) continue;
+    const double ratio = T / threshold_[dof];
+    const bool testable = span.hits >= opt_.min_hits;
+    if (testable) {
       ++tests_;
       max_ratio_ = std::max(max_ratio_, ratio);
     }
-    if (r.last.statistic > best_T) {
+    if (T > best_T) {
       second_T = best_T;
-      best_T = r.last.statistic;
+      best_T = T;
       best = k;
-      best_ratio = w.hits >= opt_.min_hits ? ratio : 0;
-    } else if (r.last.statistic > second_T) {
-      second_T = r.last.statistic;
+      best_ratio = testable ? ratio : 0;
+    } else if (T > second_T) {
+      second_T = T;
     }
   }
   bool by_outliers = false;
@@ -165,12 +194,13 @@ void SurveyMonitor::EndBlock(double t) {
   f.dof = r.last.dof;
   f.threshold = threshold(r.last.dof);
   f.second_statistic = by_outliers ? 0 : second_T;
-  const Sums& w = r.window;
+  const Sums& w = by_outliers ? r.window : r.span;
   f.information = by_outliers ? w.A_all : w.A;
   f.hits = w.hits + w.outliers;
   f.outlier_fraction = f.hits > 0 ? static_cast<double>(w.outliers) / f.hits : 0.0;
   f.outliers = by_outliers;
   f.t_s = t;
+  f.since_s = t - r.span_blocks * opt_.block_s;
   f.excluded = opt_.action == MonitoringOptions::Action::kExclude;
   r.flag = static_cast<int>(flags_.size());
   r.measuring = true;

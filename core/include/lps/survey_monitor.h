@@ -14,14 +14,24 @@
 // displaced by delta shows as E[r~] = (I - P) J_k delta. Per receiver k and
 // revolution (residuals and Jacobians in units of sigma):
 //   b_k = J_k^T r~,   A_k = J_k^T (I - P) J_k          (3-vector, 3x3)
-// summed over a sliding window of `window_s` (whole blocks of `block_s`). With
-// independent Gaussian hit noise, b ~ N(A delta, A): the least-squares
-// displacement is delta^ = A^-1 b, and T = b^T A^-1 b is chi^2 with rank(A)
-// (<= 3) degrees of freedom when the receiver has not moved. At the end of
-// every block, each receiver's T over the window is compared with the chi^2
-// quantile at 1 - false_alarm; the receiver with the largest T/threshold
-// above 1 is flagged (one per block: a displaced receiver also biases its
-// neighbours' r~ through the projection, less than its own). A flagged
+// summed per block of `block_s` over a sliding window of `window_s` (n =
+// window_s / block_s blocks). With independent Gaussian hit noise, sums over
+// a span of blocks in which the receiver is displaced by delta have
+// b ~ N(A delta, A): the least-squares displacement is delta^ = A^-1 b, and
+// T = b^T A^-1 b (the generalised likelihood ratio, 2 log, of "k moved by
+// delta" against "none moved") is chi^2 with rank(A) (<= 3) degrees of
+// freedom when the receiver has not moved. A move starts inside the window,
+// and the blocks before it have E[b] = 0: summed with the others they are
+// not that model (their A dilutes the moved receiver's fit more than a
+// neighbour's; in the reference layout enough to name the neighbour). So at
+// the end of every block, each receiver's T is the largest over the n spans
+// ending then (the last 1 .. n blocks: the GLR maximised over the onset, to
+// a block), compared with the chi^2 quantile at 1 - false_alarm / n (so the
+// test of the n spans is at false_alarm); the receiver with the largest T is
+// flagged when the span of its T has min_hits, T is above its threshold, and
+// it beats every other receiver's T by attribution_margin (one per block: a
+// displaced receiver also biases its neighbours' r~ through the projection,
+// less than its own). A flagged
 // receiver's hits are left out of the monitor from then on, and (action:
 // exclude) out of the solve. Hits whose |r| exceeds outlier_sigma are left out
 // of the sums (outliers); a receiver whose hits in the window are mostly
@@ -70,16 +80,17 @@ struct MonitoringOptions {
 
 struct SurveyFlag {
   int receiver_id = 0;
-  Vec3 displacement = Vec3::Zero();  // m, N frame: the least-squares displacement over the window
-  double statistic = 0;              // T = b^T A^-1 b over the window
+  Vec3 displacement = Vec3::Zero();  // m, N frame: the least-squares displacement over the span of T
+  double statistic = 0;              // T = b^T A^-1 b over its span (the last blocks of the window)
   double threshold = 0;              // chi^2 quantile it exceeded (dof = rank of A)
   double second_statistic = 0;       // the next receiver's T in that test
-  Mat3 information = Mat3::Zero();   // A over the window (1/m^2): the displacement's covariance is its inverse
+  Mat3 information = Mat3::Zero();   // A over the span (1/m^2): the displacement's covariance is its inverse
   int dof = 0;
-  int hits = 0;                      // in the window
-  double outlier_fraction = 0;       // of its window hits beyond outlier_sigma
+  int hits = 0;                      // in the span (in the window when flagged for outliers)
+  double outlier_fraction = 0;       // of those hits, beyond outlier_sigma
   bool outliers = false;             // flagged for its outlier fraction rather than T
   double t_s = 0;                    // the pipeline's time (strobe seconds) of the test
+  double since_s = 0;                // start of the span of T (the move's onset, to a block): t_s - span
   bool excluded = false;             // left out of solving (action: exclude)
   // After the flag, for window_s, the receiver's residuals are measured at
   // the poses of the other receivers alone (it is out of the projection, and
@@ -99,7 +110,7 @@ struct ReceiverMonitorState {
   int receiver_id = 0;
   double statistic = 0;  // T at the last test (0 before)
   int dof = 0;
-  int hits = 0;          // in the window at the last test
+  int hits = 0;          // in the span of T at the last test
   Vec3 displacement = Vec3::Zero();
   bool flagged = false;
 };
@@ -158,6 +169,8 @@ class SurveyMonitor {
     bool flagged = false;
     Sums current;               // the block being filled
     Sums window;                // EndBlock: the window's sums
+    Sums span;                  // EndBlock: the sums of the span of T (the window's last span_blocks)
+    int span_blocks = 0;
     std::vector<Sums> ring;     // the window's finished blocks
     ReceiverMonitorState last;  // of the last test
     Eigen::Matrix<double, 6, 3> M = Eigen::Matrix<double, 6, 3>::Zero();  // Add() scratch: H^T J
