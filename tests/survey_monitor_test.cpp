@@ -201,13 +201,12 @@ TEST(SurveyMonitor, MovedReceiverFlaggedWithinTenSecondsRoom) {
 }
 
 // The reference layout (the wMPS paper's: receivers 2-5 on one line at the
-// ceiling, 1 and 6 low): a move is detected as fast, but the displacement of
-// one of the collinear receivers is nearly explained by that of a neighbour
-// on the line (T of the next receiver within 3 % here), so the flag can name
-// the neighbour: measured over these seeds, receivers 2 and 3 named right, 4
-// and 5 named as 3 (docs/calibration.md). Asserted: a receiver flagged within
-// 10 s of the move, in each case.
-TEST(SurveyMonitor, MoveDetectedWithinTenSecondsReference) {
+// ceiling, 1 and 6 low): the displacement of one of the collinear receivers
+// is nearly explained by a neighbour's on the line (T of the next within a
+// few %), so the attribution depends on the model being right: T over the
+// span since the move, not over a window that starts before it (then 4 and 5
+// were named as 3; docs/calibration.md). The right receiver, within 10 s.
+TEST(SurveyMonitor, MovedReceiverFlaggedWithinTenSecondsReference) {
   const Config cfg = WithMonitoring(MonitoringOptions::Action::kExclude);
   std::mt19937_64 rng(17);
   std::normal_distribution<double> g(0, 1);
@@ -215,10 +214,15 @@ TEST(SurveyMonitor, MoveDetectedWithinTenSecondsReference) {
     const Vec3 move = 0.5e-3 * Vec3(g(rng), g(rng), g(rng)).normalized();
     const MonitorRun r = Drive(cfg, 30 * 32, 17 + id, id, move, 20.0);
     ASSERT_GE(r.flags.size(), 1u) << "receiver " << id;
-    std::printf("reference: receiver %d moved: receiver %d flagged %.1f s after\n", id, r.flags[0].receiver_id,
-                r.flags[0].t_s - 20.0);
-    EXPECT_GT(r.flags[0].t_s, 20.0);
-    EXPECT_LE(r.flags[0].t_s - 20.0, 10.0);
+    const SurveyFlag& f = r.flags[0];
+    std::printf("reference: receiver %d moved: receiver %d flagged %.1f s after (span from %.1f s), chi2 %.0f > %.1f "
+                "(next %.0f), %zu flag(s)\n",
+                id, f.receiver_id, f.t_s - 20.0, f.since_s, f.statistic, f.threshold, f.second_statistic, r.flags.size());
+    EXPECT_EQ(f.receiver_id, id);
+    EXPECT_GT(f.t_s, 20.0);
+    EXPECT_LE(f.t_s - 20.0, 10.0);
+    EXPECT_GE(f.since_s, 20.0 - 1e-9) << "the span of T starts before the move";
+    EXPECT_FALSE(f.outliers);
   }
 }
 
