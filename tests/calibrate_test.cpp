@@ -44,6 +44,21 @@ CalRun Calibrate(const calib::SimRecordingOptions& so, const calib::Perturbation
 
 double NormalAngle(const Plane& a, const Plane& b) { return std::atan2(a.n.cross(b.n).norm(), a.n.dot(b.n)); }
 
+// A drive of `revolutions` along DrivePath (pitch and roll +-tilt), seed
+// for both the recording and the perturbation, planes estimated, moving.
+CalRun CalibrateDrive(int revolutions, uint64_t seed, double tilt = calib::SimRecordingOptions::DriveShape().tilt) {
+  calib::SimRecordingOptions so;
+  so.path = calib::SimRecordingOptions::Path::kDrive;
+  so.revolutions = revolutions;
+  so.drive.tilt = tilt;
+  so.seed = seed;
+  calib::Perturbation pert;
+  pert.seed = seed;
+  CalibrationOptions co;
+  co.estimate_planes = true;
+  return Calibrate(so, pert, co, kHeld, calib::RecordingOptions::Motion::kMoving);
+}
+
 calib::SimRecordingOptions Stations(uint64_t seed, int stations = 16, int per_station = 25) {
   calib::SimRecordingOptions so;
   so.seed = seed;
@@ -105,15 +120,7 @@ TEST(Calibrate, RecoversLandmarksAndPlanesFromStations) {
 // A drive (one pose per revolution, each hit at its own instant with the
 // revolution's twist): 600 revolutions (20 s) of DrivePath.
 TEST(Calibrate, RecoversLandmarksAndPlanesFromADrive) {
-  calib::SimRecordingOptions so;
-  so.path = calib::SimRecordingOptions::Path::kDrive;
-  so.revolutions = 600;
-  so.seed = 12;
-  calib::Perturbation pert;
-  pert.seed = 12;
-  CalibrationOptions co;
-  co.estimate_planes = true;
-  CalRun r = Calibrate(so, pert, co, kHeld, calib::RecordingOptions::Motion::kMoving);
+  CalRun r = CalibrateDrive(600, 12);
   ASSERT_TRUE(r.prepare_error.empty()) << r.prepare_error;
   ASSERT_EQ(r.res.status, CalibrationStatus::kOk) << r.res.message;
   // Starting poses (the chain with the 20 mm-off landmarks) further than 20 mm
@@ -184,16 +191,7 @@ TEST(CalibrateMotion, CubicFitIsExactOnACubicPath) {
 // determine both plane normals to the 2 arcsec in the reference
 // layout, which the +-6 deg of an AGV does not (sigma 3.4 arcsec there).
 TEST(Calibrate, TiltedDriveDeterminesThePlanesWithinTwoArcsec) {
-  calib::SimRecordingOptions so;
-  so.path = calib::SimRecordingOptions::Path::kDrive;
-  so.revolutions = 3600;
-  so.drive.tilt = 30 * kDeg;
-  so.seed = 2;
-  calib::Perturbation pert;
-  pert.seed = 2;
-  CalibrationOptions co;
-  co.estimate_planes = true;
-  CalRun r = Calibrate(so, pert, co, kHeld, calib::RecordingOptions::Motion::kMoving);
+  CalRun r = CalibrateDrive(3600, 2, 30 * kDeg);
   ASSERT_TRUE(r.prepare_error.empty()) << r.prepare_error;
   ASSERT_EQ(r.res.status, CalibrationStatus::kOk) << r.res.message;
   const Config& truth = test::ReferenceConfig();

@@ -196,8 +196,9 @@ void ExpectFlagged(const Config& cfg, const char* layout, const std::vector<int>
   }
 }
 
+// Every receiver of the room layout, each moved in its own run.
 TEST(SurveyMonitor, MovedReceiverFlaggedWithinTenSecondsRoom) {
-  ExpectFlagged(RoomConfig(MonitoringOptions::Action::kExclude), "room", {1, 5, 8, 11}, 17);
+  ExpectFlagged(RoomConfig(MonitoringOptions::Action::kExclude), "room", {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12}, 17);
 }
 
 // The reference layout (the wMPS paper's: receivers 2-5 on one line at the
@@ -295,6 +296,43 @@ landmarks:
   EXPECT_FALSE(c.monitoring.enabled);
   EXPECT_EQ(c.monitoring.action, MonitoringOptions::Action::kExclude);
   EXPECT_EQ(ParseConfig(base, "m.yaml").monitoring.action, MonitoringOptions::Action::kReport);
+}
+
+// A measurement, not a check (run with --gtest_also_run_disabled_tests
+// --gtest_filter='SurveyMonitorMeasure.*'; docs/calibration.md quotes it): per
+// receiver of both layouts, 10 seeds of a 0.5 mm move in a random direction
+// 20 s into the drive, how often the right receiver is flagged within 10 s,
+// a wrong one, or none. LPS_MEASURE_WINDOW_S sets monitoring.window_s,
+// LPS_MEASURE_MOVE_MM the move (0.5).
+TEST(SurveyMonitorMeasure, DISABLED_PerReceiverDetection) {
+  for (int layout = 0; layout < 2; ++layout) {
+    Config cfg = layout == 0 ? WithMonitoring(MonitoringOptions::Action::kExclude)
+                             : RoomConfig(MonitoringOptions::Action::kExclude);
+    if (const char* w = std::getenv("LPS_MEASURE_WINDOW_S")) cfg.monitoring.window_s = std::atof(w);
+    const char* mm = std::getenv("LPS_MEASURE_MOVE_MM");
+    const double move_m = (mm ? std::atof(mm) : 0.5) * 1e-3;
+    for (const auto& l : cfg.landmarks.all()) {
+      int right = 0, none = 0;
+      std::string wrong;
+      double latest = 0;
+      for (uint64_t seed = 1; seed <= 10; ++seed) {
+        std::mt19937_64 rng(seed * 31 + static_cast<uint64_t>(l.id));
+        std::normal_distribution<double> g(0, 1);
+        const Vec3 move = move_m * Vec3(g(rng), g(rng), g(rng)).normalized();
+        const MonitorRun r = Drive(cfg, 30 * 31, 100 + seed, l.id, move, 20.0);
+        if (r.flags.empty() || r.flags[0].t_s - 20.0 > 10.0) {
+          ++none;
+        } else if (r.flags[0].receiver_id == l.id) {
+          ++right;
+          latest = std::max(latest, r.flags[0].t_s - 20.0);
+        } else {
+          wrong += std::to_string(r.flags[0].receiver_id) + " ";
+        }
+      }
+      std::printf("%s receiver %2d: right %2d (latest %.0f s after the move), wrong [%s], none %d\n",
+                  layout == 0 ? "reference" : "room", l.id, right, latest, wrong.c_str(), none);
+    }
+  }
 }
 
 }  // namespace
