@@ -306,6 +306,8 @@ int main(int argc, char** argv) {
       x["outliers"] = f.outliers();
       x["excluded"] = f.excluded();
       x["sweep"] = f.sweep();
+      x["alternatives"] = f.alternatives();
+      x["ambiguous"] = f.ambiguous();
       j["flagged_receivers"].push_back(x);
     }
     for (const auto& [id, t] : store.health_tx) {  // the node's own per-transmitter counters, all pages
@@ -385,11 +387,16 @@ int main(int argc, char** argv) {
   if (store.have_health) {
     std::printf("  survey           %llu receiver(s) flagged so far, %zu now\n",
                 static_cast<unsigned long long>(store.health.survey_flags()), store.health.flagged_receivers().size());
-    for (const auto& f : store.health.flagged_receivers())
-      std::printf("    transmitter %d receiver %d: moved by (%.3f, %.3f, %.3f) mm? chi2 %.1f > %.1f%s at sweep %lld, %s\n",
+    for (const auto& f : store.health.flagged_receivers()) {
+      std::string alt;
+      for (const int a : f.alternatives()) alt += (alt.empty() ? "" : ", ") + std::to_string(a);
+      std::printf("    transmitter %d receiver %d: moved by (%.3f, %.3f, %.3f) mm? chi2 %.1f > %.1f%s at sweep %lld, %s%s%s%s\n",
                   f.transmitter_id(), f.receiver_id(), 1e3 * f.displacement().x(), 1e3 * f.displacement().y(),
                   1e3 * f.displacement().z(), f.statistic(), f.threshold(), f.outliers() ? " (outlier hits)" : "",
-                  static_cast<long long>(f.sweep()), f.excluded() ? "excluded" : "still used");
+                  static_cast<long long>(f.sweep()), f.excluded() ? "excluded" : "still used",
+                  alt.empty() ? "" : (f.ambiguous() ? "; ambiguous: or receiver " : "; or receiver "), alt.c_str(),
+                  alt.empty() ? "" : " (explain it almost as well)");
+    }
   }
   if (!own_deadline)
     std::printf("  echo reader deadline misses: none requested (profile %s)\n", opt.PoseReaderProfile().c_str());

@@ -159,8 +159,11 @@ TEST(NodeCoreSurvey, FlaggedReceiverInHealthUntilTheSurveyIsRefreshed) {
   EXPECT_GT(f.sweep, 0);
   EXPECT_GE(h.survey_flags, 1u);
   EXPECT_TRUE(h.Find(2)->flagged_receivers.empty());
-  std::printf("flagged receiver %d, displacement (%.3f %.3f %.3f) mm, measured %d\n", f.receiver_id,
-              1e3 * f.displacement.x(), 1e3 * f.displacement.y(), 1e3 * f.displacement.z(), f.measured);
+  std::printf("flagged receiver %d, displacement (%.3f %.3f %.3f) mm, measured %d, %zu alternative(s)%s\n",
+              f.receiver_id, 1e3 * f.displacement.x(), 1e3 * f.displacement.y(), 1e3 * f.displacement.z(), f.measured,
+              f.alternatives.size(), f.ambiguous ? ", ambiguous" : "");
+  EXPECT_LE(f.alternatives.size(), static_cast<size_t>(SurveyFlag::kMaxAlternatives));
+  for (int a : f.alternatives) EXPECT_TRUE(a != 2 && cfg.landmarks.Find(a)) << a;
   // After the flag, the poses leave it out.
   const auto poses = sink.poses();
   ASSERT_GT(poses.size(), 100u);

@@ -955,6 +955,38 @@ TEST(NodeDds, HealthIsPagedAndCoversEveryTransmitter) {
   for (int id : ids) EXPECT_EQ(id, expect++);  // 1..600, each once
 }
 
+// A survey flag's alternatives and ambiguity reach Health (at most
+// MAX_FLAG_ALTERNATIVES of them, in order).
+TEST(NodeDds, FlaggedReceiverAlternativesReachTheHealthMessage) {
+  HealthSnapshot h;
+  h.node_name = "n";
+  TransmitterHealthSnapshot t;
+  t.transmitter_id = 7;
+  SurveyFlagSnapshot f;
+  f.transmitter_id = 7;
+  f.receiver_id = 5;
+  f.statistic = 308;
+  f.threshold = 48;
+  f.alternatives = {4, 3, 2, 1, 6};
+  f.ambiguous = true;
+  t.flagged_receivers.push_back(f);
+  h.transmitters.push_back(t);
+  msg::Health m;
+  ToMsg(h, 123, 0, &m);
+  ASSERT_EQ(m.flagged_receivers().size(), 1u);
+  const msg::FlaggedReceiver& o = m.flagged_receivers()[0];
+  EXPECT_EQ(o.receiver_id(), 5);
+  EXPECT_TRUE(o.ambiguous());
+  ASSERT_EQ(o.alternatives().size(), static_cast<size_t>(msg::MAX_FLAG_ALTERNATIVES));
+  EXPECT_EQ(o.alternatives(), (std::vector<int32_t>{4, 3, 2, 1}));
+  f.alternatives.clear();
+  f.ambiguous = false;
+  h.transmitters[0].flagged_receivers[0] = f;
+  ToMsg(h, 124, 0, &m);
+  EXPECT_TRUE(m.flagged_receivers()[0].alternatives().empty());
+  EXPECT_FALSE(m.flagged_receivers()[0].ambiguous());
+}
+
 // Issue 13, the gyro over DDS: Rate samples on <prefix>rate reach the
 // tracker of their transmitter. A moving transmitter (0.5 m/s), 200 Hz gyro;
 // each revolution's gyro is written first and seen by the node before its

@@ -217,14 +217,52 @@ TEST(SurveyMonitor, MovedReceiverFlaggedWithinTenSecondsReference) {
     ASSERT_GE(r.flags.size(), 1u) << "receiver " << id;
     const SurveyFlag& f = r.flags[0];
     std::printf("reference: receiver %d moved: receiver %d flagged %.1f s after (span from %.1f s), chi2 %.0f > %.1f "
-                "(next %.0f), %zu flag(s)\n",
-                id, f.receiver_id, f.t_s - 20.0, f.since_s, f.statistic, f.threshold, f.second_statistic, r.flags.size());
+                "(next %.0f), %d alternative(s), %zu flag(s)\n",
+                id, f.receiver_id, f.t_s - 20.0, f.since_s, f.statistic, f.threshold, f.second_statistic,
+                f.alternative_count, r.flags.size());
     EXPECT_EQ(f.receiver_id, id);
     EXPECT_GT(f.t_s, 20.0);
     EXPECT_LE(f.t_s - 20.0, 10.0);
     EXPECT_GE(f.since_s, 20.0 - 1e-9) << "the span of T starts before the move";
     EXPECT_FALSE(f.outliers);
   }
+}
+
+// Receiver 5 of the reference layout, on the ceiling line with 2-4: over
+// 10 seeds its move is explained by receiver 4's about as well, so some flags
+// are raised without the attribution margin (ambiguous, after
+// ambiguous_blocks tests) and some name 4. Every flag names the moved
+// receiver or lists it as an alternative, within 10 s.
+TEST(SurveyMonitor, AFlagListsTheReceiversThatExplainItAlmostAsWell) {
+  const Config cfg = WithMonitoring(MonitoringOptions::Action::kExclude);
+  int ambiguous = 0, listed = 0;
+  for (uint64_t seed = 1; seed <= 10; ++seed) {
+    std::mt19937_64 rng(seed * 31 + 5);
+    std::normal_distribution<double> g(0, 1);
+    const Vec3 move = 0.5e-3 * Vec3(g(rng), g(rng), g(rng)).normalized();
+    const MonitorRun r = Drive(cfg, 30 * 31, 100 + seed, 5, move, 20.0);
+    ASSERT_GE(r.flags.size(), 1u) << "seed " << seed;
+    const SurveyFlag& f = r.flags[0];
+    std::string alt;
+    bool in_alt = false;
+    for (int q = 0; q < f.alternative_count; ++q) {
+      alt += std::to_string(f.alternatives[q]) + ' ';
+      in_alt |= f.alternatives[q] == 5;
+    }
+    std::printf("seed %d: receiver %d flagged %.1f s after%s, alternatives [%s], chi2 %.0f (next %.0f)\n",
+                static_cast<int>(seed), f.receiver_id, f.t_s - 20.0, f.ambiguous ? " (ambiguous)" : "", alt.c_str(),
+                f.statistic, f.second_statistic);
+    EXPECT_LE(f.t_s - 20.0, 10.0) << "seed " << seed;
+    EXPECT_TRUE(f.receiver_id == 5 || in_alt) << "seed " << seed << ": receiver " << f.receiver_id;
+    if (f.ambiguous) {
+      ++ambiguous;
+      EXPECT_GE(f.alternative_count, 1);
+      EXPECT_LT(f.statistic - f.second_statistic, cfg.monitoring.attribution_margin);
+    }
+    listed += f.receiver_id != 5;
+  }
+  EXPECT_GE(ambiguous, 1);
+  EXPECT_GE(listed, 1);
 }
 
 // action: exclude: from the flag on, the solves leave the receiver out, and
@@ -291,6 +329,12 @@ landmarks:
   EXPECT_NE(err("  min_receivers: 3\n").find("monitoring.min_receivers"), std::string::npos);
   EXPECT_NE(err("  outlier_sigma: 1\n").find("monitoring.outlier_sigma"), std::string::npos);
   EXPECT_NE(err("  windows: 5\n").find("monitoring.windows: unknown key"), std::string::npos);
+  EXPECT_NE(err("  ambiguous_blocks: -1\n").find("m.yaml:12: monitoring.ambiguous_blocks"), std::string::npos)
+      << err("  ambiguous_blocks: -1\n");
+  EXPECT_NE(err("  alternative_ratio: 0\n").find("monitoring.alternative_ratio: must be in (0, 1]"), std::string::npos)
+      << err("  alternative_ratio: 0\n");
+  EXPECT_NE(err("  attribution_margin: -1\n").find("monitoring.attribution_margin"), std::string::npos);
+  EXPECT_EQ(err("  ambiguous_blocks: 0\n  alternative_ratio: 1\n"), "");
   EXPECT_EQ(err("  action: exclude\n  window_s: 6\n  block_s: 2\n"), "");
   const Config c = ParseConfig(base + "monitoring:\n  action: exclude\n  enabled: false\n", "m.yaml");
   EXPECT_FALSE(c.monitoring.enabled);
@@ -312,8 +356,8 @@ TEST(SurveyMonitorMeasure, DISABLED_PerReceiverDetection) {
     const char* mm = std::getenv("LPS_MEASURE_MOVE_MM");
     const double move_m = (mm ? std::atof(mm) : 0.5) * 1e-3;
     for (const auto& l : cfg.landmarks.all()) {
-      int right = 0, none = 0;
-      std::string wrong;
+      int right = 0, listed = 0, none = 0, ambiguous = 0;
+      std::string wrong, cases;
       double latest = 0;
       for (uint64_t seed = 1; seed <= 10; ++seed) {
         std::mt19937_64 rng(seed * 31 + static_cast<uint64_t>(l.id));
@@ -322,15 +366,30 @@ TEST(SurveyMonitorMeasure, DISABLED_PerReceiverDetection) {
         const MonitorRun r = Drive(cfg, 30 * 31, 100 + seed, l.id, move, 20.0);
         if (r.flags.empty() || r.flags[0].t_s - 20.0 > 10.0) {
           ++none;
-        } else if (r.flags[0].receiver_id == l.id) {
+          continue;
+        }
+        const SurveyFlag& f = r.flags[0];
+        ambiguous += f.ambiguous;
+        latest = std::max(latest, f.t_s - 20.0);
+        bool alt = false;
+        for (int q = 0; q < f.alternative_count; ++q) alt |= f.alternatives[q] == l.id;
+        if (f.receiver_id == l.id) {
           ++right;
-          latest = std::max(latest, r.flags[0].t_s - 20.0);
+        } else if (alt) {
+          ++listed;
+          char c[48];
+          std::snprintf(c, sizeof c, " %d (seed %d)", f.receiver_id, static_cast<int>(seed));
+          cases += c;
         } else {
-          wrong += std::to_string(r.flags[0].receiver_id) + " ";
+          char c[48];
+          std::snprintf(c, sizeof c, "%d (seed %d) ", f.receiver_id, static_cast<int>(seed));
+          wrong += c;
         }
       }
-      std::printf("%s receiver %2d: right %2d (latest %.0f s after the move), wrong [%s], none %d\n",
-                  layout == 0 ? "reference" : "room", l.id, right, latest, wrong.c_str(), none);
+      std::printf("%s receiver %2d: named %2d, an alternative of [%s] %d, wrong [%s], none %d; %d ambiguous; latest %.0f s "
+                  "after the move\n",
+                  layout == 0 ? "reference" : "room", l.id, right, cases.c_str(), listed, wrong.c_str(), none, ambiguous,
+                  latest);
     }
   }
 }

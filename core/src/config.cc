@@ -289,7 +289,8 @@ class Parser {
   void ParseMonitoring(const YAML::Node& m, MonitoringOptions* o) const {
     const std::string f = "monitoring";
     CheckKeys(m, f, {"enabled", "action", "window_s", "block_s", "false_alarm", "min_hits", "outlier_sigma",
-                     "max_outlier_fraction", "min_receivers", "attribution_margin"});
+                     "max_outlier_fraction", "min_receivers", "attribution_margin", "ambiguous_blocks",
+                     "alternative_ratio"});
     if (m["enabled"]) o->enabled = Bool(m["enabled"], f + ".enabled");
     if (m["action"]) {
       const std::string a = String(m["action"], f + ".action");
@@ -309,6 +310,8 @@ class Parser {
       o->max_outlier_fraction = Double(m["max_outlier_fraction"], f + ".max_outlier_fraction");
     if (m["min_receivers"]) o->min_receivers = Int(m["min_receivers"], f + ".min_receivers");
     if (m["attribution_margin"]) o->attribution_margin = Double(m["attribution_margin"], f + ".attribution_margin");
+    if (m["ambiguous_blocks"]) o->ambiguous_blocks = Int(m["ambiguous_blocks"], f + ".ambiguous_blocks");
+    if (m["alternative_ratio"]) o->alternative_ratio = Double(m["alternative_ratio"], f + ".alternative_ratio");
     std::string e;
     if (!o->IsValid(&e)) {
       // "field: what": point at that field's line when it was given.

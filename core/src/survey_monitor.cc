@@ -27,6 +27,9 @@ bool MonitoringOptions::IsValid(std::string* why) const {
     return fail("max_outlier_fraction: must be in (0, 1]");
   if (min_receivers < 4 || min_receivers > kMaxReceivers)
     return fail("min_receivers: must be in [4, 64] (the pose takes 6 of the revolution's hits)");
+  if (!(attribution_margin >= 0 && attribution_margin <= 1e9)) return fail("attribution_margin: must be in [0, 1e9]");
+  if (ambiguous_blocks < 0 || ambiguous_blocks > 3600) return fail("ambiguous_blocks: must be in [0, 3600]");
+  if (!(alternative_ratio > 0 && alternative_ratio <= 1)) return fail("alternative_ratio: must be in (0, 1]");
   return true;
 }
 
@@ -178,13 +181,19 @@ void SurveyMonitor::EndBlock(double t) {
       second_T = T;
     }
   }
-  bool by_outliers = false;
+  bool by_outliers = false, ambiguous = false;
   if (gated >= 0) {
     best = gated;
     by_outliers = true;
-  } else if (best < 0 || best_ratio <= 1 || best_T - second_T < opt_.attribution_margin) {
+  } else if (best < 0 || best_ratio <= 1) {
+    tie_blocks_ = 0;
     return;
+  } else if (best_T - second_T < opt_.attribution_margin) {
+    // Over threshold, but another receiver's move explains it about as well.
+    if (opt_.ambiguous_blocks == 0 || ++tie_blocks_ < opt_.ambiguous_blocks) return;
+    ambiguous = true;
   }
+  tie_blocks_ = 0;
   Receiver& r = rx_[best];
   r.flagged = true;
   SurveyFlag f;
@@ -202,6 +211,26 @@ void SurveyMonitor::EndBlock(double t) {
   f.t_s = t;
   f.since_s = t - r.span_blocks * opt_.block_s;
   f.excluded = opt_.action == MonitoringOptions::Action::kExclude;
+  f.ambiguous = ambiguous;
+  if (!by_outliers) {
+    // Alternatives, largest T first (insertion into a fixed array).
+    int alt[SurveyFlag::kMaxAlternatives];
+    int n_alt = 0;
+    for (int k = 0; k < static_cast<int>(rx_.size()); ++k) {
+      const Receiver& x = rx_[k];
+      const bool close = x.last.statistic >= opt_.alternative_ratio * f.statistic ||
+                         x.last.statistic > f.statistic - opt_.attribution_margin;
+      if (k == best || x.flagged || x.last.dof == 0 || !close) continue;
+      int pos = n_alt;
+      while (pos > 0 && rx_[alt[pos - 1]].last.statistic < x.last.statistic) --pos;
+      if (pos >= SurveyFlag::kMaxAlternatives) continue;
+      for (int q = std::min(n_alt, SurveyFlag::kMaxAlternatives - 1); q > pos; --q) alt[q] = alt[q - 1];
+      alt[pos] = k;
+      n_alt = std::min(n_alt + 1, SurveyFlag::kMaxAlternatives);
+    }
+    for (int q = 0; q < n_alt; ++q) f.alternatives[q] = rx_[alt[q]].id;
+    f.alternative_count = n_alt;
+  }
   r.flag = static_cast<int>(flags_.size());
   r.measuring = true;
   r.measure_end = t + opt_.window_s;

@@ -455,6 +455,10 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, size_t page, msg::Health* 
     o.outliers(f.outliers);
     o.excluded(f.excluded);
     o.sweep(f.sweep);
+    o.alternatives().clear();
+    for (size_t q = 0; q < f.alternatives.size() && q < msg::MAX_FLAG_ALTERNATIVES; ++q)
+      o.alternatives().push_back(f.alternatives[q]);
+    o.ambiguous(f.ambiguous);
   }
 }
 

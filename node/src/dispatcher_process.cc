@@ -40,6 +40,17 @@ void Dispatcher::TakeRates(Worker* w, int64_t t0, int64_t t_end, bool use) {
   if (used || unused) health_->OnRatesConsumed(w->id, used, 0, unused);
 }
 
+namespace {
+// "; or receiver 4, 3 (their moves explain it almost as well)" for a flag
+// with alternatives; "ambiguous" when raised without the attribution margin.
+std::string AlternativesText(const SurveyFlag& f) {
+  if (f.alternative_count == 0) return "";
+  std::string s = f.ambiguous ? "; ambiguous: or receiver " : "; or receiver ";
+  for (int q = 0; q < f.alternative_count; ++q) s += (q ? ", " : "") + std::to_string(f.alternatives[q]);
+  return s + " (their moves explain the bias almost as well)";
+}
+}  // namespace
+
 void Dispatcher::ReportSurveyFlags(SurveyMonitor* mon, const TimingSample& work) {
   // Rare (at most once per receiver until the survey is refreshed): logs and
   // allocates.
@@ -54,6 +65,8 @@ void Dispatcher::ReportSurveyFlags(SurveyMonitor* mon, const TimingSample& work)
     s.excluded = f.excluded;
     s.measured = measured;
     s.sweep = work.sweep;
+    s.alternatives.assign(f.alternatives.begin(), f.alternatives.begin() + f.alternative_count);
+    s.ambiguous = f.ambiguous;
     return s;
   };
   for (size_t i = 0; i < mon->flags().size(); ++i) {
@@ -78,11 +91,12 @@ void Dispatcher::ReportSurveyFlags(SurveyMonitor* mon, const TimingSample& work)
                    f.excluded ? "excluded from solving until the survey is refreshed (reload)" : "still used (action: report)");
     else
       spdlog::warn("transmitter {} receiver {}: survey monitoring: residuals biased beyond chance (chi2 {:.1f} > {:.1f}, "
-                   "{} dof, {} hits over {} s): displacement ({:.3f}, {:.3f}, {:.3f}) mm; {}",
+                   "{} dof, {} hits over {} s): displacement ({:.3f}, {:.3f}, {:.3f}) mm; {}{}",
                    work.transmitter_id, f.receiver_id, f.statistic, f.threshold, f.dof, f.hits,
                    mon->options().window_s, 1e3 * f.displacement.x(), 1e3 * f.displacement.y(),
                    1e3 * f.displacement.z(),
-                   f.excluded ? "excluded from solving until the survey is refreshed (reload)" : "still used (action: report)");
+                   f.excluded ? "excluded from solving until the survey is refreshed (reload)" : "still used (action: report)",
+                   AlternativesText(f));
   }
   mon->MarkReported();
 }

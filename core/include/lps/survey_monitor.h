@@ -31,7 +31,10 @@
 // flagged when the span of its T has min_hits, T is above its threshold, and
 // it beats every other receiver's T by attribution_margin (one per block: a
 // displaced receiver also biases its neighbours' r~ through the projection,
-// less than its own). A flagged
+// less than its own), or, after ambiguous_blocks such tests in a row
+// without the margin, flagged anyway and marked ambiguous. Every flag lists
+// the receivers whose T comes close (alternatives): receivers on one line
+// explain each other's moves. A flagged
 // receiver's hits are left out of the monitor from then on, and (action:
 // exclude) out of the solve. Hits whose |r| exceeds outlier_sigma are left out
 // of the sums (outliers); a receiver whose hits in the window are mostly
@@ -47,6 +50,7 @@
 #include <lps/types.h>
 
 #include <Eigen/Core>
+#include <array>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -74,6 +78,16 @@ struct MonitoringOptions {
   // The flagged receiver's T must exceed every other receiver's by this much
   // (2 log of the likelihood ratio of the two hypotheses; 20: e^10 to 1).
   double attribution_margin = 20;
+  // When the largest T exceeds its threshold but not the next receiver's by
+  // attribution_margin in this many tests in a row, its receiver is flagged
+  // anyway, marked ambiguous (receivers on one line explain each other's
+  // moves; waiting longer may not separate them). 0: flag only with the margin.
+  int ambiguous_blocks = 3;
+  // Every flag lists as alternatives the other receivers whose move explains
+  // the bias almost as well: T at least this fraction of the flagged one's.
+  // In a layout with receivers on one line the flag names the neighbour of
+  // the moved receiver about as often as itself; the list says so.
+  double alternative_ratio = 0.9;
 
   bool IsValid(std::string* why) const;  // *why names the field
 };
@@ -97,6 +111,15 @@ struct SurveyFlag {
   // out of the solve with action: exclude), free of the pose's absorption of
   // its bias: then displacement and information are replaced by that fit.
   bool measured = false;
+  // The other receivers whose move explains the bias almost as well (T at
+  // least alternative_ratio x this one's, or within attribution_margin of
+  // it; largest T first, at most
+  // kMaxAlternatives); ambiguous: flagged without attribution_margin over
+  // the next (ambiguous_blocks tests in a row).
+  static constexpr int kMaxAlternatives = 4;
+  std::array<int, kMaxAlternatives> alternatives{};
+  int alternative_count = 0;
+  bool ambiguous = false;
 };
 
 // Motion of the transmitter over a revolution, from the strobe t0:
@@ -201,6 +224,7 @@ class SurveyMonitor {
   uint64_t revision_ = 0, reported_revision_ = 0;
   int revolutions_used_ = 0, tests_ = 0;
   double max_ratio_ = 0;
+  int tie_blocks_ = 0;  // tests in a row whose best T was over threshold but within the margin
 
   // Per-revolution scratch (sized for kMaxReceivers, repeats allowed twice).
   struct Row {

@@ -49,6 +49,8 @@ struct SurveyFlagSnapshot {
   bool excluded = false;   // left out of solving (monitoring.action: exclude)
   bool measured = false;   // displacement measured at the other receivers' poses (after the flag)
   int64_t sweep = 0;       // the revolution whose solve raised it
+  std::vector<int> alternatives;  // receivers whose move explains it almost as well (SurveyFlag)
+  bool ambiguous = false;         // flagged without the attribution margin
 };
 
 struct TransmitterHealthSnapshot {
