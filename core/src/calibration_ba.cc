@@ -903,11 +903,12 @@ BlockMotion FitMotion(const std::vector<Pose>& poses, const std::vector<double>&
   }
   if (n_nb == 0 || !(G(0, 0) > 0)) return bm;
   const int m = degree >= 3 && n_nb >= 6 ? 3 : (n_nb >= 4 ? 2 : 1);
+  using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 3, 3>;  // no heap
   for (int order = m; order >= 1; --order) {
-    const Eigen::MatrixXd Gm = G.topLeftCorner(order, order);
-    Eigen::LDLT<Eigen::MatrixXd> ldlt(Gm);
+    const Small Gm = G.topLeftCorner(order, order);
+    Eigen::LDLT<Small> ldlt(Gm);
     if (order > 1 && (ldlt.info() != Eigen::Success || !(ldlt.rcond() > 1e-12))) continue;
-    const Eigen::MatrixXd cp = ldlt.solve(qp.topRows(order)), cr = ldlt.solve(qr.topRows(order));
+    const Small cp = ldlt.solve(qp.topRows(order)), cr = ldlt.solve(qr.topRows(order));
     bm.twist.v = cp.row(0).transpose();
     bm.twist.w = cr.row(0).transpose();
     if (order >= 2) {
