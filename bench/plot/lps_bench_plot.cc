@@ -8,6 +8,8 @@
 // (1e-3) read off the y axis and the tail stays visible. Input: the
 // "latency_distribution_us" arrays ([latency_us, rank fraction] pairs) that
 // lps_bench_e2e writes into its --out JSON.
+#include "png_options.h"
+
 #include <CLI/CLI.hpp>
 #include <cairo.h>
 #include <nlohmann/json.hpp>
@@ -35,14 +37,12 @@ const double kColors[10][3] = {{0.12, 0.47, 0.71}, {1.00, 0.50, 0.05}, {0.17, 0.
 
 int main(int argc, char** argv) {
   CLI::App app{"Plot lps_bench_e2e latency distributions (exceedance probability, log-log) as a PNG"};
-  std::string out = "latency.png", title = "LPS end-to-end latency";
+  lps::plot::PngOptions png{"latency.png", "LPS end-to-end latency", 1100, 700};
   std::vector<std::string> files, filters;
-  int width = 1100, height = 700;
-  app.add_option("--out", out, "PNG file to write");
-  app.add_option("--title", title, "plot title");
+  png.Add(app);
   app.add_option("--filter", filters, "only cases whose legend contains this text (repeatable: any of them)");
-  app.add_option("--width", width, "pixels")->check(CLI::Range(300, 4000));
-  app.add_option("--height", height, "pixels")->check(CLI::Range(200, 4000));
+  std::string &out = png.out, &title = png.title;
+  int &width = png.width, &height = png.height;
   app.add_option("files", files, "lps_bench_e2e JSON results")->required()->check(CLI::ExistingFile);
   CLI11_PARSE(app, argc, argv);
 

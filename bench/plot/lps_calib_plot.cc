@@ -12,6 +12,8 @@
 // an honest sigma keeps the dot below the bar's top nearly always). The
 // issue's bound, 0.1 mm, is drawn as a red line. Malformed rows are reported
 // with their line number and skipped.
+#include "png_options.h"
+
 #include <CLI/CLI.hpp>
 #include <cairo.h>
 
@@ -36,15 +38,15 @@ struct Row {
 
 int main(int argc, char** argv) {
   CLI::App app{"Plot per-landmark calibration error before and after, with the reported sigma"};
-  std::string csv, out = "calibration_landmarks.png", title = "lps_calibrate: landmark error before and after, with 3 sigma";
-  int width = 1100, height = 520;
+  std::string csv;
+  lps::plot::PngOptions png{"calibration_landmarks.png", "lps_calibrate: landmark error before and after, with 3 sigma",
+                            1100, 520};
   double bound_mm = 0.1;
   app.add_option("--csv", csv, "lps_calib_bench --csv output")->required();
-  app.add_option("--out", out, "PNG file to write");
-  app.add_option("--title", title, "plot title");
   app.add_option("--bound-mm", bound_mm, "the accuracy bound drawn as a line (mm)");
-  app.add_option("--width", width, "pixels")->check(CLI::Range(300, 4000));
-  app.add_option("--height", height, "pixels")->check(CLI::Range(200, 4000));
+  png.Add(app);
+  std::string &out = png.out, &title = png.title;
+  int &width = png.width, &height = png.height;
   CLI11_PARSE(app, argc, argv);
 
   std::ifstream in(csv);

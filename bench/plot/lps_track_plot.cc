@@ -14,6 +14,8 @@
 #include <lps/plugin_host.h>
 #include <lps/track_eval.h>
 
+#include "png_options.h"
+
 #include <CLI/CLI.hpp>
 #include <cairo.h>
 
@@ -27,18 +29,18 @@
 int main(int argc, char** argv) {
   CLI::App app{"Plot position error and the reported +-3 sigma envelope against time for a motion scenario"};
   std::string config_path = lps::DefaultConfigPath(), plugin_dir = lps::PluginHost::DefaultPluginDir();
-  std::string scenario = "circle_0.5", out = "track_error.png", title;
-  int revolutions = 0, width = 1100, height = 820;
+  std::string scenario = "circle_0.5";
+  lps::plot::PngOptions png{"track_error.png", "", 1100, 820, 300};
+  int revolutions = 0;
   double t_max = 0;
   app.add_option("--config", config_path, "configuration (default: the reference configuration)");
   app.add_option("--plugin-dir", plugin_dir, "solver plugin directory");
   app.add_option("--scenario", scenario, "motion scenario (lps_sim --list-scenarios)");
   app.add_option("--revolutions,-n", revolutions, "revolutions (default: the scenario's duration)");
   app.add_option("--t-max", t_max, "plot only the first t_max seconds (0 = all)");
-  app.add_option("--out", out, "PNG file to write");
-  app.add_option("--title", title, "plot title (default: scenario, chain and the summary numbers)");
-  app.add_option("--width", width, "pixels")->check(CLI::Range(300, 4000));
-  app.add_option("--height", height, "pixels")->check(CLI::Range(300, 4000));
+  png.Add(app, "plot title (default: scenario, chain and the summary numbers)");
+  std::string &out = png.out, &title = png.title;
+  int &width = png.width, &height = png.height;
   CLI11_PARSE(app, argc, argv);
 
   lps::Config cfg;
