@@ -154,8 +154,12 @@ struct Endpoints {
   fdds::TypeSupport type{new PubSubT()};
   MatchCounter writer_matched;
 
+  // `writer_out`, when given, receives the DataWriter before the DataReader
+  // exists: a listener that writes (pong) must never see a sample before it
+  // has somewhere to write it (the reader's listener runs on Fast DDS' own
+  // thread as soon as the reader matches).
   void Create(const Options& o, const std::string& out_topic, const std::string& in_topic,
-              fdds::DataReaderListener* reader_listener) {
+              fdds::DataReaderListener* reader_listener, std::atomic<fdds::DataWriter*>* writer_out = nullptr) {
     auto* f = fdds::DomainParticipantFactory::get_instance();
     if (f->load_XML_profiles_file(o.qos) != ReturnCode_t::RETCODE_OK) Fail(o, "cannot load XML profiles " + o.qos);
     participant = f->create_participant_with_profile(o.domain, "pp_participant");
@@ -183,6 +187,7 @@ struct Endpoints {
       Fail(o, std::string("Fast DDS refused to create the DataWriter from profile ") + wp + " (data_sharing " +
                   DataSharingName(wq.data_sharing().kind()) + ", type " + type.get_type_name() + ", keyed " +
                   (type->m_isGetKeyDefined ? "yes" : "no") + ")");
+    if (writer_out) writer_out->store(writer, std::memory_order_release);
     reader = sub->create_datareader_with_profile(in, rp, reader_listener,
                                                  fdds::StatusMask::data_available() <<
                                                      fdds::StatusMask::subscription_matched());
@@ -208,14 +213,15 @@ struct Endpoints {
 // pong: write every taken sample back, unchanged.
 template <typename SampleT>
 struct Echo : public fdds::DataReaderListener {
-  fdds::DataWriter* writer = nullptr;
+  std::atomic<fdds::DataWriter*> writer{nullptr};  // set by Endpoints::Create before the reader exists
   SampleT sample;
   std::atomic<uint64_t> echoed{0}, write_errors{0};
   void on_data_available(fdds::DataReader* r) override {
+    fdds::DataWriter* w = writer.load(std::memory_order_acquire);
     fdds::SampleInfo info;
     while (r->take_next_sample(&sample, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
-      if (writer->write(&sample)) {
+      if (w && w->write(&sample)) {
         ++echoed;
       } else {
         ++write_errors;
@@ -228,8 +234,7 @@ template <typename SampleT, typename PubSubT>
 int RunPong(const Options& o) {
   Echo<SampleT> echo;
   Endpoints<PubSubT> ep;
-  ep.Create(o, "pong", "ping", &echo);
-  echo.writer = ep.writer;
+  ep.Create(o, "pong", "ping", &echo, &echo.writer);
   std::fprintf(stderr, "lps_bench_pingpong pong: type %s profile %s domain %d, ready\n", o.type.c_str(),
                o.profile.c_str(), o.domain);
   const int64_t deadline = MonoNs() + static_cast<int64_t>(o.pong_timeout * 1e9);
