@@ -213,6 +213,70 @@ TEST(Calibrate, TiltedDriveDeterminesThePlanesWithinTwoArcsec) {
     EXPECT_LT(dd, 0.05);
   }
   EXPECT_NEAR(r.res.chi2_per_dof, 1.0, 0.05);
+  // Its motion refits settle within the default 4 (see MotionRefitsThatDoNotSettleAreNotConverged).
+  EXPECT_EQ(r.res.refit_count, CalibrationOptions().twist_refits);
+  EXPECT_LT(r.res.refit_to_go_sigma, CalibrationOptions().refit_tolerance_sigma);
+}
+
+// Converged is not enough: residuals that the configured noise does not
+// explain refuse the result (kModelMismatch) with what to check, whether a
+// few hits are off by far (outlier fraction) or all by a little (chi^2/dof).
+TEST(Calibrate, ResidualsTheNoiseDoesNotExplainAreRefused) {
+  calib::Perturbation pert;
+  CalibrationOptions co;
+  co.estimate_planes = true;
+  // The hits 1.5 x noisier than the configured sigma: chi^2/dof ~2.2.
+  calib::SimRecordingOptions so = Stations(11, 50, 10);
+  so.sigma = 3 * kArcsec;
+  CalRun r = Calibrate(so, pert, co);
+  ASSERT_TRUE(r.prepare_error.empty()) << r.prepare_error;
+  EXPECT_EQ(r.res.status, CalibrationStatus::kModelMismatch) << r.res.message;
+  EXPECT_GT(r.res.chi2_per_dof, 1.5);
+  std::printf("hits at 3 arcsec, configured 2: chi2/dof %.3f\n", r.res.chi2_per_dof);
+  EXPECT_NE(r.res.message.find("max_chi2_per_dof"), std::string::npos) << r.res.message;
+  EXPECT_NE(r.res.message.find("sigma is too small"), std::string::npos) << r.res.message;
+  // The same at the configured sigma is accepted (the gate is not the noise).
+  so.sigma = 2 * kArcsec;
+  CalRun ok = Calibrate(so, pert, co);
+  EXPECT_EQ(ok.res.status, CalibrationStatus::kOk) << ok.res.message;
+  EXPECT_LT(ok.res.chi2_per_dof, 1.05);
+  // 15 x: most hits beyond the 5-sigma outlier threshold after the first
+  // pass. This used to abort in Ceres (a problem rebuilt without any hit,
+  // then asked for the planes' manifold).
+  // (A drive: stations cannot be told apart at that noise.)
+  calib::SimRecordingOptions drive;
+  drive.path = calib::SimRecordingOptions::Path::kDrive;
+  drive.revolutions = 600;
+  drive.seed = 11;
+  drive.sigma = 30 * kArcsec;
+  CalRun bad = Calibrate(drive, pert, co, kHeld, calib::RecordingOptions::Motion::kMoving);
+  ASSERT_TRUE(bad.prepare_error.empty()) << bad.prepare_error;
+  EXPECT_EQ(bad.res.status, CalibrationStatus::kModelMismatch) << bad.res.message;
+  EXPECT_NE(bad.res.message.find("max_outlier_fraction"), std::string::npos) << bad.res.message;
+}
+
+// The motion refits are a fixed-point iteration; on a circle at constant
+// tilt, turning one way, it converges slowly towards values several sigma
+// off (the held motion and the planes trade off). The calibration says so
+// rather than returning them; the tilted drive settles in 4 refits.
+TEST(Calibrate, MotionRefitsThatDoNotSettleAreNotConverged) {
+  calib::SimRecordingOptions so;
+  so.path = calib::SimRecordingOptions::Path::kTrajectory;
+  so.trajectory = CircleWeave{};
+  so.revolutions = 600;  // 20 s
+  so.seed = 4;
+  calib::Perturbation pert;
+  pert.seed = 4;
+  CalibrationOptions co;
+  co.estimate_planes = true;
+  CalRun r = Calibrate(so, pert, co, kHeld, calib::RecordingOptions::Motion::kMoving);
+  ASSERT_TRUE(r.prepare_error.empty()) << r.prepare_error;
+  EXPECT_EQ(r.res.status, CalibrationStatus::kNotConverged) << r.res.message;
+  EXPECT_EQ(r.res.refit_count, co.max_twist_refits);
+  EXPECT_GT(r.res.refit_to_go_sigma, co.refit_tolerance_sigma);
+  EXPECT_NE(r.res.message.find("have not settled"), std::string::npos) << r.res.message;
+  std::printf("circle: %d refits, last %.3f sigma at rate %.2f, %.2f sigma to go\n", r.res.refit_count,
+              r.res.refit_last_sigma, r.res.refit_rate, r.res.refit_to_go_sigma);
 }
 
 // Sigma honesty: the landmark NEES (3 dof each) averaged over seeds and the
@@ -260,13 +324,29 @@ TEST(Calibrate, GaugeNotFixedSaysWhatIsMissing) {
   CalRun c = Calibrate(Stations(3, 6, 12), pert, CalibrationOptions{}, {2, 3, 4});
   EXPECT_EQ(c.res.status, CalibrationStatus::kGaugeNotFixed);
   EXPECT_NE(c.res.message.find("collinear"), std::string::npos) << c.res.message;
-  // A prior with a stated sigma counts as held: 1, 6 fixed and 3 approximate with 0.5 mm.
+  // A prior with a stated sigma counts as held: 1, 6 fixed and 3 approximate
+  // with 0.5 mm, its start (the prior's centre) within that of the truth.
+  const Config& truth = test::ReferenceConfig();
   calib::CalibrationInput in3 = r.in;
   in3.survey[3].kind = LandmarkSurvey::Kind::kApproximate;
   in3.survey[3].has_sigma = true;
   in3.survey[3].sigma = Vec3::Constant(0.5e-3);
+  LandmarkMap with_prior;
+  for (Landmark l : in3.landmarks.all()) {
+    if (l.id == 3) l.p = truth.landmarks.Find(3)->p + Vec3(0.3e-3, -0.2e-3, 0.1e-3);
+    with_prior.Add(l);
+  }
+  in3.landmarks = with_prior;
   const auto res3 = calib::Calibrate(in3, CalibrationOptions{});
   EXPECT_EQ(res3.status, CalibrationStatus::kOk) << res3.message;
+  // The same prior centred 20 mm off (the perturbed start) contradicts the
+  // hits: the adjustment converges, but to residuals no noise explains.
+  calib::CalibrationInput in4 = r.in;
+  in4.survey[3] = in3.survey[3];
+  ASSERT_GT((in4.landmarks.Find(3)->p - truth.landmarks.Find(3)->p).norm(), 5e-3);
+  const auto res4 = calib::Calibrate(in4, CalibrationOptions{});
+  EXPECT_EQ(res4.status, CalibrationStatus::kModelMismatch) << res4.message;
+  EXPECT_NE(res4.message.find("max_chi2_per_dof"), std::string::npos) << res4.message;
 }
 
 TEST(Calibrate, OnePositionOnlyIsInsufficientExcitation) {

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <set>
 
 namespace lps {
 namespace {
@@ -39,6 +40,9 @@ MonitorRun Drive(const Config& cfg, int revolutions, uint64_t seed, int moved_id
   }
   SimOptions so;
   so.seed = seed;
+  // Measurement only (SurveyMonitorMeasure): the hits' noise; 0 gives T its
+  // noise-free value, the non-centrality of the test.
+  if (const char* e = std::getenv("LPS_MEASURE_SIM_SIGMA_ARCSEC")) so.sigma = std::atof(e) * kArcsec;
   Simulator before(cal, cfg.landmarks, so);
   so.seed = seed + 1000;
   Simulator after(cal, moved, so);
@@ -69,6 +73,14 @@ MonitorRun Drive(const Config& cfg, int revolutions, uint64_t seed, int moved_id
     if (std::getenv("LPS_MON_TRACE") && t > t_move - 0.2 && t < t_move + 3)
       std::printf("t %.3f %s rej %d man %d nis %.1f/%d err %.3f mm stages %s\n", t, ToString(res.status), res.hits_rejected,
                   res.manoeuvre, res.nis, res.nis_dof, 1e3 * (res.pose.T - rv.truth.T).norm(), stages.c_str());
+    if (std::getenv("LPS_MON_TRACE_T") && moved_id && k % 30 == 29 && t > t_move - 1 && t < t_move + 11) {
+      // Per block after the move: every receiver's T / threshold and hits.
+      std::printf("t %5.1f:", t - t_move);
+      for (const auto& st : pipe->survey_monitor()->State())
+        std::printf(" %s%d %.2f(%d)", st.receiver_id == moved_id ? "*" : "", st.receiver_id,
+                    st.statistic / std::max(1e-9, pipe->survey_monitor()->threshold(st.dof)), st.hits);
+      std::printf("\n");
+    }
     if (res.status != SolveStatus::OK) continue;
     ++out.ok;
     if (t_flag >= 0) {
@@ -347,27 +359,57 @@ landmarks:
 // receiver of both layouts, 10 seeds of a 0.5 mm move in a random direction
 // 20 s into the drive, how often the right receiver is flagged within 10 s,
 // a wrong one, or none. LPS_MEASURE_WINDOW_S sets monitoring.window_s,
-// LPS_MEASURE_MOVE_MM the move (0.5).
+// LPS_MEASURE_FALSE_ALARM monitoring.false_alarm, LPS_MEASURE_MOVE_MM the
+// move (0.5), LPS_MEASURE_LAYOUT 0 (reference) or 1 (room) alone,
+// LPS_MEASURE_RECEIVERS a comma list of receiver ids alone, LPS_MEASURE_SEEDS
+// the seeds (10), LPS_MEASURE_SIM_SIGMA_ARCSEC the hits' noise (0: noise-free,
+// which flags exactly the moves whose non-centrality exceeds the threshold).
 TEST(SurveyMonitorMeasure, DISABLED_PerReceiverDetection) {
+  const char* only_layout = std::getenv("LPS_MEASURE_LAYOUT");
+  std::set<int> only_rx;
+  if (const char* e = std::getenv("LPS_MEASURE_RECEIVERS"))
+    for (const char* c = e; *c;) {
+      char* end = nullptr;
+      const long id = std::strtol(c, &end, 10);
+      if (end == c) break;
+      only_rx.insert(static_cast<int>(id));
+      c = *end == ',' ? end + 1 : end;
+    }
   for (int layout = 0; layout < 2; ++layout) {
+    if (only_layout && std::atoi(only_layout) != layout) continue;
     Config cfg = layout == 0 ? WithMonitoring(MonitoringOptions::Action::kExclude)
                              : RoomConfig(MonitoringOptions::Action::kExclude);
     if (const char* w = std::getenv("LPS_MEASURE_WINDOW_S")) cfg.monitoring.window_s = std::atof(w);
+    if (const char* fa = std::getenv("LPS_MEASURE_FALSE_ALARM")) cfg.monitoring.false_alarm = std::atof(fa);
     const char* mm = std::getenv("LPS_MEASURE_MOVE_MM");
     const double move_m = (mm ? std::atof(mm) : 0.5) * 1e-3;
     for (const auto& l : cfg.landmarks.all()) {
+      if (!only_rx.empty() && !only_rx.count(l.id)) continue;
       int right = 0, listed = 0, none = 0, ambiguous = 0;
+      double cos_none = 0, cos_flagged = 0;
       std::string wrong, cases;
       double latest = 0;
-      for (uint64_t seed = 1; seed <= 10; ++seed) {
+      const char* ns = std::getenv("LPS_MEASURE_SEEDS");
+      const uint64_t seeds = ns ? static_cast<uint64_t>(std::atoi(ns)) : 10;
+      for (uint64_t seed = 1; seed <= seeds; ++seed) {
         std::mt19937_64 rng(seed * 31 + static_cast<uint64_t>(l.id));
         std::normal_distribution<double> g(0, 1);
         const Vec3 move = move_m * Vec3(g(rng), g(rng), g(rng)).normalized();
         const MonitorRun r = Drive(cfg, 30 * 31, 100 + seed, l.id, move, 20.0);
+        // |cos| of the move with the receiver's line of sight from the
+        // transmitter over the 10 s after it (a bearing does not see a move
+        // along it: only the path's parallax does).
+        double cos_los = 0;
+        for (int q = 0; q <= 10; ++q) {
+          const Vec3 los = (l.p - calib::DrivePath(20.0 + q).T).normalized();
+          cos_los += std::fabs(los.dot(move.normalized())) / 11;
+        }
         if (r.flags.empty() || r.flags[0].t_s - 20.0 > 10.0) {
           ++none;
+          cos_none += cos_los;
           continue;
         }
+        cos_flagged += cos_los;
         const SurveyFlag& f = r.flags[0];
         ambiguous += f.ambiguous;
         latest = std::max(latest, f.t_s - 20.0);
@@ -387,9 +429,9 @@ TEST(SurveyMonitorMeasure, DISABLED_PerReceiverDetection) {
         }
       }
       std::printf("%s receiver %2d: named %2d, an alternative of [%s] %d, wrong [%s], none %d; %d ambiguous; latest %.0f s "
-                  "after the move\n",
+                  "after the move; mean |cos| of the move with the line of sight: flagged %.2f, not %.2f\n",
                   layout == 0 ? "reference" : "room", l.id, right, cases.c_str(), listed, wrong.c_str(), none, ambiguous,
-                  latest);
+                  latest, cos_flagged / std::max(1, static_cast<int>(seeds) - none), cos_none / std::max(1, none));
     }
   }
 }

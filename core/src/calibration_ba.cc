@@ -20,6 +20,7 @@
 #include <memory>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 namespace lps::calib {
 
@@ -30,6 +31,7 @@ const char* ToString(CalibrationStatus s) {
     case CalibrationStatus::kGaugeNotFixed: return "GAUGE_NOT_FIXED";
     case CalibrationStatus::kInsufficientExcitation: return "INSUFFICIENT_EXCITATION";
     case CalibrationStatus::kNotConverged: return "NOT_CONVERGED";
+    case CalibrationStatus::kModelMismatch: return "MODEL_MISMATCH";
     case CalibrationStatus::kCovarianceFailed: return "COVARIANCE_FAILED";
   }
   return "?";
@@ -46,6 +48,10 @@ bool CalibrationOptions::IsValid(std::string* why) const {
     return fail("rejected_revolution_fraction must be in (0, 1]");
   if (!(rejected_receiver_fraction > 0 && rejected_receiver_fraction <= 1))
     return fail("rejected_receiver_fraction must be in (0, 1]");
+  if (!(max_outlier_fraction > 0 && max_outlier_fraction <= 1)) return fail("max_outlier_fraction must be in (0, 1]");
+  if (!(max_chi2_per_dof > 1)) return fail("max_chi2_per_dof must be > 1");
+  if (!(refit_tolerance_sigma > 0)) return fail("refit_tolerance_sigma must be > 0");
+  if (max_twist_refits < twist_refits) return fail("max_twist_refits must be >= twist_refits");
   if (max_iterations < 1 || intermediate_iterations < 1) return fail("max_iterations and intermediate_iterations must be >= 1");
   if (twist_refits < 0 || twist_window < 1) return fail("twist_refits must be >= 0 and twist_window >= 1");
   if (twist_degree < 2 || twist_degree > 3) return fail("twist_degree must be 2 or 3");
@@ -227,9 +233,13 @@ void BuildProblem(const CalibrationInput& in, const CalibrationOptions& opt, con
   }
   for (auto& p : m->poses)
     if (pr.HasParameterBlock(p.data())) pr.SetManifold(p.data(), &m->pose_manifold);
-  pr.SetManifold(m->p1, &m->circle);
-  pr.SetManifold(m->n2, &m->sphere);
-  if (!opt.estimate_planes) {
+  // The planes are in the problem when any hit is (the caller refuses to
+  // solve one without hits).
+  if (pr.HasParameterBlock(m->p1)) {
+    pr.SetManifold(m->p1, &m->circle);
+    pr.SetManifold(m->n2, &m->sphere);
+  }
+  if (!opt.estimate_planes && pr.HasParameterBlock(m->p1)) {
     pr.SetParameterBlockConstant(m->p1);
     pr.SetParameterBlockConstant(m->n2);
     pr.SetParameterBlockConstant(&m->d2);
@@ -688,21 +698,68 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   ceres::Solver::Summary summary;
   const auto t_solve = Clock::now();
   int pass = 0;
+  // How far a pass moved the calibration parameters, in the tangent
+  // coordinates of Layout (the motion refits are a fixed-point iteration: it
+  // must settle before the result is used).
+  struct Params {
+    std::map<int, Vec3> L;
+    double p1[2], n2[3], d2;
+  };
+  auto snapshot = [&]() {
+    Params p;
+    for (int id : lay.lm_ids) p.L[id] = Vec3(m.L.at(id).data());
+    std::copy(m.p1, m.p1 + 2, p.p1);
+    std::copy(m.n2, m.n2 + 3, p.n2);
+    p.d2 = m.d2;
+    return p;
+  };
+  Eigen::VectorXd delta = Eigen::VectorXd::Zero(lay.size);  // of the last pass
+  auto tangent_delta = [&](const Params& before, const Params& after) {
+    Eigen::VectorXd d = Eigen::VectorXd::Zero(lay.size);
+    for (const auto& [id, o] : lay.lm_offset) d.segment<3>(o) = after.L.at(id) - before.L.at(id);
+    if (lay.p1 >= 0) {
+      m.circle.Minus(after.p1, before.p1, &d(lay.p1));
+      m.sphere.Minus(after.n2, before.n2, &d(lay.n2));
+      d(lay.d2) = after.d2 - before.d2;
+    }
+    return d;
+  };
   auto solve = [&](const std::string& what, bool last) {
     cb.pass = ++pass;
     so.max_num_iterations = last ? opt.max_iterations : std::min(opt.max_iterations, opt.intermediate_iterations);
+    const Params before = snapshot();
     ceres::Solve(so, m.problem.get(), &summary);
     res.iterations += static_cast<int>(summary.iterations.size());
+    const Params after = snapshot();
+    delta = tangent_delta(before, after);
+    double dl_max = 0, dn_max = 0;
+    int dl_id = 0;
+    for (const auto& [id, o] : lay.lm_offset)
+      if (delta.segment<3>(o).norm() > dl_max) dl_max = delta.segment<3>(o).norm(), dl_id = id;
+    if (lay.p1 >= 0) dn_max = std::max(std::fabs(delta(lay.p1)), delta.segment<2>(lay.n2).norm());
     HitResiduals(in, &m, &r);
     const ResidualStats st = Stats(r, use);
+    std::string mv = lay.lm_ids.empty() ? "" : "; landmarks moved <= " + Fmt("%.4f", 1e3 * dl_max) + " mm (" +
+                                                   std::to_string(dl_id) + ")";
+    if (lay.p1 >= 0)
+      mv += ", normals <= " + Fmt("%.2f", dn_max / kArcsec) + " arcsec, d <= " +
+            Fmt("%.4f", 1e3 * std::fabs(delta(lay.d2))) + " mm";
     progress("pass " + std::to_string(pass) + " (" + what + "): residual RMS " + Fmt("%.3f", st.rms_sigma) +
-             " sigma; " + summary.BriefReport());
+             " sigma" + mv + "; " + summary.BriefReport());
   };
   bool moving = false;
   for (const auto& b : in.blocks) moving |= b.revolutions == 1 && in.blocks.size() > 1;
   const int refits = moving ? opt.twist_refits : 0;
   solve("starting motion", refits == 0 && !opt.two_pass);
-  for (int k = 0; k < refits && summary.IsSolutionUsable(); ++k) {
+  // The refits run at least twist_refits times, then until settled: the
+  // moves of the last two, z = |delta| in the metric of the calibration's
+  // information (poses eliminated; z = 1: one sigma along the direction it
+  // moved, the most any one parameter can have moved in its own sigma), fall
+  // geometrically; what is still to go, z_last * rate / (1 - rate), must be
+  // below refit_tolerance_sigma. At most max_twist_refits.
+  double z_prev = -1;
+  std::string refit_state;
+  for (int k = 0; k < std::max(refits, moving ? opt.max_twist_refits : 0) && summary.IsSolutionUsable(); ++k) {
     std::vector<Pose> poses(in.blocks.size());
     std::vector<double> ts(in.blocks.size());
     for (size_t b = 0; b < in.blocks.size(); ++b) {
@@ -713,8 +770,30 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
     for (size_t b = 0; b < in.blocks.size(); ++b)
       m.motion[b] = FitMotion(poses, ts, static_cast<int>(b), opt.twist_window, 1.0, opt.twist_degree);
     BuildProblem(in, opt, roles, use, &m);
-    solve("motion refitted from the adjusted poses", k + 1 == refits && !opt.two_pass);
+    solve("motion refitted from the adjusted poses", false);
+    if (lay.size == 0) {
+      if (k + 1 >= refits) break;
+      continue;
+    }
+    std::vector<double> unused;
+    const Eigen::MatrixXd S = ReducedInformation(in, opt, roles, lay, &m, &unused, true);
+    const double z = std::sqrt(std::max(0.0, delta.dot(S * delta)));
+    res.refit_count = k + 1;
+    if (z_prev >= 0) {
+      const double rate = z_prev > 0 ? z / z_prev : 0;
+      res.refit_rate = rate;
+      res.refit_to_go_sigma = rate < 1 ? z * rate / (1 - rate) : std::numeric_limits<double>::infinity();
+      res.refit_last_sigma = z;
+      refit_state = "refit " + std::to_string(k + 1) + " moved the calibration " + Fmt("%.3f", z) + " sigma, " +
+                    Fmt("%.2f", rate) + " x the refit before: about " +
+                    (std::isfinite(res.refit_to_go_sigma) ? Fmt("%.2f", res.refit_to_go_sigma) : std::string("unbounded")) +
+                    " sigma still to go";
+      progress("  " + refit_state);
+      if (k + 1 >= refits && res.refit_to_go_sigma <= opt.refit_tolerance_sigma) break;
+    }
+    z_prev = z;
   }
+  if (!opt.two_pass && pass > 1) solve("final", true);
   if (opt.two_pass && summary.IsSolutionUsable()) {
     // Leave out the outlier hits and solve again.
     int dropped = 0;
@@ -733,6 +812,23 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
         use[i] = 0;
         ++dropped;
       }
+    const size_t kept = static_cast<size_t>(std::count(use.begin(), use.end(), 1));
+    if (static_cast<double>(in.hits.size() - kept) > opt.max_outlier_fraction * static_cast<double>(in.hits.size())) {
+      res.final_ = Stats(r, std::vector<char>(in.hits.size(), 1));
+      res.solve_seconds = Since(t_solve);
+      res.ceres_report = summary.BriefReport();
+      return fail(CalibrationStatus::kModelMismatch,
+                  std::to_string(in.hits.size() - kept) + " of " + std::to_string(in.hits.size()) +
+                      " receiver hits of " + src + " are outliers (residual above " +
+                      Fmt("%.1f", opt.outlier_threshold) + " sigma, or their revolution left with fewer than 3 "
+                      "receivers) after pass " + std::to_string(pass) + " (residual RMS " +
+                      Fmt("%.1f", res.final_.rms_sigma) + " sigma), more than max_outlier_fraction " +
+                      Fmt("%.2f", opt.max_outlier_fraction) + ": the model does not fit the recording (" +
+                      (moving ? "the motion between neighbouring revolutions is not smooth enough for "
+                                "--motion-window, or the recording is not a continuous drive (--motion stations?)"
+                              : "the transmitter moved during a station (--motion moving?)") +
+                      ", the configured sigma is too small, or the starting configuration is far off)");
+    }
     if (dropped > 0) {
       progress(std::to_string(dropped) + " receiver hits with a residual above " + Fmt("%.1f", opt.outlier_threshold) +
                " sigma left out");
@@ -875,6 +971,52 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
     }
     res.covariance_seconds = Since(t_cov);
     progress("covariance (ceres::Covariance) in " + Fmt("%.2f", res.covariance_seconds) + " s");
+  }
+  // Converged is not enough: the residuals must be the noise the sigma
+  // assume, or the covariances above are optimistic and the values biased.
+  const double plane_hits = 2.0 * static_cast<double>(in.hits.size());
+  const double out_frac = plane_hits > 0 ? static_cast<double>(res.outliers.size()) / plane_hits : 0;
+  const char* model_hint = moving ? "the motion model does not follow the path (try a shorter --motion-window, or "
+                                    "drive more smoothly), the configured sigma is too small, or the timings have "
+                                    "systematic errors"
+                                  : "the transmitter moved during stations, the configured sigma is too small, or "
+                                    "the timings have systematic errors";
+  if (out_frac > opt.max_outlier_fraction) {
+    res.total_seconds = Since(t_start);
+    res.status = CalibrationStatus::kModelMismatch;
+    res.message = Fmt("%.1f", 100 * out_frac) + " % of the plane hits of " + src + " are outliers at the solution (" +
+                  std::to_string(res.outliers.size()) + " beyond " + Fmt("%.1f", opt.outlier_threshold) +
+                  " sigma), more than max_outlier_fraction " + Fmt("%.2f", opt.max_outlier_fraction) + ": " +
+                  model_hint + "; the estimates are not written";
+    return res;
+  }
+  if (res.chi2_per_dof > opt.max_chi2_per_dof) {
+    res.total_seconds = Since(t_start);
+    res.status = CalibrationStatus::kModelMismatch;
+    res.message = "chi2/dof " + Fmt("%.3f", res.chi2_per_dof) + " of " + src + " exceeds max_chi2_per_dof " +
+                  Fmt("%.2f", opt.max_chi2_per_dof) + " (the residuals are " +
+                  Fmt("%.2f", std::sqrt(res.chi2_per_dof)) + " x the configured sigma " +
+                  Fmt("%.2f", in.calib.sigma / kArcsec) + " arcsec): " + model_hint +
+                  "; the sigma would be optimistic, the estimates are not written";
+    return res;
+  }
+  // The motion refits must have settled (see the refit loop): where the
+  // fixed-point iteration converges slowly (a circle at constant tilt: each
+  // refit moves 0.84 x the one before), the values after max_twist_refits are
+  // still on their way, by more than their sigma.
+  if (res.refit_count >= 2 && res.refit_to_go_sigma > opt.refit_tolerance_sigma) {
+    res.total_seconds = Since(t_start);
+    res.status = CalibrationStatus::kNotConverged;
+    res.message = "the motion refits have not settled on " + src + " after " + std::to_string(res.refit_count) +
+                  " (max_twist_refits): the last moved the calibration " + Fmt("%.2f", res.refit_last_sigma) +
+                  " sigma, " + Fmt("%.2f", res.refit_rate) + " x the refit before, about " +
+                  (std::isfinite(res.refit_to_go_sigma) ? Fmt("%.1f", res.refit_to_go_sigma) : std::string("an unbounded")) +
+                  " sigma still to go (refit_tolerance_sigma " + Fmt("%.2f", opt.refit_tolerance_sigma) +
+                  "): on this path the motion fitted to the poses and the calibration trade off against each other "
+                  "(a circle at constant tilt, turning one way, is the known case: its refits converge slowly and "
+                  "to values several sigma off); record the calibration drive (docs/calibration.md: turns both "
+                  "ways, the transmitter tilted)";
+    return res;
   }
   res.status = CalibrationStatus::kOk;
   res.message = "OK: " + summary.BriefReport();
@@ -1202,7 +1344,12 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
     // wrong single-revolution solution (a mirror solution of the closed form,
     // a poor geometry): left out, it would pull its neighbours' motion and
     // the first passes of the adjustment.
-    std::vector<Rev> good;
+    // Such a revolution is kept, its starting pose replaced by the nearest
+    // (in time, within 0.2 s) unscreened neighbour's: its hits are still
+    // good (with a wrong starting calibration the chain's solutions jump as
+    // receivers come into and out of view, which a tilted drive does often:
+    // 9 % of its revolutions). Without such a neighbour it is left out.
+    std::vector<char> screened(ok.size(), 0);
     for (size_t k = 0; k < ok.size(); ++k) {
       Vec3 med = ok[k].res.pose.T;
       std::vector<double> v[3];
@@ -1216,36 +1363,68 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
         }
       }
       if ((ok[k].res.pose.T - med).norm() > opt.start_pose_outlier_m) {
-        summary->no_start_pose++;
+        screened[k] = 1;
+        summary->start_pose_outliers++;
         warn(source + ":" + std::to_string(revs[ok[k].index].first_line) + ": sweep " +
              std::to_string(revs[ok[k].index].sweep) + ": starting pose " +
              std::to_string(1e3 * (ok[k].res.pose.T - med).norm()) +
-             " mm from its neighbours' median; revolution left out");
-        continue;
+             " mm from its neighbours' median; the nearest neighbour's taken instead");
       }
-      good.push_back(std::move(ok[k]));
     }
-    ok.clear();
+    // The starting motion from the unscreened poses alone.
     std::vector<Pose> poses;
     std::vector<double> ts;
-    for (const auto& r : good) {
-      poses.push_back(r.res.pose);
-      ts.push_back((r.t0 - t_origin) * 1e-9);
-    }
-    for (size_t k = 0; k < good.size(); ++k) {
+    std::vector<int> good_index(ok.size(), -1);
+    for (size_t k = 0; k < ok.size(); ++k)
+      if (!screened[k]) {
+        good_index[k] = static_cast<int>(poses.size());
+        poses.push_back(ok[k].res.pose);
+        ts.push_back((ok[k].t0 - t_origin) * 1e-9);
+      }
+    for (size_t k = 0; k < ok.size(); ++k) {
+      int src = static_cast<int>(k);
+      if (screened[k]) {
+        src = -1;
+        for (size_t d = 1; d < ok.size() && src < 0; ++d) {
+          const int cand[2] = {static_cast<int>(k) - static_cast<int>(d), static_cast<int>(k + d)};
+          bool in_reach = false;
+          for (int c : cand) {
+            if (c < 0 || c >= static_cast<int>(ok.size())) continue;
+            if (std::llabs(ok[c].t0 - ok[k].t0) > 200000000LL) continue;
+            in_reach = true;
+            if (!screened[c]) {
+              src = c;
+              break;
+            }
+          }
+          if (!in_reach) break;
+        }
+        if (src < 0) {
+          summary->no_start_pose++;
+          summary->start_pose_left_out++;
+          continue;
+        }
+        summary->start_pose_replaced++;
+      }
       PoseBlock blk;
-      blk.pose = good[k].res.pose;
-      blk.t_s = ts[k];
+      blk.pose = ok[src].res.pose;
+      blk.t_s = (ok[k].t0 - t_origin) * 1e-9;
       // The starting poses are single-revolution solutions with the starting
       // (wrong) calibration: a wide window (+-0.5 s) averages their scatter.
-      const BlockMotion bm = FitMotion(poses, ts, static_cast<int>(k), 15);
+      const BlockMotion bm = FitMotion(poses, ts, good_index[src], 15);
       blk.twist = bm.twist;
       blk.accel = bm.accel;
       blk.ang_accel = bm.ang_accel;
+      if (src != static_cast<int>(k)) {
+        // Carried to this revolution's strobe with the neighbour's motion.
+        const double dt = blk.t_s - ts[good_index[src]];
+        blk.pose.T += bm.twist.v * dt;
+        blk.pose.C = so3::Exp(bm.twist.w * dt) * blk.pose.C;
+      }
       blk.first_revolution = static_cast<int>(out->revolutions.size());
       blk.revolutions = 1;
       out->blocks.push_back(blk);
-      add_hits(good[k], static_cast<int>(out->blocks.size()) - 1, 0.0);
+      add_hits(ok[k], static_cast<int>(out->blocks.size()) - 1, 0.0);
     }
   }
   summary->revolutions_used = static_cast<int>(out->revolutions.size());

@@ -45,6 +45,8 @@ std::vector<TimedRevolution> SimulateRecording(const TransmitterCalibration& tru
       t0 += 150 * period;  // 5 s to drive to the next station (not recorded)
       sweep += 150;
     }
+  } else if (o.path == SimRecordingOptions::Path::kTrajectory && o.trajectory) {
+    revs = sim.Run(o.trajectory, o.revolutions);
   } else {
     revs = sim.Run([&](double t) { return DrivePath(t, o.drive); }, o.revolutions);
   }

@@ -6,7 +6,9 @@
 // configuration, a Markdown report and the same numbers as JSON.
 //
 // Exit status: 0 calibrated; 1 the calibration failed (gauge, excitation,
-// convergence: the message says what is missing); 2 bad input or usage.
+// convergence, motion refits that did not settle, residuals the noise does
+// not explain: the message says what is missing; the report and JSON are
+// still written, the configuration not); 2 bad input or usage.
 #include "tool_util.h"
 
 #include <lps/calibration_ba.h>
@@ -169,6 +171,8 @@ int main(int argc, char** argv) {
   say("starting poses in " + Sec(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()) +
       " s: " + std::to_string(rs.revolutions_used) + " revolutions used in " + std::to_string(in.blocks.size()) +
       " pose blocks (" + motion + "); " + std::to_string(rs.no_start_pose) + " without a starting pose, " +
+      std::to_string(rs.start_pose_replaced) + " with a neighbour's (theirs more than " +
+      Sec(1e3 * ro.start_pose_outlier_m) + " mm from their neighbours'), " +
       std::to_string(rs.transit_revolutions) + " in transit, " + std::to_string(rs.hits_skipped) + " hits skipped");
   if (!lps::calib::ApplyHold(hold, &in, &err)) {
     std::cerr << "error: " << err << "\n";

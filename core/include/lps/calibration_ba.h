@@ -91,6 +91,18 @@ struct CalibrationOptions {
   double outlier_threshold = 5.0;   // |residual| / sigma above which a hit is an outlier (reported, dropped in pass 2)
   double rejected_revolution_fraction = 0.5;  // this fraction of a revolution's hits outliers: revolution rejected
   double rejected_receiver_fraction = 0.05;   // ... of a receiver's hits: receiver flagged
+  // The result is refused (kModelMismatch) when more than this fraction of
+  // the plane hits are outliers (after pass 1 or at the end): a robust loss
+  // keeps a few bad hits from moving the estimates, not a model that misses
+  // most of them.
+  double max_outlier_fraction = 0.2;
+  // ... or when chi^2/dof (the inlier residuals, in units of sigma, against
+  // the degrees of freedom left by the poses and the calibration) exceeds
+  // this. Fitting runs give 0.99-1.02 (bench/calibration/REPORT.md; its
+  // spread for 10^4 residuals is +-0.014); a bias shared by many hits (a
+  // motion model that misses the path) or a sigma 5 % too small gives more,
+  // and covariances that are optimistic by that factor at least.
+  double max_chi2_per_dof = 1.1;
   bool estimate_planes = false;
   int max_iterations = 100;              // per pass (the last); the twist passes before it: intermediate_iterations
   int intermediate_iterations = 25;
@@ -126,6 +138,16 @@ struct CalibrationOptions {
   // optimistic (NEES 4.8); the cubic's is unbiased (2.6), at the same NEES and
   // errors on the +-6 deg drive.
   int twist_degree = 3;
+  // The refits must settle: after twist_refits, they go on until the moves
+  // of the last two (in the metric of the calibration's information: 1 = one
+  // sigma along the move), extrapolated geometrically, leave less than
+  // refit_tolerance_sigma to go, at most max_twist_refits; else
+  // kNotConverged. The calibration drive settles within 4 refits; a drive
+  // without tilt in 5-6; a circle at constant tilt not at all (each refit
+  // moves 0.84 x the one before, towards values several sigma off: the
+  // motion held from the poses and the planes trade off on that path).
+  double refit_tolerance_sigma = 0.25;
+  int max_twist_refits = 12;
   std::function<void(const std::string&)> progress;  // one line per event (null: silent)
 
   bool IsValid(std::string* why) const;
@@ -138,6 +160,13 @@ enum class CalibrationStatus {
   kInsufficientExcitation,  // the recording does not determine the parameters (one position, ...)
   kNotConverged,
   kCovarianceFailed,
+  // The adjustment converged, but its residuals are not the noise: more hits
+  // beyond outlier_threshold than max_outlier_fraction, or chi^2/dof above
+  // max_chi2_per_dof. The motion model does not fit the path, the configured
+  // sigma is too small, or the recording has systematic errors; the sigma it
+  // would report are optimistic and its values may be wrong. The result
+  // carries the estimates (for the report), not to be used.
+  kModelMismatch,
 };
 const char* ToString(CalibrationStatus s);
 
@@ -192,6 +221,11 @@ struct CalibrationResult {
   int rank = 0, calibration_dof = 0;
   std::string ceres_report;    // Summary::BriefReport of the last pass
   double chi2_per_dof = 0;
+  // Moving: the last refit's move over the one before (in the information's
+  // metric), its size and the geometric extrapolation of what is still to go
+  // (sigma); 0 unchecked.
+  double refit_rate = 0, refit_to_go_sigma = 0, refit_last_sigma = 0;
+  int refit_count = 0;  // motion refits run
 
   const LandmarkEstimate* Find(int id) const {
     for (const auto& l : landmarks)
@@ -230,7 +264,8 @@ struct RecordingOptions {
   double station_tolerance_rad = 30 * kArcsec;
   int min_station_revolutions = 10;    // shorter stations (transit) are left out
   // Moving: a revolution whose starting pose lies further than this from the
-  // median position of its +-5 neighbours is left out (a wrong solution).
+  // median position of its +-5 neighbours (a wrong solution) takes its nearest
+  // unscreened neighbour's instead (left out without one within 0.2 s).
   double start_pose_outlier_m = 0.02;
   std::string plugin_dir;              // "" = the configuration's, then the default
 };
@@ -238,6 +273,11 @@ struct RecordingOptions {
 struct RecordingSummary {
   int revolutions_read = 0, revolutions_used = 0;
   int no_start_pose = 0;        // fewer than 3 receivers, or no OK pose from the chain (moving; a whole station: stations)
+  // Moving: starting poses further than start_pose_outlier_m from their
+  // neighbours' median; of those, replaced by the nearest unscreened
+  // neighbour's (carried with its motion), or left out (none within 0.2 s;
+  // counted in no_start_pose too).
+  int start_pose_outliers = 0, start_pose_replaced = 0, start_pose_left_out = 0;
   int transit_revolutions = 0;  // stations shorter than min_station_revolutions
   int hits_skipped = 0;
   std::vector<std::string> warnings;  // file:line: what (first 50)
@@ -262,7 +302,7 @@ bool ApplyHold(const std::vector<int>& hold, CalibrationInput* in, std::string* 
 // ---------------------------------------------------------------------------
 // Simulated calibration recordings (tests, bench/calibration; calibration_sim.cc).
 struct SimRecordingOptions {
-  enum class Path { kStations, kDrive };
+  enum class Path { kStations, kDrive, kTrajectory };
   Path path = Path::kStations;
   int stations = 20;                 // kStations: random poses in lps::Volume ...
   int revolutions_per_station = 30;  // ... each held for this many consecutive revolutions
@@ -274,6 +314,9 @@ struct SimRecordingOptions {
     double roll_period_s = 23;
     double yaw_period_s = 20;        // one turn about the spin axis
   } drive;
+  // kTrajectory: `revolutions` consecutive revolutions along this (t in s
+  // from the first strobe), e.g. an lps::CircleWeave.
+  std::function<Pose(double t)> trajectory;
   double sigma = 2 * kArcsec;
   double outlier_probability = 0;    // lps::SimOptions
   uint64_t seed = 1;
