@@ -1344,12 +1344,12 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
     // wrong single-revolution solution (a mirror solution of the closed form,
     // a poor geometry): left out, it would pull its neighbours' motion and
     // the first passes of the adjustment.
-    // Such a revolution is kept, its starting pose replaced by the nearest
-    // (in time, within 0.2 s) unscreened neighbour's: its hits are still
-    // good (with a wrong starting calibration the chain's solutions jump as
-    // receivers come into and out of view, which a tilted drive does often:
-    // 9 % of its revolutions). Without such a neighbour it is left out.
-    std::vector<char> screened(ok.size(), 0);
+    // (Taking the nearest unscreened neighbour's pose instead, carried with
+    // its motion, kept 9 % more revolutions of the tilted drive and was fine
+    // on some seeds; on others the kept revolutions' hits sat far from any
+    // pose and made the motion refits oscillate by several sigma: residual
+    // RMS 7-16 sigma through 12 refits, calibration drive seed 3.)
+    std::vector<Rev> good;
     for (size_t k = 0; k < ok.size(); ++k) {
       Vec3 med = ok[k].res.pose.T;
       std::vector<double> v[3];
@@ -1363,68 +1363,37 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
         }
       }
       if ((ok[k].res.pose.T - med).norm() > opt.start_pose_outlier_m) {
-        screened[k] = 1;
+        summary->no_start_pose++;
         summary->start_pose_outliers++;
         warn(source + ":" + std::to_string(revs[ok[k].index].first_line) + ": sweep " +
              std::to_string(revs[ok[k].index].sweep) + ": starting pose " +
              std::to_string(1e3 * (ok[k].res.pose.T - med).norm()) +
-             " mm from its neighbours' median; the nearest neighbour's taken instead");
+             " mm from its neighbours' median; revolution left out");
+        continue;
       }
+      good.push_back(std::move(ok[k]));
     }
-    // The starting motion from the unscreened poses alone.
+    ok.clear();
     std::vector<Pose> poses;
     std::vector<double> ts;
-    std::vector<int> good_index(ok.size(), -1);
-    for (size_t k = 0; k < ok.size(); ++k)
-      if (!screened[k]) {
-        good_index[k] = static_cast<int>(poses.size());
-        poses.push_back(ok[k].res.pose);
-        ts.push_back((ok[k].t0 - t_origin) * 1e-9);
-      }
-    for (size_t k = 0; k < ok.size(); ++k) {
-      int src = static_cast<int>(k);
-      if (screened[k]) {
-        src = -1;
-        for (size_t d = 1; d < ok.size() && src < 0; ++d) {
-          const int cand[2] = {static_cast<int>(k) - static_cast<int>(d), static_cast<int>(k + d)};
-          bool in_reach = false;
-          for (int c : cand) {
-            if (c < 0 || c >= static_cast<int>(ok.size())) continue;
-            if (std::llabs(ok[c].t0 - ok[k].t0) > 200000000LL) continue;
-            in_reach = true;
-            if (!screened[c]) {
-              src = c;
-              break;
-            }
-          }
-          if (!in_reach) break;
-        }
-        if (src < 0) {
-          summary->no_start_pose++;
-          summary->start_pose_left_out++;
-          continue;
-        }
-        summary->start_pose_replaced++;
-      }
+    for (const auto& r : good) {
+      poses.push_back(r.res.pose);
+      ts.push_back((r.t0 - t_origin) * 1e-9);
+    }
+    for (size_t k = 0; k < good.size(); ++k) {
       PoseBlock blk;
-      blk.pose = ok[src].res.pose;
-      blk.t_s = (ok[k].t0 - t_origin) * 1e-9;
+      blk.pose = good[k].res.pose;
+      blk.t_s = ts[k];
       // The starting poses are single-revolution solutions with the starting
       // (wrong) calibration: a wide window (+-0.5 s) averages their scatter.
-      const BlockMotion bm = FitMotion(poses, ts, good_index[src], 15);
+      const BlockMotion bm = FitMotion(poses, ts, static_cast<int>(k), 15);
       blk.twist = bm.twist;
       blk.accel = bm.accel;
       blk.ang_accel = bm.ang_accel;
-      if (src != static_cast<int>(k)) {
-        // Carried to this revolution's strobe with the neighbour's motion.
-        const double dt = blk.t_s - ts[good_index[src]];
-        blk.pose.T += bm.twist.v * dt;
-        blk.pose.C = so3::Exp(bm.twist.w * dt) * blk.pose.C;
-      }
       blk.first_revolution = static_cast<int>(out->revolutions.size());
       blk.revolutions = 1;
       out->blocks.push_back(blk);
-      add_hits(ok[k], static_cast<int>(out->blocks.size()) - 1, 0.0);
+      add_hits(good[k], static_cast<int>(out->blocks.size()) - 1, 0.0);
     }
   }
   summary->revolutions_used = static_cast<int>(out->revolutions.size());

@@ -170,9 +170,9 @@ int main(int argc, char** argv) {
   for (const auto& w : rs.warnings) std::cerr << "warning: " << w << "\n";
   say("starting poses in " + Sec(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()) +
       " s: " + std::to_string(rs.revolutions_used) + " revolutions used in " + std::to_string(in.blocks.size()) +
-      " pose blocks (" + motion + "); " + std::to_string(rs.no_start_pose) + " without a starting pose, " +
-      std::to_string(rs.start_pose_replaced) + " with a neighbour's (theirs more than " +
-      Sec(1e3 * ro.start_pose_outlier_m) + " mm from their neighbours'), " +
+      " pose blocks (" + motion + "); " + std::to_string(rs.no_start_pose) + " without a starting pose (" +
+      std::to_string(rs.start_pose_outliers) + " of them more than " + Sec(1e3 * ro.start_pose_outlier_m) +
+      " mm from their neighbours'), " +
       std::to_string(rs.transit_revolutions) + " in transit, " + std::to_string(rs.hits_skipped) + " hits skipped");
   if (!lps::calib::ApplyHold(hold, &in, &err)) {
     std::cerr << "error: " << err << "\n";

@@ -264,8 +264,7 @@ struct RecordingOptions {
   double station_tolerance_rad = 30 * kArcsec;
   int min_station_revolutions = 10;    // shorter stations (transit) are left out
   // Moving: a revolution whose starting pose lies further than this from the
-  // median position of its +-5 neighbours (a wrong solution) takes its nearest
-  // unscreened neighbour's instead (left out without one within 0.2 s).
+  // median position of its +-5 neighbours is left out (a wrong solution).
   double start_pose_outlier_m = 0.02;
   std::string plugin_dir;              // "" = the configuration's, then the default
 };
@@ -273,11 +272,7 @@ struct RecordingOptions {
 struct RecordingSummary {
   int revolutions_read = 0, revolutions_used = 0;
   int no_start_pose = 0;        // fewer than 3 receivers, or no OK pose from the chain (moving; a whole station: stations)
-  // Moving: starting poses further than start_pose_outlier_m from their
-  // neighbours' median; of those, replaced by the nearest unscreened
-  // neighbour's (carried with its motion), or left out (none within 0.2 s;
-  // counted in no_start_pose too).
-  int start_pose_outliers = 0, start_pose_replaced = 0, start_pose_left_out = 0;
+  int start_pose_outliers = 0;  // moving: of no_start_pose, those further than start_pose_outlier_m from their neighbours' median
   int transit_revolutions = 0;  // stations shorter than min_station_revolutions
   int hits_skipped = 0;
   std::vector<std::string> warnings;  // file:line: what (first 50)
