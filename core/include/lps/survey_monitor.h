@@ -65,7 +65,13 @@ struct MonitoringOptions {
   // Default report: the poses are unchanged by monitoring unless asked.
   enum class Action { kExclude, kReport };
   Action action = Action::kReport;
-  double window_s = 5.0;       // residual sums over this long (a whole number of blocks)
+  // Residual sums over this long (a whole number of blocks). 10 s, the
+  // time a move must be flagged in: the test over the onset span then has
+  // every block since the move when the time is up. Against 5 s it adds the
+  // moves of far receivers seen only over longer spans (reference layout,
+  // receivers 1 and 6, 0.5 mm: 9 of 20 flagged within 10 s against 6 of 20;
+  // noise-free, 120 of 200 directions against 90) and changes nothing else.
+  double window_s = 10.0;
   double block_s = 1.0;        // the test runs at the end of each block
   // Per test (one receiver, one block) probability of flagging a receiver
   // that has not moved, under the model (independent Gaussian noise of the
