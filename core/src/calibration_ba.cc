@@ -758,8 +758,8 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   // geometrically; what is still to go, z_last * rate / (1 - rate), must be
   // below refit_tolerance_sigma. At most max_twist_refits.
   double z_prev = -1;
-  std::string refit_state;
-  for (int k = 0; k < std::max(refits, moving ? opt.max_twist_refits : 0) && summary.IsSolutionUsable(); ++k) {
+  const int max_refits = refits == 0 ? 0 : std::max(refits, opt.max_twist_refits);  // twist_refits 0: none
+  for (int k = 0; k < max_refits && summary.IsSolutionUsable(); ++k) {
     std::vector<Pose> poses(in.blocks.size());
     std::vector<double> ts(in.blocks.size());
     for (size_t b = 0; b < in.blocks.size(); ++b) {
@@ -784,11 +784,10 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
       res.refit_rate = rate;
       res.refit_to_go_sigma = rate < 1 ? z * rate / (1 - rate) : std::numeric_limits<double>::infinity();
       res.refit_last_sigma = z;
-      refit_state = "refit " + std::to_string(k + 1) + " moved the calibration " + Fmt("%.3f", z) + " sigma, " +
-                    Fmt("%.2f", rate) + " x the refit before: about " +
-                    (std::isfinite(res.refit_to_go_sigma) ? Fmt("%.2f", res.refit_to_go_sigma) : std::string("unbounded")) +
-                    " sigma still to go";
-      progress("  " + refit_state);
+      progress("  refit " + std::to_string(k + 1) + " moved the calibration " + Fmt("%.3f", z) + " sigma, " +
+               Fmt("%.2f", rate) + " x the refit before: about " +
+               (std::isfinite(res.refit_to_go_sigma) ? Fmt("%.2f", res.refit_to_go_sigma) : std::string("unbounded")) +
+               " sigma still to go");
       if (k + 1 >= refits && res.refit_to_go_sigma <= opt.refit_tolerance_sigma) break;
     }
     z_prev = z;
@@ -1349,12 +1348,23 @@ bool PrepareRecording(const std::vector<TimedRevolution>& revs, const Config& cf
     // on some seeds; on others the kept revolutions' hits sat far from any
     // pose and made the motion refits oscillate by several sigma: residual
     // RMS 7-16 sigma through 12 refits, calibration drive seed 3.)
+    // The neighbourhood is symmetric (+-h, h <= 5, the revolution itself
+    // included: an odd count whose median is the revolution's own position
+    // on a straight stretch, at any speed). It used to be the 10 neighbours
+    // without it, whose median is the next revolution's position: at 1 m/s
+    // (33 mm per revolution) that screened out every revolution, and at
+    // 0.35 m/s it took 12 of the 20 mm. Within 2 of either end of the
+    // recording the +-5 neighbours as before.
     std::vector<Rev> good;
     for (size_t k = 0; k < ok.size(); ++k) {
       Vec3 med = ok[k].res.pose.T;
       std::vector<double> v[3];
-      for (size_t i = k >= 5 ? k - 5 : 0; i < std::min(ok.size(), k + 6); ++i)
-        if (i != k && std::llabs(ok[i].t0 - ok[k].t0) < 500000000LL)
+      const size_t h = std::min<size_t>({5, k, ok.size() - 1 - k});
+      const bool symmetric = h >= 2;
+      const size_t lo = symmetric ? k - h : (k >= 5 ? k - 5 : 0);
+      const size_t hi = symmetric ? k + h + 1 : std::min(ok.size(), k + 6);
+      for (size_t i = lo; i < hi; ++i)
+        if ((symmetric || i != k) && std::llabs(ok[i].t0 - ok[k].t0) < 500000000LL)
           for (int a = 0; a < 3; ++a) v[a].push_back(ok[i].res.pose.T[a]);
       if (v[0].size() >= 4) {
         for (int a = 0; a < 3; ++a) {
