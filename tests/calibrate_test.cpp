@@ -279,6 +279,38 @@ TEST(Calibrate, MotionRefitsThatDoNotSettleAreNotConverged) {
               r.res.refit_last_sigma, r.res.refit_rate, r.res.refit_to_go_sigma);
 }
 
+// The starting-pose screen compares each revolution with the median of its
+// neighbours and itself: at 1 m/s (33 mm per revolution, more than the
+// 20 mm screen) the neighbours' median alone was the next revolution's
+// position and every revolution was screened out.
+TEST(Calibrate, FastDriveKeepsItsStartingPoses) {
+  calib::SimRecordingOptions so;
+  so.path = calib::SimRecordingOptions::Path::kTrajectory;
+  CircleWeave path;
+  path.speed = 1.0;
+  so.trajectory = path;
+  so.revolutions = 150;
+  so.seed = 5;
+  const Config& truth = test::ReferenceConfig();
+  const auto revs = calib::SimulateRecording(truth.transmitters[0].calib, truth.landmarks, so);
+  calib::Perturbation pert;
+  pert.seed = 5;
+  const Config start = calib::PerturbedConfig(truth, kHeld, pert);
+  calib::RecordingOptions ro;
+  ro.motion = calib::RecordingOptions::Motion::kMoving;
+  calib::CalibrationInput in;
+  calib::RecordingSummary rs;
+  std::string err;
+  ASSERT_TRUE(calib::PrepareRecording(revs, start, test::Plugins(), ro, "fast.csv", &in, &rs, &err)) << err;
+  std::printf("1 m/s: %d of %d revolutions used, %d screened\n", rs.revolutions_used, rs.revolutions_read,
+              rs.start_pose_outliers);
+  // Left out: 2 at each end (one-sided neighbours, 3 revolutions' travel
+  // off) and the odd wrong chain pose (seed 5: 3, 37-43 mm off). Before the
+  // fix: all 150.
+  EXPECT_GE(rs.revolutions_used, 135);
+  EXPECT_LE(rs.start_pose_outliers, 10);
+}
+
 // Sigma honesty: the landmark NEES (3 dof each) averaged over seeds and the
 // three estimated landmarks, planes estimated too.
 TEST(Calibrate, LandmarkSigmaIsHonest) {
