@@ -42,6 +42,14 @@ CalRun Calibrate(const calib::SimRecordingOptions& so, const calib::Perturbation
   return r;
 }
 
+// A moving recording prepared with the reference plugins.
+bool PrepareMoving(const std::vector<TimedRevolution>& revs, const Config& start, const std::string& name,
+                   calib::CalibrationInput* in, calib::RecordingSummary* rs, std::string* err) {
+  calib::RecordingOptions ro;
+  ro.motion = calib::RecordingOptions::Motion::kMoving;
+  return calib::PrepareRecording(revs, start, test::Plugins(), ro, name, in, rs, err);
+}
+
 double NormalAngle(const Plane& a, const Plane& b) { return std::atan2(a.n.cross(b.n).norm(), a.n.dot(b.n)); }
 
 // A drive of `revolutions` along DrivePath (pitch and roll +-tilt), seed
@@ -296,12 +304,10 @@ TEST(Calibrate, FastDriveKeepsItsStartingPoses) {
   calib::Perturbation pert;
   pert.seed = 5;
   const Config start = calib::PerturbedConfig(truth, kHeld, pert);
-  calib::RecordingOptions ro;
-  ro.motion = calib::RecordingOptions::Motion::kMoving;
   calib::CalibrationInput in;
   calib::RecordingSummary rs;
   std::string err;
-  ASSERT_TRUE(calib::PrepareRecording(revs, start, test::Plugins(), ro, "fast.csv", &in, &rs, &err)) << err;
+  ASSERT_TRUE(PrepareMoving(revs, start, "fast.csv", &in, &rs, &err)) << err;
   std::printf("1 m/s: %d of %d revolutions used, %d screened\n", rs.revolutions_used, rs.revolutions_read,
               rs.start_pose_outliers);
   // Left out: 2 at each end (one-sided neighbours, 3 revolutions' travel
@@ -563,12 +569,10 @@ TEST(CalibrateNewReceiver, LocatedFromATwoMinuteDrive) {
   so.seed = 21;
   const auto revs = calib::SimulateRecording(truth.transmitters[0].calib, truth.landmarks, so);
   const Config start = WithUnknown(truth, 5);
-  calib::RecordingOptions ro;
-  ro.motion = calib::RecordingOptions::Motion::kMoving;
   calib::CalibrationInput in;
   calib::RecordingSummary rs;
   std::string err;
-  ASSERT_TRUE(calib::PrepareRecording(revs, start, test::Plugins(), ro, "drive.csv", &in, &rs, &err)) << err;
+  ASSERT_TRUE(PrepareMoving(revs, start, "drive.csv", &in, &rs, &err)) << err;
   ASSERT_EQ(in.located, std::vector<int>{5});
   const Vec3 t5 = truth.landmarks.Find(5)->p;
   const Vec3 tri = in.landmarks.Find(5)->p;
