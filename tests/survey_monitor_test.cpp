@@ -9,6 +9,9 @@
 
 #include <lps/calibration_ba.h>
 #include <lps/survey_monitor.h>
+#include <Eigen/Eigenvalues>
+#include <lps/simulator.h>
+#include <lps/model.h>
 
 #include <cmath>
 #include <cstdio>
@@ -433,6 +436,118 @@ TEST(SurveyMonitorMeasure, DISABLED_PerReceiverDetection) {
                   layout == 0 ? "reference" : "room", l.id, right, cases.c_str(), listed, wrong.c_str(), none, ambiguous,
                   latest, cos_flagged / std::max(1, static_cast<int>(seeds) - none), cos_none / std::max(1, none));
     }
+  }
+}
+
+// A measurement, not a test (no assertions): how much a motion prior could
+// add to survey monitoring. Noise-free information A (3x3) about a receiver's
+// move over the 10 s after it, from every hit of the drive's revolutions at
+// their true poses (docs/calibration.md, "Survey monitoring"), with the pose
+// taken as
+//   free per revolution (what SurveyMonitor does: the projection),
+//   smooth: a pose offset that is a polynomial in time of degree d over each
+//     block of B revolutions (a motion prior stiffer than the tracker's when
+//     B is long; 1 s blocks, cubic, and the whole 10 s, cubic),
+//   known (no nuisance: an upper bound nothing reaches).
+// For each, of 100 random directions of a 0.5 mm move, how many have the
+// non-centrality d^T A d above the monitor's threshold (window 10 s,
+// false_alarm 1e-9). LPS_MEASURE_MOVE_MM sets the move.
+TEST(SurveyMonitorMeasure, DISABLED_InformationWithASmoothPose) {
+  const Config cfg = WithMonitoring(MonitoringOptions::Action::kReport);
+  const TransmitterCalibration& cal = cfg.transmitters.at(0).calib;
+  SurveyMonitor mon(cfg.monitoring, cal, cfg.landmarks);
+  const double threshold = mon.threshold(3);
+  const char* mm = std::getenv("LPS_MEASURE_MOVE_MM");
+  const double move_m = (mm ? std::atof(mm) : 0.5) * 1e-3;
+  SimOptions so;
+  so.sigma = 0;
+  Simulator sim(cal, cfg.landmarks, so);
+  const double period = cal.PeriodSeconds();
+  const int64_t period_ns = static_cast<int64_t>(std::llround(PeriodNs(cal.omega)));
+  const int n_rev = static_cast<int>(std::lround(10.0 / period));
+  struct Rev {
+    Pose pose;
+    double t = 0;
+    std::vector<int> ids;
+  };
+  std::vector<Rev> revs;
+  for (int k = 0; k < n_rev; ++k) {
+    const double t = 20.0 + k * period;
+    const SimRevolution rv = sim.Revolution(k, k * period_ns, [&](double dt) { return calib::DrivePath(t + dt); });
+    Rev r;
+    r.pose = rv.truth;
+    r.t = t;
+    for (const auto& h : rv.hits) r.ids.push_back(h.receiver_id);
+    revs.push_back(r);
+  }
+  std::printf("threshold %.1f (3 dof), %d revolutions over 10 s, move %.2f mm\n", threshold, n_rev, 1e3 * move_m);
+  for (int id : {1, 2, 3, 4, 5, 6}) {
+    // Per revolution: H (pose, 6 columns) and J (receiver id's landmark), in units of sigma.
+    auto rows = [&](const Rev& r, Eigen::MatrixXd* H, Eigen::MatrixXd* J) {
+      const int m = static_cast<int>(r.ids.size());
+      H->setZero(2 * m, 6);
+      J->setZero(2 * m, 3);
+      for (int q = 0; q < m; ++q) {
+        const Eigen::Matrix<double, 2, 6> Jp = HitAngleJacobian(cal, r.pose, cfg.landmarks.Find(r.ids[q])->p) / cal.sigma;
+        H->middleRows<2>(2 * q) = Jp;
+        if (r.ids[q] == id) J->middleRows<2>(2 * q) = -Jp.leftCols<3>();  // dP_b/dL = C^T = -dP_b/ddp
+      }
+    };
+    auto smooth = [&](int block, int degree) {
+      Mat3 A = Mat3::Zero();
+      for (int b0 = 0; b0 < n_rev; b0 += block) {
+        const int b1 = std::min(n_rev, b0 + block);
+        const int np = 6 * (degree + 1);
+        Eigen::MatrixXd N = Eigen::MatrixXd::Zero(np, np), C = Eigen::MatrixXd::Zero(np, 3);
+        Mat3 D = Mat3::Zero();
+        const double mid = 0.5 * (revs[b0].t + revs[b1 - 1].t), half = std::max(1e-9, 0.5 * (revs[b1 - 1].t - revs[b0].t));
+        for (int i = b0; i < b1; ++i) {
+          Eigen::MatrixXd H, J;
+          rows(revs[i], &H, &J);
+          const double tau = (revs[i].t - mid) / half;
+          Eigen::VectorXd phi(degree + 1);
+          for (int j = 0; j <= degree; ++j) phi(j) = std::pow(tau, j);
+          const Eigen::MatrixXd HH = H.transpose() * H, HJ = H.transpose() * J;
+          for (int a = 0; a <= degree; ++a) {
+            C.middleRows<6>(6 * a) += phi(a) * HJ;
+            for (int c = 0; c <= degree; ++c) N.block<6, 6>(6 * a, 6 * c) += phi(a) * phi(c) * HH;
+          }
+          D += J.transpose() * J;
+        }
+        A += D - C.transpose() * N.ldlt().solve(C);
+      }
+      return A;
+    };
+    Mat3 free = Mat3::Zero(), known = Mat3::Zero();
+    for (const Rev& r : revs) {
+      Eigen::MatrixXd H, J;
+      rows(r, &H, &J);
+      const Eigen::MatrixXd HH = H.transpose() * H;
+      free += J.transpose() * J - (H.transpose() * J).transpose() * HH.ldlt().solve(H.transpose() * J);
+      known += J.transpose() * J;
+    }
+    const Mat3 block1 = smooth(static_cast<int>(std::lround(1.0 / period)), 3), whole = smooth(n_rev, 3);
+    auto count = [&](const Mat3& A) {
+      int over = 0;
+      for (uint64_t seed = 1; seed <= 100; ++seed) {
+        std::mt19937_64 rng(seed * 31 + static_cast<uint64_t>(id));
+        std::normal_distribution<double> g(0, 1);
+        const Vec3 d = move_m * Vec3(g(rng), g(rng), g(rng)).normalized();
+        over += d.dot(A * d) > threshold;
+      }
+      return over;
+    };
+    auto eig = [&](const Mat3& A) {
+      Eigen::SelfAdjointEigenSolver<Mat3> es(A);
+      const Vec3 e = es.eigenvalues().cwiseMax(0) * move_m * move_m;
+      char b[96];
+      std::snprintf(b, sizeof b, "T along its axes %.0f/%.0f/%.0f", e(0), e(1), e(2));
+      return std::string(b);
+    };
+    std::printf("receiver %d: of 100 directions over the threshold: free pose %d (%s); smooth, cubic per 1 s %d (%s); "
+                "cubic over 10 s %d (%s); known pose %d (%s)\n",
+                id, count(free), eig(free).c_str(), count(block1), eig(block1).c_str(), count(whole),
+                eig(whole).c_str(), count(known), eig(known).c_str());
   }
 }
 
