@@ -20,7 +20,6 @@
 #include <memory>
 #include <set>
 #include <sstream>
-#include <tuple>
 
 namespace lps::calib {
 
@@ -986,7 +985,7 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
     res.message = Fmt("%.1f", 100 * out_frac) + " % of the plane hits of " + src + " are outliers at the solution (" +
                   std::to_string(res.outliers.size()) + " beyond " + Fmt("%.1f", opt.outlier_threshold) +
                   " sigma), more than max_outlier_fraction " + Fmt("%.2f", opt.max_outlier_fraction) + ": " +
-                  model_hint + "; the estimates are not written";
+                  model_hint + "; the estimates are not to be used";
     return res;
   }
   if (res.chi2_per_dof > opt.max_chi2_per_dof) {
@@ -996,7 +995,7 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
                   Fmt("%.2f", opt.max_chi2_per_dof) + " (the residuals are " +
                   Fmt("%.2f", std::sqrt(res.chi2_per_dof)) + " x the configured sigma " +
                   Fmt("%.2f", in.calib.sigma / kArcsec) + " arcsec): " + model_hint +
-                  "; the sigma would be optimistic, the estimates are not written";
+                  "; the sigma would be optimistic: the estimates are not to be used";
     return res;
   }
   // The motion refits must have settled (see the refit loop): where the
