@@ -1,13 +1,20 @@
 add_library(lps_core SHARED
+  src/cflog.cc
   src/config.cc
   src/csv.cc
+  src/lh2_input.cc
+  src/lh2_sim.cc
+  src/lighthouse.cc
   src/alignment.cc
+  src/body_pose_csv.cc
+  src/body_tracker.cc
   src/model.cc
   src/motion_scenarios.cc
   src/p3p.cc
   src/pipeline.cc
   src/plugin_host.cc
   src/simulator.cc
+  src/site.cc
   src/solver.cc
   src/solver_options.cc
   src/status.cc
@@ -31,7 +38,8 @@ install(DIRECTORY include/lps DESTINATION include)
 
 # Offline self-calibration (lps_calibrate, issue 17): Ceres bundle adjustment; not part of lps::core.
 find_package(nlohmann_json 3 REQUIRED)
-add_library(lps_calibration STATIC src/calibration_ba.cc src/calibration_report.cc src/calibration_sim.cc)
+add_library(lps_calibration STATIC src/calibration_ba.cc src/calibration_report.cc src/calibration_sim.cc
+            src/station_calibration.cc)
 target_link_libraries(lps_calibration PUBLIC lps::core Ceres::ceres PRIVATE lps::warnings nlohmann_json::nlohmann_json yaml-cpp)
 
 add_subdirectory(tools)

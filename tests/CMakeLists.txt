@@ -2,7 +2,7 @@
 # Areas keep their registrations in their own fragment files.
 include(${CMAKE_CURRENT_SOURCE_DIR}/core_tests.cmake)
 foreach(fragment solvers_tests ml_tests bearing_tests node_tests bench_tests plugin_boundary_tests packaging_tests
-                 ros2_tests interop_tests security_tests)
+                 ros2_tests interop_tests security_tests lighthouse_tests)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${fragment}.cmake)
     include(${CMAKE_CURRENT_SOURCE_DIR}/${fragment}.cmake)
   endif()

@@ -1,4 +1,5 @@
 #include <lps/calibration_ba.h>
+#include <lps/hit_model.h>
 #include <lps/model.h>
 #include <lps/pipeline.h>
 #include <lps/plugin_host.h>
@@ -66,34 +67,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-template <typename T>
-double Scalar(const T& x) {
-  if constexpr (std::is_same_v<T, double>)
-    return x;
-  else
-    return x.a;
-}
-
-// The hit angle of docs/model.md for a plane (n, d) of any scalar type,
-// continued linearly beyond the fan's reach (as ml_refine does) so that a
-// start near the edge evaluates.
-constexpr double kEdge = 1.0 - 1e-9;
-template <typename T>
-T HitAngleAny(const T* n, const T& d, const Eigen::Matrix<T, 3, 1>& p) {
-  using std::acos;
-  using std::atan2;
-  using std::sqrt;
-  const T A = n[0] * p.x() + n[1] * p.y();
-  const T B = n[0] * p.y() - n[1] * p.x();
-  const T rho = sqrt(A * A + B * B);
-  const T w = -(n[2] * p.z() + d) / rho;
-  if (w > T(-kEdge) && w < T(kEdge)) return atan2(B, A) - acos(w);
-  static const double acos_edge[2] = {std::acos(kEdge), std::acos(-kEdge)};
-  static const double slope = 1.0 / std::sqrt(1.0 - kEdge * kEdge);
-  const bool pos = Scalar(w) > 0;
-  return atan2(B, A) - (T(acos_edge[pos ? 0 : 1]) - (w - T(pos ? kEdge : -kEdge)) * T(slope));
-}
-
 // Residuals of one receiver's two hits. Parameters: pose block (quaternion
 // x y z w of C, then T), landmark (N), plane 1 (b', c) on the unit circle,
 // plane 2 normal, plane 2 offset.
@@ -115,11 +88,11 @@ struct HitResidual {
       const V3 y = l - t - vdt[m].cast<T>();
       const V3 y2 = R[m].cast<T>() * y;
       const V3 pb = q.conjugate() * y2;
-      const T th = m == 0 ? HitAngleAny(n1, T(d1), pb) : HitAngleAny(n2, d2[0], pb);
-      T r = T(theta[m]) - th;
-      const double a = Scalar(r);
-      r += T(WrapPi(a) - a);
-      res[m] = r * T(inv_sigma);
+      // The hit angle continued beyond the fan's reach (lps/hit_model.h), so
+      // that a start or a trial step near the edge of reach evaluates.
+      const T th = m == 0 ? HitAngleExtended(n1, T(d1), pb.x(), pb.y(), pb.z())
+                          : HitAngleExtended(n2, d2[0], pb.x(), pb.y(), pb.z());
+      res[m] = WrapResidual(T(theta[m]) - th) * T(inv_sigma);
     }
     return true;
   }

@@ -1,6 +1,8 @@
 #include <lps/config.h>
 #include <lps/types.h>
 
+#include "yaml_fields.h"
+
 #include <unistd.h>
 
 #include <cmath>
@@ -31,77 +33,9 @@ std::string Canonical(YAML::Node n) {
 
 namespace fs = std::filesystem;
 
-class Parser {
+class Parser : public YamlFields {
  public:
-  explicit Parser(std::string file) : file_(std::move(file)) {}
-
-  [[noreturn]] void Fail(const YAML::Node& n, const std::string& field, const std::string& what) const {
-    std::ostringstream os;
-    os << file_;
-    if (n.IsDefined() && n.Mark().line >= 0) os << ":" << n.Mark().line + 1;
-    os << ": " << field << ": " << what;
-    throw ConfigError(os.str());
-  }
-
-  // A mapping key as a string: keys must be plain scalars (a map, list or
-  // null as a key is an error naming where, not a YAML exception).
-  std::string Key(const YAML::Node& k, const std::string& field) const {
-    if (!k.IsScalar()) Fail(k, field.empty() ? std::string("(top level)") : field, "keys must be plain strings");
-    return k.Scalar();
-  }
-
-  void CheckKeys(const YAML::Node& map, const std::string& field, const std::set<std::string>& allowed) const {
-    if (!map.IsMap()) Fail(map, field.empty() ? std::string("(top level)") : field, "expected a mapping");
-    for (const auto& kv : map) {
-      const std::string k = Key(kv.first, field);
-      if (!allowed.count(k)) {
-        std::string list;
-        for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
-        Fail(kv.first, field.empty() ? k : field + "." + k, "unknown key (allowed: " + list + ")");
-      }
-    }
-  }
-
-  YAML::Node Required(const YAML::Node& map, const std::string& key, const std::string& field) const {
-    YAML::Node n = map[key];
-    if (!n.IsDefined() || n.IsNull()) Fail(map, field + "." + key, "missing field");
-    return n;
-  }
-
-  double Double(const YAML::Node& n, const std::string& field) const {
-    if (!n.IsScalar()) Fail(n, field, "expected a number");
-    try {
-      const double d = n.as<double>();
-      if (!std::isfinite(d)) Fail(n, field, "not a finite number");
-      return d;
-    } catch (const YAML::BadConversion&) {
-      Fail(n, field, "expected a number, got '" + n.Scalar() + "'");
-    }
-  }
-
-  int Int(const YAML::Node& n, const std::string& field) const {
-    if (!n.IsScalar()) Fail(n, field, "expected an integer");
-    try {
-      return n.as<int>();
-    } catch (const YAML::BadConversion&) {
-      Fail(n, field, "expected an integer, got '" + n.Scalar() + "'");
-    }
-  }
-
-  bool Bool(const YAML::Node& n, const std::string& field) const {
-    if (!n.IsScalar()) Fail(n, field, "expected true or false");
-    try {
-      return n.as<bool>();
-    } catch (const YAML::BadConversion&) {
-      Fail(n, field, "expected true or false, got '" + n.Scalar() + "'");
-    }
-  }
-
-  std::string String(const YAML::Node& n, const std::string& field) const {
-    if (!n.IsScalar()) Fail(n, field, "expected a string");
-    return n.Scalar();
-  }
-
+  using YamlFields::YamlFields;
   Plane ParsePlane(const YAML::Node& n, const std::string& field) const {
     // sigma_normal_arcsec, sigma_d_mm: the calibration's 1-sigma (written by
     // lps_calibrate; informational, the solvers do not use them).
@@ -409,8 +343,6 @@ class Parser {
     return cfg;
   }
 
- private:
-  std::string file_;
 };
 
 }  // namespace

@@ -9,6 +9,7 @@
 // convergence, motion refits that did not settle, residuals the noise does
 // not explain: the message says what is missing; the report and JSON are
 // still written, the configuration not); 2 bad input or usage.
+#include "calibrate_stations.h"
 #include "tool_util.h"
 
 #include <lps/calibration_ba.h>
@@ -115,7 +116,34 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   app.add_option("--plugin-dir", plugin_dir, "solver plugin directory (starting poses)");
   app.add_flag("--quiet,-q", quiet, "no progress on the terminal");
+  std::string input_format = "timing";
+  lps::tools::StationCalibrateArgs sta;
+  app.add_option("--input-format", input_format,
+                 "timing (a timing CSV; default) or cflog (Crazyflie logs of a body moved through a site of fixed "
+                 "transmitters: calibrates the transmitters' poses, docs/bodies.md)")
+      ->check(CLI::IsMember({"timing", "cflog"}));
+  app.add_option("--more-input", sta.inputs, "cflog: further logs of the same site (repeatable)");
+  app.add_option("--body", sta.body, "cflog: the recorded body (default: the site's only body)");
+  app.add_option("--reference", sta.options.reference_transmitter,
+                 "cflog: the transmitter held as the frame (default: the first configured)");
+  app.add_flag("--factory-terms", sta.options.estimate_factory_terms,
+               "cflog: also estimate each sweep's phase, tilt, gibmag and gibphase");
+  app.add_flag("--no-covariance", [&](int64_t) { sta.options.compute_covariance = false; },
+               "cflog: skip the transmitters' pose covariance");
+  app.add_flag("--no-gyro", sta.no_gyro, "cflog: leave the logs' gyro out");
   CLI11_PARSE(app, argc, argv);
+  if (input_format == "cflog") {
+    if (config.empty()) {
+      std::fprintf(stderr, "error: --input-format cflog needs --config (a site of fixed transmitters)\n");
+      return 2;
+    }
+    sta.config = config;
+    sta.inputs.insert(sta.inputs.begin(), input);
+    sta.out_config = out_config;
+    sta.quiet = quiet;
+    sta.options.num_threads = threads;
+    return lps::tools::CalibrateStationsTool(sta);
+  }
   std::string command;
   for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(i ? argv[i] : "lps_calibrate");
 

@@ -2,6 +2,7 @@
 // with the transmitter's chain (or --solver), writes a pose CSV. Malformed
 // rows are reported with their line number and skipped; the run goes on and
 // ends with a count. With --truth it prints errors against truth.
+#include "solve_cflog.h"
 #include "tool_util.h"
 
 #include <lps/csv.h>
@@ -33,6 +34,8 @@ int main(int argc, char** argv) {
   std::string config, input, output, solver, plugin_dir, truth_path, estimator, gyro_path;
   int gyro_tx = -1;
   bool list = false, quiet = false;
+  std::string input_format = "timing";
+  lps::tools::CflogSolveArgs cf;
   app.add_option("--config", config, "configuration YAML (default: the reference configuration)");
   app.add_option("--input,-i", input, "timing CSV");
   app.add_option("--output,-o", output, "pose CSV to write");
@@ -43,9 +46,28 @@ int main(int argc, char** argv) {
   app.add_option("--truth", truth_path, "truth CSV: print errors against it");
   app.add_option("--gyro", gyro_path, "gyro CSV t_ns,wx,wy,wz (hub clock, body frame, rad/s): angular-rate input of the tracker");
   app.add_option("--gyro-transmitter", gyro_tx, "transmitter the gyro is mounted on (default: the first configured)");
+  app.add_option("--input-format", input_format,
+                 "timing (a timing CSV; the default) or cflog (a Crazyflie uSD log, with a site configuration of "
+                 "fixed transmitters and bodies: docs/bodies.md)")
+      ->check(CLI::IsMember({"timing", "cflog"}));
+  app.add_option("--body", cf.body, "cflog: the body the log's sensors belong to (default: the site's only body)");
+  app.add_flag("--corrected-angles", cf.corrected,
+               "cflog: use the firmware's corrected angles (with use_factory_terms: false in the site)");
+  app.add_flag("--no-gyro", cf.no_gyro, "cflog: leave the log's gyro out");
   app.add_flag("--list-solvers", list, "list the available solvers and exit");
   app.add_flag("--quiet,-q", quiet, "print only the summary");
   CLI11_PARSE(app, argc, argv);
+  if (input_format == "cflog") {
+    if (config.empty() || input.empty() || output.empty()) {
+      std::cerr << "error: --input-format cflog needs --config (a site), --input and --output\n";
+      return 2;
+    }
+    cf.config = config;
+    cf.input = input;
+    cf.output = output;
+    cf.quiet = quiet;
+    return lps::tools::SolveCflog(cf);
+  }
 
   lps::Config cfg;
   if (!lps::tools::LoadConfigOrReport(config, &cfg)) return 2;

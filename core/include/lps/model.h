@@ -3,6 +3,7 @@
 #pragma once
 
 #include <lps/calibration.h>
+#include <lps/hit_model.h>
 #include <lps/types.h>
 
 #include <algorithm>
@@ -17,21 +18,19 @@ namespace lps {
 // theta = psi - acos(-(c z + d) / rho), wrapped to [0, 2pi).
 // Returns false when |c z + d| >= rho (out of the fan's reach).
 // Templated so Ceres can differentiate it; for Jets the result is not wrapped
-// (callers wrap the residual).
+// (callers wrap the residual). The terms are those of lps/hit_model.h
+// (HitAngleTerms); HitAngleExtended there is the same angle continued beyond
+// the reach for iterative solvers.
 template <typename T>
 bool HitAngleT(const Plane& pl, const T& x, const T& y, const T& z, T* theta) {
   using std::acos;
   using std::atan2;
-  using std::sqrt;
-  const T A = pl.n.x() * x + pl.n.y() * y;
-  const T B = pl.n.x() * y - pl.n.y() * x;
-  const T rho = sqrt(A * A + B * B);
-  const T w = -(pl.n.z() * z + pl.d) / rho;
-  if (!(w > T(-1.0) && w < T(1.0))) {
-    *theta = atan2(B, A);
+  const HitTerms<T> h = HitAngleTerms(pl.n.data(), pl.d, x, y, z);
+  if (!(h.w > T(-1.0) && h.w < T(1.0))) {
+    *theta = atan2(h.B, h.A);
     return false;
   }
-  *theta = atan2(B, A) - acos(w);
+  *theta = atan2(h.B, h.A) - acos(h.w);
   return true;
 }
 
@@ -79,24 +78,8 @@ bool BodyLineFromAngles(const TransmitterCalibration& cal, double theta1, double
 bool BodyLineFromAnglesMoving(const TransmitterCalibration& cal, double theta1, double theta2, double omega,
                               double spin_rate, const Vec3& v_body, BodyLine* line);
 
-// Gradient of the (unwrapped) hit angle with respect to the body point.
-// With theta = psi - acos(w) (HitAngleT), psi the azimuth of p_body minus that
-// of n, w = -k / rho, k = n_z z + d, rho = |n_xy| |p_xy|:
-//   d psi      = (-y, x, 0) / |p_xy|^2            (the same for both planes)
-//   -d acos(w) = [(0, 0, -n_z) + k (x, y, 0) / |p_xy|^2] / sqrt(rho^2 - k^2)
-// using rho sqrt(1 - w^2) = sqrt(rho^2 - k^2): one square root and two
-// divisions. Out of reach (|w| >= 1) the root is clamped at 1e-150 rho, as
-// sqrt(max(1e-300, 1 - w^2)) would. On the spin axis (p_xy = 0) it is not finite.
-inline Eigen::RowVector3d HitAngleGradient(const Plane& pl, const Vec3& p_body) {
-  const double x = p_body.x(), y = p_body.y();
-  const double q2 = x * x + y * y;
-  const double k = pl.n.z() * p_body.z() + pl.d;
-  const double rho2 = (pl.n.x() * pl.n.x() + pl.n.y() * pl.n.y()) * q2;
-  const double f = 1.0 / std::sqrt(std::max(1e-300 * rho2, rho2 - k * k));
-  const double iq = 1.0 / q2;
-  const double kfq = k * f * iq;
-  return Eigen::RowVector3d(-y * iq + kfq * x, x * iq + kfq * y, -pl.n.z() * f);
-}
+// HitAngleGradient (the gradient of HitAngleT with respect to the body
+// point): lps/hit_model.h.
 
 // Jacobian (2 x 6) of a receiver's two hit angles at nav point `landmark`
 // with respect to the pose perturbation (dx, dy, dz, rx, ry, rz) of docs/model.md

@@ -1,0 +1,139 @@
+// BodyTracker: one rigid body's pose and twist from the sweep angles of
+// fixed transmitters (lps/site.h, docs/bodies.md).
+//
+// State (error-state EKF, 12 dimensions) at the time of the last update:
+// position p (N), velocity v, orientation C (body to N; error as a left
+// perturbation about the N axes, C' = Exp([r]x) C, the covariance convention
+// of types.h) and angular rate w (N axes). Motion model: white acceleration
+// and white angular acceleration (densities q_accel, q_ang_accel).
+//
+// Each revolution of one transmitter is one update: every hit at its own
+// instant t_h, at the pose
+//   P_sensor(t_h) = Exp([w dt]x) C s + p + v dt,   dt = t_h - t_update,
+// seen in the transmitter's frame q = C_tx^T (P - T_tx), predicted by
+// lh2::RawAngle. Hits are gated one by one (chi^2, 1 dof) against the
+// predicted innovation; the update is an iterated EKF (Gauss-Newton on the
+// prior and the accepted hits). A gyro sample is an update of the body-frame
+// rate C^T w.
+//
+// A track starts when revolutions of at least two transmitters arrive
+// within init_window_s: each sensor seen by two of them is triangulated,
+// the body frame fitted to those points (Kabsch), and the pose refined on
+// every hit of the window (maximum likelihood, static). Its prior covariance
+// covers the motion during the window. One transmitter alone keeps a track
+// going but cannot start one; it determines the range to a small body
+// poorly, and the covariance says so: a pose is OK only while its largest
+// position 1-sigma is at most max_position_sigma_m, else
+// DEGENERATE_GEOMETRY with the sigma in the message.
+//
+// Never throws; no allocation per update after the first revolutions.
+#pragma once
+
+#include <lps/site.h>
+#include <lps/status.h>
+#include <lps/types.h>
+
+#include <Eigen/Core>
+
+#include <string>
+#include <vector>
+
+namespace lps {
+
+// One sweep angle of one sensor, with the instant of the hit (seconds on
+// the receiver's clock).
+struct AngleHit {
+  int sensor = 0;
+  int sweep = 0;
+  double angle = 0;  // raw rotor angle (radians)
+  double t = 0;
+};
+
+// The hits of one revolution of one transmitter on one body.
+struct AngleRevolution {
+  int transmitter = 0;
+  double t = 0;  // the revolution's reference instant (seconds): the update's time
+  std::vector<AngleHit> hits;
+};
+
+// A gyro sample (IMU frame, rad/s) at time t.
+struct GyroSample {
+  double t = 0;
+  Vec3 rate = Vec3::Zero();
+};
+
+struct BodyEstimate {
+  double t = 0;
+  SolveStatus status = SolveStatus::INSUFFICIENT_RECEIVERS;
+  std::string message;
+  bool has_pose = false;  // a track runs: pose, twist and covariance are its state (OK or not)
+  Pose pose;      // body to N at t
+  Vec3 v = Vec3::Zero(), w = Vec3::Zero();
+  Mat6 cov = Mat6::Zero();  // (x, y, z, rx, ry, rz), types.h
+  int transmitter = 0;      // whose revolution this update was
+  int hits_used = 0;
+  int hits_rejected = 0;
+  double nis = 0;           // normalised innovation squared of the accepted hits at the prediction
+  double position_sigma_m = 0;  // largest position 1-sigma
+};
+
+struct BodyTrackerStats {
+  int64_t revolutions = 0, updates = 0, starts = 0, lost = 0, gyro_updates = 0;
+  int64_t hits_used = 0, hits_rejected = 0, hits_invalid = 0;
+};
+
+class BodyTracker {
+ public:
+  BodyTracker(const SiteConfig& site, const Body& body);
+
+  // Updates with one revolution (t not before the last update's) and returns
+  // the estimate at rev.t. A revolution of an unknown transmitter, or with
+  // hits of unknown sensors or sweeps, is INVALID_INPUT for those hits
+  // (counted in hits_invalid) and never disturbs the track.
+  BodyEstimate AddRevolution(const AngleRevolution& rev);
+  // A gyro sample: an update of the rate when a track runs and the body has an IMU.
+  void AddGyro(const GyroSample& g);
+
+  bool tracking() const { return tracking_; }
+  const BodyTrackerStats& stats() const { return stats_; }
+  void Reset();
+
+  // Predicted raw angle of a hit for a body at `pose` (the measurement model
+  // above at dt = 0), and whether the transmitter reaches that sensor.
+  static bool PredictAngle(const FixedTransmitter& tx, const Vec3& sensor_nav, int sweep, double* angle);
+
+ private:
+  using Vec12 = Eigen::Matrix<double, 12, 1>;
+  using Mat12 = Eigen::Matrix<double, 12, 12>;
+  struct State {
+    Vec3 p = Vec3::Zero(), v = Vec3::Zero(), w = Vec3::Zero();
+    Mat3 C = Mat3::Identity();
+  };
+
+  void Predict(double t);
+  bool TryStart(const AngleRevolution& rev, BodyEstimate* out);
+  bool Update(const AngleRevolution& rev, BodyEstimate* out);
+  void Fill(const AngleRevolution& rev, BodyEstimate* out) const;
+  // Residual and Jacobian (1 x 12) of one hit at the state x (time t_).
+  bool HitRow(const State& x, const FixedTransmitter& tx, const AngleHit& h, double* r, Eigen::Matrix<double, 1, 12>* H) const;
+  static State Plus(const State& x, const Vec12& d);
+
+  const SiteConfig* site_;
+  Body body_;
+  BodyTrackerOptions o_;
+  bool tracking_ = false;
+  double t_ = 0;
+  State x_;
+  Mat12 P_ = Mat12::Identity();
+  int bad_in_row_ = 0;
+  std::vector<AngleRevolution> window_;  // recent revolutions while no track runs
+  std::vector<int> accepted_;             // scratch
+  BodyTrackerStats stats_;
+};
+
+// The instant of a Lighthouse v2 hit: the revolution that produced the angle
+// ended `latency` before `t_log` (its log time), and sweep m passes angle
+// alpha at start + (sweep_phase[m] + alpha) / omega.
+double Lh2HitTime(const FixedTransmitter& tx, double t_log, double latency, int sweep, double angle);
+
+}  // namespace lps

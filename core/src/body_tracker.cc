@@ -1,0 +1,370 @@
+#include <lps/body_tracker.h>
+#include <lps/lighthouse.h>
+#include <lps/so3.h>
+#include <lps/tracker.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace lps {
+
+double Lh2HitTime(const FixedTransmitter& tx, double t_log, double latency, int sweep, double angle) {
+  const double phase = WrapTwoPi(tx.sweep_phase[sweep] + angle);
+  return t_log - latency - tx.period_s + phase / tx.Omega();
+}
+
+bool BodyTracker::PredictAngle(const FixedTransmitter& tx, const Vec3& sensor_nav, int sweep, double* angle) {
+  const Vec3 q = tx.pose.C.transpose() * (sensor_nav - tx.pose.T);
+  if (!lh2::InReach(q)) return false;
+  const lh2::SweepCalibration none;
+  *angle = lh2::RawAngle(q, sweep, tx.use_factory_terms ? tx.lh2.sweep[sweep] : none);
+  return true;
+}
+
+BodyTracker::BodyTracker(const SiteConfig& site, const Body& body) : site_(&site), body_(body), o_(site.tracker) {
+  window_.reserve(16);
+  accepted_.reserve(64);
+}
+
+void BodyTracker::Reset() {
+  tracking_ = false;
+  window_.clear();
+  bad_in_row_ = 0;
+}
+
+BodyTracker::State BodyTracker::Plus(const State& x, const Vec12& d) {
+  State y = x;
+  y.p += d.segment<3>(0);
+  y.v += d.segment<3>(3);
+  y.C = so3::Exp(d.segment<3>(6)) * x.C;
+  y.w += d.segment<3>(9);
+  return y;
+}
+
+void BodyTracker::Predict(double t) {
+  const double dt = t - t_;
+  if (!(dt > 0)) return;
+  x_.p += x_.v * dt;
+  x_.C = so3::Exp(x_.w * dt) * x_.C;
+  Mat12 F = Mat12::Identity();
+  F.block<3, 3>(0, 3) = dt * Mat3::Identity();
+  F.block<3, 3>(6, 9) = dt * so3::LeftJacobian(x_.w * dt);
+  Mat12 Q = Mat12::Zero();
+  const double a = dt * dt * dt / 3, b = dt * dt / 2;
+  for (int k = 0; k < 3; ++k) {
+    Q(k, k) = a * o_.q_accel;
+    Q(k, 3 + k) = Q(3 + k, k) = b * o_.q_accel;
+    Q(3 + k, 3 + k) = dt * o_.q_accel;
+    Q(6 + k, 6 + k) = a * o_.q_ang_accel;
+    Q(6 + k, 9 + k) = Q(9 + k, 6 + k) = b * o_.q_ang_accel;
+    Q(9 + k, 9 + k) = dt * o_.q_ang_accel;
+  }
+  P_ = F * P_ * F.transpose() + Q;
+  t_ = t;
+}
+
+bool BodyTracker::HitRow(const State& x, const FixedTransmitter& tx, const AngleHit& h, double* r,
+                         Eigen::Matrix<double, 1, 12>* H) const {
+  const double dt = h.t - t_;
+  const Mat3 Rdt = so3::Exp(x.w * dt);
+  const Vec3 cs = x.C * body_.sensors[h.sensor];
+  const Vec3 y = Rdt * cs;
+  const Vec3 P = y + x.p + x.v * dt;
+  const Vec3 q = tx.pose.C.transpose() * (P - tx.pose.T);
+  if (!(q.x() > 0) || !(std::hypot(q.x(), q.y()) > 1e-6)) return false;
+  const lh2::SweepCalibration none;
+  const lh2::SweepCalibration& c = tx.use_factory_terms ? tx.lh2.sweep[h.sweep] : none;
+  const double pred = lh2::RawAngle(q, h.sweep, c);
+  const Eigen::RowVector3d g = lh2::RawAngleGradient(q, h.sweep, c) * tx.pose.C.transpose();
+  *r = WrapPi(h.angle - pred);
+  H->segment<3>(0) = g;
+  H->segment<3>(3) = g * dt;
+  H->segment<3>(6) = -g * Rdt * so3::Hat(cs);
+  H->segment<3>(9) = -g * so3::Hat(y) * dt;
+  return std::isfinite(*r) && H->allFinite();
+}
+
+void BodyTracker::Fill(const AngleRevolution& rev, BodyEstimate* out) const {
+  out->t = rev.t;
+  out->transmitter = rev.transmitter;
+  out->has_pose = true;
+  out->pose.C = x_.C;
+  out->pose.T = x_.p;
+  out->v = x_.v;
+  out->w = x_.w;
+  out->cov.block<3, 3>(0, 0) = P_.block<3, 3>(0, 0);
+  out->cov.block<3, 3>(0, 3) = P_.block<3, 3>(0, 6);
+  out->cov.block<3, 3>(3, 0) = P_.block<3, 3>(6, 0);
+  out->cov.block<3, 3>(3, 3) = P_.block<3, 3>(6, 6);
+  const Eigen::SelfAdjointEigenSolver<Mat3> es(P_.block<3, 3>(0, 0), Eigen::EigenvaluesOnly);
+  out->position_sigma_m = std::sqrt(std::max(0.0, es.eigenvalues().maxCoeff()));
+}
+
+bool BodyTracker::Update(const AngleRevolution& rev, BodyEstimate* out) {
+  const FixedTransmitter* tx = site_->FindTransmitter(rev.transmitter);
+  Predict(rev.t);
+  const double gate = Tracker::ChiSquareQuantile(1, o_.gate_probability);
+  const int n = static_cast<int>(rev.hits.size());
+  Eigen::Matrix<double, 1, 12> H;
+  accepted_.clear();
+  double nis = 0;
+  for (int i = 0; i < n; ++i) {
+    double r;
+    if (!HitRow(x_, *tx, rev.hits[i], &r, &H)) continue;
+    const double S = (H * P_ * H.transpose())(0, 0) + tx->sigma_rad * tx->sigma_rad;
+    if (r * r / S > gate) continue;
+    nis += r * r / S;
+    accepted_.push_back(i);
+  }
+  const int used = static_cast<int>(accepted_.size());
+  out->hits_used = used;
+  out->hits_rejected = n - used;
+  out->nis = nis;
+  stats_.hits_rejected += n - used;
+  if (used < o_.min_hits) {
+    // Too little agrees with the track: no update, the covariance grows.
+    if (n >= o_.min_hits && used * 2 < n) ++bad_in_row_;
+    Fill(rev, out);
+    out->status = SolveStatus::NOT_CONVERGED;
+    out->message = "revolution not used: " + std::to_string(used) + " of " + std::to_string(n) + " hits agree with the track";
+    if (bad_in_row_ >= o_.lost_revolutions) {
+      ++stats_.lost;
+      tracking_ = false;
+      window_.clear();
+      out->message += "; track lost";
+    }
+    return false;
+  }
+  bad_in_row_ = 0;
+  stats_.hits_used += used;
+  // Iterated EKF: minimise |d|^2_{P^-1} + sum r_i(x_pred + d)^2 / sigma^2.
+  const State x0 = x_;
+  const Mat12 Pinv = P_.inverse();
+  Vec12 d = Vec12::Zero();
+  Mat12 A;
+  const double isig2 = 1.0 / (tx->sigma_rad * tx->sigma_rad);
+  for (int it = 0; it < o_.iterations; ++it) {
+    const State xi = Plus(x0, d);
+    A = Pinv;
+    Vec12 b = -Pinv * d;
+    for (int i : accepted_) {
+      double r;
+      if (!HitRow(xi, *tx, rev.hits[i], &r, &H)) continue;
+      A.noalias() += isig2 * H.transpose() * H;
+      b.noalias() += isig2 * H.transpose() * r;
+    }
+    const Vec12 step = A.ldlt().solve(b);
+    if (!step.allFinite()) break;
+    d += step;
+    if (step.norm() < 1e-10) break;
+  }
+  x_ = Plus(x0, d);
+  P_ = A.inverse();
+  P_ = 0.5 * (P_ + P_.transpose());
+  ++stats_.updates;
+  Fill(rev, out);
+  if (out->position_sigma_m <= o_.max_position_sigma_m) {
+    out->status = SolveStatus::OK;
+  } else {
+    out->status = SolveStatus::DEGENERATE_GEOMETRY;
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "weak geometry: position sigma %.1f mm > %.1f mm", 1e3 * out->position_sigma_m,
+                  1e3 * o_.max_position_sigma_m);
+    out->message = buf;
+  }
+  return true;
+}
+
+bool BodyTracker::TryStart(const AngleRevolution& rev, BodyEstimate* out) {
+  // Keep the revolutions of the last init_window_s.
+  window_.erase(std::remove_if(window_.begin(), window_.end(),
+                               [&](const AngleRevolution& w) { return rev.t - w.t > o_.init_window_s; }),
+                window_.end());
+  window_.push_back(rev);
+  // The latest revolution of each transmitter.
+  std::vector<const AngleRevolution*> latest;
+  for (auto it = window_.rbegin(); it != window_.rend(); ++it) {
+    bool have = false;
+    for (const auto* l : latest) have |= l->transmitter == it->transmitter;
+    if (!have) latest.push_back(&*it);
+  }
+  if (latest.size() < 2) return false;
+  // Rays of each sensor from each transmitter that saw both sweeps.
+  const int ns = static_cast<int>(body_.sensors.size());
+  std::vector<Vec3> sum(ns, Vec3::Zero());
+  std::vector<int> rays(ns, 0);
+  std::vector<Vec3> origin, dir;
+  std::vector<int> sensor_of;
+  for (const auto* r : latest) {
+    const FixedTransmitter* tx = site_->FindTransmitter(r->transmitter);
+    for (int s = 0; s < ns; ++s) {
+      double raw[2];
+      int have = 0;
+      for (const auto& h : r->hits)
+        if (h.sensor == s) {
+          raw[h.sweep] = h.angle;
+          have |= 1 << h.sweep;
+        }
+      if (have != 3) continue;
+      double ideal[2] = {raw[0], raw[1]};
+      if (tx->use_factory_terms) lh2::CorrectAngles(tx->lh2, raw, ideal, 50, 1e-12);
+      origin.push_back(tx->pose.T);
+      dir.push_back((tx->pose.C * lh2::DirectionFromIdeal(ideal[0], ideal[1])).normalized());
+      sensor_of.push_back(s);
+    }
+  }
+  // Triangulate each sensor (least squares over its rays).
+  std::vector<Vec3> body_pts, nav_pts;
+  for (int s = 0; s < ns; ++s) {
+    Mat3 M = Mat3::Zero();
+    Vec3 b = Vec3::Zero();
+    int k = 0;
+    for (size_t i = 0; i < sensor_of.size(); ++i) {
+      if (sensor_of[i] != s) continue;
+      const Mat3 Pp = Mat3::Identity() - dir[i] * dir[i].transpose();
+      M += Pp;
+      b += Pp * origin[i];
+      ++k;
+    }
+    if (k < 2) continue;
+    const Eigen::JacobiSVD<Mat3> svd(M);
+    if (svd.singularValues()(2) < 1e-6 * svd.singularValues()(0)) continue;
+    body_pts.push_back(body_.sensors[s]);
+    nav_pts.push_back(M.ldlt().solve(b));
+  }
+  if (body_pts.size() < 3) return false;
+  // Kabsch: nav = C body + p.
+  Vec3 cb = Vec3::Zero(), cn = Vec3::Zero();
+  for (size_t i = 0; i < body_pts.size(); ++i) {
+    cb += body_pts[i];
+    cn += nav_pts[i];
+  }
+  cb /= body_pts.size();
+  cn /= nav_pts.size();
+  Mat3 Hm = Mat3::Zero();
+  for (size_t i = 0; i < body_pts.size(); ++i) Hm += (nav_pts[i] - cn) * (body_pts[i] - cb).transpose();
+  Eigen::JacobiSVD<Mat3> svd(Hm, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Mat3 D = Mat3::Identity();
+  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() > 0 ? 1 : -1;
+  State x;
+  x.C = svd.matrixU() * D * svd.matrixV().transpose();
+  x.p = cn - x.C * cb;
+  // Refine the static pose on every hit of the latest revolutions
+  // (Gauss-Newton, velocity and rate held at zero).
+  t_ = rev.t;
+  double tmin = rev.t;
+  Eigen::Matrix<double, 6, 6> A;
+  Eigen::Matrix<double, 1, 12> H;
+  int used = 0;
+  for (int it = 0; it < 10; ++it) {
+    A.setZero();
+    Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+    used = 0;
+    for (const auto* r : latest) {
+      const FixedTransmitter* tx = site_->FindTransmitter(r->transmitter);
+      tmin = std::min(tmin, r->t);
+      for (const auto& h0 : r->hits) {
+        AngleHit h = h0;
+        h.t = t_;  // static
+        double res;
+        if (!HitRow(x, *tx, h, &res, &H)) continue;
+        Eigen::Matrix<double, 1, 6> J;
+        J << H.segment<3>(0), H.segment<3>(6);
+        const double w = 1.0 / (tx->sigma_rad * tx->sigma_rad);
+        A.noalias() += w * J.transpose() * J;
+        b.noalias() += w * J.transpose() * res;
+        ++used;
+      }
+    }
+    const Eigen::Matrix<double, 6, 1> step = A.ldlt().solve(b);
+    if (!step.allFinite()) return false;
+    Vec12 d = Vec12::Zero();
+    d.segment<3>(0) = step.segment<3>(0);
+    d.segment<3>(6) = step.segment<3>(3);
+    x = Plus(x, d);
+    if (step.norm() < 1e-10) break;
+  }
+  const Eigen::Matrix<double, 6, 6> cov = A.inverse();
+  if (!cov.allFinite()) return false;
+  // The prior: the static fit's covariance, widened by what an unknown
+  // velocity moves the body over the window.
+  const double spread = rev.t - tmin;
+  const double motion = o_.init_velocity_sigma * spread;
+  P_.setZero();
+  P_.block<3, 3>(0, 0) = cov.block<3, 3>(0, 0) + motion * motion * Mat3::Identity();
+  P_.block<3, 3>(6, 6) = cov.block<3, 3>(3, 3) + std::pow(o_.init_rate_sigma * spread, 2) * Mat3::Identity();
+  P_.block<3, 3>(3, 3) = o_.init_velocity_sigma * o_.init_velocity_sigma * Mat3::Identity();
+  P_.block<3, 3>(9, 9) = o_.init_rate_sigma * o_.init_rate_sigma * Mat3::Identity();
+  x_ = x;
+  tracking_ = true;
+  bad_in_row_ = 0;
+  window_.clear();
+  ++stats_.starts;
+  Fill(rev, out);
+  out->hits_used = used;
+  out->status = SolveStatus::NOT_CONVERGED;
+  out->message = "track started";
+  return true;
+}
+
+BodyEstimate BodyTracker::AddRevolution(const AngleRevolution& rev) {
+  BodyEstimate out;
+  out.t = rev.t;
+  out.transmitter = rev.transmitter;
+  ++stats_.revolutions;
+  const FixedTransmitter* tx = site_->FindTransmitter(rev.transmitter);
+  if (!tx) {
+    out.status = SolveStatus::INVALID_INPUT;
+    out.message = "unknown transmitter " + std::to_string(rev.transmitter);
+    stats_.hits_invalid += static_cast<int64_t>(rev.hits.size());
+    return out;
+  }
+  for (const auto& h : rev.hits) {
+    if (h.sensor < 0 || h.sensor >= static_cast<int>(body_.sensors.size()) || h.sweep < 0 || h.sweep > 1 ||
+        !std::isfinite(h.angle) || !std::isfinite(h.t)) {
+      out.status = SolveStatus::INVALID_INPUT;
+      out.message = "hit of sensor " + std::to_string(h.sensor) + " sweep " + std::to_string(h.sweep) +
+                    ": no such sensor or sweep on body " + std::to_string(body_.id) + ", or not finite";
+      stats_.hits_invalid += static_cast<int64_t>(rev.hits.size());
+      return out;
+    }
+  }
+  if (tracking_ && (rev.t < t_ - 1e-3 || rev.t - t_ > o_.max_gap_s)) {
+    tracking_ = false;
+    window_.clear();
+  }
+  if (!tracking_) {
+    if (!TryStart(rev, &out)) {
+      out.status = SolveStatus::INSUFFICIENT_RECEIVERS;
+      out.message = "no track: a start needs revolutions of 2 transmitters within the init window, 3 sensors seen by both";
+    }
+    return out;
+  }
+  Update(rev, &out);
+  return out;
+}
+
+void BodyTracker::AddGyro(const GyroSample& g) {
+  if (!tracking_ || !body_.imu.present || !(g.t >= t_) || g.t - t_ > o_.max_gap_s || !g.rate.allFinite()) return;
+  Predict(g.t);
+  // z = C^T w (body frame); C' = Exp(d)C: C'^T w' = C^T (w + [w]x d + dw).
+  const Vec3 z = body_.imu.R_body_imu * g.rate;
+  const Vec3 r = z - x_.C.transpose() * x_.w;
+  Eigen::Matrix<double, 3, 12> H = Eigen::Matrix<double, 3, 12>::Zero();
+  H.block<3, 3>(0, 6) = x_.C.transpose() * so3::Hat(x_.w);
+  H.block<3, 3>(0, 9) = x_.C.transpose();
+  const double s2 = body_.imu.gyro_sigma_rad_s * body_.imu.gyro_sigma_rad_s;
+  const Mat3 S = H * P_ * H.transpose() + s2 * Mat3::Identity();
+  const Eigen::Matrix<double, 12, 3> K = P_ * H.transpose() * S.inverse();
+  x_ = Plus(x_, K * r);
+  P_ = (Mat12::Identity() - K * H) * P_;
+  P_ = 0.5 * (P_ + P_.transpose());
+  ++stats_.gyro_updates;
+}
+
+}  // namespace lps

@@ -1,0 +1,7 @@
+lps_add_test(cflog_test SOURCES cflog_test.cpp)
+if(TARGET lps::mocap_score)
+  lps_add_test(mocap_score_test SOURCES mocap_score_test.cpp LIBS lps::mocap_score)
+endif()
+lps_add_test(lighthouse_test SOURCES lighthouse_test.cpp LIBS Ceres::ceres)
+lps_add_test(body_tracker_test SOURCES body_tracker_test.cpp)
+lps_add_test(hit_model_test SOURCES hit_model_test.cpp LIBS Ceres::ceres)
