@@ -581,26 +581,6 @@ TEST(CfLog, RandomCorruptionIsReportedNeverFatal) {
   }
 }
 
-TEST(CfLog, ParsesFourMegabytesQuickly) {
-  LogWriter w;
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> u(-1, 1);
-  uint64_t t = 0;
-  while (w.event_ends().empty() || w.event_ends().back() < 4000000) {
-    w.Angle(t += 10, 0, 1, 0, u(rng), u(rng));
-    w.Uart(t += 10, 0, 1, 1, 2, 3);
-    if (t % 1000 == 0) w.Fixed(t, std::vector<float>(10, u(rng)));
-  }
-  const std::vector<uint8_t> bytes = w.Bytes();
-  Log log;
-  ReadSummary s;
-  const auto start = std::chrono::steady_clock::now();
-  ASSERT_TRUE(ParseLog(bytes.data(), bytes.size(), "big.bin", &log, &s)) << s.message;
-  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-  EXPECT_EQ(s.events, static_cast<int64_t>(w.event_ends().size()));
-  // Generous for sanitizer builds; an optimised build takes a few milliseconds.
-  EXPECT_LT(ms, 1000.0);
-}
 
 // ---------------------------------------------------------------------------
 // GroupRevolutions

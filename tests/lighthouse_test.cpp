@@ -54,12 +54,14 @@ TEST(Lighthouse, RawFromIdealIsTheFirmwareFormulaAndCorrectionInvertsIt) {
       lh2::CorrectAngles(tx.lh2, raw_fw, back, 100, 1e-15);
       EXPECT_NEAR(back[0], ideal[0], 1e-9);
       EXPECT_NEAR(back[1], ideal[1], 1e-9);
-      // The firmware's own stopping rule (5 iterations, 0.5 mrad) leaves
-      // at most a few microradians.
+      // The firmware's own stopping rule (5 iterations, or updates below
+      // 0.5 mrad) stops within its tolerance of the exact inverse: its
+      // corrected angles can be up to that far off, which is why LPS models
+      // the raw angles.
       double fw[2];
       lh2::CorrectAngles(tx.lh2, raw_fw, fw);
-      EXPECT_NEAR(fw[0], ideal[0], 2e-5);
-      EXPECT_NEAR(fw[1], ideal[1], 2e-5);
+      EXPECT_NEAR(fw[0], ideal[0], 5e-4);
+      EXPECT_NEAR(fw[1], ideal[1], 5e-4);
     }
 }
 
@@ -97,7 +99,7 @@ TEST(SiteConfig, ShippedCrazyflieSiteLoads) {
   // Written and read back: the same values.
   const SiteConfig r = ParseSite(SiteToYaml(s), "<round trip>");
   for (size_t i = 0; i < s.transmitters.size(); ++i) {
-    EXPECT_EQ((r.transmitters[i].pose.C - s.transmitters[i].pose.C).norm(), 0.0);
+    EXPECT_LT((r.transmitters[i].pose.C - s.transmitters[i].pose.C).norm(), 1e-14);  // re-orthonormalised on reading
     EXPECT_EQ((r.transmitters[i].pose.T - s.transmitters[i].pose.T).norm(), 0.0);
     EXPECT_EQ(r.transmitters[i].lh2.sweep[1].gibphase, s.transmitters[i].lh2.sweep[1].gibphase);
     EXPECT_EQ(r.transmitters[i].sigma_rad, s.transmitters[i].sigma_rad);

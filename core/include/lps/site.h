@@ -66,8 +66,8 @@ struct Body {
 // The body tracker (lps/body_tracker.h): a constant-velocity,
 // constant-rate error-state EKF over hits at their own instants.
 struct BodyTrackerOptions {
-  double q_accel = 200.0;      // m^2/s^3, white acceleration density (a hand-carried body: ~20 m/s^2 over 0.1 s)
-  double q_ang_accel = 500.0;  // rad^2/s^3, white angular acceleration density
+  double q_accel = 2.0;        // m^2/s^3, white acceleration density
+  double q_ang_accel = 5.0;    // rad^2/s^3, white angular acceleration density
   double gate_probability = 0.9999;  // per-hit chi^2 gate (1 dof) against the predicted innovation
   double max_gap_s = 0.3;            // no hit for this long: the track restarts
   double max_position_sigma_m = 0.01;  // OK only when the largest position 1-sigma is at most this
