@@ -114,8 +114,8 @@ class HitProblem {
       const Vec3 y = sl.L - x.p - x.v * tm;
       const Vec3 phi = -x.w * tm;  // y2 = Exp([phi]x) y
       const bool rotating = phi.squaredNorm() > 0;
-      const So3Coeffs co(phi);
-      const Vec3 y2 = rotating ? RotateBy(phi, co, y) : y;
+      const so3::RodriguesCoeffs<double> co(phi);
+      const Vec3 y2 = rotating ? so3::ExpRotate(phi, co, y) : y;
       const Vec3 pb = C.transpose() * y2;
       Vec3 grad;
       const double th = HitAngleAndGradient(ctx_.planes[m], pb, &grad);
@@ -123,7 +123,7 @@ class HitProblem {
       // d f / d y2 (N axes): -C grad / sigma.
       const Vec3 u = -(C * grad) * ctx_.inv_sigma;
       const Vec3 ur = u.cross(y2);  // d f / d r: u^T [y2]x
-      const Vec3 uy = rotating ? RotateByInverse(phi, co, u) : u;  // d f / d y
+      const Vec3 uy = rotating ? so3::ExpRotateInverse(phi, co, u) : u;  // d f / d y
       J->template block<1, 3>(m, 0) = ur.transpose();
       J->template block<1, 3>(m, 3) = -uy.transpose();
       if constexpr (kYawRate) {

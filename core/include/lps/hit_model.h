@@ -152,6 +152,8 @@ inline Eigen::RowVector3d HitAngleExtendedGradient(const Plane& pl, const Vec3& 
 // HitAngleExtended (double) and its gradient with respect to the body point
 // in one pass, sharing the intermediate terms (the formulas of
 // HitAngleExtendedGradient, with d acos(w) = -dw / sqrt(1 - w^2) within reach).
+// Equal to HitAngleExtended and HitAngleExtendedGradient to rounding: w is
+// formed here as -k times 1 / rho, which the derivatives reuse.
 inline double HitAngleAndGradient(const Plane& pl, const Vec3& pb, Vec3* grad) {
   const double a = pl.n.x(), b = pl.n.y(), c = pl.n.z();
   const double A = a * pb.x() + b * pb.y();
