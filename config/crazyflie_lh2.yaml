@@ -1,50 +1,75 @@
 # A Crazyflie 2.1 with its Lighthouse deck (four photodiodes) in a room lit by
 # two Lighthouse v2 base stations (docs/bodies.md).
 #
-# The station poses and factory terms below are what the Crazyflie's client
-# estimated (its system configuration, in the Lighthouse world frame). That
-# geometry is several centimetres off; `lps_calibrate --input-format cflog`
-# estimates it from a recording of the deck moved through the volume and
-# writes a configuration like this one with the result.
+# The station poses were calibrated by
+#   lps_calibrate --input-format cflog --config <the Crazyflie client's geometry> \
+#     --input lh2_kalman_flight/log00 --more-input lh2_crossingBeam_move/log00
+# from two recordings of the public Lighthouse v2 positioning dataset
+# (bench/lighthouse/REPORT.md): station 0 is held (it defines the frame, the
+# Lighthouse world frame of the Crazyflie's client, z up), station 1 moved
+# 68 mm and 25.6 mrad from the client's estimate. sigma_mrad is each
+# station's residual RMS after the calibration. The factory terms are the
+# stations' own (as the Crazyflie received them).
 #
 # Units: metres, radians unless a key says otherwise.
 geometry: fixed_transmitters
-# The deck logs a revolution's angles this long after the revolution ends.
-log_latency_s: 0.0
-
+log_latency_s: 0
 fixed_transmitters:
   - id: 0
     model: lighthouse2
-    period_s: 0.019979166666666666   # 959000 / 48 MHz
-    sigma_mrad: 0.5
-    origin: [-2.688929796218872, -0.3668307662010193, 3.126744031906128]
-    rotation:   # station frame -> world, row-major
-      - [0.8163366317749023, -0.030541595071554184, 0.5767683386802673]
-      - [-0.0004426349769346416, 0.9985675811767578, 0.053503602743148804]
-      - [-0.5775762796401978, -0.043932247906923294, 0.8151537775993347]
-    calibration:   # factory terms per sweep
-      - {phase: 0.0, tilt: -0.05206298828125, curve: -0.3642578125, gibmag: -0.0007276535034179688, gibphase: 2.6796875, ogeemag: -0.292236328125, ogeephase: 1.2177734375}
+    period_s: 0.019979166666666666
+    sigma_mrad: 0.21506613523418622
+    origin: [-2.6889297962188721, -0.36683076620101929, 3.1267440319061279]
+    rotation:
+      - [0.81633662414627983, -0.030541594667307031, 0.57676834784221054]
+      - [-0.00044263399573634885, 0.99856755839546385, 0.053503601703696099]
+      - [-0.57757624618105718, -0.043932246872882066, 0.8151537508544624]
+    use_factory_terms: true
+    sweep_phase_deg: [119.99999999999999, 239.99999999999997]
+    calibration:
+      - {phase: 0, tilt: -0.05206298828125, curve: -0.3642578125, gibmag: -0.00072765350341796875, gibphase: 2.6796875, ogeemag: -0.292236328125, ogeephase: 1.2177734375}
       - {phase: 0.00321197509765625, tilt: 0.049652099609375, curve: 0.416015625, gibmag: -0.0016145706176757812, gibphase: 1.0244140625, ogeemag: -0.282470703125, ogeephase: 2.009765625}
   - id: 1
     model: lighthouse2
-    period_s: 0.0199375   # 957000 / 48 MHz
-    sigma_mrad: 0.5
-    origin: [0.2953670918941498, -3.167396306991577, 3.1518430709838867]
-    rotation:   # station frame -> world, row-major
-      - [0.00020818892517127097, -0.9980044364929199, -0.06314316391944885]
-      - [0.7682245373725891, -0.040263403207063675, 0.638913094997406]
-      - [-0.6401804685592651, -0.0486411415040493, 0.7666831612586975]
-    calibration:   # factory terms per sweep
-      - {phase: 0.0, tilt: -0.047821044921875, curve: -0.007396697998046875, gibmag: 0.004718780517578125, gibphase: 0.08355712890625, ogeemag: -0.45947265625, ogeephase: 0.798828125}
+    period_s: 0.0199375
+    sigma_mrad: 0.22063473484773072
+    origin: [0.35479183577690576, -3.1960111464196603, 3.1341946293957355]
+    rotation:
+      - [-0.019382992735357929, -0.99849769747593808, -0.051250831484682735]
+      - [0.77533236914492654, -0.047375873802794732, 0.62977396257509499]
+      - [-0.63125590448623647, -0.027529524454155907, 0.77508587158752384]
+    use_factory_terms: true
+    sweep_phase_deg: [119.99999999999999, 239.99999999999997]
+    calibration:
+      - {phase: 0, tilt: -0.047821044921875, curve: -0.007396697998046875, gibmag: 0.004718780517578125, gibphase: 0.08355712890625, ogeemag: -0.45947265625, ogeephase: 0.798828125}
       - {phase: -0.003292083740234375, tilt: 0.043365478515625, curve: 0.223388671875, gibmag: 0.0021495819091796875, gibphase: 1.2353515625, ogeemag: -0.443603515625, ogeephase: 1.6962890625}
-
 bodies:
   - id: 1
     name: crazyflie
-    sensors:   # deck photodiodes s0..s3 in the body frame (m)
-      - [-0.015,  0.0075, 0.0]
-      - [-0.015, -0.0075, 0.0]
-      - [ 0.015,  0.0075, 0.0]
-      - [ 0.015, -0.0075, 0.0]
+    sensors:
+      - [-0.014999999999999999, 0.0074999999999999997, 0]
+      - [-0.014999999999999999, -0.0074999999999999997, 0]
+      - [0.014999999999999999, 0.0074999999999999997, 0]
+      - [0.014999999999999999, -0.0074999999999999997, 0]
     imu:
       gyro_sigma_rad_s: 0.02
+      use_accelerometer: true
+      acc_q: 0.050000000000000003
+      acc_bias_sigma: 0.20000000000000001
+      acc_bias_walk: 0.001
+      rotation:
+        - [1, 0, 0]
+        - [0, 1, 0]
+        - [0, 0, 1]
+tracker:
+  q_accel: 2
+  q_ang_accel: 5
+  gate_probability: 0.99990000000000001
+  max_gap_s: 0.29999999999999999
+  max_position_sigma_m: 0.01
+  init_window_s: 0.029999999999999999
+  init_velocity_sigma: 3
+  init_rate_sigma: 10
+  iterations: 3
+  min_hits: 4
+  lost_revolutions: 5

@@ -88,7 +88,7 @@ TEST(BodyTracker, NoiseFreeConstantTwistIsExact) {
     worst = std::max(worst, (b.pose.T - m.pose.T).norm());
     worst_rot = std::max(worst_rot, RotationDistance(b.pose.C, m.pose.C));
   }
-  EXPECT_LT(worst, 1e-7);
+  EXPECT_LT(worst, 1e-6);
   EXPECT_LT(worst_rot, 1e-5);
 }
 

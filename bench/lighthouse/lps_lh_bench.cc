@@ -138,7 +138,7 @@ int main(int argc, char** argv) {
     int64_t on = -1, off = -1;
     for (const auto& m : log.markers) (m.mode ? on : off) = static_cast<int64_t>(m.t_us);
     lps::Lh2Input in = lps::Lh2InputFromLog(log, site, body, corrected);
-    if (no_gyro) in.gyro.clear();
+    if (no_gyro) in.imu.clear();
     lps::BodyTrackerStats st;
     const std::vector<lps::BodyEstimate> est = lps::TrackBody(in, site, body, &st);
     int64_t ok = 0;

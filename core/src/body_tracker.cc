@@ -13,6 +13,10 @@
 
 namespace lps {
 
+namespace {
+constexpr double kGravity = 9.80665;  // m/s^2, along -z of N
+}  // namespace
+
 double Lh2HitTime(const FixedTransmitter& tx, double t_log, double latency, int sweep, double angle) {
   const double phase = WrapTwoPi(tx.sweep_phase[sweep] + angle);
   return t_log - latency - tx.period_s + phase / tx.Omega();
@@ -37,29 +41,47 @@ void BodyTracker::Reset() {
   bad_in_row_ = 0;
 }
 
-BodyTracker::State BodyTracker::Plus(const State& x, const Vec12& d) {
+BodyTracker::State BodyTracker::Plus(const State& x, const VecN& d) {
   State y = x;
   y.p += d.segment<3>(0);
   y.v += d.segment<3>(3);
   y.C = so3::Exp(d.segment<3>(6)) * x.C;
   y.w += d.segment<3>(9);
+  y.ba += d.segment<3>(12);
   return y;
 }
 
 void BodyTracker::Predict(double t) {
   const double dt = t - t_;
   if (!(dt > 0)) return;
-  x_.p += x_.v * dt;
-  x_.C = so3::Exp(x_.w * dt) * x_.C;
-  Mat12 F = Mat12::Identity();
+  MatN F = MatN::Identity();
   F.block<3, 3>(0, 3) = dt * Mat3::Identity();
+  double q_lin = o_.q_accel;
+  if (UseAcc()) {
+    // a = C (R f - b) + g, held over the step.
+    const Vec3 f = x_.C * (body_.imu.R_body_imu * (acc_ - x_.ba));
+    const Vec3 a = f + Vec3(0, 0, -kGravity);
+    x_.p += x_.v * dt + 0.5 * dt * dt * a;
+    x_.v += a * dt;
+    const Mat3 Hf = so3::Hat(f);
+    const Mat3 CR = x_.C * body_.imu.R_body_imu;
+    F.block<3, 3>(0, 6) = -0.5 * dt * dt * Hf;
+    F.block<3, 3>(3, 6) = -dt * Hf;
+    F.block<3, 3>(0, 12) = -0.5 * dt * dt * CR;
+    F.block<3, 3>(3, 12) = -dt * CR;
+    q_lin = body_.imu.acc_q;
+  } else {
+    x_.p += x_.v * dt;
+  }
   F.block<3, 3>(6, 9) = dt * so3::LeftJacobian(x_.w * dt);
-  Mat12 Q = Mat12::Zero();
+  x_.C = so3::Exp(x_.w * dt) * x_.C;
+  MatN Q = MatN::Zero();
   const double a = dt * dt * dt / 3, b = dt * dt / 2;
   for (int k = 0; k < 3; ++k) {
-    Q(k, k) = a * o_.q_accel;
-    Q(k, 3 + k) = Q(3 + k, k) = b * o_.q_accel;
-    Q(3 + k, 3 + k) = dt * o_.q_accel;
+    Q(k, k) = a * q_lin;
+    Q(k, 3 + k) = Q(3 + k, k) = b * q_lin;
+    Q(3 + k, 3 + k) = dt * q_lin;
+    Q(12 + k, 12 + k) = dt * body_.imu.acc_bias_walk;
     Q(6 + k, 6 + k) = a * o_.q_ang_accel;
     Q(6 + k, 9 + k) = Q(9 + k, 6 + k) = b * o_.q_ang_accel;
     Q(9 + k, 9 + k) = dt * o_.q_ang_accel;
@@ -69,12 +91,13 @@ void BodyTracker::Predict(double t) {
 }
 
 bool BodyTracker::HitRow(const State& x, const FixedTransmitter& tx, const AngleHit& h, double* r,
-                         Eigen::Matrix<double, 1, 12>* H) const {
+                         Eigen::Matrix<double, 1, kN>* H) const {
   const double dt = h.t - t_;
   const Mat3 Rdt = so3::Exp(x.w * dt);
   const Vec3 cs = x.C * body_.sensors[h.sensor];
   const Vec3 y = Rdt * cs;
-  const Vec3 P = y + x.p + x.v * dt;
+  Vec3 P = y + x.p + x.v * dt;
+  if (UseAcc()) P += 0.5 * dt * dt * (x.C * (body_.imu.R_body_imu * (acc_ - x.ba)) + Vec3(0, 0, -kGravity));
   const Vec3 q = tx.pose.C.transpose() * (P - tx.pose.T);
   if (!(q.x() > 0) || !(std::hypot(q.x(), q.y()) > 1e-6)) return false;
   const lh2::SweepCalibration none;
@@ -86,6 +109,7 @@ bool BodyTracker::HitRow(const State& x, const FixedTransmitter& tx, const Angle
   H->segment<3>(3) = g * dt;
   H->segment<3>(6) = -g * Rdt * so3::Hat(cs);
   H->segment<3>(9) = -g * so3::Hat(y) * dt;
+  H->segment<3>(12).setZero();
   return std::isfinite(*r) && H->allFinite();
 }
 
@@ -110,7 +134,7 @@ bool BodyTracker::Update(const AngleRevolution& rev, BodyEstimate* out) {
   Predict(rev.t);
   const double gate = Tracker::ChiSquareQuantile(1, o_.gate_probability);
   const int n = static_cast<int>(rev.hits.size());
-  Eigen::Matrix<double, 1, 12> H;
+  Eigen::Matrix<double, 1, kN> H;
   accepted_.clear();
   double nis = 0;
   for (int i = 0; i < n; ++i) {
@@ -144,21 +168,21 @@ bool BodyTracker::Update(const AngleRevolution& rev, BodyEstimate* out) {
   stats_.hits_used += used;
   // Iterated EKF: minimise |d|^2_{P^-1} + sum r_i(x_pred + d)^2 / sigma^2.
   const State x0 = x_;
-  const Mat12 Pinv = P_.inverse();
-  Vec12 d = Vec12::Zero();
-  Mat12 A;
+  const MatN Pinv = P_.inverse();
+  VecN d = VecN::Zero();
+  MatN A;
   const double isig2 = 1.0 / (tx->sigma_rad * tx->sigma_rad);
   for (int it = 0; it < o_.iterations; ++it) {
     const State xi = Plus(x0, d);
     A = Pinv;
-    Vec12 b = -Pinv * d;
+    VecN b = -Pinv * d;
     for (int i : accepted_) {
       double r;
       if (!HitRow(xi, *tx, rev.hits[i], &r, &H)) continue;
       A.noalias() += isig2 * H.transpose() * H;
       b.noalias() += isig2 * H.transpose() * r;
     }
-    const Vec12 step = A.ldlt().solve(b);
+    const VecN step = A.ldlt().solve(b);
     if (!step.allFinite()) break;
     d += step;
     if (step.norm() < 1e-10) break;
@@ -259,7 +283,7 @@ bool BodyTracker::TryStart(const AngleRevolution& rev, BodyEstimate* out) {
   t_ = rev.t;
   double tmin = rev.t;
   Eigen::Matrix<double, 6, 6> A;
-  Eigen::Matrix<double, 1, 12> H;
+  Eigen::Matrix<double, 1, kN> H;
   int used = 0;
   for (int it = 0; it < 10; ++it) {
     A.setZero();
@@ -283,7 +307,7 @@ bool BodyTracker::TryStart(const AngleRevolution& rev, BodyEstimate* out) {
     }
     const Eigen::Matrix<double, 6, 1> step = A.ldlt().solve(b);
     if (!step.allFinite()) return false;
-    Vec12 d = Vec12::Zero();
+    VecN d = VecN::Zero();
     d.segment<3>(0) = step.segment<3>(0);
     d.segment<3>(6) = step.segment<3>(3);
     x = Plus(x, d);
@@ -300,6 +324,7 @@ bool BodyTracker::TryStart(const AngleRevolution& rev, BodyEstimate* out) {
   P_.block<3, 3>(6, 6) = cov.block<3, 3>(3, 3) + std::pow(o_.init_rate_sigma * spread, 2) * Mat3::Identity();
   P_.block<3, 3>(3, 3) = o_.init_velocity_sigma * o_.init_velocity_sigma * Mat3::Identity();
   P_.block<3, 3>(9, 9) = o_.init_rate_sigma * o_.init_rate_sigma * Mat3::Identity();
+  P_.block<3, 3>(12, 12) = body_.imu.acc_bias_sigma * body_.imu.acc_bias_sigma * Mat3::Identity();
   x_ = x;
   tracking_ = true;
   bad_in_row_ = 0;
@@ -349,20 +374,25 @@ BodyEstimate BodyTracker::AddRevolution(const AngleRevolution& rev) {
   return out;
 }
 
-void BodyTracker::AddGyro(const GyroSample& g) {
-  if (!tracking_ || !body_.imu.present || !(g.t >= t_) || g.t - t_ > o_.max_gap_s || !g.rate.allFinite()) return;
+void BodyTracker::AddImu(const ImuSample& g) {
+  if (!body_.imu.present || !g.rate.allFinite() || (g.has_acc && !g.acc.allFinite())) return;
+  if (!tracking_ || !(g.t >= t_) || g.t - t_ > o_.max_gap_s) {
+    if (g.has_acc) acc_ = g.acc, have_acc_ = true;
+    return;
+  }
   Predict(g.t);
+  if (g.has_acc) acc_ = g.acc, have_acc_ = true;
   // z = C^T w (body frame); C' = Exp(d)C: C'^T w' = C^T (w + [w]x d + dw).
   const Vec3 z = body_.imu.R_body_imu * g.rate;
   const Vec3 r = z - x_.C.transpose() * x_.w;
-  Eigen::Matrix<double, 3, 12> H = Eigen::Matrix<double, 3, 12>::Zero();
+  Eigen::Matrix<double, 3, kN> H = Eigen::Matrix<double, 3, kN>::Zero();
   H.block<3, 3>(0, 6) = x_.C.transpose() * so3::Hat(x_.w);
   H.block<3, 3>(0, 9) = x_.C.transpose();
   const double s2 = body_.imu.gyro_sigma_rad_s * body_.imu.gyro_sigma_rad_s;
   const Mat3 S = H * P_ * H.transpose() + s2 * Mat3::Identity();
-  const Eigen::Matrix<double, 12, 3> K = P_ * H.transpose() * S.inverse();
+  const Eigen::Matrix<double, kN, 3> K = P_ * H.transpose() * S.inverse();
   x_ = Plus(x_, K * r);
-  P_ = (Mat12::Identity() - K * H) * P_;
+  P_ = (MatN::Identity() - K * H) * P_;
   P_ = 0.5 * (P_ + P_.transpose());
   ++stats_.gyro_updates;
 }

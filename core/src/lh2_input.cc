@@ -40,8 +40,8 @@ Lh2Input Lh2InputFromLog(const cflog::Log& log, const SiteConfig& site, const Bo
   }
   std::stable_sort(in.revolutions.begin(), in.revolutions.end(),
                    [](const AngleRevolution& a, const AngleRevolution& b) { return a.t < b.t; });
-  in.gyro.reserve(log.imu.size());
-  for (const auto& s : log.imu) in.gyro.push_back({1e-6 * static_cast<double>(s.t_us), s.gyro_rad_s});
+  in.imu.reserve(log.imu.size());
+  for (const auto& s : log.imu) in.imu.push_back({1e-6 * static_cast<double>(s.t_us), s.gyro_rad_s, s.acc_m_s2, true});
   return in;
 }
 
@@ -52,7 +52,7 @@ std::vector<BodyEstimate> TrackBody(const Lh2Input& in, const SiteConfig& site, 
   out.reserve(in.revolutions.size());
   size_t g = 0;
   for (const auto& r : in.revolutions) {
-    while (g < in.gyro.size() && in.gyro[g].t <= r.t) tracker.AddGyro(in.gyro[g++]);
+    while (g < in.imu.size() && in.imu[g].t <= r.t) tracker.AddImu(in.imu[g++]);
     out.push_back(tracker.AddRevolution(r));
   }
   if (stats) *stats = tracker.stats();

@@ -84,12 +84,18 @@ Lh2Input SimulateLh2(const SiteConfig& site, const Body& body, const BodyTraject
   if (body.imu.present && o.gyro_rate_hz > 0)
     for (double t = 0; t < o.duration_s; t += 1.0 / o.gyro_rate_hz) {
       const BodyMotion bm = traj(t);
-      GyroSample g;
+      ImuSample g;
       g.t = t;
       // Body-frame rate C^T w, in the IMU's frame.
       g.rate = body.imu.R_body_imu.transpose() * (bm.pose.C.transpose() * bm.w);
+      // Specific force C^T (a - g), a by a central difference of v.
+      const double h = 1e-4;
+      const Vec3 acc = (traj(t + h).v - traj(t - h).v) / (2 * h);
+      g.acc = body.imu.R_body_imu.transpose() * (bm.pose.C.transpose() * (acc - Vec3(0, 0, -9.80665)));
+      g.has_acc = true;
       for (int a = 0; a < 3; ++a) g.rate[a] += o.gyro_sigma_rad_s * n01(rng);
-      in.gyro.push_back(g);
+      for (int a = 0; a < 3; ++a) g.acc[a] += o.acc_sigma * n01(rng);
+      in.imu.push_back(g);
     }
   return in;
 }

@@ -126,7 +126,15 @@ class SiteParser : public YamlFields {
     if (!(span > 1e-3)) Fail(s, f + ".sensors", "the sensors must span more than 1 mm");
     if (n["imu"]) {
       const YAML::Node m = n["imu"];
-      CheckKeys(m, f + ".imu", {"rotation", "gyro_sigma_rad_s"});
+      CheckKeys(m, f + ".imu", {"rotation", "gyro_sigma_rad_s", "use_accelerometer", "acc_q", "acc_bias_sigma", "acc_bias_walk"});
+      if (m["use_accelerometer"]) b.imu.use_accelerometer = Bool(m["use_accelerometer"], f + ".imu.use_accelerometer");
+      for (const auto& [key, dst] : {std::pair<const char*, double*>{"acc_q", &b.imu.acc_q},
+                                     {"acc_bias_sigma", &b.imu.acc_bias_sigma},
+                                     {"acc_bias_walk", &b.imu.acc_bias_walk}}) {
+        if (!m[key]) continue;
+        *dst = Double(m[key], f + ".imu." + key);
+        if (!(*dst > 0)) Fail(m[key], f + ".imu." + key, "must be > 0");
+      }
       b.imu.present = true;
       if (m["rotation"]) b.imu.R_body_imu = Rotation(m["rotation"], f + ".imu.rotation");
       if (m["gyro_sigma_rad_s"]) b.imu.gyro_sigma_rad_s = Double(m["gyro_sigma_rad_s"], f + ".imu.gyro_sigma_rad_s");
@@ -274,7 +282,10 @@ std::string SiteToYaml(const SiteConfig& s) {
     os << "    sensors:\n";
     for (const auto& p : b.sensors) os << "      - [" << p.x() << ", " << p.y() << ", " << p.z() << "]\n";
     if (b.imu.present) {
-      os << "    imu:\n      gyro_sigma_rad_s: " << b.imu.gyro_sigma_rad_s << "\n      rotation:\n";
+      os << "    imu:\n      gyro_sigma_rad_s: " << b.imu.gyro_sigma_rad_s
+         << "\n      use_accelerometer: " << (b.imu.use_accelerometer ? "true" : "false") << "\n      acc_q: " << b.imu.acc_q
+         << "\n      acc_bias_sigma: " << b.imu.acc_bias_sigma << "\n      acc_bias_walk: " << b.imu.acc_bias_walk
+         << "\n      rotation:\n";
       for (int i = 0; i < 3; ++i)
         os << "        - [" << b.imu.R_body_imu(i, 0) << ", " << b.imu.R_body_imu(i, 1) << ", " << b.imu.R_body_imu(i, 2)
            << "]\n";

@@ -75,7 +75,23 @@ struct HitResidual {
   }
 };
 
+// The motion between two consecutive epochs a and b, dt apart:
+// p_b - p_a - (v_a + v_b) dt / 2 and v_b - v_a, over what a white
+// acceleration of sigma a leaves (a dt^2 / 2 and a dt).
+struct LinkResidual {
+  double dt, inv_sp, inv_sv;
+  template <typename T>
+  bool operator()(const T* a, const T* b, T* r) const {
+    for (int k = 0; k < 3; ++k) {
+      r[k] = (b[4 + k] - a[4 + k] - T(0.5 * dt) * (a[7 + k] + b[7 + k])) * T(inv_sp);
+      r[3 + k] = (b[7 + k] - a[7 + k]) * T(inv_sv);
+    }
+    return true;
+  }
+};
+
 struct Epoch {
+  int recording = 0;
   double t = 0;
   const AngleRevolution* rev[2] = {nullptr, nullptr};
   Vec3 w_body = Vec3::Zero();
@@ -83,9 +99,9 @@ struct Epoch {
 };
 
 Vec3 GyroAt(const Lh2Input& in, const Body& body, double t) {
-  if (!body.imu.present || in.gyro.empty()) return Vec3::Zero();
-  auto it = std::lower_bound(in.gyro.begin(), in.gyro.end(), t, [](const GyroSample& g, double x) { return g.t < x; });
-  if (it == in.gyro.end()) --it;
+  if (!body.imu.present || in.imu.empty()) return Vec3::Zero();
+  auto it = std::lower_bound(in.imu.begin(), in.imu.end(), t, [](const ImuSample& g, double x) { return g.t < x; });
+  if (it == in.imu.end()) --it;
   if (std::abs(it->t - t) > 0.05) return Vec3::Zero();
   return body.imu.R_body_imu * it->rate;
 }
@@ -140,6 +156,7 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
       e.rev[0] = &revs[i];
       e.rev[1] = &revs[j];
       e.w_body = GyroAt(in, body, e.t);
+      e.recording = static_cast<int>(k);
       per_rec[k].push_back(e);
       last = e.t;
     }
@@ -151,12 +168,10 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
                   " epochs with two transmitters and a tracked pose (need 20): move the body where both see it";
     return sum;
   }
-  const int stride = (total + o.max_epochs - 1) / o.max_epochs;
   std::vector<Epoch> epochs;
-  int c = 0;
   for (auto& v : per_rec)
     for (auto& e : v)
-      if (c++ % stride == 0) epochs.push_back(e);
+      if (static_cast<int>(epochs.size()) < o.max_epochs) epochs.push_back(e);
 
   // Parameters of the transmitters.
   struct TxParams {
@@ -209,6 +224,17 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
     }
     if (problem.HasParameterBlock(e.x)) problem.SetManifold(e.x, &epoch_manifold);
   }
+  for (size_t i = 0; i + 1 < epochs.size(); ++i) {
+    Epoch& a = epochs[i];
+    Epoch& b = epochs[i + 1];
+    const double dt = b.t - a.t;
+    if (a.recording != b.recording || !(dt > 0) || dt > o.link_max_gap_s || !problem.HasParameterBlock(a.x) ||
+        !problem.HasParameterBlock(b.x))
+      continue;
+    auto* f = new LinkResidual{dt, 2.0 / (o.link_accel_sigma * dt * dt), 1.0 / (o.link_accel_sigma * dt)};
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LinkResidual, 6, 10, 10>(f), nullptr, a.x, b.x);
+    ++sum.links;
+  }
   for (auto& [id, tp] : txp) {
     if (!problem.HasParameterBlock(tp.q)) continue;
     problem.SetManifold(tp.q, &quat);
@@ -239,16 +265,9 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
   sum.initial_rms_rad = rms(-1, true);
 
   ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_SCHUR;
-  // Eliminate the epochs (group 0); the transmitters' blocks form the
-  // reduced system.
-  auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
-  for (auto& e : epochs)
-    if (problem.HasParameterBlock(e.x)) ordering->AddElementToGroup(e.x, 0);
-  for (auto& [id, tp] : txp)
-    for (double* b : {tp.q, tp.T, tp.terms[0], tp.terms[1]})
-      if (problem.HasParameterBlock(b)) ordering->AddElementToGroup(b, 1);
-  so.linear_solver_ordering = ordering;
+  // The linked epochs form a banded system bordered by the transmitters'
+  // blocks: sparse Cholesky.
+  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   so.max_num_iterations = o.max_iterations;
   so.num_threads = o.num_threads;
   so.function_tolerance = 1e-10;

@@ -34,10 +34,10 @@ int CalibrateStationsTool(const StationCalibrateArgs& a) {
     if (log.version == 0) return 2;
     partial += !complete;
     recs.push_back(Lh2InputFromLog(log, site, body_copy));
-    if (a.no_gyro) recs.back().gyro.clear();
+    if (a.no_gyro) recs.back().imu.clear();
     if (!a.quiet)
       std::fprintf(stderr, "%s: %zu revolutions, %lld hits, %zu gyro samples%s\n", path.c_str(), recs.back().revolutions.size(),
-                   static_cast<long long>(recs.back().hits), recs.back().gyro.size(), complete ? "" : " (read in part)");
+                   static_cast<long long>(recs.back().hits), recs.back().imu.size(), complete ? "" : " (read in part)");
   }
   const auto t0 = std::chrono::steady_clock::now();
   const StationCalibrationSummary s = CalibrateStations(recs, body_copy, a.options, &site);

@@ -37,7 +37,7 @@ int SolveCflog(const CflogSolveArgs& a) {
   if (!rs.message.empty()) std::fprintf(stderr, "%s: %s\n", complete ? "warning" : "error", rs.message.c_str());
   if (log.version == 0) return 2;  // the header was unusable: nothing read
   Lh2Input in = Lh2InputFromLog(log, site, *body, a.corrected);
-  if (a.no_gyro) in.gyro.clear();
+  if (a.no_gyro) in.imu.clear();
   BodyTrackerStats st;
   const std::vector<BodyEstimate> est = TrackBody(in, site, *body, &st);
   std::ofstream os(a.output);
@@ -62,7 +62,7 @@ int SolveCflog(const CflogSolveArgs& a) {
                "rejected %lld, invalid %lld%s\n",
                a.input.c_str(), static_cast<long long>(rs.events), static_cast<long long>(in.revolutions.size()),
                static_cast<long long>(in.groups.repeats_dropped), static_cast<long long>(in.unknown_transmitter),
-               static_cast<long long>(in.hits), static_cast<long long>(in.gyro.size()), est.size(),
+               static_cast<long long>(in.hits), static_cast<long long>(in.imu.size()), est.size(),
                static_cast<long long>(ok), static_cast<long long>(st.starts), static_cast<long long>(st.lost),
                static_cast<long long>(st.hits_used), static_cast<long long>(st.hits_rejected),
                static_cast<long long>(st.hits_invalid), complete ? "" : " (log read in part)");

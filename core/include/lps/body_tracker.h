@@ -56,10 +56,13 @@ struct AngleRevolution {
   std::vector<AngleHit> hits;
 };
 
-// A gyro sample (IMU frame, rad/s) at time t.
-struct GyroSample {
+// An IMU sample at time t, in the IMU's frame: the gyro's rate (rad/s) and,
+// when has_acc, the accelerometer's specific force (m/s^2; +g up at rest).
+struct ImuSample {
   double t = 0;
   Vec3 rate = Vec3::Zero();
+  Vec3 acc = Vec3::Zero();
+  bool has_acc = false;
 };
 
 struct BodyEstimate {
@@ -91,8 +94,10 @@ class BodyTracker {
   // hits of unknown sensors or sweeps, is INVALID_INPUT for those hits
   // (counted in hits_invalid) and never disturbs the track.
   BodyEstimate AddRevolution(const AngleRevolution& rev);
-  // A gyro sample: an update of the rate when a track runs and the body has an IMU.
-  void AddGyro(const GyroSample& g);
+  // An IMU sample (a body with an IMU): the gyro updates the rate; the
+  // accelerometer, when the site uses it, drives the motion from this
+  // sample on (the acceleration held until the next sample).
+  void AddImu(const ImuSample& g);
 
   bool tracking() const { return tracking_; }
   const BodyTrackerStats& stats() const { return stats_; }
@@ -103,11 +108,13 @@ class BodyTracker {
   static bool PredictAngle(const FixedTransmitter& tx, const Vec3& sensor_nav, int sweep, double* angle);
 
  private:
-  using Vec12 = Eigen::Matrix<double, 12, 1>;
-  using Mat12 = Eigen::Matrix<double, 12, 12>;
+  static constexpr int kN = 15;
+  using VecN = Eigen::Matrix<double, kN, 1>;
+  using MatN = Eigen::Matrix<double, kN, kN>;
   struct State {
     Vec3 p = Vec3::Zero(), v = Vec3::Zero(), w = Vec3::Zero();
     Mat3 C = Mat3::Identity();
+    Vec3 ba = Vec3::Zero();  // accelerometer bias (IMU frame)
   };
 
   void Predict(double t);
@@ -115,8 +122,9 @@ class BodyTracker {
   bool Update(const AngleRevolution& rev, BodyEstimate* out);
   void Fill(const AngleRevolution& rev, BodyEstimate* out) const;
   // Residual and Jacobian (1 x 12) of one hit at the state x (time t_).
-  bool HitRow(const State& x, const FixedTransmitter& tx, const AngleHit& h, double* r, Eigen::Matrix<double, 1, 12>* H) const;
-  static State Plus(const State& x, const Vec12& d);
+  bool HitRow(const State& x, const FixedTransmitter& tx, const AngleHit& h, double* r, Eigen::Matrix<double, 1, kN>* H) const;
+  bool UseAcc() const { return body_.imu.present && body_.imu.use_accelerometer && have_acc_; }
+  static State Plus(const State& x, const VecN& d);
 
   const SiteConfig* site_;
   Body body_;
@@ -124,8 +132,10 @@ class BodyTracker {
   bool tracking_ = false;
   double t_ = 0;
   State x_;
-  Mat12 P_ = Mat12::Identity();
+  MatN P_ = MatN::Identity();
   int bad_in_row_ = 0;
+  bool have_acc_ = false;
+  Vec3 acc_ = Vec3::Zero();  // the latest specific force (IMU frame)
   std::vector<AngleRevolution> window_;  // recent revolutions while no track runs
   std::vector<int> accepted_;             // scratch
   BodyTrackerStats stats_;

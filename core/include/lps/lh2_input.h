@@ -1,7 +1,7 @@
 // From a Crazyflie log to the body tracker's input: each base-station
 // revolution of lhAngle events becomes an AngleRevolution of the body with
-// every hit at its own instant (Lh2HitTime), the fixedFrequency gyro
-// samples become GyroSamples; all on the log's clock in seconds.
+// every hit at its own instant (Lh2HitTime), the fixedFrequency gyro and
+// accelerometer samples become ImuSamples; all on the log's clock in seconds.
 #pragma once
 
 #include <lps/body_tracker.h>
@@ -15,7 +15,7 @@ namespace lps {
 
 struct Lh2Input {
   std::vector<AngleRevolution> revolutions;  // in order of their reference instant
-  std::vector<GyroSample> gyro;              // in time order
+  std::vector<ImuSample> imu;               // in time order
   int64_t unknown_transmitter = 0;           // revolutions of a station not in the site (skipped)
   int64_t hits = 0;
   int64_t sensors_outside_body = 0;          // hits of a sensor index the body does not have (skipped)
@@ -27,7 +27,7 @@ struct Lh2Input {
 // use_factory_terms: false).
 Lh2Input Lh2InputFromLog(const cflog::Log& log, const SiteConfig& site, const Body& body, bool use_corrected = false);
 
-// One event stream in time order: revolutions and gyro samples interleaved
+// One event stream in time order: revolutions and IMU samples interleaved
 // by time, fed to the tracker; one estimate per revolution.
 std::vector<BodyEstimate> TrackBody(const Lh2Input& in, const SiteConfig& site, const Body& body,
                                     BodyTrackerStats* stats = nullptr);

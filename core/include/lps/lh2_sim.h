@@ -24,6 +24,7 @@ struct Lh2SimOptions {
   double sigma_rad = 0;   // angle noise (1 sigma); 0: exact angles
   double gyro_rate_hz = 100;
   double gyro_sigma_rad_s = 0;
+  double acc_sigma = 0;  // m/s^2 per sample and axis
   unsigned seed = 1;
   // Each station's first revolution starts at start_offset_s[k] (k: order in the site).
   std::vector<double> start_offset_s;

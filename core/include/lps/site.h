@@ -46,13 +46,19 @@ struct FixedTransmitter {
   double Omega() const { return kTwoPi / period_s; }
 };
 
-// An IMU rigidly mounted on a body: body-frame rates are R_body_imu times
-// the IMU's. The gyro's bias is not estimated; gyro_sigma covers what is
-// left of it after the IMU's own calibration at rest.
+// An IMU rigidly mounted on a body at its origin: body-frame vectors are
+// R_body_imu times the IMU's. The gyro's bias is not estimated; gyro_sigma
+// covers what is left of it after the IMU's own calibration at rest. The
+// accelerometer (N with +z up, gravity 9.80665 m/s^2 down) drives the
+// tracker's motion model; its bias is a state, a random walk.
 struct BodyImu {
   bool present = false;
   Mat3 R_body_imu = Mat3::Identity();
   double gyro_sigma_rad_s = 0.02;
+  bool use_accelerometer = true;
+  double acc_q = 0.05;            // m^2/s^3, white-noise density of the acceleration the accelerometer leaves out
+  double acc_bias_sigma = 0.2;    // m/s^2, the bias's prior
+  double acc_bias_walk = 1e-3;    // m^2/s^5, the bias's random-walk density
 };
 
 struct Body {

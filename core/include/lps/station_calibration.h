@@ -10,7 +10,8 @@
 //  - one epoch per pair of revolutions of two transmitters less than
 //    epoch_window_s apart: the body's pose and velocity at the epoch's
 //    instant, each hit at its own instant with the rotation over the
-//    interval taken from the body's gyro when it has one.
+//    interval taken from the body's gyro when it has one; consecutive
+//    epochs are linked by a white-acceleration motion prior.
 // The scale comes from the body's sensor geometry, which is held. Starting
 // values: the configured poses, and the body tracker's poses with them.
 // Residuals are the raw-angle residuals of lps/lighthouse.h over each
@@ -30,8 +31,15 @@ struct StationCalibrationOptions {
   int reference_transmitter = -1;       // held; -1: the first configured
   bool estimate_factory_terms = false;  // also phase, tilt, gibmag, gibphase per sweep
   double epoch_window_s = 0.012;        // two transmitters' revolutions this close form an epoch
-  double min_epoch_spacing_s = 0.04;    // epochs are at least this far apart (thins a long recording)
-  int max_epochs = 4000;
+  double min_epoch_spacing_s = 0.0;     // epochs are at least this far apart (thins a long recording)
+  int max_epochs = 12000;               // beyond this, the recordings' later epochs are left out
+  // Consecutive epochs less than link_max_gap_s apart are linked by the
+  // motion between them (white acceleration of this 1-sigma, m/s^2): the
+  // epochs' velocities are otherwise free to absorb an error in the
+  // transmitters' relative pose (the two revolutions of an epoch are a few
+  // milliseconds apart).
+  double link_accel_sigma = 10.0;
+  double link_max_gap_s = 0.05;
   double max_speed_m_s = 4.0;           // epochs whose tracked speed is above this are left out
   double huber_sigma = 3.0;             // Huber loss scale, in sigmas
   double outlier_sigma = 6.0;           // after the first solve, hits beyond this are dropped
@@ -47,6 +55,7 @@ struct StationCalibrationSummary {
   Status status = Status::kInvalidInput;
   std::string message;
   int epochs = 0;
+  int links = 0;  // motion links between consecutive epochs
   int64_t hits = 0, outliers = 0;
   int iterations = 0;
   double initial_rms_rad = 0, final_rms_rad = 0;  // of the inlier residuals
