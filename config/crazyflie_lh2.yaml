@@ -1,15 +1,16 @@
 # A Crazyflie 2.1 with its Lighthouse deck (four photodiodes) in a room lit by
 # two Lighthouse v2 base stations (docs/bodies.md).
 #
-# The station poses were calibrated by
-#   lps_calibrate --input-format cflog --config <the Crazyflie client's geometry> \
-#     --input lh2_kalman_flight/log00 --more-input lh2_crossingBeam_move/log00
-# from two recordings of the public Lighthouse v2 positioning dataset
-# (bench/lighthouse/REPORT.md): station 0 is held (it defines the frame, the
-# Lighthouse world frame of the Crazyflie's client, z up), station 1 moved
-# 68 mm and 25.6 mrad from the client's estimate. sigma_mrad is each
-# station's residual RMS after the calibration. The factory terms are the
-# stations' own (as the Crazyflie received them).
+# Calibrated by
+#   lps_calibrate --input-format cflog --config config/crazyflie_lh2_client.yaml \
+#     --input lh2_kalman_flight/log00 --more-input lh2_crossingBeam_move/log00 \
+#     --out-config config/crazyflie_lh2.yaml
+# from two recordings of the Lighthouse v2 positioning dataset
+# (bench/lighthouse/REPORT.md), starting from the Crazyflie client's
+# geometry (crazyflie_lh2_client.yaml). Station 0 is held: it defines the
+# frame (the client's Lighthouse world frame, z up). sigma_mrad is each
+# station's residual RMS after the calibration; position/rotation sigmas are
+# the calibration's 1-sigma. The factory terms are the stations' own.
 #
 # Units: metres, radians unless a key says otherwise.
 geometry: fixed_transmitters
@@ -18,13 +19,14 @@ fixed_transmitters:
   - id: 0
     model: lighthouse2
     period_s: 0.019979166666666666
-    sigma_mrad: 0.21506613523418622
+    sigma_mrad: 0.23122406983908292
     origin: [-2.6889297962188721, -0.36683076620101929, 3.1267440319061279]
     rotation:
       - [0.81633662414627983, -0.030541594667307031, 0.57676834784221054]
       - [-0.00044263399573634885, 0.99856755839546385, 0.053503601703696099]
       - [-0.57757624618105718, -0.043932246872882066, 0.8151537508544624]
     use_factory_terms: true
+    angle_model: firmware
     sweep_phase_deg: [119.99999999999999, 239.99999999999997]
     calibration:
       - {phase: 0, tilt: -0.05206298828125, curve: -0.3642578125, gibmag: -0.00072765350341796875, gibphase: 2.6796875, ogeemag: -0.292236328125, ogeephase: 1.2177734375}
@@ -32,13 +34,16 @@ fixed_transmitters:
   - id: 1
     model: lighthouse2
     period_s: 0.0199375
-    sigma_mrad: 0.22063473484773072
-    origin: [0.35479183577690576, -3.1960111464196603, 3.1341946293957355]
+    sigma_mrad: 0.24762437163731504
+    origin: [0.35405455318826878, -3.1954283488553883, 3.1341973724486567]
     rotation:
-      - [-0.019382992735357929, -0.99849769747593808, -0.051250831484682735]
-      - [0.77533236914492654, -0.047375873802794732, 0.62977396257509499]
-      - [-0.63125590448623647, -0.027529524454155907, 0.77508587158752384]
+      - [-0.019305514329793327, -0.99849464369324636, -0.051339493884916876]
+      - [0.7753221562495497, -0.047372241129435277, 0.62978680900676509]
+      - [-0.63127082234569587, -0.027646288833619526, 0.77506956563183216]
+    position_sigma_mm: 2.2651898308637803
+    rotation_sigma_mrad: 0.20862241129240808
     use_factory_terms: true
+    angle_model: firmware
     sweep_phase_deg: [119.99999999999999, 239.99999999999997]
     calibration:
       - {phase: 0, tilt: -0.047821044921875, curve: -0.007396697998046875, gibmag: 0.004718780517578125, gibphase: 0.08355712890625, ogeemag: -0.45947265625, ogeephase: 0.798828125}
@@ -73,3 +78,6 @@ tracker:
   iterations: 3
   min_hits: 4
   lost_revolutions: 5
+  manoeuvre_position_sigma: 0.002
+  manoeuvre_velocity_sigma: 0.5
+  hit_time_sigma_s: 0.0040000000000000001

@@ -16,6 +16,8 @@ namespace {
 SiteConfig Site(double sigma_rad) {
   SiteConfig s = LoadSite(std::string(LPS_SOURCE_DIR) + "/config/crazyflie_lh2.yaml");
   for (auto& t : s.transmitters) t.sigma_rad = sigma_rad;
+  // The simulator gives every hit its exact instant.
+  s.tracker.hit_time_sigma_s = 0;
   return s;
 }
 
@@ -110,9 +112,9 @@ TEST_P(MovingNees, CovarianceIsHonestOnACircle) {
   EXPECT_GT(e.ok, 0.99 * e.total);
   EXPECT_EQ(e.wrong_ok, 0);
   // The covariance is conservative on this path, never optimistic: the
-  // white-acceleration density (2 m^2/s^3) is set for hand-carried motion,
-  // far above the circle's 1.7 m/s^2. NEES 2.2-2.5 over seeds 1-3 (the
-  // target for a tuned filter is [4.5, 8]).
+  // accelerometer's left-out acceleration (acc_q) and the bias walk are set
+  // for a real IMU, above what the simulated one leaves. NEES 3.7-3.9 over
+  // seeds 1-3 (the target for a tuned filter is [4.5, 8]).
   EXPECT_GE(e.NeesMean(), 1.5);
   EXPECT_LE(e.NeesMean(), 8.0);
   EXPECT_LE(e.outside, 0.01 * e.ok);

@@ -4,7 +4,6 @@
 #include <lps/model.h>
 #include <lps/site.h>
 
-#include <ceres/jet.h>
 #include <gtest/gtest.h>
 
 #include <random>
@@ -72,19 +71,38 @@ TEST(Lighthouse, DirectionFromIdealAnglesIsThePointsDirection) {
   }
 }
 
-TEST(Lighthouse, GradientMatchesJetDerivative) {
-  using J = ceres::Jet<double, 3>;
+TEST(Lighthouse, GradientMatchesFiniteDifferences) {
   const SiteConfig site = LoadSite(SiteFile());
   const auto& c = site.transmitters[1].lh2;
-  for (const Vec3& q : FrontPoints(200, 4))
-    for (int m = 0; m < 2; ++m) {
-      double terms[4];
-      lh2::ToTerms(c.sweep[m], terms);
-      const J a = lh2::RawAngle(J(q.x(), 0), J(q.y(), 1), J(q.z(), 2), m, terms);
-      const Eigen::RowVector3d g = lh2::RawAngleGradient(q, m, c.sweep[m]);
-      EXPECT_NEAR(a.a, lh2::RawAngle(q, m, c.sweep[m]), 1e-15);
-      for (int k = 0; k < 3; ++k) EXPECT_NEAR(a.v[k], g[k], 1e-9 * (1 + std::abs(g[k])));
-    }
+  for (const lh2::Model model : {lh2::Model::kFirmware, lh2::Model::kFull})
+    for (const Vec3& q : FrontPoints(200, 4))
+      for (int m = 0; m < 2; ++m) {
+        Eigen::RowVector3d g;
+        const double a = lh2::RawAngleAndGradient(q, m, c.sweep[m], model, &g);
+        EXPECT_NEAR(a, lh2::RawAngle(q, m, c.sweep[m], model), 1e-14);
+        for (int k = 0; k < 3; ++k) {
+          const double h = 1e-6 * q.norm();
+          Vec3 qp = q, qm = q;
+          qp[k] += h;
+          qm[k] -= h;
+          const double fd = (lh2::RawAngle(qp, m, c.sweep[m], model) - lh2::RawAngle(qm, m, c.sweep[m], model)) / (2 * h);
+          EXPECT_NEAR(g[k], fd, 1e-7 * (1 + std::abs(fd)));
+        }
+      }
+}
+
+TEST(Lighthouse, FullModelIsTheFirmwaresWithoutCurveAndOgee) {
+  const SiteConfig site = LoadSite(SiteFile());
+  for (const auto& tx : site.transmitters)
+    for (const Vec3& q : FrontPoints(200, 5))
+      for (int m = 0; m < 2; ++m) {
+        lh2::SweepCalibration c = tx.lh2.sweep[m];
+        const double fw = lh2::RawAngle(q, m, c, lh2::Model::kFirmware);
+        // The factory curve and ogee bend the planes by up to a few mrad.
+        EXPECT_LT(std::abs(lh2::RawAngle(q, m, c, lh2::Model::kFull) - fw), 0.01);
+        c.curve = c.ogeemag = 0;
+        EXPECT_NEAR(lh2::RawAngle(q, m, c, lh2::Model::kFull), fw, 1e-12);
+      }
 }
 
 TEST(SiteConfig, ShippedCrazyflieSiteLoads) {

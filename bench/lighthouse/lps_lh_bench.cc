@@ -165,6 +165,14 @@ int main(int argc, char** argv) {
       std::replace(safe.begin(), safe.end(), '/', '_');
       if (!lps::bench::PlotError(lps_r, "LPS, " + name, (fs::path(out_dir) / (safe + ".png")).string(), &err))
         std::printf("  plot: %s\n", err.c_str());
+      // Each scored pose: its error with what the tracker knew.
+      std::ofstream ec(fs::path(out_dir) / (safe + "_errors.csv"));
+      ec << "t_s,err_mm,sigma3_mm,speed_m_s,transmitter,hits_used,hits_rejected,position_sigma_mm\n";
+      for (size_t k = 0; k < lps_r.t_s.size(); ++k) {
+        const lps::BodyEstimate& e = est[lps_r.pose_index[k]];
+        ec << lps_r.t_s[k] << "," << lps_r.err_mm[k] << "," << lps_r.sigma3_mm[k] << "," << e.v.norm() << ","
+           << e.transmitter << "," << e.hits_used << "," << e.hits_rejected << "," << 1e3 * e.position_sigma_m << "\n";
+      }
     }
     if (js.is_open()) {
       auto obj = [&](const lps::bench::ScoreResult& r) {

@@ -26,7 +26,7 @@ bool BodyTracker::PredictAngle(const FixedTransmitter& tx, const Vec3& sensor_na
   const Vec3 q = tx.pose.C.transpose() * (sensor_nav - tx.pose.T);
   if (!lh2::InReach(q)) return false;
   const lh2::SweepCalibration none;
-  *angle = lh2::RawAngle(q, sweep, tx.use_factory_terms ? tx.lh2.sweep[sweep] : none);
+  *angle = lh2::RawAngle(q, sweep, tx.use_factory_terms ? tx.lh2.sweep[sweep] : none, tx.angle_model);
   return true;
 }
 
@@ -102,8 +102,9 @@ bool BodyTracker::HitRow(const State& x, const FixedTransmitter& tx, const Angle
   if (!(q.x() > 0) || !(std::hypot(q.x(), q.y()) > 1e-6)) return false;
   const lh2::SweepCalibration none;
   const lh2::SweepCalibration& c = tx.use_factory_terms ? tx.lh2.sweep[h.sweep] : none;
-  const double pred = lh2::RawAngle(q, h.sweep, c);
-  const Eigen::RowVector3d g = lh2::RawAngleGradient(q, h.sweep, c) * tx.pose.C.transpose();
+  Eigen::RowVector3d gq;
+  const double pred = lh2::RawAngleAndGradient(q, h.sweep, c, tx.angle_model, &gq);
+  const Eigen::RowVector3d g = gq * tx.pose.C.transpose();
   *r = WrapPi(h.angle - pred);
   H->segment<3>(0) = g;
   H->segment<3>(3) = g * dt;
@@ -111,6 +112,13 @@ bool BodyTracker::HitRow(const State& x, const FixedTransmitter& tx, const Angle
   H->segment<3>(9) = -g * so3::Hat(y) * dt;
   H->segment<3>(12).setZero();
   return std::isfinite(*r) && H->allFinite();
+}
+
+double BodyTracker::HitVariance(const State& x, const FixedTransmitter& tx, const Eigen::Matrix<double, 1, kN>& H) const {
+  // The angle's own noise and what an error of the hit's instant makes of
+  // it: the angle moves at d theta / dt = (d theta / dP) v.
+  const double rate = H.segment<3>(0).dot(x.v);
+  return tx.sigma_rad * tx.sigma_rad + rate * rate * o_.hit_time_sigma_s * o_.hit_time_sigma_s;
 }
 
 void BodyTracker::Fill(const AngleRevolution& rev, BodyEstimate* out) const {
@@ -135,17 +143,39 @@ bool BodyTracker::Update(const AngleRevolution& rev, BodyEstimate* out) {
   const double gate = Tracker::ChiSquareQuantile(1, o_.gate_probability);
   const int n = static_cast<int>(rev.hits.size());
   Eigen::Matrix<double, 1, kN> H;
-  accepted_.clear();
   double nis = 0;
-  for (int i = 0; i < n; ++i) {
-    double r;
-    if (!HitRow(x_, *tx, rev.hits[i], &r, &H)) continue;
-    const double S = (H * P_ * H.transpose())(0, 0) + tx->sigma_rad * tx->sigma_rad;
-    if (r * r / S > gate) continue;
-    nis += r * r / S;
-    accepted_.push_back(i);
+  auto gate_hits = [&](const MatN& P) {
+    accepted_.clear();
+    nis = 0;
+    for (int i = 0; i < n; ++i) {
+      double r;
+      if (!HitRow(x_, *tx, rev.hits[i], &r, &H)) continue;
+      const double S = (H * P * H.transpose())(0, 0) + HitVariance(x_, *tx, H);
+      if (r * r / S > gate) continue;
+      nis += r * r / S;
+      accepted_.push_back(i);
+    }
+    return static_cast<int>(accepted_.size());
+  };
+  int used = gate_hits(P_);
+  // Many hits off together (a whole sweep, say) is the motion the model did
+  // not expect rather than outliers: retry with the manoeuvre's extra
+  // uncertainty of position and velocity, and keep it if it explains more.
+  if (n - used >= std::max(2, n / 4)) {
+    MatN Pm = P_;
+    for (int k = 0; k < 3; ++k) {
+      Pm(k, k) += o_.manoeuvre_position_sigma * o_.manoeuvre_position_sigma;
+      Pm(3 + k, 3 + k) += o_.manoeuvre_velocity_sigma * o_.manoeuvre_velocity_sigma;
+    }
+    const int used_nominal = used;
+    used = gate_hits(Pm);
+    if (used > used_nominal) {
+      P_ = Pm;
+      ++stats_.manoeuvres;
+    } else {
+      used = gate_hits(P_);
+    }
   }
-  const int used = static_cast<int>(accepted_.size());
   out->hits_used = used;
   out->hits_rejected = n - used;
   out->nis = nis;
@@ -171,7 +201,6 @@ bool BodyTracker::Update(const AngleRevolution& rev, BodyEstimate* out) {
   const MatN Pinv = P_.inverse();
   VecN d = VecN::Zero();
   MatN A;
-  const double isig2 = 1.0 / (tx->sigma_rad * tx->sigma_rad);
   for (int it = 0; it < o_.iterations; ++it) {
     const State xi = Plus(x0, d);
     A = Pinv;
@@ -179,6 +208,7 @@ bool BodyTracker::Update(const AngleRevolution& rev, BodyEstimate* out) {
     for (int i : accepted_) {
       double r;
       if (!HitRow(xi, *tx, rev.hits[i], &r, &H)) continue;
+      const double isig2 = 1.0 / HitVariance(xi, *tx, H);
       A.noalias() += isig2 * H.transpose() * H;
       b.noalias() += isig2 * H.transpose() * r;
     }

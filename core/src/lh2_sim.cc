@@ -60,7 +60,7 @@ Lh2Input SimulateLh2(const SiteConfig& site, const Body& body, const BodyTraject
               reach = false;
               break;
             }
-            alpha = lh2::RawAngle(q, m, tx.use_factory_terms ? tx.lh2.sweep[m] : none);
+            alpha = lh2::RawAngle(q, m, tx.use_factory_terms ? tx.lh2.sweep[m] : none, tx.angle_model);
             t = start + WrapTwoPi(tx.sweep_phase[m] + alpha) / tx.Omega();
           }
           if (!reach) continue;

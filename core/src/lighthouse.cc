@@ -1,5 +1,7 @@
 #include <lps/lighthouse.h>
 
+#include <ceres/jet.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -46,16 +48,13 @@ int CorrectAngles(const StationCalibration& cal, const double raw[2], double ide
 
 namespace lps::lh2 {
 
-Eigen::RowVector3d RawAngleGradient(const Vec3& q, int sweep, const SweepCalibration& c) {
-  const double x = q.x(), y = q.y(), z = q.z();
-  const double r2 = x * x + y * y, r = std::sqrt(r2);
-  const double k = std::tan(NominalTilt(sweep) - c.tilt);
-  const double u = z * k / r;
-  const Eigen::RowVector3d dphi(-y / r2, x / r2, 0.0);
-  const Eigen::RowVector3d du = k * Eigen::RowVector3d(-z * x / (r2 * r), -z * y / (r2 * r), 1.0 / r);
-  const double ax = std::atan2(y, x);
-  const double f = 1.0 / std::sqrt(std::max(1e-12, 1.0 - u * u));
-  return dphi * (1.0 - c.gibmag * std::sin(ax + c.gibphase)) + du * f;
+double RawAngleAndGradient(const Vec3& q, int sweep, const SweepCalibration& c, Model model, Eigen::RowVector3d* grad) {
+  using J = ceres::Jet<double, 3>;
+  double t[kTerms];
+  ToTerms(c, t);
+  const J a = RawAngle(J(q.x(), 0), J(q.y(), 1), J(q.z(), 2), sweep, t, model);
+  *grad = a.v.transpose();
+  return a.a;
 }
 
 }  // namespace lps::lh2

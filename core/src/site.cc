@@ -25,6 +25,9 @@ bool BodyTrackerOptions::IsValid(std::string* why) const {
   if (iterations < 1 || iterations > 20) return fail("iterations must be in [1, 20]");
   if (min_hits < 1) return fail("min_hits must be >= 1");
   if (lost_revolutions < 1) return fail("lost_revolutions must be >= 1");
+  if (!(manoeuvre_position_sigma >= 0) || !(manoeuvre_velocity_sigma >= 0))
+    return fail("manoeuvre_position_sigma and manoeuvre_velocity_sigma must be >= 0");
+  if (!(hit_time_sigma_s >= 0 && hit_time_sigma_s < 0.1)) return fail("hit_time_sigma_s must be in [0, 0.1)");
   return true;
 }
 
@@ -76,7 +79,7 @@ class SiteParser : public YamlFields {
 
   FixedTransmitter Transmitter(const YAML::Node& n, const std::string& f) const {
     CheckKeys(n, f, {"id", "model", "period_s", "sigma_mrad", "origin", "rotation", "position_sigma_mm",
-                     "rotation_sigma_mrad", "calibration", "use_factory_terms", "sweep_phase_deg"});
+                     "rotation_sigma_mrad", "calibration", "use_factory_terms", "sweep_phase_deg", "angle_model"});
     FixedTransmitter t;
     t.line = n.Mark().line + 1;
     t.id = Int(Required(n, "id", f), f + ".id");
@@ -93,6 +96,15 @@ class SiteParser : public YamlFields {
     if (n["rotation_sigma_mrad"]) t.rotation_sigma_rad = 1e-3 * Double(n["rotation_sigma_mrad"], f + ".rotation_sigma_mrad");
     if (t.position_sigma_m < 0 || t.rotation_sigma_rad < 0) Fail(n, f, "sigmas must be >= 0");
     if (n["use_factory_terms"]) t.use_factory_terms = Bool(n["use_factory_terms"], f + ".use_factory_terms");
+    if (n["angle_model"]) {
+      const std::string m = String(n["angle_model"], f + ".angle_model");
+      if (m == "firmware")
+        t.angle_model = lh2::Model::kFirmware;
+      else if (m == "full")
+        t.angle_model = lh2::Model::kFull;
+      else
+        Fail(n["angle_model"], f + ".angle_model", "expected firmware or full, got '" + m + "'");
+    }
     if (n["calibration"]) {
       const YAML::Node c = n["calibration"];
       if (!c.IsSequence() || c.size() != 2) Fail(c, f + ".calibration", "expected a list of two sweeps");
@@ -158,6 +170,9 @@ class SiteParser : public YamlFields {
         {"init_window_s", &BodyTrackerOptions::init_window_s, nullptr},
         {"init_velocity_sigma", &BodyTrackerOptions::init_velocity_sigma, nullptr},
         {"init_rate_sigma", &BodyTrackerOptions::init_rate_sigma, nullptr},
+        {"manoeuvre_position_sigma", &BodyTrackerOptions::manoeuvre_position_sigma, nullptr},
+        {"hit_time_sigma_s", &BodyTrackerOptions::hit_time_sigma_s, nullptr},
+        {"manoeuvre_velocity_sigma", &BodyTrackerOptions::manoeuvre_velocity_sigma, nullptr},
         {"iterations", nullptr, &BodyTrackerOptions::iterations},
         {"min_hits", nullptr, &BodyTrackerOptions::min_hits},
         {"lost_revolutions", nullptr, &BodyTrackerOptions::lost_revolutions},
@@ -269,6 +284,7 @@ std::string SiteToYaml(const SiteConfig& s) {
     if (t.position_sigma_m > 0) os << "    position_sigma_mm: " << 1e3 * t.position_sigma_m << "\n";
     if (t.rotation_sigma_rad > 0) os << "    rotation_sigma_mrad: " << 1e3 * t.rotation_sigma_rad << "\n";
     os << "    use_factory_terms: " << (t.use_factory_terms ? "true" : "false") << "\n";
+    os << "    angle_model: " << (t.angle_model == lh2::Model::kFull ? "full" : "firmware") << "\n";
     os << "    sweep_phase_deg: [" << t.sweep_phase[0] / kDeg << ", " << t.sweep_phase[1] / kDeg << "]\n";
     os << "    calibration:\n";
     for (const auto& c : t.lh2.sweep)
@@ -297,7 +313,9 @@ std::string SiteToYaml(const SiteConfig& s) {
      << "\n  max_position_sigma_m: " << o.max_position_sigma_m << "\n  init_window_s: " << o.init_window_s
      << "\n  init_velocity_sigma: " << o.init_velocity_sigma << "\n  init_rate_sigma: " << o.init_rate_sigma
      << "\n  iterations: " << o.iterations << "\n  min_hits: " << o.min_hits
-     << "\n  lost_revolutions: " << o.lost_revolutions << "\n";
+     << "\n  lost_revolutions: " << o.lost_revolutions << "\n  manoeuvre_position_sigma: " << o.manoeuvre_position_sigma
+     << "\n  manoeuvre_velocity_sigma: " << o.manoeuvre_velocity_sigma << "\n  hit_time_sigma_s: " << o.hit_time_sigma_s
+     << "\n";
   return os.str();
 }
 

@@ -61,6 +61,7 @@ T WrapResidual(const T& r) {
 struct HitResidual {
   double angle, inv_sigma, dt;
   int sweep;
+  lh2::Model model;
   Vec3 s;  // the sensor, rotated by the body's rate over dt (body frame)
   template <typename T>
   bool operator()(const T* tq, const T* tT, const T* ex, const T* terms, T* r) const {
@@ -69,7 +70,7 @@ struct HitResidual {
     const Eigen::Map<const V3> Tt(tT), pe(ex + 4), ve(ex + 7);
     const V3 P = Ce * s.cast<T>() + pe + ve * T(dt);
     const V3 q = Ct.conjugate() * (P - Tt);
-    const T th = lh2::RawAngle(q.x(), q.y(), q.z(), sweep, terms);
+    const T th = lh2::RawAngle(q.x(), q.y(), q.z(), sweep, terms, model);
     r[0] = WrapResidual(T(angle) - th) * T(inv_sigma);
     return true;
   }
@@ -175,7 +176,7 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
 
   // Parameters of the transmitters.
   struct TxParams {
-    double q[4], T[3], terms[2][4];
+    double q[4], T[3], terms[2][lh2::kTerms];
     FixedTransmitter* tx;
   };
   std::map<int, TxParams> txp;
@@ -188,7 +189,7 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
       if (t.use_factory_terms)
         lh2::ToTerms(t.lh2.sweep[m], p.terms[m]);
       else
-        std::fill(p.terms[m], p.terms[m] + 4, 0.0);
+        std::fill(p.terms[m], p.terms[m] + lh2::kTerms, 0.0);
     }
     p.tx = &t;
     txp[t.id] = p;
@@ -199,6 +200,7 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
   po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem problem(po);
   ceres::EigenQuaternionManifold quat;
+  ceres::SubsetManifold terms_manifold(lh2::kTerms, {4, 5, 6});
   ceres::ProductManifold<ceres::EigenQuaternionManifold, ceres::EuclideanManifold<6>> epoch_manifold;
   ceres::HuberLoss huber(o.huber_sigma);
   struct Block {
@@ -216,8 +218,9 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
         f->inv_sigma = 1.0 / tp.tx->sigma_rad;
         f->dt = h.t - e.t;
         f->sweep = h.sweep;
+        f->model = tp.tx->angle_model;
         f->s = so3::Exp(e.w_body * f->dt) * body.sensors[h.sensor];
-        auto* cost = new ceres::AutoDiffCostFunction<HitResidual, 1, 4, 3, 10, 4>(f);
+        auto* cost = new ceres::AutoDiffCostFunction<HitResidual, 1, 4, 3, 10, lh2::kTerms>(f);
         const auto id = problem.AddResidualBlock(cost, &huber, tp.q, tp.T, e.x, tp.terms[h.sweep]);
         blocks.push_back({id, rev->transmitter, tp.tx->sigma_rad});
       }
@@ -242,9 +245,13 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
       problem.SetParameterBlockConstant(tp.q);
       problem.SetParameterBlockConstant(tp.T);
     }
-    for (int m = 0; m < 2; ++m)
-      if (problem.HasParameterBlock(tp.terms[m]) && (!o.estimate_factory_terms || !tp.tx->use_factory_terms))
+    for (int m = 0; m < 2; ++m) {
+      if (!problem.HasParameterBlock(tp.terms[m])) continue;
+      if (!o.estimate_factory_terms || !tp.tx->use_factory_terms)
         problem.SetParameterBlockConstant(tp.terms[m]);
+      else
+        problem.SetManifold(tp.terms[m], &terms_manifold);  // phase, tilt, gibmag, gibphase; curve and ogee held
+    }
   }
   sum.epochs = static_cast<int>(epochs.size());
   sum.hits = static_cast<int64_t>(blocks.size());

@@ -142,6 +142,7 @@ int main(int argc, char** argv) {
     sta.out_config = out_config;
     sta.quiet = quiet;
     sta.options.num_threads = threads;
+    sta.options.max_iterations = max_iter;
     return lps::tools::CalibrateStationsTool(sta);
   }
   std::string command;

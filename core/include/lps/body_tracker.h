@@ -81,7 +81,7 @@ struct BodyEstimate {
 };
 
 struct BodyTrackerStats {
-  int64_t revolutions = 0, updates = 0, starts = 0, lost = 0, gyro_updates = 0;
+  int64_t revolutions = 0, updates = 0, starts = 0, lost = 0, gyro_updates = 0, manoeuvres = 0;
   int64_t hits_used = 0, hits_rejected = 0, hits_invalid = 0;
 };
 
@@ -125,6 +125,8 @@ class BodyTracker {
   bool HitRow(const State& x, const FixedTransmitter& tx, const AngleHit& h, double* r, Eigen::Matrix<double, 1, kN>* H) const;
   bool UseAcc() const { return body_.imu.present && body_.imu.use_accelerometer && have_acc_; }
   static State Plus(const State& x, const VecN& d);
+  // The variance of a hit's angle (H: its row at x).
+  double HitVariance(const State& x, const FixedTransmitter& tx, const Eigen::Matrix<double, 1, kN>& H) const;
 
   const SiteConfig* site_;
   Body body_;

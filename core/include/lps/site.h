@@ -35,6 +35,9 @@ struct FixedTransmitter {
   // Raw angles are modelled with the factory terms; false models them as
   // an ideal station's (for angles that were corrected already).
   bool use_factory_terms = true;
+  // Which of the terms: the firmware's (phase, tilt, gib) or all of them
+  // (curve and ogee too), lps/lighthouse.h.
+  lh2::Model angle_model = lh2::Model::kFirmware;
   double period_s = 0.02;  // rotor period
   double sigma_rad = 1e-4;  // 1-sigma error of one sweep angle, everything the model leaves out included
   // When, within the revolution, sweep m passes rotor angle 0 (radians
@@ -83,6 +86,15 @@ struct BodyTrackerOptions {
   int iterations = 3;                  // Gauss-Newton iterations of each update
   int min_hits = 4;                    // a revolution with fewer accepted hits does not update the track
   int lost_revolutions = 5;            // this many revolutions in a row with most hits gated: the track is lost
+  // A revolution with a quarter or more of its hits gated is retried with
+  // this much more uncertainty of position (m) and velocity (m/s): a
+  // manoeuvre the motion model did not expect.
+  double manoeuvre_position_sigma = 0.002;
+  // 1-sigma error of a hit's instant (s): the receiver gives the angles of
+  // a revolution, not when each was measured; a moving body turns that into
+  // angle noise growing with its speed.
+  double hit_time_sigma_s = 0.004;
+  double manoeuvre_velocity_sigma = 0.5;
   bool IsValid(std::string* why) const;
 };
 
