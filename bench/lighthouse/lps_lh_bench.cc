@@ -20,6 +20,7 @@
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -55,6 +56,27 @@ std::vector<EstimatedPose> FromPositions(const std::vector<lps::cflog::TimedPosi
     v.push_back(p);
   }
   return v;
+}
+
+// Coverage over 100 ms windows that hold angles: the windows in which both
+// transmitters were seen, one only, and of each the fraction with an OK pose.
+struct Coverage {
+  int both = 0, both_ok = 0, one = 0, one_ok = 0;
+};
+Coverage CoverageOf(const std::vector<lps::BodyEstimate>& est) {
+  std::map<int64_t, std::pair<unsigned, bool>> w;  // window -> (transmitters seen, any OK)
+  for (const auto& e : est) {
+    auto& x = w[static_cast<int64_t>(std::floor(e.t / 0.1))];
+    if (e.transmitter >= 0 && e.transmitter < 32) x.first |= 1u << e.transmitter;
+    x.second = x.second || e.status == lps::SolveStatus::OK;
+  }
+  Coverage c;
+  for (const auto& [k, x] : w) {
+    const bool both = __builtin_popcount(x.first) >= 2;
+    (both ? c.both : c.one) += 1;
+    (both ? c.both_ok : c.one_ok) += x.second;
+  }
+  return c;
 }
 
 void Row(const char* what, const lps::bench::ScoreResult& r) {
@@ -149,6 +171,10 @@ int main(int argc, char** argv) {
                 static_cast<long long>(in.hits), rs.ok ? "" : (" (log: " + rs.message + ")").c_str());
     const auto lps_r = lps::bench::ScoreTrajectory(FromBody(est), mocap, on, off, so);
     Row("LPS body tracker", lps_r);
+    const Coverage cov = CoverageOf(est);
+    std::printf("  coverage: both stations seen in %d of %d 100 ms windows, OK in %.1f %% of them; one station: OK in %.1f %%\n",
+                cov.both, cov.both + cov.one, cov.both ? 100.0 * cov.both_ok / cov.both : 0.0,
+                cov.one ? 100.0 * cov.one_ok / cov.one : 0.0);
     lps::bench::ScoreResult cb_r, ke_r;
     if (!log.crossing_beam.empty()) {
       cb_r = lps::bench::ScorePositions(FromPositions(log.crossing_beam), mocap, on, off, so);
@@ -186,7 +212,8 @@ int main(int argc, char** argv) {
         return std::string(b);
       };
       js << (n ? ",\n" : "") << "  {\"recording\": \"" << name << "\", \"revolutions\": " << est.size() << ", \"ok\": " << ok
-         << ", \"lps\": " << obj(lps_r) << ", \"crossing_beam\": " << obj(cb_r) << ", \"kalman\": " << obj(ke_r) << "}";
+         << ", \"windows_both\": " << cov.both << ", \"windows_both_ok\": " << cov.both_ok << ", \"windows_one\": " << cov.one
+         << ", \"windows_one_ok\": " << cov.one_ok << ", \"lps\": " << obj(lps_r) << ", \"crossing_beam\": " << obj(cb_r) << ", \"kalman\": " << obj(ke_r) << "}";
     }
     ++n;
     failed += !lps_r.ok;
