@@ -348,26 +348,10 @@ class Parser : public YamlFields {
 }  // namespace
 
 Config ParseConfig(const std::string& text, const std::string& name) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(text);
-  } catch (const YAML::Exception& e) {
-    throw ConfigError(name + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
-  }
-  // Every field is checked before it is converted, so nothing below should
-  // throw anything but ConfigError; should yaml-cpp still throw (a conversion
-  // or a subscript on an unexpected node kind), it becomes a ConfigError with
-  // the position yaml-cpp knows, never an exception that aborts the node.
-  try {
-    return Parser(name).Parse(root);
-  } catch (const ConfigError&) {
-    throw;
-  } catch (const YAML::Exception& e) {
-    throw ConfigError(name + (e.mark.is_null() ? std::string() : ":" + std::to_string(e.mark.line + 1)) +
-                      ": malformed configuration: " + e.msg);
-  } catch (const std::exception& e) {
-    throw ConfigError(name + ": malformed configuration: " + e.what());
-  }
+  // Every field is checked before it is converted, so nothing should throw
+  // anything but ConfigError; ParseYamlText turns whatever yaml-cpp still
+  // throws into one.
+  return ParseYamlText(text, name, [&](const YAML::Node& root) { return Parser(name).Parse(root); });
 }
 
 Config LoadConfig(const std::string& path) {

@@ -242,22 +242,7 @@ bool IsSiteConfigFile(const std::string& path) {
 }
 
 SiteConfig ParseSite(const std::string& text, const std::string& name) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(text);
-  } catch (const YAML::Exception& e) {
-    throw ConfigError(name + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
-  }
-  try {
-    return SiteParser(name).Parse(root);
-  } catch (const ConfigError&) {
-    throw;
-  } catch (const YAML::Exception& e) {
-    throw ConfigError(name + (e.mark.is_null() ? std::string() : ":" + std::to_string(e.mark.line + 1)) +
-                      ": malformed configuration: " + e.msg);
-  } catch (const std::exception& e) {
-    throw ConfigError(name + ": malformed configuration: " + e.what());
-  }
+  return ParseYamlText(text, name, [&](const YAML::Node& root) { return SiteParser(name).Parse(root); });
 }
 
 SiteConfig LoadSite(const std::string& path) {

@@ -15,6 +15,30 @@
 
 namespace lps {
 
+// Parses `text` as YAML and hands the root to `parse` (a YamlFields
+// parser's Parse). A syntax error, or anything yaml-cpp or the parser throws
+// but ConfigError, becomes a ConfigError naming `name` and the line yaml-cpp
+// knows: never an exception that aborts the caller.
+template <class Parse>
+auto ParseYamlText(const std::string& text, const std::string& name, Parse&& parse) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(name + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
+  }
+  try {
+    return parse(root);
+  } catch (const ConfigError&) {
+    throw;
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(name + (e.mark.is_null() ? std::string() : ":" + std::to_string(e.mark.line + 1)) +
+                      ": malformed configuration: " + e.msg);
+  } catch (const std::exception& e) {
+    throw ConfigError(name + ": malformed configuration: " + e.what());
+  }
+}
+
 class YamlFields {
  public:
   explicit YamlFields(std::string file) : file_(std::move(file)) {}

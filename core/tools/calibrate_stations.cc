@@ -1,5 +1,7 @@
 #include "calibrate_stations.h"
 
+#include "tool_util.h"
+
 #include <lps/cflog.h>
 #include <lps/lh2_input.h>
 #include <lps/site.h>
@@ -12,18 +14,8 @@ namespace lps::tools {
 
 int CalibrateStationsTool(const StationCalibrateArgs& a) {
   SiteConfig site;
-  try {
-    site = LoadSite(a.config);
-  } catch (const ConfigError& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
-    return 2;
-  }
-  const Body* body = a.body >= 0 ? site.FindBody(a.body) : (site.bodies.size() == 1 ? &site.bodies[0] : nullptr);
-  if (!body) {
-    std::fprintf(stderr, "error: %s: choose the recorded body with --body (id)\n", a.config.c_str());
-    return 2;
-  }
-  const Body body_copy = *body;
+  Body body_copy;
+  if (!LoadSiteAndBody(a.config, a.body, &site, &body_copy)) return 2;
   std::vector<Lh2Input> recs;
   int partial = 0;
   for (const auto& path : a.inputs) {

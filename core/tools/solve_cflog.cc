@@ -1,5 +1,7 @@
 #include "solve_cflog.h"
 
+#include "tool_util.h"
+
 #include <lps/body_pose_csv.h>
 #include <lps/lh2_input.h>
 #include <lps/site.h>
@@ -12,25 +14,9 @@ namespace lps::tools {
 
 int SolveCflog(const CflogSolveArgs& a) {
   SiteConfig site;
-  try {
-    site = LoadSite(a.config);
-  } catch (const ConfigError& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
-    return 2;
-  }
-  const Body* body = nullptr;
-  if (a.body >= 0) {
-    body = site.FindBody(a.body);
-    if (!body) {
-      std::fprintf(stderr, "error: %s: no body with id %d\n", a.config.c_str(), a.body);
-      return 2;
-    }
-  } else if (site.bodies.size() == 1) {
-    body = &site.bodies[0];
-  } else {
-    std::fprintf(stderr, "error: %s declares %zu bodies: choose one with --body\n", a.config.c_str(), site.bodies.size());
-    return 2;
-  }
+  Body body_storage;
+  if (!LoadSiteAndBody(a.config, a.body, &site, &body_storage)) return 2;
+  const Body* body = &body_storage;
   cflog::Log log;
   cflog::ReadSummary rs;
   const bool complete = cflog::ReadLog(a.input, &log, &rs);

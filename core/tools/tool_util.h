@@ -2,6 +2,7 @@
 #pragma once
 
 #include <lps/config.h>
+#include <lps/site.h>
 
 #include <cstdio>
 #include <string>
@@ -18,6 +19,27 @@ inline bool LoadConfigOrReport(std::string path, Config* cfg) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return false;
   }
+  return true;
+}
+
+// Loads a site configuration and picks the body: `body_id`, or the site's
+// only body when it is -1. Prints the error and returns false on failure.
+inline bool LoadSiteAndBody(const std::string& path, int body_id, SiteConfig* site, Body* body) {
+  try {
+    *site = LoadSite(path);
+  } catch (const ConfigError& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return false;
+  }
+  const Body* b = body_id >= 0 ? site->FindBody(body_id) : (site->bodies.size() == 1 ? &site->bodies[0] : nullptr);
+  if (!b) {
+    if (body_id >= 0)
+      std::fprintf(stderr, "error: %s: no body with id %d\n", path.c_str(), body_id);
+    else
+      std::fprintf(stderr, "error: %s declares %zu bodies: choose one with --body\n", path.c_str(), site->bodies.size());
+    return false;
+  }
+  *body = *b;
   return true;
 }
 
