@@ -6,6 +6,7 @@ add_library(lps_core SHARED
   src/lh2_sim.cc
   src/lighthouse.cc
   src/alignment.cc
+  src/angle_csv.cc
   src/body_pose_csv.cc
   src/body_tracker.cc
   src/model.cc

@@ -2,7 +2,7 @@
 // with the transmitter's chain (or --solver), writes a pose CSV. Malformed
 // rows are reported with their line number and skipped; the run goes on and
 // ends with a count. With --truth it prints errors against truth.
-#include "solve_cflog.h"
+#include "solve_bodies.h"
 #include "tool_util.h"
 
 #include <lps/csv.h>
@@ -35,7 +35,7 @@ int main(int argc, char** argv) {
   int gyro_tx = -1;
   bool list = false, quiet = false;
   std::string input_format = "timing";
-  lps::tools::CflogSolveArgs cf;
+  lps::tools::BodySolveArgs cf;
   app.add_option("--config", config, "configuration YAML (default: the reference configuration)");
   app.add_option("--input,-i", input, "timing CSV");
   app.add_option("--output,-o", output, "pose CSV to write");
@@ -47,9 +47,11 @@ int main(int argc, char** argv) {
   app.add_option("--gyro", gyro_path, "gyro CSV t_ns,wx,wy,wz (hub clock, body frame, rad/s): angular-rate input of the tracker");
   app.add_option("--gyro-transmitter", gyro_tx, "transmitter the gyro is mounted on (default: the first configured)");
   app.add_option("--input-format", input_format,
-                 "timing (a timing CSV; the default) or cflog (a Crazyflie uSD log, with a site configuration of "
-                 "fixed transmitters and bodies: docs/bodies.md)")
-      ->check(CLI::IsMember({"timing", "cflog"}));
+                 "timing (a timing CSV; the default), cflog (a Crazyflie uSD log) or angles (an angle CSV "
+                 "t_ns,transmitter_id,sensor,sweep,angle_rad); cflog and angles take a site configuration of fixed "
+                 "transmitters and bodies (docs/bodies.md)")
+      ->check(CLI::IsMember({"timing", "cflog", "angles"}));
+  app.add_option("--write-angles", cf.write_angles, "cflog: also write the log's hits as an angle CSV");
   app.add_option("--body", cf.body, "cflog: the body the log's sensors belong to (default: the site's only body)");
   app.add_flag("--corrected-angles", cf.corrected,
                "cflog: use the firmware's corrected angles (with use_factory_terms: false in the site)");
@@ -57,16 +59,17 @@ int main(int argc, char** argv) {
   app.add_flag("--list-solvers", list, "list the available solvers and exit");
   app.add_flag("--quiet,-q", quiet, "print only the summary");
   CLI11_PARSE(app, argc, argv);
-  if (input_format == "cflog") {
+  if (input_format != "timing") {
     if (config.empty() || input.empty() || output.empty()) {
-      std::cerr << "error: --input-format cflog needs --config (a site), --input and --output\n";
+      std::cerr << "error: --input-format " << input_format << " needs --config (a site), --input and --output\n";
       return 2;
     }
+    cf.format = input_format;
     cf.config = config;
     cf.input = input;
     cf.output = output;
     cf.quiet = quiet;
-    return lps::tools::SolveCflog(cf);
+    return lps::tools::SolveBodies(cf);
   }
 
   lps::Config cfg;
