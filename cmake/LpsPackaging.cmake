@@ -1,4 +1,4 @@
-# Installation as a CMake package and as a Debian package (issue 15 §6).
+# Installation as a CMake package and as a Debian package.
 # Included from the top CMakeLists.txt after every target is defined.
 #
 #   cmake --install build --prefix /opt/lps    # also <prefix>/lib/cmake/lps: find_package(lps)

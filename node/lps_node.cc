@@ -1,4 +1,4 @@
-// lps_node --config <file>: the LPS DDS node (issue 5). Subscribes to
+// lps_node --config <file>: the LPS DDS node. Subscribes to
 // <prefix>timing, validates every sample, solves each transmitter's
 // revolutions on its own worker with the chain its configuration names,
 // publishes <prefix>pose and <prefix>health.

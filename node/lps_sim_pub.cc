@@ -88,7 +88,7 @@ int main(int argc, char** argv) {
   }
   if (domain >= 0) opt.domain_id = domain;
   std::string err;
-  // Incompatible readers are logged by policy name (issue 16); declared
+  // Incompatible readers are logged by policy name; declared
   // before the participant, whose writers use them until it is gone.
   QosWatch qos;
   QosWriterListener tl(&qos, opt.TimingTopic() + " writer"), ul(&qos, opt.TruthTopic() + " writer");

@@ -1,4 +1,4 @@
-# bearing_svd (issue 4): planar algebra, Ceres reference, plugin, pipeline chain.
+# bearing_svd: planar algebra, Ceres reference, plugin, pipeline chain.
 lps_add_test(bearing_svd_test SOURCES bearing_svd_test.cpp LIBS lps_bearing_nonlinear TIMEOUT 120)
 # GCC 12 with -fsanitize=address warns -Wmaybe-uninitialized inside libstdc++'s
 # <regex> (std::function in std::__detail::_State, a known false positive):

@@ -1,4 +1,4 @@
-# Benchmark smoke tests (issue 6): each benchmark binary runs briefly and must
+# Benchmark smoke tests: each benchmark binary runs briefly and must
 # exit cleanly. No wall-clock thresholds: the numbers are not checked here.
 # bench_micro_smoke is left out under AddressSanitizer: lps_bench_micro
 # interposes malloc itself to count allocations per solve, and that cannot

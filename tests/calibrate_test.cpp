@@ -1,4 +1,4 @@
-// lps_calibrate's bundle adjustment (lps/calibration_ba.h, issue 17 part 1):
+// lps_calibrate's bundle adjustment (lps/calibration_ba.h):
 // a small simulated recording of the reference layout recovers the truth, the
 // gauge and excitation checks, sigma honesty, outliers, the outputs, bad input.
 #include "test_util.h"
@@ -546,7 +546,7 @@ TEST(Calibrate, NothingToEstimateAndBadOptions) {
   EXPECT_EQ(calib::Calibrate(in, bad).status, CalibrationStatus::kInvalidInput);
 }
 
-// Issue 17 part 2: a receiver with no coordinates (survey: unknown) is
+// A receiver with no coordinates (survey: unknown) is
 // located from a 2-minute drive (3600 revolutions, sigma 2"): triangulated
 // from the starting poses (solved without it), then adjusted with the rest.
 Config WithUnknown(const Config& truth, int id) {

@@ -146,7 +146,7 @@ TEST(Config, MissingFileIsNamed) {
   }
 }
 
-// Issue 14: no configuration, however malformed, escapes as anything but a
+// No configuration, however malformed, escapes as anything but a
 // ConfigError naming the file (and the line and field where known). Each row
 // crashed a node before (an uncaught YAML::TypedBadConversion, bad_alloc).
 TEST(Config, MalformedConfigurationsAreConfigErrorsNeverOtherExceptions) {

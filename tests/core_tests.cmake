@@ -11,11 +11,11 @@ target_compile_definitions(tools_test PRIVATE LPS_BIN_DIR="${CMAKE_RUNTIME_OUTPU
 add_dependencies(tools_test lps_sim lps_solve)
 lps_add_test(tracker_test SOURCES tracker_test.cpp)
 lps_add_test(motion_scenarios_test SOURCES motion_scenarios_test.cpp)
-# Tracking evaluation (issue 13). The harness tests run in track_eval_test;
-# issue 13's "Must hold" acceptance tests (TrackingAcceptance.*, one per motion
+# Tracking evaluation. The harness tests run in track_eval_test;
+# the tracking acceptance tests (TrackingAcceptance.*, one per motion
 # class plus fixed-seed repeats of the hardest classes, against the default
 # tracker) run as tracking_acceptance.
-option(LPS_TRACKING_ACCEPTANCE "Register issue 13's tracking acceptance tests with ctest" ON)
+option(LPS_TRACKING_ACCEPTANCE "Register the tracking acceptance tests with ctest" ON)
 lps_add_test(track_eval_test SOURCES track_eval_test.cpp TIMEOUT 120)
 set_tests_properties(track_eval_test PROPERTIES ENVIRONMENT "GTEST_FILTER=-TrackingAcceptance.*")
 if(LPS_TRACKING_ACCEPTANCE)

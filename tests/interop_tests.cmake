@@ -1,4 +1,4 @@
-# Interoperability with another DDS vendor (issue 16): clients written with
+# Interoperability with another DDS vendor: clients written with
 # Cyclone DDS's C API against the IDL only (idl/lps.idl and
 # idl/ros2/ros2_msgs.idl compiled by Cyclone's idlc), run against lps_node.
 # Optional at configure time: without Cyclone DDS (cyclonedds-dev and
@@ -9,7 +9,7 @@ if(NOT TARGET lps_node)
 endif()
 find_package(CycloneDDS QUIET CONFIG)
 if(NOT CycloneDDS_FOUND OR NOT COMMAND idlc_generate)
-  message(STATUS "Cyclone DDS not found: the Cyclone interop tests (issue 16) are skipped "
+  message(STATUS "Cyclone DDS not found: the Cyclone interop tests are skipped "
                  "(apt-get install cyclonedds-dev cyclonedds-tools)")
   return()
 endif()

@@ -1,5 +1,5 @@
 // ml_refine: noise-free recovery, golden vectors, the Cramér–Rao bound, motion
-// within a revolution (issue 3 "Must hold"), statuses and options.
+// within a revolution, statuses and options.
 #include "test_util.h"
 
 #include <lps/csv.h>
@@ -393,7 +393,7 @@ TEST_P(MlRefine, MovingTransmitterReachesJointBound) {
   EXPECT_EQ(joint.failures, 0);
   EXPECT_LT(joint.rmse, 1.5 * joint.bound_joint);
   EXPECT_LT(joint.worst, 0.01);
-  // The frozen-pose solve on the same data is far off (issue 3: 20-70 x).
+  // The frozen-pose solve on the same data is far off (20-70 x).
   EXPECT_GT(frozen.rmse, 5 * joint.rmse);
 }
 

@@ -1,4 +1,4 @@
-// Motion scenarios (issue 13): continuous trajectories with the intended
+// Motion scenarios: continuous trajectories with the intended
 // speeds and rates, events, and simulated hits that reproduce the truth
 // through the model.
 #include "test_util.h"

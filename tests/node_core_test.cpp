@@ -1,4 +1,4 @@
-// Unit tests of the node's non-DDS classes (issue 5): node options parsing,
+// Unit tests of the node's non-DDS classes: node options parsing,
 // sample validation, health counters, dispatch (bounded queues, stale drops),
 // NodeCore (rejections, chain swap on reload, invalid reload kept out).
 #include <lps_node/dispatcher.h>
@@ -112,7 +112,7 @@ TimingSample ToSample(const SimRevolution& r) {
 }
 
 // ---------------------------------------------------------------- survey monitoring
-// Issue 17 part 3 through NodeCore (inline dispatch, offline): a receiver
+// Survey monitoring through NodeCore (inline dispatch, offline): a receiver
 // moved by 0.5 mm 10 s into the run is flagged in health with
 // its displacement and excluded; a reload that changes the survey clears it;
 // an unchanged reload keeps it.
@@ -244,7 +244,7 @@ TEST(NodeOptions, ErrorsNameFileLineAndField) {
   }
 }
 
-// ---------------------------------------------------------------- shards and standby (issue 18)
+// ---------------------------------------------------------------- shards and standby
 std::string ErrorOf(const std::string& node) {
   try {
     Config c = Cfg(Yaml(kChainA, kChainB, node));
@@ -651,7 +651,7 @@ TEST_P(PrewarmTest, RunsTheTwinBetweenRevolutionsAndChangesNoPose) {
   EXPECT_FALSE(warm.Submit(ToSample(src.Next(0))));
 }
 
-// The same with the default estimator, the tracker (issue 13): the twin runs
+// The same with the default estimator, the tracker: the twin runs
 // its own tracker one revolution behind the real one. Mid-stream the
 // pipeline and its twin are replaced (a reload): the track restarts, the
 // first OK pose after the switch comes within 3 revolutions, no OK pose is
@@ -867,7 +867,7 @@ TEST_P(NodeCoreTest, ChainSwapTakesEffectOnTheNextRevolutionAndBadReloadsKeepThe
   EXPECT_EQ(h.Find(2)->chain, want);
 }
 
-// ---------------------------------------------------------------- issue 14
+// ---------------------------------------------------------------- hostile input
 // Sweep numbers come from the wire: repeated, backwards and jumping sweeps
 // are counted apart, over the whole int64 range, without overflow (UBSan
 // found INT64_MAX overflowing here) and without adding a jump to sweeps_missed.
@@ -1055,7 +1055,7 @@ TEST(NodeCore, MoreTransmittersThanTheInstanceLimitAreAConfigurationError) {
       << e;
 }
 
-// The flood guard (issue 14, node.max_rate_factor): 200 revolutions of
+// The flood guard (node.max_rate_factor): 200 revolutions of
 // transmitter 1 submitted back to back (thousands per second against 30 rev/s)
 // pass only as a burst of kRateBurst, the rest are dropped unprocessed and
 // counted; transmitter 2, submitted in between, has its own bucket and loses
@@ -1123,7 +1123,7 @@ INSTANTIATE_TEST_SUITE_P(Dispatch, FloodGuardTest,
                            return std::string(DispatchModeName(i.param));
                          });
 
-// Issue 13: a hit the tracker's gate leaves out is counted per pose
+// A hit the tracker's gate leaves out is counted per pose
 // (PoseOut::hits_rejected) and per transmitter in health (hits_rejected,
 // revolutions_with_rejected_hits), over both dispatch modes. Two revolutions
 // of a moving transmitter get one hit each shifted by 50 us (~32 arcmin at
@@ -1211,7 +1211,7 @@ TEST(Dispatcher, UnknownReceiverIsCountedAsItsOwnReason) {
   EXPECT_NE(poses[0].message.find("UNKNOWN_RECEIVER: receiver 42"), std::string::npos) << poses[0].message;
 }
 
-// Issue 13, the gyro in the node: a transmitter's gyro samples (NodeCore::OnRate,
+// The gyro in the node: a transmitter's gyro samples (NodeCore::OnRate,
 // the <prefix>rate topic) reach its tracker with the revolution they fall in,
 // [t0, t0 + one period), exactly as Pipeline::Solve gets them offline
 // (lps_solve --gyro): the node's poses equal the offline ones, and differ from
@@ -1354,7 +1354,7 @@ TEST(NodeCore, GyroSamplesAreCheckedAndEveryOneCounted) {
   EXPECT_EQ(sink.poses().size(), 2u);
 }
 
-// Issue 14: a reload keeps the running pipeline (and its track) of every
+// A reload keeps the running pipeline (and its track) of every
 // transmitter whose configuration did not change (TransmitterConfig::
 // fingerprint: comments and layout of the file do not count). Reloading the
 // same text mid-stream changes no pose (equal to a node never reloaded);

@@ -1,4 +1,4 @@
-// In-process DDS tests of the node over loopback (issue 5): NodeCore + DdsNode
+// In-process DDS tests of the node over loopback: NodeCore + DdsNode
 // in this process, a test participant publishing simulated timings in real
 // time and reading poses and health. Each test case has its own DDS domain.
 // One test runs the real lps_node binary (SIGHUP reload, SIGTERM shutdown).
@@ -47,7 +47,7 @@ const char* kPlanes = R"(
 std::string Yaml(const std::string& chain1, const std::string& chain2, int domain, const std::string& extra2 = "",
                  const std::string& top = "", const std::string& estimator = "") {
   // estimator "" leaves tracking: out, so the node serves with the default
-  // estimator, the tracker (issue 13): the first OK pose of a track is its
+  // estimator, the tracker: the first OK pose of a track is its
   // third revolution. The tests that check which chain served each pose
   // (reloads that swap chains) pass "chain", the single-revolution chain.
   std::string y = top + "plugin_dir: " + std::string(LPS_PLUGIN_DIR) + "\n" +
@@ -635,7 +635,7 @@ TEST(NodeDds, LpsNodeProcessReloadsOnSighupAndExitsOnSigterm) {
   std::ofstream(path) << "transmitters: [ {id: 1\n";  // broken YAML
   ASSERT_EQ(kill(pid, SIGHUP), 0);
   ASSERT_TRUE(peer.WaitHealth([](const msg::Health& h) { return h.reloads_failed() >= 1; }));
-  // Files that aborted lps_node on SIGHUP (issue 14): each is rejected, counted, and the node runs on.
+  // Files that aborted lps_node on SIGHUP: each is rejected, counted, and the node runs on.
   const std::string good = Yaml(kChainA, second, domain, "", "", "chain");
   const std::vector<std::string> malformed = {
       good.substr(0, good.find("node:")) + "node: 5\n",
@@ -679,7 +679,7 @@ TEST(NodeDds, LpsNodeProcessReloadsOnSighupAndExitsOnSigterm) {
   EXPECT_EQ(WEXITSTATUS(status), 0);
 }
 
-// ------------------------------------------------------------------------ issue 14
+// ------------------------------------------------------------------------ hostile input
 // Kills the process if a test hangs (a deadlock would otherwise hold ctest
 // until its timeout and leave nothing to read).
 class Watchdog {
@@ -761,7 +761,7 @@ class ExtraWriter {
   msg::Timing m_;
 };
 
-// The deadlock (issue 14): 1000 distinct transmitter ids at ~2 kHz for 3 s
+// The deadlock: 1000 distinct transmitter ids at ~2 kHz for 3 s
 // while transmitter 1 runs at 30 rev/s. Before the fix the node deadlocked
 // within about a second (lock-order inversion between Publish's
 // register_instance and the writer's deadline callback) or lost transmitter
@@ -834,7 +834,7 @@ TEST(NodeDds, StormOfUnknownIdsNeitherDeadlocksNorStarvesTheConfiguredTransmitte
   RecordProperty("storm_written", static_cast<int>(storm_written.load()));
   RecordProperty("unknown_counted", static_cast<int>(h.rejected_unknown_transmitter));
   EXPECT_GE(storm_written.load(), 3000u);
-  // Issue 14's bound, >= 99 %, of the revolutions the tracker can make OK
+  // The bound, >= 99 %, of the revolutions the tracker can make OK
   // (its track starts with transmitter 1, 0.3 s before the storm: the first
   // kTrackStart converge). 118/118 in the runs here; the 60 s storm against
   // the lps_node process gives 100 % too (tests/node_fault_storm.sh,
@@ -987,7 +987,7 @@ TEST(NodeDds, FlaggedReceiverAlternativesReachTheHealthMessage) {
   EXPECT_FALSE(m.flagged_receivers()[0].ambiguous());
 }
 
-// Issue 13, the gyro over DDS: Rate samples on <prefix>rate reach the
+// The gyro over DDS: Rate samples on <prefix>rate reach the
 // tracker of their transmitter. A moving transmitter (0.5 m/s), 200 Hz gyro;
 // each revolution's gyro is written first and seen by the node before its
 // timing, so that the poses are reproducible: they must equal, to the bit,
@@ -1062,7 +1062,7 @@ TEST(NodeDds, GyroSamplesOverDdsReachTheTracker) {
   reference.Stop();
 }
 
-// Issue 18 (limits that speak): a configuration with more transmitters than
+// Limits that speak: a configuration with more transmitters than
 // a QoS profile's max_instances is refused by name (lps_node checks it at
 // start and before a reload), instead of DDS dropping the extra ones.
 TEST(NodeDds, TransmittersBeyondTheQosInstanceLimitAreNamed) {

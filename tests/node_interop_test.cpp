@@ -1,4 +1,4 @@
-// Issue 16, in-process over loopback with Fast DDS peers: default-QoS and
+// In-process over loopback with Fast DDS peers: default-QoS and
 // best-effort writers drive the node; incompatible readers and writers are
 // named and counted per policy in health; an XCDR2 writer is refused and
 // reported; a matched writer that sends nothing is reported; the ROS 2 pose
@@ -202,7 +202,7 @@ void Publish(dds::DataWriter* w, const Config& cfg, int n) {
 }
 
 // ---------------------------------------------------------------------------
-// The timing reader requested a 2 s liveliness lease before issue 16, so a
+// The timing reader used to request a 2 s liveliness lease, so a
 // default-QoS writer (infinite lease) was refused (LIVELINESS).
 class DefaultWriters : public ::testing::TestWithParam<bool> {};
 

@@ -1,4 +1,4 @@
-# DDS node tests (issue 5). Unit tests of the non-DDS classes, and in-process
+# DDS node tests. Unit tests of the non-DDS classes, and in-process
 # DDS tests over loopback (a unique domain id per test case).
 if(TARGET lps_node_dds)
   lps_add_test(node_core_test SOURCES node_core_test.cpp LIBS lps::node_core TIMEOUT 60)
@@ -17,7 +17,7 @@ if(TARGET lps_node AND TARGET lps_sim_pub AND TARGET lps_echo)
     PASS_REGULAR_EXPRESSION "\"matched_truth\": [1-9][0-9]+"
     TIMEOUT 60)
 endif()
-# Shards and hot standby (issue 18, docs/node.md): lps_sim_pub, two lps_node
+# Shards and hot standby (docs/node.md): lps_sim_pub, two lps_node
 # processes and lps_bench_failover's reader, each pose identified by
 # (transmitter_id, sweep) and attributed to its node by the writer's GUID.
 # node_shard: config/two_transmitters.yaml split into two shards; every

@@ -1,4 +1,4 @@
-# Packaging (issue 15 §6). Both tests use the already-built tree: they install
+# Packaging. Both tests use the already-built tree: they install
 # it (cmake --install, cpack) into scratch directories under the build tree and
 # never rebuild the project, so they need a complete build (as the README's
 # test command does). They share the build tree's install step: one at a time.

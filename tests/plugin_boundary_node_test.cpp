@@ -1,4 +1,4 @@
-// The plugin boundary at the node (issue 15 "Must hold"): a plugin whose Solve
+// The plugin boundary at the node: a plugin whose Solve
 // throws yields an INTERNAL_ERROR pose with the message, and the node keeps
 // serving, in both dispatch modes (inline: the exception would otherwise
 // unwind into the DDS listener; worker: it would end the worker thread), and

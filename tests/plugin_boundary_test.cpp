@@ -1,4 +1,4 @@
-// The plugin boundary (issue 15 §3): the exception guard, the ABI check of the
+// The plugin boundary: the exception guard, the ABI check of the
 // descriptor, and the solvers' declared needs.
 //
 // Test-only plugins (tests/plugins/, built into LPS_TEST_PLUGIN_DIR, never

@@ -1,4 +1,4 @@
-# The plugin boundary (issue 15 §3): exception guard, ABI check, declared needs.
+# The plugin boundary: exception guard, ABI check, declared needs.
 # Test-only plugins go to lib/lps/test_plugins/, never into the plugin
 # directory (the tools, the node and the other tests do not see them) and are
 # never installed.

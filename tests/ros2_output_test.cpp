@@ -1,4 +1,4 @@
-// Issue 16 without a DDS participant: the hub -> host clock map of the ROS 2
+// The ROS 2 output without a DDS participant: the hub -> host clock map of the ROS 2
 // stamps, the QoS bookkeeping (policy names, per-policy counts, silent
 // writers, encodings), the `node.ros2` configuration and its errors, and the
 // ROS 2 messages filled from a pose (field by field), and a ROS 2 IMU

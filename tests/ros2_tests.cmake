@@ -1,4 +1,4 @@
-# Issue 16 (docs/ros2.md): the ROS 2 output, the QoS bookkeeping and the
+# ROS 2 (docs/ros2.md): the ROS 2 output, the QoS bookkeeping and the
 # node.ros2 configuration without DDS (ros2_output_test), and in-process
 # interop with Fast DDS peers over loopback (node_interop_test, domains
 # 183-189). The Cyclone DDS tests are in interop_tests.cmake.

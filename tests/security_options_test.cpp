@@ -1,4 +1,4 @@
-// The node.security section (issue 16 part 4; lps_node/security_options.h):
+// The node.security section (lps_node/security_options.h):
 // parsing, path resolution against the configuration file's directory, the
 // checks of each file with errors naming the field and the file, the
 // --security-* flags, and the Fast DDS properties. No DDS, no openssl: the

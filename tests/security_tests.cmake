@@ -1,4 +1,4 @@
-# DDS Security (issue 16 part 4, docs/security.md). security_options_test:
+# DDS Security (docs/security.md). security_options_test:
 # the node.security section and the --security-* flags, without DDS.
 # security_*: lps_node, lps_sim_pub and lps_echo over loopback with a demo
 # PKI made at test time by scripts/make_demo_pki.sh (openssl), domains

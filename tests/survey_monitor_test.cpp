@@ -1,4 +1,4 @@
-// Survey monitoring (lps/survey_monitor.h, issue 17 part 3) through the core
+// Survey monitoring (lps/survey_monitor.h) through the core
 // pipeline, offline: a drive of the reference layout (calib::DrivePath, the
 // calibration tests' path) at sigma = 2", the tracker as estimator. A
 // receiver moved by 0.5 mm during the run is flagged within 10 s with the
@@ -174,7 +174,7 @@ TEST(SurveyMonitor, ExactMotionRecoversTheMove) {
   }
 }
 
-// The second layout of issue 17: 12 receivers around an 8 m x 6 m room
+// The second calibration layout: 12 receivers around an 8 m x 6 m room
 // (bench/calibration's room layout).
 Config RoomConfig(MonitoringOptions::Action a) {
   Config c = WithMonitoring(a);

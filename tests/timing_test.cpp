@@ -85,7 +85,7 @@ TEST(Timing, SimulatorTimingsRoundTripToAngles) {
   }
 }
 
-// Issue 14: arbitrary int64 times (offline CSV has no validator before this)
+// Arbitrary int64 times (offline CSV has no validator before this)
 // and rotor speeds that the solvers would divide by.
 TEST(Timing, DifferencesThatOverflowInt64AreOutOfRangeNotWrapped) {
   constexpr int64_t kMax = std::numeric_limits<int64_t>::max(), kMin = std::numeric_limits<int64_t>::min();

@@ -1,8 +1,8 @@
-// Tracking evaluation (issue 13).
+// Tracking evaluation.
 //
 // TrackEval.*: the harness itself (exact error convention, NEES, event
 // indices), against today's default chain; run by default.
-// TrackingAcceptance.*: issue 13's "Must hold" numbers per class, CI-sized,
+// TrackingAcceptance.*: the acceptance numbers per class, CI-sized,
 // fixed seeds, against whatever estimator the default configuration's
 // Pipeline runs. They fail against the single-revolution chain; ctest runs
 // them only when configured with -DLPS_TRACKING_ACCEPTANCE=ON (label
@@ -105,7 +105,7 @@ TEST(TrackEval, StandingStillTheFrozenModelChainIsAtTheBound) {
 }
 
 // Today's default chain (motion: joint) while moving: the covariance is far
-// too small (issue 13's "before"); the harness must see it.
+// too small (as the chain once was); the harness must see it.
 TEST(TrackEval, MovingTheDefaultSingleRevolutionChainIsOverconfident) {
   Config cfg = test::ReferenceConfig();
   cfg.tracking.estimator = TrackingOptions::Estimator::kChain;  // the chain, not the default tracker
@@ -130,7 +130,7 @@ TEST(TrackEval, EventsAreLocatedAndTheirFirstOkPoseCounted) {
   EXPECT_EQ(c.events[0].type, ScenarioEventType::kColdStart);
 }
 
-// ---- Issue 13 "Must hold" (off by default; see the file comment) ----
+// ---- Acceptance (off by default; see the file comment) ----
 
 struct Bounds {
   double ratio = 1.5;
@@ -158,7 +158,7 @@ void ExpectMustHold(const TrackEvalResult& r, const Bounds& b) {
   }
 }
 
-// Issue 13's bounds for the class: ratio <= 1.1 at rest, 1.5 moving; OK >= 95 % dirty, 98 % otherwise.
+// The acceptance bounds for the class: ratio <= 1.1 at rest, 1.5 moving; OK >= 95 % dirty, 98 % otherwise.
 void Accept(const std::string& name, int revolutions) {
   const MotionScenario sc = Get(name);
   ExpectMustHold(Eval(name, revolutions), {sc.moving ? 1.5 : 1.1, sc.dirty ? 0.95 : 0.98});

@@ -1,4 +1,4 @@
-// Tracker (issue 13): noise-free exactness on moving paths, NEES / RMSE
+// Tracker: noise-free exactness on moving paths, NEES / RMSE
 // statistics per motion class against the static single-revolution CRLB,
 // re-initialisation after a gap and a jump, outliers rejected and counted,
 // cold start while moving. Fixed seeds; sized for CI. Set
@@ -27,7 +27,7 @@ Pose MakePose(const Vec3& T, double yaw, double pitch = 1 * kDeg, double roll = 
   return p;
 }
 
-// Motion classes of issue 13.
+// The motion classes of the tracking evaluation.
 Trajectory Static() {
   return [](double) { return MakePose(Vec3(2.2, 3.2, 1.2), 0.3); };
 }
@@ -315,7 +315,7 @@ TEST(Tracker, ASeedThatDoesNotExplainItsRevolutionStartsNoTrack) {
 }
 
 TEST(Tracker, NoiseFreeExactOnMovingPaths) {
-  // sigma = 0: the model error of the tracker alone (issue 13: <= 0.05 mm RMS).
+  // sigma = 0: the model error of the tracker alone (acceptance: <= 0.05 mm RMS).
   const char* names[] = {"circle 1.0", "figure eight", "stop-and-go", "turn 90"};
   const Trajectory trajs[] = {Circle(1.0), FigureEight(), StopAndGo(), Turn(90)};
   for (int k = 0; k < 4; ++k) {

@@ -27,7 +27,7 @@ struct SolverCase {
 
 // Position RMSE / CRB bounds. penalty_lm and ipopt_so3 minimise the paper's
 // algebraic plane residuals over rigid poses: on the reference layout that
-// optimum sits ~13% above the bound in position (issue 3), so 1.25.
+// optimum sits ~13% above the bound in position, so 1.25.
 // linear_lsq is far off the bound on this layout, for two measured reasons:
 // its body points stay on the noisy body lines (ranges fitted to the
 // distances only), 1.4 mm RMS per point at 2" (a rigid Kabsch fit of those

@@ -1,5 +1,4 @@
-// lps_calib_bench: the numbers of bench/calibration/REPORT.md (issue 17,
-// part 1). Simulates calibration recordings of the reference layout
+// lps_calib_bench: the numbers of bench/calibration/REPORT.md. Simulates calibration recordings of the reference layout
 // (config/lps.yaml, landmarks 1, 3, 6 held) and of a 12-receiver room layout
 // (4 held) with lps::Simulator, starts from a perturbed configuration
 // (landmarks up to 20 mm, normals 0.05 deg, d2 0.5 mm), calibrates with

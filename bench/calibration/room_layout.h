@@ -1,4 +1,4 @@
-// The second layout of issue 17: 12 receivers on the walls of an
+// The second calibration layout: 12 receivers on the walls of an
 // 8 m x 6 m x 2.5 m room, facing the volume, all with a default survey
 // entry. Used by lps_calib_bench and by tests/survey_monitor_test.cpp.
 #pragma once

@@ -1,5 +1,5 @@
 // lps_bench_e2e: end-to-end latency of the pose service, separate processes
-// over loopback (issue 6; bench/README.md).
+// over loopback (bench/README.md).
 //
 // The driver (this process) spawns the target — lps_node, or the pass-through
 // baseline lps_bench_echo — publishes <prefix>timing samples (idl/lps.idl) at
@@ -100,7 +100,7 @@ struct Result {
   bool ok = false;
   std::string error;
   uint64_t published = 0, received = 0, lost = 0, late = 0, deadline_missed = 0, driver_late = 0;
-  // Per transmitter (issue 18, an honest driver): revolutions published in
+  // Per transmitter (an honest driver): revolutions published in
   // the measured window and never answered, summed and worst; the
   // transmitters that got no pose at all (their ids, the first 20).
   uint64_t unanswered = 0, unanswered_worst = 0, silent_transmitters = 0;
@@ -124,7 +124,7 @@ struct Result {
   // the shortfalls (losses no sweep gap revealed).
   uint64_t tx_gap_mismatch = 0, tx_gap_shortfall = 0, tx_sweeps_backwards = 0, tx_sweep_jumps = 0;
   uint64_t status_ok = 0, status_flagged = 0, status_failed = 0;
-  // Shards (issue 18): poses received twice for one (transmitter, sweep),
+  // Shards: poses received twice for one (transmitter, sweep),
   // and an order-independent digest of the measured poses (transmitter,
   // sweep, status, position bits), equal between two runs that delivered
   // exactly the same poses; per shard process CPU %.

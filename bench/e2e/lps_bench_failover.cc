@@ -1,5 +1,5 @@
 // lps_bench_failover: shards and hot standby of lps_node, on DDS itself
-// (issue 18; docs/node.md "Shards" and "Hot standby"; bench/e2e/SCALE.md).
+// (docs/node.md "Shards" and "Hot standby"; bench/e2e/SCALE.md).
 //
 // It runs lps_sim_pub (timings and truth of the base configuration's
 // transmitters) and lps_node processes, and reads <prefix>pose itself. Each

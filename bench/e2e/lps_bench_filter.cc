@@ -1,6 +1,6 @@
 // lps_bench_filter: what it costs a shard node to not take other shards'
-// timing samples, with Fast DDS 2.9's two mechanisms (issue 18;
-// bench/e2e/SCALE.md). Two processes over loopback (config/lps_qos.xml's
+// timing samples, with Fast DDS 2.9's two mechanisms
+// (bench/e2e/SCALE.md). Two processes over loopback (config/lps_qos.xml's
 // participant, UDPv4): a publisher of N transmitters' Timing samples
 // (6 hits each) at R Hz, and a reader that wants the first half of the ids:
 //

@@ -81,7 +81,7 @@ void Oracle(const Env& env, const TimingSample& s) {
   LPS_FUZZ_CHECK(s.transmitter_id == env.cfg.transmitters[0].calib.id, "accepted transmitter %d", s.transmitter_id);
   LPS_FUZZ_CHECK(static_cast<int>(s.hits.size()) <= env.limits.max_hits, "accepted %zu hits", s.hits.size());
   // A receiver at most twice, and then as a hit carried across the strobe:
-  // both rows share t0 and exactly one of t1, t2 (validator.cc, issue 13).
+  // both rows share t0 and exactly one of t1, t2 (validator.cc).
   std::map<int, const lps::TimingHit*> seen;
   std::set<int> twice;
   for (const auto& h : s.hits) {
@@ -182,7 +182,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     uint64_t unknown = 0;
     for (const auto& s : samples) unknown += s.transmitter_id != env.cfg.transmitters[0].calib.id;
     // Inline dispatch (config/lps.yaml): one pose (solved or INVALID_INPUT) per sample of the
-    // configured transmitter, none lost; samples of other ids are only counted (issue 14: no
+    // configured transmitter, none lost; samples of other ids are only counted (no
     // pose, so that a storm of ids cannot use up the pose writer's instances).
     LPS_FUZZ_CHECK(sink.published() == n - unknown, "%llu samples (%llu of unknown ids), %llu poses published",
                    static_cast<unsigned long long>(n), static_cast<unsigned long long>(unknown),

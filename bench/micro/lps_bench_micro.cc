@@ -1,4 +1,4 @@
-// lps_bench_micro: solver micro-benchmarks (issue 6; bench/README.md).
+// lps_bench_micro: solver micro-benchmarks (bench/README.md).
 //
 // Every solver plugin found by lps::PluginHost (as the node loads them) is
 // timed on simulated revolutions of the reference calibration (config/lps.yaml)
@@ -544,7 +544,7 @@ void BM_Tracker(benchmark::State& st, const Scenario* sc) {
   st.counters["receivers"] = static_cast<double>(sc->revs[0].obs.size());
 }
 
-// The node's own path per revolution, without DDS (issue 18: no per-sample
+// The node's own path per revolution, without DDS (no per-sample
 // allocation): NodeCore::OnTiming -> validation -> dispatch -> the default
 // tracker -> PoseOut -> the sink, for the first transmitter of the
 // configuration, moving at 0.5 m/s (SimSource). Inline: solved on the calling

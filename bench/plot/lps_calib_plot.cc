@@ -1,5 +1,5 @@
 // lps_calib_plot: per landmark, the error before and after calibration, with
-// the reported sigma, as a PNG (issue 17's plot; bench/calibration).
+// the reported sigma, as a PNG (bench/calibration).
 //
 //   lps_calib_bench --seeds 1 --room --csv landmarks.csv
 //   lps_calib_plot --csv landmarks.csv --out landmarks.png

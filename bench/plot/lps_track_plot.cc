@@ -1,5 +1,5 @@
 // lps_track_plot: position error against time with the reported +-3 sigma
-// envelope, per axis, for one motion scenario (issue 13), as a PNG.
+// envelope, per axis, for one motion scenario, as a PNG.
 //
 //   lps_track_plot --scenario circle_0.5 --out track_error.png
 //

@@ -23,7 +23,7 @@ int main(int argc, char** argv) {
   app.add_option("--config", config, "configuration YAML (default: the reference configuration)");
   app.add_option("--transmitter", tx_id, "transmitter id (default: the first in the configuration)");
   app.add_option("--scenario", scenario_name,
-                 "a motion scenario of issue 13 (see --list-scenarios): its trajectory, duration, noise, dropout, "
+                 "a motion scenario of the tracking evaluation (see --list-scenarios): its trajectory, duration, noise, dropout, "
                  "outliers, seed and gaps; --sigma-arcsec, --dropout, --seed, --freeze and -n override them when given");
   app.add_flag("--list-scenarios", list_scenarios, "print the motion scenarios and exit");
   app.add_option("--poses", poses_path, "truth-format CSV of poses, one revolution each (overrides --trajectory)");

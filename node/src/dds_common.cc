@@ -438,7 +438,7 @@ void ToMsg(const HealthSnapshot& h, int64_t stamp_ns, size_t page, msg::Health* 
     o.solve_ns_max(t.solve_ns_max);
     o.last_reject(t.last_reject.c_str());
   }
-  // Survey monitoring (issue 17): appended at the end of Health.
+  // Survey monitoring: appended at the end of Health.
   m->survey_flags(h.survey_flags);
   const auto flagged = h.FlaggedReceivers();
   m->flagged_receivers().resize(std::min<size_t>(flagged.size(), msg::MAX_FLAGGED_RECEIVERS));

@@ -29,7 +29,7 @@ std::string HandleString(const dds::InstanceHandle_t& h) {
 }
 }  // namespace
 
-// Lock rule (issue 14): no mutex of this file is held while calling into
+// Lock rule: no mutex of this file is held while calling into
 // DDS. Fast DDS calls the listeners with its own entity locks held (the
 // event thread holds the writer's while it runs on_offered_deadline_missed),
 // so a DDS call made under a lock that a listener also takes is a
@@ -98,7 +98,7 @@ class DdsNode::ReaderListener : public dds::DataReaderListener {
   }
 
  private:
-  // Duplicate sources (issue 14): the first writer (publication handle) to
+  // Duplicate sources: the first writer (publication handle) to
   // deliver a configured transmitter id is its source; samples of that id
   // from any other writer are counted and dropped while the source is alive.
   // It stops being the source when DDS reports it gone (unmatched or not

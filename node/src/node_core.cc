@@ -338,7 +338,7 @@ void NodeCore::OnTiming(const TimingSample& s) {
 void NodeCore::OnUnknownTransmitter(int id, int64_t sweep) {
   // Not ours: counted and logged at most once a second, but no pose: a pose
   // would register a pose-writer instance per id, and a storm of ids would
-  // use them all up (issue 14).
+  // use them all up.
   static const std::string kNone;
   const uint64_t n = health_.OnReject(id, RejectReason::UNKNOWN_TRANSMITTER, kNone);
   if (unknown_log_.Allow(SteadyNowNs()))

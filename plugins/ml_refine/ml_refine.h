@@ -6,7 +6,7 @@
 // Gaussian hit-angle noise it is the maximum-likelihood estimate and reaches
 // the Cramér–Rao bound (docs/model.md "Covariance").
 //
-// Motion within a revolution (docs/model.md "Motion", issue 3): hit m happens at
+// Motion within a revolution (docs/model.md "Motion"): hit m happens at
 // t_m = theta_m / omega after the strobe; under a constant twist (lps::Twist)
 // the receiver's body point is C(t_m)^T (L - T(t_m)), T(t) = T0 + v t,
 // C(t) = Exp([w t]x) C0. The reported pose is (C0, T0), the pose at the strobe.

@@ -1,4 +1,4 @@
-// Offline self-calibration (issue 17, part 1): a bundle adjustment of a
+// Offline self-calibration: a bundle adjustment of a
 // recording over every pose, the landmarks that are not held as surveyed and,
 // optionally, the two laser planes (docs/calibration.md).
 //

@@ -1,5 +1,5 @@
 // Motion scenarios: the continuous robot motions (and the events) on which a
-// tracker is evaluated (issue 13). Each is a smooth lps::Trajectory (pose as
+// tracker is evaluated. Each is a smooth lps::Trajectory (pose as
 // a function of time, t = 0 at the first strobe) in the reference volume of
 // config/lps.yaml's landmarks, the simulator options (noise, dropout,
 // outliers, seed) and the events (gap, jump, cold start). Simulated with
@@ -60,8 +60,8 @@ struct MotionScenario {
   double duration_s = 10;   // simulated time from the first strobe
   SimOptions sim;           // sigma 2", seed, dropout, outliers
   std::vector<ScenarioEvent> events;
-  bool moving = true;       // false: standing still (issue 13: RMSE <= 1.1 x CRLB; moving <= 1.5 x)
-  bool dirty = false;       // outliers or missing/blocked receivers (issue 13: >= 95 % OK instead of 98 %)
+  bool moving = true;       // false: standing still (acceptance: RMSE <= 1.1 x CRLB; moving <= 1.5 x)
+  bool dirty = false;       // outliers or missing/blocked receivers (acceptance: >= 95 % OK instead of 98 %)
   // Nominal speed (m/s) and yaw rate (rad/s) bounds of the path, for tests:
   // the speed never exceeds max_speed, the yaw rate never exceeds max_yaw_rate.
   double max_speed = 0;

@@ -4,7 +4,7 @@
 // Set-up code: may be called at start-up or on reload, not on the hot path.
 // Loaded libraries stay loaded for the life of the process.
 //
-// The boundary (issue 15 §3):
+// The boundary:
 //  - A plugin is accepted only if its descriptor matches the host's build:
 //    ABI version, compiler, standard library, Eigen, and the layouts of the
 //    types that cross the boundary (solver_plugin.h). A mismatch refuses the

@@ -1,4 +1,4 @@
-// Survey monitoring (issue 17, part 3; docs/calibration.md "Survey
+// Survey monitoring (docs/calibration.md "Survey
 // monitoring"): per receiver, the bias of its hit-angle residuals over the
 // tracked poses, a test of that bias against chance, and the displacement of
 // the receiver that explains it.

@@ -1,4 +1,4 @@
-// Tracking evaluation (issue 13): runs an lps::Pipeline, built from a
+// Tracking evaluation: runs an lps::Pipeline, built from a
 // configuration through a PluginHost as the node builds it, over a motion
 // scenario's revolutions in order, and scores what the pipeline reports
 // against the truth.

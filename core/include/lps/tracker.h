@@ -1,5 +1,5 @@
 // Tracker: an estimator of one transmitter's trajectory over revolutions
-// (issue 13; docs/tracking.md).
+// (docs/tracking.md).
 //
 // State at the strobe instant t0 of the current revolution (18 dimensions):
 // position p, orientation C (error as a left perturbation about the fixed N

@@ -60,7 +60,7 @@ class DdsNode : public PoseSink {
   dds::DataWriter* pose_writer() { return pose_writer_; }
   dds::DataReader* timing_reader() { return timing_reader_; }
   dds::DataReader* rate_reader() { return rate_reader_; }  // nullptr unless node.rate_input
-  // Issue 16: the QoS bookkeeping (health's incompatible_qos_*, silent
+  // The QoS bookkeeping (health's incompatible_qos_*, silent
   // writers) and the ROS 2 output (nullptr unless node.ros2 is on).
   // A matched timing writer is reported silent after this many
   // node.timing_deadline_s without a sample the node took.

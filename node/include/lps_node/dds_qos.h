@@ -1,4 +1,4 @@
-// Fast DDS side of QosWatch (issue 16): incompatible-QoS statuses logged by
+// Fast DDS side of QosWatch: incompatible-QoS statuses logged by
 // policy name and counted, a writer listener for writers that need nothing
 // else, and the QoS counters into the Health sample.
 #pragma once

@@ -1,4 +1,4 @@
-// Health counters of the node, per node and per transmitter (issue 5).
+// Health counters of the node, per node and per transmitter.
 // Thread-safe (one mutex; a few updates per revolution); Snapshot() computes
 // the solve-time percentiles over the last kWindow solves of each transmitter.
 #pragma once
@@ -80,7 +80,7 @@ struct TransmitterHealthSnapshot {
   uint64_t requested_deadline_missed = 0;
   uint64_t offered_deadline_missed = 0;
   // Hits the tracker's χ² gate left out (SolveResult::hits_rejected, summed
-  // over the poses), and the poses that left at least one out (issue 13).
+  // over the poses), and the poses that left at least one out.
   uint64_t hits_rejected = 0, revolutions_with_rejected_hits = 0;
   // Gyro samples (topic <prefix>rate, NodeCore::OnRate): received, invalid,
   // given to the tracker with their revolution, arrived after it was solved,

@@ -1,5 +1,5 @@
-// Hub clock -> host clock, for the stamps of the ROS 2 output (issue 16,
-// docs/ros2.md). The hub's times (t0, t1, t2) are on a clock of its own; a
+// Hub clock -> host clock, for the stamps of the ROS 2 output
+// (docs/ros2.md). The hub's times (t0, t1, t2) are on a clock of its own; a
 // ROS 2 header wants the strobe instant on the host clock (CLOCK_REALTIME).
 //
 // A revolution's sample cannot be taken before its last hit happened, so for

@@ -1,4 +1,4 @@
-// The node without DDS (issue 5): configuration (load, validate, reload),
+// The node without DDS: configuration (load, validate, reload),
 // plugins, validation of every Timing sample, dispatch to the transmitters'
 // pipelines, health. The DDS glue (dds_node.h) feeds OnTiming() from its
 // listener and publishes what the PoseSink receives.

@@ -76,7 +76,7 @@ struct QosProfiles {
   std::string ros2_imu_reader = "lps_ros2_imu_reader";  // <ns>/tx<id>/imu (optional in the QoS file)
 };
 
-// The `node.ros2:` section (issue 16, docs/ros2.md): the node also publishes
+// The `node.ros2:` section (docs/ros2.md): the node also publishes
 // each OK pose as geometry_msgs/PoseWithCovarianceStamped, the tracker's
 // twist as geometry_msgs/TwistWithCovarianceStamped and optionally /tf, with
 // ROS 2's DDS topic and type names (idl/ros2/ros2_msgs.idl).
@@ -98,7 +98,7 @@ struct Ros2Options {
   std::string ChildFrame(int id) const;     // child_frame_id with {id} replaced
 };
 
-// The `node.shard:` section (issue 18): the transmitters this node serves,
+// The `node.shard:` section: the transmitters this node serves,
 // a list of ids and/or inclusive ranges. Configured transmitters outside it
 // are not served (ApplyShard), and the timing and gyro readers' content
 // filter drops their samples inside DDS.
@@ -110,7 +110,7 @@ struct ShardOptions {
   std::string Describe() const;             // "ids [1, 2, 5], ranges [1-250]" or "all transmitters"
 };
 
-// The `node.standby:` section (issue 18): hot standby. The pose writer uses
+// The `node.standby:` section: hot standby. The pose writer uses
 // the exclusive profile with this strength (DDS OWNERSHIP EXCLUSIVE): readers
 // requesting EXCLUSIVE get each transmitter's poses from the strongest alive
 // writer only, and from the next one within the liveliness lease after it
@@ -149,7 +149,7 @@ struct NodeOptions {
   // twin pipeline, on its previous revolution this long before the next one
   // is due, so the real solve finds warm caches. 0 = off.
   double prewarm_lead_s = 0.001;
-  // Flood guard (issue 14): a transmitter's samples arriving faster than
+  // Flood guard: a transmitter's samples arriving faster than
   // this many times its revolution rate, sustained (a burst of
   // Dispatcher::kRateBurst passes), are dropped before any work and counted
   // (health dropped_over_rate), so that one flooding source costs the others
@@ -161,7 +161,7 @@ struct NodeOptions {
   bool rate_input = true;
   std::string log_level = "info";
   Ros2Options ros2;
-  SecurityOptions security;  // node.security (issue 16): DDS Security for every LpsParticipant
+  SecurityOptions security;  // node.security: DDS Security for every LpsParticipant
   ShardOptions shard;
   StandbyOptions standby;
   // The pose writer's profile: the exclusive one with node.standby.

@@ -1,4 +1,4 @@
-// QoS interoperability bookkeeping of the node (issue 16), without DDS types:
+// QoS interoperability bookkeeping of the node, without DDS types:
 // the names of the DDS QoS policies, the incompatible-QoS events of every
 // reader and writer (counted per policy, for health and the log), timing
 // samples in an encoding the node cannot read, and matched timing writers

@@ -1,5 +1,5 @@
-// sensor_msgs/Imu as the tracker's angular-rate input (issue 16,
-// docs/ros2.md "IMU input"). With `node.ros2` on and `ros2.imu_input: true`
+// sensor_msgs/Imu as the tracker's angular-rate input
+// (docs/ros2.md "IMU input"). With `node.ros2` on and `ros2.imu_input: true`
 // (the default), the node reads, for each transmitter it serves,
 //   rt<ns>/tx<id>/imu   sensor_msgs::msg::dds_::Imu_
 // and hands each message's angular_velocity to NodeCore::OnRate, exactly like

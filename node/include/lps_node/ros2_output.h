@@ -1,4 +1,4 @@
-// The node's ROS 2 output (issue 16, docs/ros2.md): with `node.ros2` on,
+// The node's ROS 2 output (docs/ros2.md): with `node.ros2` on,
 // every OK pose is also published with ROS 2's wire types and names
 // (idl/ros2/ros2_msgs.idl), so a ROS 2 node subscribes without a bridge:
 //   rt<ns>/tx<id>/pose   geometry_msgs::msg::dds_::PoseWithCovarianceStamped_

@@ -1,4 +1,4 @@
-// DDS Security settings (issue 16, docs/security.md): the `node.security:`
+// DDS Security settings (docs/security.md): the `node.security:`
 // section of the LPS configuration, read by lps_node, lps_sim_pub and
 // lps_echo alike (each with its own identity), and by every participant
 // LpsParticipant creates.

@@ -1,4 +1,4 @@
-// Validation of Timing samples before they reach a solver (issue 5): unknown
+// Validation of Timing samples before they reach a solver: unknown
 // transmitter or receiver ids, duplicated receivers, t1/t2 outside
 // [t0, t0 + period), zero or absurd timestamps, hits of one sample that do not
 // share the strobe, too many hits. Stateless and allocation-free on success.
