@@ -299,9 +299,9 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
     sum.message = "the bundle adjustment did not converge: " + s2.message;
     return sum;
   }
-  // Station covariance in the tangent space (rotation about N axes: Ceres'
-  // quaternion tangent is half... its local parameterisation is the rotation
-  // vector applied on the left, as lps's convention).
+  // The stations' covariance in the tangent space: EigenQuaternionManifold
+  // perturbs on the left by half the rotation vector about the N axes (the
+  // covariance convention of types.h, up to that factor 2, applied below).
   ceres::Covariance::Options co;
   co.algorithm_type = ceres::SPARSE_QR;
   co.num_threads = o.num_threads;
