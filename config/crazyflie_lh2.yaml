@@ -18,7 +18,7 @@ log_latency_s: 0
 fixed_transmitters:
   - id: 0
     model: lighthouse2
-    period_s: 0.019979166666666666
+    period_s: 0.0199375
     sigma_mrad: 0.23122406983908292
     origin: [-2.6889297962188721, -0.36683076620101929, 3.1267440319061279]
     rotation:
@@ -33,7 +33,7 @@ fixed_transmitters:
       - {phase: 0.00321197509765625, tilt: 0.049652099609375, curve: 0.416015625, gibmag: -0.0016145706176757812, gibphase: 1.0244140625, ogeemag: -0.282470703125, ogeephase: 2.009765625}
   - id: 1
     model: lighthouse2
-    period_s: 0.0199375
+    period_s: 0.019979166666666666
     sigma_mrad: 0.24762437163731504
     origin: [0.35405455318826878, -3.1954283488553883, 3.1341973724486567]
     rotation:

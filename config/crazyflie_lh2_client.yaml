@@ -15,7 +15,7 @@ log_latency_s: 0.0
 fixed_transmitters:
   - id: 0
     model: lighthouse2
-    period_s: 0.019979166666666666   # 959000 / 48 MHz
+    period_s: 0.0199375   # 957000 / 48 MHz, as its revolutions in the logs show
     sigma_mrad: 0.5
     origin: [-2.688929796218872, -0.3668307662010193, 3.126744031906128]
     rotation:   # station frame -> world, row-major
@@ -27,7 +27,7 @@ fixed_transmitters:
       - {phase: 0.00321197509765625, tilt: 0.049652099609375, curve: 0.416015625, gibmag: -0.0016145706176757812, gibphase: 1.0244140625, ogeemag: -0.282470703125, ogeephase: 2.009765625}
   - id: 1
     model: lighthouse2
-    period_s: 0.0199375   # 957000 / 48 MHz
+    period_s: 0.019979166666666666   # 959000 / 48 MHz, as its revolutions in the logs show
     sigma_mrad: 0.5
     origin: [0.2953670918941498, -3.167396306991577, 3.1518430709838867]
     rotation:   # station frame -> world, row-major

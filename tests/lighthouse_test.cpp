@@ -111,7 +111,7 @@ TEST(SiteConfig, ShippedCrazyflieSiteLoads) {
   ASSERT_EQ(s.bodies.size(), 1u);
   EXPECT_EQ(s.bodies[0].sensors.size(), 4u);
   EXPECT_TRUE(s.bodies[0].imu.present);
-  EXPECT_NEAR(s.transmitters[0].period_s, 959000 / 48e6, 1e-12);
+  EXPECT_NEAR(s.transmitters[0].period_s, 957000 / 48e6, 1e-12);
   EXPECT_TRUE(IsSiteConfigFile(SiteFile()));
   EXPECT_FALSE(IsSiteConfigFile(std::string(LPS_SOURCE_DIR) + "/config/lps.yaml"));
   // Written and read back: the same values.

@@ -186,6 +186,14 @@ int main(int argc, char** argv) {
     }
     if (lps_r.ok) std::printf("  fitted: clock offset %.3f ms, rate %.6f, lever (%.1f, %.1f, %.1f) mm\n", lps_r.offset_ms,
                               lps_r.scale, 1e3 * lps_r.lever.x(), 1e3 * lps_r.lever.y(), 1e3 * lps_r.lever.z());
+    // Diagnostic, not the score: the same alignment with a spatial scale free
+    // says how much of the error is the estimate's scale (the calibration's).
+    lps::bench::ScoreOptions so_k = so;
+    so_k.fit_space_scale = true;
+    const auto k_r = lps::bench::ScoreTrajectory(FromBody(est), mocap, on, off, so_k);
+    if (k_r.ok)
+      std::printf("  diagnostic, spatial scale free: scale %.5f, mean %.2f, rms %.2f, max %.2f mm\n", k_r.space_scale,
+                  k_r.mean_mm, k_r.rms_mm, k_r.max_mm);
     if (!out_dir.empty() && lps_r.ok) {
       std::string safe = name;
       std::replace(safe.begin(), safe.end(), '/', '_');
@@ -193,11 +201,12 @@ int main(int argc, char** argv) {
         std::printf("  plot: %s\n", err.c_str());
       // Each scored pose: its error with what the tracker knew.
       std::ofstream ec(fs::path(out_dir) / (safe + "_errors.csv"));
-      ec << "t_s,err_mm,sigma3_mm,speed_m_s,transmitter,hits_used,hits_rejected,position_sigma_mm\n";
+      ec << "t_s,err_mm,sigma3_mm,speed_m_s,transmitter,hits_used,hits_rejected,position_sigma_mm,err_along_mm\n";
       for (size_t k = 0; k < lps_r.t_s.size(); ++k) {
         const lps::BodyEstimate& e = est[lps_r.pose_index[k]];
         ec << lps_r.t_s[k] << "," << lps_r.err_mm[k] << "," << lps_r.sigma3_mm[k] << "," << e.v.norm() << ","
-           << e.transmitter << "," << e.hits_used << "," << e.hits_rejected << "," << 1e3 * e.position_sigma_m << "\n";
+           << e.transmitter << "," << e.hits_used << "," << e.hits_rejected << "," << 1e3 * e.position_sigma_m << ","
+           << (e.v.norm() > 0 ? 1e3 * lps_r.err_m[k].dot(lps_r.R * e.v.normalized()) : 0.0) << "\n";
       }
     }
     if (js.is_open()) {

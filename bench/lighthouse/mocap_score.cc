@@ -257,13 +257,13 @@ struct PoseResidual {
   Mat3 C;
 
   template <typename T>
-  bool operator()(const T* a, const T* s, const T* q, const T* tr, const T* lever, T* r) const {
+  bool operator()(const T* a, const T* s, const T* q, const T* tr, const T* lever, const T* scale, T* r) const {
     const T tau = a[0] + s[0] * dt_ms;
     const int k = seg;
     const Eigen::Map<const Eigen::Quaternion<T>> Q(q);
     const Eigen::Matrix<T, 3, 1> l(lever[0], lever[1], lever[2]);
     const Eigen::Matrix<T, 3, 1> body = p.cast<T>() + C.cast<T>() * l;
-    const Eigen::Matrix<T, 3, 1> pred = Q * body + Eigen::Matrix<T, 3, 1>(tr[0], tr[1], tr[2]);
+    const Eigen::Matrix<T, 3, 1> pred = scale[0] * (Q * body) + Eigen::Matrix<T, 3, 1>(tr[0], tr[1], tr[2]);
     const T since = tau - track->T[k];
     for (int i = 0; i < 3; ++i) r[i] = track->P[k][i] + since * track->slope[k][i] - pred[i];
     return true;
@@ -277,6 +277,7 @@ struct Params {
   double q[4] = {0, 0, 0, 1};  // R as an Eigen quaternion (x, y, z, w)
   double t[3] = {0, 0, 0};
   double lever[3] = {0, 0, 0};
+  double k = 1;            // spatial scale (1 unless ScoreOptions::fit_space_scale)
 
   Mat3 R() const { return Eigen::Quaterniond(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix(); }
   Vec3 T() const { return Vec3(t[0], t[1], t[2]); }
@@ -437,7 +438,7 @@ ScoreResult Score(const std::vector<EstimatedPose>& est, const std::vector<Mocap
   auto residual = [&](const Pose& p, int seg) {
     PoseResidual f{&track, seg, p.dt_ms, p.p, p.C};
     Vec3 r;
-    f(&par.a, &par.s, par.q, par.t, par.lever, r.data());
+    f(&par.a, &par.s, par.q, par.t, par.lever, &par.k, r.data());
     return r;
   };
   std::vector<int> sel_prev, seg_prev;
@@ -499,11 +500,13 @@ ScoreResult Score(const std::vector<EstimatedPose>& est, const std::vector<Mocap
     problem.AddParameterBlock(par.q, 4, &quaternion);
     problem.AddParameterBlock(par.t, 3);
     problem.AddParameterBlock(par.lever, 3);
+    problem.AddParameterBlock(&par.k, 1);
+    if (!o.fit_space_scale) problem.SetParameterBlockConstant(&par.k);
     for (size_t j = 0; j < sel.size(); ++j) {
       const Pose& p = poses[sel[j]];
-      auto* cost = new ceres::AutoDiffCostFunction<PoseResidual, 3, 1, 1, 4, 3, 3>(
+      auto* cost = new ceres::AutoDiffCostFunction<PoseResidual, 3, 1, 1, 4, 3, 3, 1>(
           new PoseResidual{&track, seg[j], p.dt_ms, p.p, p.C});
-      problem.AddResidualBlock(cost, &loss, &par.a, &par.s, par.q, par.t, par.lever);
+      problem.AddResidualBlock(cost, &loss, &par.a, &par.s, par.q, par.t, par.lever, &par.k);
     }
     if (fit_lever) {
       for (int i = 0; i < 3; ++i) {
@@ -535,6 +538,7 @@ ScoreResult Score(const std::vector<EstimatedPose>& est, const std::vector<Mocap
   res.R = par.R();
   res.t = par.T();
   res.lever = par.L();
+  res.space_scale = par.k;
   res.n_fit = n_fit;
   if (fit_lever)
     for (int i = 0; i < 3; ++i) res.lever_at_bound |= std::fabs(par.lever[i]) >= o.max_lever_m * (1 - 1e-6);
@@ -557,6 +561,7 @@ ScoreResult Score(const std::vector<EstimatedPose>& est, const std::vector<Mocap
     if (res.t_s.empty()) t0 = tau;
     res.t_s.push_back((tau - t0) / 1000.0);
     res.err_mm.push_back(err_mm);
+    res.err_m.push_back(e);
     res.pose_index.push_back(p.index);
     errs.push_back(err_mm);
     double sigma3 = 0;

@@ -83,6 +83,9 @@ struct ScoreOptions {
   // fit uses a Huber loss at 3 robust sigmas of the residual norm.
   double outlier_sigmas = 6;
   int max_num_iterations = 100;    // per Ceres solve
+  // Also fit a spatial scale k (p_mocap = k R p_lps + ...): a diagnostic of
+  // the estimate's scale (e.g. a calibration's), not the scoring rule.
+  bool fit_space_scale = false;
   // Robust fits at most: each selects the poses with mocap at the current
   // clock, their segments and the inliers; they end when the selection repeats.
   int refits = 8;
@@ -99,6 +102,7 @@ struct ScoreResult {
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   Eigen::Vector3d t = Eigen::Vector3d::Zero();
   Eigen::Vector3d lever = Eigen::Vector3d::Zero();
+  double space_scale = 1;       // k, fitted only with ScoreOptions::fit_space_scale
   bool lever_at_bound = false;  // a lever component ended on +-max_lever_m
 
   int64_t n_scored = 0;         // OK poses with mocap within the interpolation rule
@@ -117,6 +121,7 @@ struct ScoreResult {
   // Per scored pose, in time order (for plots):
   std::vector<double> t_s;        // mocap-clock time since the first scored pose (s)
   std::vector<double> err_mm;     // |error|
+  std::vector<Eigen::Vector3d> err_m;  // mocap minus the aligned estimate, mocap frame (m)
   std::vector<double> sigma3_mm;  // 3 sqrt(largest eigenvalue of the NEES covariance); 0 without a covariance
   std::vector<int> pose_index;    // index into the estimates
 };
