@@ -169,6 +169,9 @@ int main(int argc, char** argv) {
                 name.c_str(), est.size(), static_cast<long long>(ok), est.empty() ? 0.0 : 100.0 * ok / est.size(),
                 static_cast<long long>(st.starts), static_cast<long long>(st.lost), static_cast<long long>(st.hits_rejected),
                 static_cast<long long>(in.hits), rs.ok ? "" : (" (log: " + rs.message + ")").c_str());
+    if (st.still_updates + st.still_rejected > 0)
+      std::printf("  standing still: %lld zero-velocity updates, %lld refused by their gate\n",
+                  static_cast<long long>(st.still_updates), static_cast<long long>(st.still_rejected));
     const auto lps_r = lps::bench::ScoreTrajectory(FromBody(est), mocap, on, off, so);
     Row("LPS body tracker", lps_r);
     const Coverage cov = CoverageOf(est);

@@ -39,6 +39,8 @@ void BodyTracker::Reset() {
   tracking_ = false;
   window_.clear();
   bad_in_row_ = 0;
+  still_count_ = 0;
+  still_ = false;
 }
 
 BodyTracker::State BodyTracker::Plus(const State& x, const VecN& d) {
@@ -69,7 +71,7 @@ void BodyTracker::Predict(double t) {
     F.block<3, 3>(3, 6) = -dt * Hf;
     F.block<3, 3>(0, 12) = -0.5 * dt * dt * CR;
     F.block<3, 3>(3, 12) = -dt * CR;
-    q_lin = body_.imu.acc_q;
+    q_lin = still_ ? std::min(body_.imu.acc_q, o_.still_acc_q) : body_.imu.acc_q;
   } else {
     x_.p += x_.v * dt;
   }
@@ -115,10 +117,15 @@ bool BodyTracker::HitRow(const State& x, const FixedTransmitter& tx, const Angle
 }
 
 double BodyTracker::HitVariance(const State& x, const FixedTransmitter& tx, const Eigen::Matrix<double, 1, kN>& H) const {
-  // The angle's own noise and what an error of the hit's instant makes of
-  // it: the angle moves at d theta / dt = (d theta / dP) v.
+  // One hit's own variance (for its gate): the angle's noise and what an
+  // error of the revolution's instant makes of it, the angle moving at
+  // d theta / dt = (d theta / dP) v.
   const double rate = H.segment<3>(0).dot(x.v);
-  return tx.sigma_rad * tx.sigma_rad + rate * rate * o_.hit_time_sigma_s * o_.hit_time_sigma_s;
+  return OwnVariance(tx, rate) + rate * rate * o_.hit_time_sigma_s * o_.hit_time_sigma_s;
+}
+
+double BodyTracker::OwnVariance(const FixedTransmitter& tx, double rate) const {
+  return tx.sigma_rad * tx.sigma_rad + rate * rate * o_.hit_time_jitter_s * o_.hit_time_jitter_s;
 }
 
 void BodyTracker::Fill(const AngleRevolution& rev, BodyEstimate* out) const {
@@ -133,7 +140,8 @@ void BodyTracker::Fill(const AngleRevolution& rev, BodyEstimate* out) const {
   out->cov.block<3, 3>(0, 3) = P_.block<3, 3>(0, 6);
   out->cov.block<3, 3>(3, 0) = P_.block<3, 3>(6, 0);
   out->cov.block<3, 3>(3, 3) = P_.block<3, 3>(6, 6);
-  const Eigen::SelfAdjointEigenSolver<Mat3> es(P_.block<3, 3>(0, 0), Eigen::EigenvaluesOnly);
+  out->cov.block<3, 3>(0, 0).diagonal().array() += o_.position_floor_m * o_.position_floor_m;
+  const Eigen::SelfAdjointEigenSolver<Mat3> es(out->cov.block<3, 3>(0, 0), Eigen::EigenvaluesOnly);
   out->position_sigma_m = std::sqrt(std::max(0.0, es.eigenvalues().maxCoeff()));
 }
 
@@ -196,29 +204,51 @@ bool BodyTracker::Update(const AngleRevolution& rev, BodyEstimate* out) {
   }
   bad_in_row_ = 0;
   stats_.hits_used += used;
-  // Iterated EKF: minimise |d|^2_{P^-1} + sum r_i(x_pred + d)^2 / sigma^2.
+  // Iterated EKF over the state and the revolution's common time error tau
+  // (prior N(0, hit_time_sigma_s^2)): minimise |d|^2_{P^-1} + tau^2 /
+  // sigma_t^2 + sum (r_i(x_pred + d) - (d theta_i / dt) tau)^2 / sigma^2.
+  // tau is then marginalised: the track's covariance is the state block of
+  // the joint inverse, so the hits' shared timing error counts once.
+  using VecA = Eigen::Matrix<double, kN + 1, 1>;
+  using MatA = Eigen::Matrix<double, kN + 1, kN + 1>;
   const State x0 = x_;
   const MatN Pinv = P_.inverse();
-  VecN d = VecN::Zero();
-  MatN A;
+  const double st = o_.hit_time_sigma_s;
+  VecA d = VecA::Zero();
+  MatA A;
+  Eigen::Matrix<double, 1, kN + 1> Ha;
   for (int it = 0; it < o_.iterations; ++it) {
-    const State xi = Plus(x0, d);
-    A = Pinv;
-    VecN b = -Pinv * d;
+    const State xi = Plus(x0, d.head<kN>());
+    A.setZero();
+    A.topLeftCorner<kN, kN>() = Pinv;
+    VecA b = VecA::Zero();
+    b.head<kN>() = -Pinv * d.head<kN>();
+    if (st > 0) {
+      A(kN, kN) = 1.0 / (st * st);
+      b(kN) = -d(kN) / (st * st);
+    } else {
+      A(kN, kN) = 1.0;  // tau held at 0
+    }
     for (int i : accepted_) {
       double r;
       if (!HitRow(xi, *tx, rev.hits[i], &r, &H)) continue;
-      const double isig2 = 1.0 / HitVariance(xi, *tx, H);
-      A.noalias() += isig2 * H.transpose() * H;
-      b.noalias() += isig2 * H.transpose() * r;
+      Ha.head<kN>() = H;
+      // d theta / dt at the hit: the sensor's velocity through the angle's
+      // gradient (the turn's share, w x y, is below a mm/s on a deck).
+      const double rate = H.segment<3>(0).dot(xi.v);
+      Ha(kN) = st > 0 ? rate : 0.0;
+      const double isig2 = 1.0 / OwnVariance(*tx, rate);
+      A.noalias() += isig2 * Ha.transpose() * Ha;
+      b.noalias() += isig2 * Ha.transpose() * (r - Ha(kN) * d(kN));
     }
-    const VecN step = A.ldlt().solve(b);
+    const VecA step = A.ldlt().solve(b);
     if (!step.allFinite()) break;
     d += step;
     if (step.norm() < 1e-10) break;
   }
-  x_ = Plus(x0, d);
-  P_ = A.inverse();
+  x_ = Plus(x0, d.head<kN>());
+  const MatA Ainv = A.inverse();
+  P_ = Ainv.topLeftCorner<kN, kN>();
   P_ = 0.5 * (P_ + P_.transpose());
   ++stats_.updates;
   Fill(rev, out);
@@ -404,8 +434,54 @@ BodyEstimate BodyTracker::AddRevolution(const AngleRevolution& rev) {
   return out;
 }
 
+bool BodyTracker::Still(const ImuSample& g) {
+  if (!(o_.still_window_s > 0) || !g.has_acc || !UseAcc()) return false;
+  // Drop samples older than the window or out of order, then add this one.
+  if (still_count_ > 0) {
+    const ImuSample& last = still_ring_[(still_head_ + kStillRing - 1) % kStillRing];
+    if (!(g.t > last.t)) still_count_ = 0;
+  }
+  still_ring_[still_head_] = g;
+  still_head_ = (still_head_ + 1) % kStillRing;
+  still_count_ = std::min(still_count_ + 1, kStillRing);
+  int n = 0;
+  double t_first = g.t;
+  Vec3 lo = g.acc, hi = g.acc;
+  for (int j = 0; j < still_count_; ++j) {
+    const ImuSample& s = still_ring_[(still_head_ + kStillRing - 1 - j) % kStillRing];
+    if (g.t - s.t > o_.still_window_s) break;
+    if (s.rate.norm() > o_.still_gyro_rad_s) return false;
+    if (std::fabs(s.acc.norm() - kGravity) > o_.still_acc_m_s2) return false;
+    lo = lo.cwiseMin(s.acc), hi = hi.cwiseMax(s.acc);
+    t_first = s.t;
+    ++n;
+  }
+  // The window must be covered (its oldest sample near its start).
+  return n >= 3 && g.t - t_first >= 0.8 * o_.still_window_s && (hi - lo).maxCoeff() <= o_.still_acc_m_s2;
+}
+
+void BodyTracker::ZeroVelocityUpdate() {
+  // z = 0 = v + noise; gated like a hit (3 dof).
+  Eigen::Matrix<double, 3, kN> H = Eigen::Matrix<double, 3, kN>::Zero();
+  H.block<3, 3>(0, 3) = Mat3::Identity();
+  const Vec3 r = -x_.v;
+  const Mat3 S = P_.block<3, 3>(3, 3) + o_.still_velocity_sigma * o_.still_velocity_sigma * Mat3::Identity();
+  const Eigen::LDLT<Mat3> ldlt(S);
+  if (r.dot(ldlt.solve(r)) > Tracker::ChiSquareQuantile(3, o_.gate_probability)) {
+    ++stats_.still_rejected;
+    return;
+  }
+  const Eigen::Matrix<double, kN, 3> K = P_ * H.transpose() * S.inverse();
+  x_ = Plus(x_, K * r);
+  P_ = (MatN::Identity() - K * H) * P_;
+  P_ = 0.5 * (P_ + P_.transpose());
+  ++stats_.still_updates;
+}
+
 void BodyTracker::AddImu(const ImuSample& g) {
   if (!body_.imu.present || !g.rate.allFinite() || (g.has_acc && !g.acc.allFinite())) return;
+  const bool still = Still(g);
+  still_ = still;
   if (!tracking_ || !(g.t >= t_) || g.t - t_ > o_.max_gap_s) {
     if (g.has_acc) acc_ = g.acc, have_acc_ = true;
     return;
@@ -425,6 +501,7 @@ void BodyTracker::AddImu(const ImuSample& g) {
   P_ = (MatN::Identity() - K * H) * P_;
   P_ = 0.5 * (P_ + P_.transpose());
   ++stats_.gyro_updates;
+  if (still) ZeroVelocityUpdate();
 }
 
 }  // namespace lps

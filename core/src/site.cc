@@ -28,6 +28,13 @@ bool BodyTrackerOptions::IsValid(std::string* why) const {
   if (!(manoeuvre_position_sigma >= 0) || !(manoeuvre_velocity_sigma >= 0))
     return fail("manoeuvre_position_sigma and manoeuvre_velocity_sigma must be >= 0");
   if (!(hit_time_sigma_s >= 0 && hit_time_sigma_s < 0.1)) return fail("hit_time_sigma_s must be in [0, 0.1)");
+  if (!(hit_time_jitter_s >= 0 && hit_time_jitter_s < 0.1)) return fail("hit_time_jitter_s must be in [0, 0.1)");
+  if (!(still_window_s >= 0 && still_window_s <= 5)) return fail("still_window_s must be in [0, 5]");
+  if (!(still_gyro_rad_s > 0)) return fail("still_gyro_rad_s must be positive");
+  if (!(still_acc_m_s2 > 0)) return fail("still_acc_m_s2 must be positive");
+  if (!(still_velocity_sigma > 0)) return fail("still_velocity_sigma must be positive");
+  if (!(still_acc_q > 0)) return fail("still_acc_q must be positive");
+  if (!(position_floor_m >= 0 && position_floor_m < 1)) return fail("position_floor_m must be in [0, 1)");
   return true;
 }
 
@@ -172,6 +179,13 @@ class SiteParser : public YamlFields {
         {"init_rate_sigma", &BodyTrackerOptions::init_rate_sigma, nullptr},
         {"manoeuvre_position_sigma", &BodyTrackerOptions::manoeuvre_position_sigma, nullptr},
         {"hit_time_sigma_s", &BodyTrackerOptions::hit_time_sigma_s, nullptr},
+        {"hit_time_jitter_s", &BodyTrackerOptions::hit_time_jitter_s, nullptr},
+        {"still_window_s", &BodyTrackerOptions::still_window_s, nullptr},
+        {"still_gyro_rad_s", &BodyTrackerOptions::still_gyro_rad_s, nullptr},
+        {"still_acc_m_s2", &BodyTrackerOptions::still_acc_m_s2, nullptr},
+        {"still_velocity_sigma", &BodyTrackerOptions::still_velocity_sigma, nullptr},
+        {"still_acc_q", &BodyTrackerOptions::still_acc_q, nullptr},
+        {"position_floor_m", &BodyTrackerOptions::position_floor_m, nullptr},
         {"manoeuvre_velocity_sigma", &BodyTrackerOptions::manoeuvre_velocity_sigma, nullptr},
         {"iterations", nullptr, &BodyTrackerOptions::iterations},
         {"min_hits", nullptr, &BodyTrackerOptions::min_hits},
@@ -300,6 +314,10 @@ std::string SiteToYaml(const SiteConfig& s) {
      << "\n  iterations: " << o.iterations << "\n  min_hits: " << o.min_hits
      << "\n  lost_revolutions: " << o.lost_revolutions << "\n  manoeuvre_position_sigma: " << o.manoeuvre_position_sigma
      << "\n  manoeuvre_velocity_sigma: " << o.manoeuvre_velocity_sigma << "\n  hit_time_sigma_s: " << o.hit_time_sigma_s
+     << "\n  hit_time_jitter_s: " << o.hit_time_jitter_s << "\n  still_window_s: " << o.still_window_s
+     << "\n  still_gyro_rad_s: " << o.still_gyro_rad_s << "\n  still_acc_m_s2: " << o.still_acc_m_s2
+     << "\n  still_velocity_sigma: " << o.still_velocity_sigma << "\n  still_acc_q: " << o.still_acc_q
+     << "\n  position_floor_m: " << o.position_floor_m
      << "\n";
   return os.str();
 }

@@ -82,6 +82,7 @@ struct BodyEstimate {
 
 struct BodyTrackerStats {
   int64_t revolutions = 0, updates = 0, starts = 0, lost = 0, gyro_updates = 0, manoeuvres = 0;
+  int64_t still_updates = 0, still_rejected = 0;  // zero-velocity updates made, and refused by their gate
   int64_t hits_used = 0, hits_rejected = 0, hits_invalid = 0;
 };
 
@@ -126,6 +127,9 @@ class BodyTracker {
   bool UseAcc() const { return body_.imu.present && body_.imu.use_accelerometer && have_acc_; }
   static State Plus(const State& x, const VecN& d);
   // The variance of a hit's angle (H: its row at x).
+  // A hit's variance without the revolution's shared timing error: the
+  // angle noise and its own timing jitter at angle rate `rate` (rad/s).
+  double OwnVariance(const FixedTransmitter& tx, double rate) const;
   double HitVariance(const State& x, const FixedTransmitter& tx, const Eigen::Matrix<double, 1, kN>& H) const;
 
   const SiteConfig* site_;
@@ -138,6 +142,13 @@ class BodyTracker {
   int bad_in_row_ = 0;
   bool have_acc_ = false;
   Vec3 acc_ = Vec3::Zero();  // the latest specific force (IMU frame)
+  // Standing still: the IMU samples of the last still_window_s (a ring).
+  bool Still(const ImuSample& g);
+  void ZeroVelocityUpdate();
+  static constexpr int kStillRing = 64;
+  ImuSample still_ring_[kStillRing];
+  int still_count_ = 0, still_head_ = 0;
+  bool still_ = false;  // the IMU's latest verdict
   std::vector<AngleRevolution> window_;  // recent revolutions while no track runs
   std::vector<int> accepted_;             // scratch
   BodyTrackerStats stats_;

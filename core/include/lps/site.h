@@ -90,10 +90,35 @@ struct BodyTrackerOptions {
   // this much more uncertainty of position (m) and velocity (m/s): a
   // manoeuvre the motion model did not expect.
   double manoeuvre_position_sigma = 0.002;
-  // 1-sigma error of a hit's instant (s): the receiver gives the angles of
-  // a revolution, not when each was measured; a moving body turns that into
-  // angle noise growing with its speed.
+  // 1-sigma error of a revolution's instant (s), one error shared by all
+  // its hits: the receiver logs a revolution's angles when it gets to them,
+  // not when the light hit. Each update estimates it with the pose and
+  // leaves it out of the track (marginalised), so a moving body's
+  // covariance carries it once per revolution, not once per hit.
   double hit_time_sigma_s = 0.004;
+  // 1-sigma error of each hit's own instant (s), independent between hits,
+  // on top of the revolution's: a moving body's angle noise grows with the
+  // rate its angle sweeps, d theta / dt.
+  double hit_time_jitter_s = 0;
+  // Standing still: when the IMU's last still_window_s of samples all have
+  // a rate below still_gyro_rad_s and a specific force within still_acc_m_s2
+  // of g (and of each other, per axis), the body is taken as at rest: each
+  // IMU sample then measures its velocity as 0 with still_velocity_sigma
+  // (m/s), through the gate. 0 turns it off; it needs the accelerometer.
+  double still_window_s = 0;
+  double still_gyro_rad_s = 0.05;
+  double still_acc_m_s2 = 0.3;
+  double still_velocity_sigma = 0.002;
+  // The accelerometer's process noise (m^2/s^3) while still, in place of
+  // the body's imu.acc_q (which covers what the motion does to it).
+  double still_acc_q = 0.05;
+  // 1-sigma per axis (m) of the error no number of hits averages away: the
+  // stations' calibration and the angle model's, the same from one
+  // revolution to the next. Added to each published pose's position
+  // covariance (not to the filter's own), so that a body at rest, whose
+  // filter sigma shrinks with every hit, is not reported better than its
+  // site is known.
+  double position_floor_m = 0;
   double manoeuvre_velocity_sigma = 0.5;
   bool IsValid(std::string* why) const;
 };
