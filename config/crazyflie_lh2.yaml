@@ -7,10 +7,17 @@
 #     --out-config config/crazyflie_lh2.yaml
 # from two recordings of the Lighthouse v2 positioning dataset
 # (bench/lighthouse/REPORT.md), starting from the Crazyflie client's
-# geometry (crazyflie_lh2_client.yaml). Station 0 is held: it defines the
-# frame (the client's Lighthouse world frame, z up). sigma_mrad is each
-# station's residual RMS after the calibration; position/rotation sigmas are
-# the calibration's 1-sigma. The factory terms are the stations' own.
+# geometry (crazyflie_lh2_client.yaml): 4932 epochs, residual RMS 0.236 mrad.
+# Station 0 is held: it defines the frame (the client's Lighthouse world
+# frame, z up); position/rotation sigmas are the calibration's 1-sigma. The
+# factory terms are the stations' own.
+#
+# Then set by hand, as bench/lighthouse/REPORT.md explains:
+# - sigma_mrad 0.5 (the calibration's residual is 0.23-0.24 mrad over the
+#   hits it fitted; elsewhere in the room the model is off by more);
+# - imu.acc_q 1 (a carried or flown deck's accelerometer holds far less than
+#   its noise says: vibration, the held-over-a-step motion model);
+# - the tracker's timing, standing-still and floor settings below.
 #
 # Units: metres, radians unless a key says otherwise.
 geometry: fixed_transmitters
@@ -19,7 +26,7 @@ fixed_transmitters:
   - id: 0
     model: lighthouse2
     period_s: 0.0199375
-    sigma_mrad: 0.23122406983908292
+    sigma_mrad: 0.5
     origin: [-2.6889297962188721, -0.36683076620101929, 3.1267440319061279]
     rotation:
       - [0.81633662414627983, -0.030541594667307031, 0.57676834784221054]
@@ -34,14 +41,14 @@ fixed_transmitters:
   - id: 1
     model: lighthouse2
     period_s: 0.019979166666666666
-    sigma_mrad: 0.24762437163731504
-    origin: [0.35405455318826878, -3.1954283488553883, 3.1341973724486567]
+    sigma_mrad: 0.5
+    origin: [0.35169320304773344, -3.1943500325861498, 3.1354331292324393]
     rotation:
-      - [-0.019305514329793327, -0.99849464369324636, -0.051339493884916876]
-      - [0.7753221562495497, -0.047372241129435277, 0.62978680900676509]
-      - [-0.63127082234569587, -0.027646288833619526, 0.77506956563183216]
-    position_sigma_mm: 2.2651898308637803
-    rotation_sigma_mrad: 0.20862241129240808
+      - [-0.018807561365766334, -0.99849857007009069, -0.051447849356965059]
+      - [0.77509537663083139, -0.047065038236355328, 0.63008891380607546]
+      - [-0.63156427444954688, -0.028026554261886161, 0.77481680382863605]
+    position_sigma_mm: 2.2690129683378704
+    rotation_sigma_mrad: 0.5
     use_factory_terms: true
     angle_model: firmware
     sweep_phase_deg: [119.99999999999999, 239.99999999999997]
@@ -59,7 +66,7 @@ bodies:
     imu:
       gyro_sigma_rad_s: 0.02
       use_accelerometer: true
-      acc_q: 0.050000000000000003
+      acc_q: 1
       acc_bias_sigma: 0.20000000000000001
       acc_bias_walk: 0.001
       rotation:
@@ -71,7 +78,7 @@ tracker:
   q_ang_accel: 5
   gate_probability: 0.99990000000000001
   max_gap_s: 0.29999999999999999
-  max_position_sigma_m: 0.01
+  max_position_sigma_m: 0.02
   init_window_s: 0.029999999999999999
   init_velocity_sigma: 3
   init_rate_sigma: 10
@@ -80,4 +87,11 @@ tracker:
   lost_revolutions: 5
   manoeuvre_position_sigma: 0.002
   manoeuvre_velocity_sigma: 0.5
-  hit_time_sigma_s: 0.0040000000000000001
+  hit_time_sigma_s: 0.003
+  hit_time_jitter_s: 0.002
+  still_window_s: 0.3
+  still_gyro_rad_s: 0.050000000000000003
+  still_acc_m_s2: 0.29999999999999999
+  still_velocity_sigma: 0.002
+  still_acc_q: 0.050000000000000003
+  position_floor_m: 0.001

@@ -16,8 +16,11 @@ namespace {
 SiteConfig Site(double sigma_rad) {
   SiteConfig s = LoadSite(std::string(LPS_SOURCE_DIR) + "/config/crazyflie_lh2.yaml");
   for (auto& t : s.transmitters) t.sigma_rad = sigma_rad;
-  // The simulator gives every hit its exact instant.
+  // The simulator gives every hit its exact instant, and its stations are
+  // exactly where the site says (no error floor).
   s.tracker.hit_time_sigma_s = 0;
+  s.tracker.hit_time_jitter_s = 0;
+  s.tracker.position_floor_m = 0;
   return s;
 }
 
@@ -98,32 +101,131 @@ class MovingNees : public ::testing::TestWithParam<unsigned> {};
 
 TEST_P(MovingNees, CovarianceIsHonestOnACircle) {
   const double sigma = 1e-4;
-  const SiteConfig site = Site(sigma);
+  SiteConfig site = Site(sigma);
+  // The path's angular acceleration is gentle (|alpha| ~ 0.5 rad/s^2), far
+  // below what the site allows for a carried or flown deck.
+  site.tracker.q_ang_accel = 0.05;
   Body body = site.bodies[0];
   const BodyTrajectory traj = CircleTrajectory(Vec3(0, 0, 1), 0.6, 1.0);
   Lh2SimOptions o;
   o.duration_s = 20;
   o.sigma_rad = sigma;
   o.seed = GetParam();
+  // An IMU whose noise is what the filter assumes: the gyro's per-sample
+  // sigma, and an accelerometer whose white noise per sample is acc_sigma,
+  // i.e. a spectral density acc_sigma^2 / rate (the filter's acc_q).
+  o.gyro_sigma_rad_s = body.imu.gyro_sigma_rad_s;
+  o.acc_sigma = 0.2;
+  body.imu.acc_q = o.acc_sigma * o.acc_sigma / o.gyro_rate_hz;
+  // The simulated accelerometer has no bias: the filter's bias may not walk.
+  body.imu.acc_bias_walk = 1e-9;
   const Lh2Input in = SimulateLh2(site, body, traj, o);
   BodyTrackerStats st;
   const auto est = TrackBody(in, site, body, &st);
   const Errors e = Score(est, traj, 1.0);
   EXPECT_GT(e.ok, 0.99 * e.total);
   EXPECT_EQ(e.wrong_ok, 0);
-  // The covariance is conservative on this path, never optimistic: the
-  // accelerometer's left-out acceleration (acc_q) and the bias walk are set
-  // for a real IMU, above what the simulated one leaves. NEES 3.7-3.9 over
-  // seeds 1-3 (the target for a tuned filter is [4.5, 8]).
-  EXPECT_GE(e.NeesMean(), 1.5);
+  // Pose NEES (6 dof) near its dimension: the filter is neither optimistic
+  // nor pessimistic when the data follow its model.
+  EXPECT_GE(e.NeesMean(), 4.5);
   EXPECT_LE(e.NeesMean(), 8.0);
   EXPECT_LE(e.outside, 0.01 * e.ok);
+  // A moving body is never taken as standing still.
+  EXPECT_EQ(st.still_updates, 0);
   RecordProperty("nees", std::to_string(e.NeesMean()));
   std::printf("seed %u: %d of %d OK, NEES %.2f, %d outside the 99.9 %% gate, worst position error %.3f mm\n", GetParam(),
               e.ok, e.total, e.NeesMean(), e.outside, 1e3 * e.max_pos);
 }
 
 INSTANTIATE_TEST_SUITE_P(Seeds, MovingNees, ::testing::Values(1u, 2u, 3u));
+
+// A receiver whose log time of each revolution is off by a few ms (shared by
+// all its hits), on a fast circle: the tracker estimates that error with the
+// pose and leaves it out of the track, so the covariance carries it once a
+// revolution. Counted once per hit instead, as independent noise, the same
+// error would make the covariance optimistic.
+TEST(BodyTracker, ARevolutionsSharedTimingErrorIsCountedOnce) {
+  const double sigma = 1e-4;
+  SiteConfig site = Site(sigma);
+  site.tracker.q_ang_accel = 0.05;
+  Body body = site.bodies[0];
+  const BodyTrajectory traj = CircleTrajectory(Vec3(0, 0, 1), 0.6, 3.0);
+  Lh2SimOptions o;
+  o.duration_s = 20;
+  o.sigma_rad = sigma;
+  o.gyro_sigma_rad_s = body.imu.gyro_sigma_rad_s;
+  o.acc_sigma = 0.2;
+  o.revolution_time_sigma_s = 0.002;
+  body.imu.acc_q = o.acc_sigma * o.acc_sigma / o.gyro_rate_hz;
+  body.imu.acc_bias_walk = 1e-9;
+  const Lh2Input in = SimulateLh2(site, body, traj, o);
+  site.tracker.hit_time_sigma_s = o.revolution_time_sigma_s;
+  const Errors e = Score(TrackBody(in, site, body), traj, 1.0);
+  std::printf("shared timing error marginalised: %d of %d OK, NEES %.2f, %d outside the 99.9 %% gate\n", e.ok, e.total,
+              e.NeesMean(), e.outside);
+  EXPECT_GT(e.ok, 0.95 * e.total);
+  EXPECT_EQ(e.wrong_ok, 0);
+  EXPECT_GE(e.NeesMean(), 4.5);
+  EXPECT_LE(e.NeesMean(), 8.0);
+  EXPECT_LE(e.outside, 0.01 * e.ok);
+  // The same error as independent per-hit noise (hit_time_jitter_s) and no
+  // shared term: optimistic.
+  SiteConfig per_hit = site;
+  per_hit.tracker.hit_time_sigma_s = 0;
+  per_hit.tracker.hit_time_jitter_s = o.revolution_time_sigma_s;
+  const Errors f = Score(TrackBody(in, per_hit, body), traj, 1.0);
+  std::printf("the same error counted per hit: NEES %.2f, %d outside\n", f.NeesMean(), f.outside);
+  EXPECT_GT(f.NeesMean(), 1.5 * e.NeesMean());
+}
+
+// RMS of the 3-D differences of consecutive OK positions after warmup_s.
+double Jitter(const std::vector<BodyEstimate>& est, double warmup_s) {
+  double sum = 0;
+  int n = 0;
+  const BodyEstimate* prev = nullptr;
+  for (const auto& b : est) {
+    if (b.t < warmup_s || b.status != SolveStatus::OK) continue;
+    if (prev) sum += (b.pose.T - prev->pose.T).squaredNorm(), ++n;
+    prev = &b;
+  }
+  return n ? std::sqrt(sum / n) : -1;
+}
+
+TEST(BodyTracker, StandingStillIsDetectedAndSteadiesThePose) {
+  const double sigma = 2e-4;
+  SiteConfig site = Site(sigma);
+  ASSERT_GT(site.tracker.still_window_s, 0);  // the shipped site detects it
+  const Body& body = site.bodies[0];
+  const Pose p0 = Pose::FromQuaternion(Eigen::Quaterniond(Eigen::AngleAxisd(0.4, Vec3::UnitZ())), Vec3(-0.3, 0.2, 0.1));
+  const BodyTrajectory traj = ConstantTwist(p0, Vec3::Zero(), Vec3::Zero());
+  Lh2SimOptions o;
+  o.duration_s = 8;
+  o.sigma_rad = sigma;
+  o.gyro_sigma_rad_s = 0.003;
+  o.acc_sigma = 0.02;
+  const Lh2Input in = SimulateLh2(site, body, traj, o);
+  BodyTrackerStats st;
+  const auto still = TrackBody(in, site, body, &st);
+  // Every IMU sample after the first window (and the track's start) says still.
+  EXPECT_GT(st.still_updates, 0.9 * (o.duration_s - 1.0) * o.gyro_rate_hz);
+  EXPECT_EQ(st.still_rejected, 0);
+  SiteConfig off = site;
+  off.tracker.still_window_s = 0;
+  BodyTrackerStats st_off;
+  const auto moving_model = TrackBody(in, off, body, &st_off);
+  EXPECT_EQ(st_off.still_updates, 0);
+  const double j_still = Jitter(still, 2.0), j_off = Jitter(moving_model, 2.0);
+  std::printf("jitter standing still: %.4f mm detected, %.4f mm not\n", 1e3 * j_still, 1e3 * j_off);
+  EXPECT_GT(j_still, 0);
+  EXPECT_LT(j_still, 0.5 * j_off);
+  // Still honest: no OK pose far outside its covariance, position NEES not
+  // above its dimension (it may be below: the body is held, the model lets it move).
+  const Errors e = Score(still, traj, 2.0);
+  EXPECT_EQ(e.wrong_ok, 0);
+  EXPECT_GT(e.ok, 0.99 * e.total);
+  EXPECT_LE(e.outside, 0.01 * e.ok);
+  EXPECT_LE(e.NeesMean(), 8.0);
+}
 
 TEST(BodyTracker, OneStationCannotStartAndAWeakTrackIsNotOk) {
   const double sigma = 1e-4;

@@ -93,13 +93,18 @@ void BodyTracker::Predict(double t) {
 }
 
 bool BodyTracker::HitRow(const State& x, const FixedTransmitter& tx, const AngleHit& h, double* r,
-                         Eigen::Matrix<double, 1, kN>* H) const {
+                         Eigen::Matrix<double, 1, kN>* H, double* dtheta_dt) const {
   const double dt = h.t - t_;
   const Mat3 Rdt = so3::Exp(x.w * dt);
   const Vec3 cs = x.C * body_.sensors[h.sensor];
   const Vec3 y = Rdt * cs;
   Vec3 P = y + x.p + x.v * dt;
-  if (UseAcc()) P += 0.5 * dt * dt * (x.C * (body_.imu.R_body_imu * (acc_ - x.ba)) + Vec3(0, 0, -kGravity));
+  Vec3 dP_dt = x.v + x.w.cross(y);  // the sensor's velocity at the hit
+  if (UseAcc()) {
+    const Vec3 a = x.C * (body_.imu.R_body_imu * (acc_ - x.ba)) + Vec3(0, 0, -kGravity);
+    P += 0.5 * dt * dt * a;
+    dP_dt += dt * a;
+  }
   const Vec3 q = tx.pose.C.transpose() * (P - tx.pose.T);
   if (!(q.x() > 0) || !(std::hypot(q.x(), q.y()) > 1e-6)) return false;
   const lh2::SweepCalibration none;
@@ -108,6 +113,7 @@ bool BodyTracker::HitRow(const State& x, const FixedTransmitter& tx, const Angle
   const double pred = lh2::RawAngleAndGradient(q, h.sweep, c, tx.angle_model, &gq);
   const Eigen::RowVector3d g = gq * tx.pose.C.transpose();
   *r = WrapPi(h.angle - pred);
+  if (dtheta_dt) *dtheta_dt = g.dot(dP_dt);
   H->segment<3>(0) = g;
   H->segment<3>(3) = g * dt;
   H->segment<3>(6) = -g * Rdt * so3::Hat(cs);
@@ -116,11 +122,10 @@ bool BodyTracker::HitRow(const State& x, const FixedTransmitter& tx, const Angle
   return std::isfinite(*r) && H->allFinite();
 }
 
-double BodyTracker::HitVariance(const State& x, const FixedTransmitter& tx, const Eigen::Matrix<double, 1, kN>& H) const {
+double BodyTracker::HitVariance(const FixedTransmitter& tx, double rate) const {
   // One hit's own variance (for its gate): the angle's noise and what an
   // error of the revolution's instant makes of it, the angle moving at
-  // d theta / dt = (d theta / dP) v.
-  const double rate = H.segment<3>(0).dot(x.v);
+  // `rate` = d theta / dt.
   return OwnVariance(tx, rate) + rate * rate * o_.hit_time_sigma_s * o_.hit_time_sigma_s;
 }
 
@@ -156,9 +161,9 @@ bool BodyTracker::Update(const AngleRevolution& rev, BodyEstimate* out) {
     accepted_.clear();
     nis = 0;
     for (int i = 0; i < n; ++i) {
-      double r;
-      if (!HitRow(x_, *tx, rev.hits[i], &r, &H)) continue;
-      const double S = (H * P * H.transpose())(0, 0) + HitVariance(x_, *tx, H);
+      double r, rate;
+      if (!HitRow(x_, *tx, rev.hits[i], &r, &H, &rate)) continue;
+      const double S = (H * P * H.transpose())(0, 0) + HitVariance(*tx, rate);
       if (r * r / S > gate) continue;
       nis += r * r / S;
       accepted_.push_back(i);
@@ -231,11 +236,9 @@ bool BodyTracker::Update(const AngleRevolution& rev, BodyEstimate* out) {
     }
     for (int i : accepted_) {
       double r;
-      if (!HitRow(xi, *tx, rev.hits[i], &r, &H)) continue;
+      double rate;  // d theta / dt at the hit
+      if (!HitRow(xi, *tx, rev.hits[i], &r, &H, &rate)) continue;
       Ha.head<kN>() = H;
-      // d theta / dt at the hit: the sensor's velocity through the angle's
-      // gradient (the turn's share, w x y, is below a mm/s on a deck).
-      const double rate = H.segment<3>(0).dot(xi.v);
       Ha(kN) = st > 0 ? rate : 0.0;
       const double isig2 = 1.0 / OwnVariance(*tx, rate);
       A.noalias() += isig2 * Ha.transpose() * Ha;
@@ -252,7 +255,12 @@ bool BodyTracker::Update(const AngleRevolution& rev, BodyEstimate* out) {
   P_ = 0.5 * (P_ + P_.transpose());
   ++stats_.updates;
   Fill(rev, out);
-  if (out->position_sigma_m <= o_.max_position_sigma_m) {
+  if (2 * used <= n) {
+    // Half the revolution or more disagreed with the track: updated, but
+    // not vouched for.
+    out->status = SolveStatus::NOT_CONVERGED;
+    out->message = "only " + std::to_string(used) + " of " + std::to_string(n) + " hits agree with the track";
+  } else if (out->position_sigma_m <= o_.max_position_sigma_m) {
     out->status = SolveStatus::OK;
   } else {
     out->status = SolveStatus::DEGENERATE_GEOMETRY;

@@ -48,6 +48,7 @@ Lh2Input SimulateLh2(const SiteConfig& site, const Body& body, const BodyTraject
       AngleRevolution rev;
       rev.transmitter = tx.id;
       double tsum = 0;
+      const double log_error = o.revolution_time_sigma_s > 0 ? o.revolution_time_sigma_s * n01(rng) : 0.0;
       for (int s = 0; s < static_cast<int>(body.sensors.size()); ++s)
         for (int m = 0; m < 2; ++m) {
           // The instant the sweep reaches the sensor: t = start + (phase + alpha(t)) / omega.
@@ -69,7 +70,7 @@ Lh2Input SimulateLh2(const SiteConfig& site, const Body& body, const BodyTraject
           h.sweep = m;
           h.angle = alpha + o.sigma_rad * n01(rng);
           // The log gives the hit's instant only through the angle and the log time.
-          h.t = Lh2HitTime(tx, start + tx.period_s + site.log_latency_s, site.log_latency_s, m, h.angle);
+          h.t = Lh2HitTime(tx, start + tx.period_s + site.log_latency_s + log_error, site.log_latency_s, m, h.angle);
           tsum += h.t;
           rev.hits.push_back(h);
         }

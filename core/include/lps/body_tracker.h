@@ -122,15 +122,18 @@ class BodyTracker {
   bool TryStart(const AngleRevolution& rev, BodyEstimate* out);
   bool Update(const AngleRevolution& rev, BodyEstimate* out);
   void Fill(const AngleRevolution& rev, BodyEstimate* out) const;
-  // Residual and Jacobian (1 x 12) of one hit at the state x (time t_).
-  bool HitRow(const State& x, const FixedTransmitter& tx, const AngleHit& h, double* r, Eigen::Matrix<double, 1, kN>* H) const;
+  // Residual and Jacobian (1 x 15) of one hit at the state x (time t_).
+  // dtheta_dt (optional): the angle's rate at the hit, through the sensor's
+  // velocity there.
+  bool HitRow(const State& x, const FixedTransmitter& tx, const AngleHit& h, double* r, Eigen::Matrix<double, 1, kN>* H,
+              double* dtheta_dt = nullptr) const;
   bool UseAcc() const { return body_.imu.present && body_.imu.use_accelerometer && have_acc_; }
   static State Plus(const State& x, const VecN& d);
-  // The variance of a hit's angle (H: its row at x).
   // A hit's variance without the revolution's shared timing error: the
   // angle noise and its own timing jitter at angle rate `rate` (rad/s).
   double OwnVariance(const FixedTransmitter& tx, double rate) const;
-  double HitVariance(const State& x, const FixedTransmitter& tx, const Eigen::Matrix<double, 1, kN>& H) const;
+  // The same with the shared timing error: one hit's whole variance.
+  double HitVariance(const FixedTransmitter& tx, double rate) const;
 
   const SiteConfig* site_;
   Body body_;

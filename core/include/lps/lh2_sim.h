@@ -26,6 +26,9 @@ struct Lh2SimOptions {
   double gyro_sigma_rad_s = 0;
   double acc_sigma = 0;  // m/s^2 per sample and axis
   unsigned seed = 1;
+  // Each revolution's log time off by N(0, sigma^2), one error for all its
+  // hits (a receiver that logs when it gets to a revolution).
+  double revolution_time_sigma_s = 0;
   // Each station's first revolution starts at start_offset_s[k] (k: order in the site).
   std::vector<double> start_offset_s;
 };
