@@ -21,7 +21,8 @@ add_library(lps_node_core SHARED
   src/node_core.cc
   src/sim_source.cc
   src/qos_watch.cc
-  src/hub_clock.cc)
+  src/hub_clock.cc
+  src/body_core.cc)
 add_library(lps::node_core ALIAS lps_node_core)
 target_include_directories(lps_node_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(lps_node_core PUBLIC lps::core spdlog::spdlog Threads::Threads PRIVATE lps::warnings)
@@ -33,7 +34,9 @@ add_library(lps_node_dds SHARED
   src/dds_node.cc
   src/dds_qos.cc
   src/ros2_output.cc
-  src/ros2_imu_input.cc)
+  src/ros2_imu_input.cc
+  src/body_node.cc
+  src/ros2_body_output.cc)
 add_library(lps::node_dds ALIAS lps_node_dds)
 target_link_libraries(lps_node_dds PUBLIC lps::node_core lps::dds_types PRIVATE lps::warnings)
 install(TARGETS lps_node_dds LIBRARY DESTINATION lib)

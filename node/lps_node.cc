@@ -5,6 +5,13 @@
 //
 // Signals: SIGHUP reloads the configuration (validated fully first; on error
 // the running chains stay), SIGINT/SIGTERM shut down cleanly.
+//
+// Body mode: when the configuration is a site of fixed transmitters
+// (`geometry: fixed_transmitters`, docs/bodies.md), the node subscribes to
+// <prefix>angles instead and publishes <prefix>body_pose (BodyNode); its
+// `node:` section is the same as above. SIGHUP does not reload a site.
+#include <lps/site.h>
+#include <lps_node/body_node.h>
 #include <lps_node/dds_node.h>
 #include <lps_node/node_core.h>
 #include <lps_node/security_cli.h>
@@ -12,8 +19,65 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
+#include <yaml-cpp/yaml.h>
+
 #include <csignal>
+#include <functional>
 #include <pthread.h>
+
+namespace {
+
+// The node serving a site of fixed transmitters and tracked bodies until
+// SIGINT or SIGTERM; the process's exit code.
+int RunBodyMode(const std::string& config, const std::function<void(lps::Config*)>& overrides, sigset_t* set) {
+  lps::SiteConfig site;
+  lps::node::NodeOptions opt;
+  try {
+    site = lps::LoadSite(config);
+    // The site's `node:` section, read as a configuration's (qos_file relative to the file, ...).
+    lps::Config node_cfg;
+    node_cfg.path = config;
+    const YAML::Node root = YAML::LoadFile(config);
+    if (root["node"]) node_cfg.node = root["node"];
+    overrides(&node_cfg);
+    opt = lps::node::ParseNodeOptions(node_cfg);
+  } catch (const std::exception& e) {
+    spdlog::critical("{}", e.what());
+    return 2;
+  }
+  if (!lps::node::SetLogLevel(opt.log_level)) {
+    spdlog::critical("unknown log level '{}'", opt.log_level);
+    return 2;
+  }
+  spdlog::info("lps_node: site configuration {} (body mode)", config);
+  std::string err;
+  auto node = lps::node::BodyNode::Create(opt, std::move(site), &err);
+  if (!node) {
+    spdlog::critical("DDS: {}", err);
+    return 1;
+  }
+  if (!node->StartInput(&err)) {
+    spdlog::critical("DDS: {}", err);
+    return 1;
+  }
+  spdlog::info("lps_node running (SIGINT/SIGTERM stop)");
+  for (;;) {
+    int sig = 0;
+    if (sigwait(set, &sig) != 0) continue;
+    if (sig == SIGHUP) {
+      spdlog::warn("SIGHUP: a site configuration is not reloaded; restart the node to apply {}", config);
+      continue;
+    }
+    spdlog::info("{}: shutting down", sig == SIGINT ? "SIGINT" : "SIGTERM");
+    break;
+  }
+  node->StopInput();
+  spdlog::info("served {}; {} pose writes failed", node->core().Summary(), node->pose_writes_failed());
+  node.reset();
+  return 0;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"LPS pose node: timing in, pose out over DDS (Fast DDS)"};
@@ -50,6 +114,7 @@ int main(int argc, char** argv) {
     if (!level.empty()) c->node["log_level"] = level;
     security.Apply(c);
   };
+  if (lps::IsSiteConfigFile(config)) return RunBodyMode(config, overrides, &set);
   lps::Config cfg;
   lps::node::NodeOptions opt;
   try {

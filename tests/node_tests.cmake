@@ -5,6 +5,9 @@ if(TARGET lps_node_dds)
   lps_add_test(node_dds_test SOURCES node_dds_test.cpp LIBS lps::node_dds TIMEOUT 120)
   target_compile_definitions(node_dds_test PRIVATE LPS_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
   add_dependencies(node_dds_test lps_node lps_sim_pub lps_echo)
+  # Body mode (fixed transmitters, docs/bodies.md): BodyCore, and BodyNode
+  # over loopback against the offline tracker (domains 195-199).
+  lps_add_test(body_node_test SOURCES body_node_test.cpp LIBS lps::node_dds TIMEOUT 120)
 endif()
 if(TARGET lps_node AND TARGET lps_sim_pub AND TARGET lps_echo)
   # The tools and the demo script together, briefly: lps_node + lps_sim_pub +

@@ -210,7 +210,8 @@ class SiteParser : public YamlFields {
     SiteConfig site;
     site.path = file_;
     if (!root.IsDefined() || root.IsNull()) Fail(root, "(top level)", "empty configuration");
-    CheckKeys(root, "", {"geometry", "fixed_transmitters", "bodies", "tracker", "log_latency_s"});
+    // `node:` is the DDS node's section (lps_node/node_options.h), read by the node, not here.
+    CheckKeys(root, "", {"geometry", "fixed_transmitters", "bodies", "tracker", "log_latency_s", "node"});
     const std::string g = String(Required(root, "geometry", "(top level)"), "geometry");
     if (g != "fixed_transmitters") Fail(root["geometry"], "geometry", "expected fixed_transmitters, got '" + g + "'");
     if (root["log_latency_s"]) site.log_latency_s = Double(root["log_latency_s"], "log_latency_s");
