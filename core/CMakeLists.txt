@@ -3,6 +3,7 @@ add_library(lps_core SHARED
   src/config.cc
   src/csv.cc
   src/lh2_input.cc
+  src/fixed_model.cc
   src/lh2_sim.cc
   src/lighthouse.cc
   src/alignment.cc

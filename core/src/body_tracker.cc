@@ -1,4 +1,5 @@
 #include <lps/body_tracker.h>
+#include <lps/fixed_model.h>
 #include <lps/lighthouse.h>
 #include <lps/so3.h>
 #include <lps/tracker.h>
@@ -24,10 +25,7 @@ double Lh2HitTime(const FixedTransmitter& tx, double t_log, double latency, int 
 
 bool BodyTracker::PredictAngle(const FixedTransmitter& tx, const Vec3& sensor_nav, int sweep, double* angle) {
   const Vec3 q = tx.pose.C.transpose() * (sensor_nav - tx.pose.T);
-  if (!lh2::InReach(q)) return false;
-  const lh2::SweepCalibration none;
-  *angle = lh2::RawAngle(q, sweep, tx.use_factory_terms ? tx.lh2.sweep[sweep] : none, tx.angle_model);
-  return true;
+  return FixedInReach(tx, q, sweep) && FixedAngle(tx, q, sweep, angle);
 }
 
 BodyTracker::BodyTracker(const SiteConfig& site, const Body& body) : site_(&site), body_(body), o_(site.tracker) {
@@ -106,11 +104,9 @@ bool BodyTracker::HitRow(const State& x, const FixedTransmitter& tx, const Angle
     dP_dt += dt * a;
   }
   const Vec3 q = tx.pose.C.transpose() * (P - tx.pose.T);
-  if (!(q.x() > 0) || !(std::hypot(q.x(), q.y()) > 1e-6)) return false;
-  const lh2::SweepCalibration none;
-  const lh2::SweepCalibration& c = tx.use_factory_terms ? tx.lh2.sweep[h.sweep] : none;
   Eigen::RowVector3d gq;
-  const double pred = lh2::RawAngleAndGradient(q, h.sweep, c, tx.angle_model, &gq);
+  double pred;
+  if (!FixedAngle(tx, q, h.sweep, &pred, &gq)) return false;
   const Eigen::RowVector3d g = gq * tx.pose.C.transpose();
   *r = WrapPi(h.angle - pred);
   if (dtheta_dt) *dtheta_dt = g.dot(dP_dt);
@@ -303,10 +299,10 @@ bool BodyTracker::TryStart(const AngleRevolution& rev, BodyEstimate* out) {
           have |= 1 << h.sweep;
         }
       if (have != 3) continue;
-      double ideal[2] = {raw[0], raw[1]};
-      if (tx->use_factory_terms) lh2::CorrectAngles(tx->lh2, raw, ideal, 50, 1e-12);
-      origin.push_back(tx->pose.T);
-      dir.push_back((tx->pose.C * lh2::DirectionFromIdeal(ideal[0], ideal[1])).normalized());
+      Vec3 o, u;
+      if (!FixedLine(*tx, raw, &o, &u)) continue;
+      origin.push_back(tx->pose.ToNav(o));
+      dir.push_back(tx->pose.C * u);
       sensor_of.push_back(s);
     }
   }

@@ -1,3 +1,4 @@
+#include <lps/fixed_model.h>
 #include <lps/lh2_sim.h>
 #include <lps/so3.h>
 
@@ -43,7 +44,6 @@ Lh2Input SimulateLh2(const SiteConfig& site, const Body& body, const BodyTraject
   for (size_t k = 0; k < site.transmitters.size(); ++k) {
     const FixedTransmitter& tx = site.transmitters[k];
     const double off = k < o.start_offset_s.size() ? o.start_offset_s[k] : 0.0037 * static_cast<double>(k);
-    const lh2::SweepCalibration none;
     for (double start = off; start + tx.period_s <= o.duration_s; start += tx.period_s) {
       AngleRevolution rev;
       rev.transmitter = tx.id;
@@ -57,11 +57,10 @@ Lh2Input SimulateLh2(const SiteConfig& site, const Body& body, const BodyTraject
           for (int it = 0; it < 8; ++it) {
             const BodyMotion bm = traj(t);
             const Vec3 q = tx.pose.C.transpose() * (bm.pose.ToNav(body.sensors[s]) - tx.pose.T);
-            if (!lh2::InReach(q)) {
+            if (!FixedInReach(tx, q, m) || !FixedAngle(tx, q, m, &alpha)) {
               reach = false;
               break;
             }
-            alpha = lh2::RawAngle(q, m, tx.use_factory_terms ? tx.lh2.sweep[m] : none, tx.angle_model);
             t = start + WrapTwoPi(tx.sweep_phase[m] + alpha) / tx.Omega();
           }
           if (!reach) continue;

@@ -84,15 +84,49 @@ class SiteParser : public YamlFields {
     return c;
   }
 
+  Plane ParsePlane(const YAML::Node& n, const std::string& f) const {
+    CheckKeys(n, f, {"a", "b", "c", "d"});
+    Plane p;
+    p.n = Vec3(Double(Required(n, "a", f), f + ".a"), Double(Required(n, "b", f), f + ".b"),
+               Double(Required(n, "c", f), f + ".c"));
+    p.d = Double(Required(n, "d", f), f + ".d");
+    if (!(std::fabs(p.n.norm() - 1.0) <= 1e-6)) Fail(n, f, "normal (a, b, c) must be a unit vector");
+    if (!(std::fabs(p.d) < 1)) Fail(n["d"], f + ".d", "must be below 1 m");
+    return p;
+  }
+
   FixedTransmitter Transmitter(const YAML::Node& n, const std::string& f) const {
     CheckKeys(n, f, {"id", "model", "period_s", "sigma_mrad", "origin", "rotation", "position_sigma_mm",
-                     "rotation_sigma_mrad", "calibration", "use_factory_terms", "sweep_phase_deg", "angle_model"});
+                     "rotation_sigma_mrad", "calibration", "use_factory_terms", "sweep_phase_deg", "angle_model",
+                     "planes", "elevation_limits_deg"});
     FixedTransmitter t;
     t.line = n.Mark().line + 1;
     t.id = Int(Required(n, "id", f), f + ".id");
     if (t.id < 0) Fail(n["id"], f + ".id", "must be >= 0");
     const std::string model = n["model"] ? String(n["model"], f + ".model") : std::string("lighthouse2");
-    if (model != "lighthouse2") Fail(n["model"], f + ".model", "expected lighthouse2, got '" + model + "'");
+    if (model == "wmps") {
+      t.model = FixedTransmitter::Model::kWmpsPlanes;
+      t.sweep_phase[0] = t.sweep_phase[1] = 0;
+      for (const char* k : {"calibration", "use_factory_terms", "angle_model"})
+        if (n[k]) Fail(n[k], f + "." + k, "is a lighthouse2 key; a wmps transmitter has planes");
+      const YAML::Node pl = Required(n, "planes", f);
+      if (!pl.IsSequence() || pl.size() != 2) Fail(pl, f + ".planes", "expected a list of two planes {a, b, c, d}");
+      for (int m = 0; m < 2; ++m) t.planes[m] = ParsePlane(pl[m], f + ".planes[" + std::to_string(m) + "]");
+      if (n["elevation_limits_deg"]) {
+        const YAML::Node e = n["elevation_limits_deg"];
+        const std::string fe = f + ".elevation_limits_deg";
+        if (!e.IsSequence() || e.size() != 2) Fail(e, fe, "expected [min, max] in degrees");
+        t.elevation_min = kDeg * Double(e[0], fe + "[0]");
+        t.elevation_max = kDeg * Double(e[1], fe + "[1]");
+        if (!(t.elevation_min < t.elevation_max && t.elevation_min >= -90 * kDeg && t.elevation_max <= 90 * kDeg))
+          Fail(e, fe, "must be increasing, within [-90, 90]");
+      }
+    } else if (model == "lighthouse2") {
+      for (const char* k : {"planes", "elevation_limits_deg"})
+        if (n[k]) Fail(n[k], f + "." + k, "is a wmps key; a lighthouse2 station has its calibration terms");
+    } else {
+      Fail(n["model"], f + ".model", "expected lighthouse2 or wmps, got '" + model + "'");
+    }
     if (n["period_s"]) t.period_s = Double(n["period_s"], f + ".period_s");
     if (!(t.period_s > 1e-3 && t.period_s < 1)) Fail(n["period_s"], f + ".period_s", "must be in (0.001, 1) s");
     if (n["sigma_mrad"]) t.sigma_rad = 1e-3 * Double(n["sigma_mrad"], f + ".sigma_mrad");
@@ -275,7 +309,8 @@ std::string SiteToYaml(const SiteConfig& s) {
   os << "log_latency_s: " << s.log_latency_s << "\n";
   os << "fixed_transmitters:\n";
   for (const auto& t : s.transmitters) {
-    os << "  - id: " << t.id << "\n    model: lighthouse2\n";
+    const bool wmps = t.model == FixedTransmitter::Model::kWmpsPlanes;
+    os << "  - id: " << t.id << "\n    model: " << (wmps ? "wmps" : "lighthouse2") << "\n";
     os << "    period_s: " << t.period_s << "\n    sigma_mrad: " << 1e3 * t.sigma_rad << "\n";
     os << "    origin: [" << t.pose.T.x() << ", " << t.pose.T.y() << ", " << t.pose.T.z() << "]\n";
     os << "    rotation:\n";
@@ -283,9 +318,16 @@ std::string SiteToYaml(const SiteConfig& s) {
       os << "      - [" << t.pose.C(i, 0) << ", " << t.pose.C(i, 1) << ", " << t.pose.C(i, 2) << "]\n";
     if (t.position_sigma_m > 0) os << "    position_sigma_mm: " << 1e3 * t.position_sigma_m << "\n";
     if (t.rotation_sigma_rad > 0) os << "    rotation_sigma_mrad: " << 1e3 * t.rotation_sigma_rad << "\n";
+    os << "    sweep_phase_deg: [" << t.sweep_phase[0] / kDeg << ", " << t.sweep_phase[1] / kDeg << "]\n";
+    if (wmps) {
+      os << "    planes:\n";
+      for (const auto& p : t.planes)
+        os << "      - {a: " << p.n.x() << ", b: " << p.n.y() << ", c: " << p.n.z() << ", d: " << p.d << "}\n";
+      os << "    elevation_limits_deg: [" << t.elevation_min / kDeg << ", " << t.elevation_max / kDeg << "]\n";
+      continue;
+    }
     os << "    use_factory_terms: " << (t.use_factory_terms ? "true" : "false") << "\n";
     os << "    angle_model: " << (t.angle_model == lh2::Model::kFull ? "full" : "firmware") << "\n";
-    os << "    sweep_phase_deg: [" << t.sweep_phase[0] / kDeg << ", " << t.sweep_phase[1] / kDeg << "]\n";
     os << "    calibration:\n";
     for (const auto& c : t.lh2.sweep)
       os << "      - {phase: " << c.phase << ", tilt: " << c.tilt << ", curve: " << c.curve << ", gibmag: " << c.gibmag

@@ -121,6 +121,12 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
     sum.message = "a site calibration needs at least 2 transmitters";
     return sum;
   }
+  for (const auto& t : site->transmitters)
+    if (t.model != FixedTransmitter::Model::kLighthouse2) {
+      sum.message = "transmitter " + std::to_string(t.id) + " (line " + std::to_string(t.line) +
+                    "): the station calibration models Lighthouse v2 stations only";
+      return sum;
+    }
   const int ref = o.reference_transmitter >= 0 ? o.reference_transmitter : site->transmitters[0].id;
   if (!site->FindTransmitter(ref)) {
     sum.message = "reference transmitter " + std::to_string(ref) + " is not in the site";

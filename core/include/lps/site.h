@@ -23,8 +23,13 @@ struct FixedTransmitter {
   int id = 0;
   enum class Model {
     kLighthouse2,  // lps/lighthouse.h: two planes through the rotor axis at -+30 deg, factory terms
+    kWmpsPlanes,   // lps/hit_model.h: two calibrated planes n . q + d = 0 at rotor angle 0 (wMPS, iGPS)
   };
   Model model = Model::kLighthouse2;
+  // kWmpsPlanes: the planes in the transmitter's frame, and the fan's
+  // elevation limits (atan2(z, hypot(x, y)) of a point in that frame).
+  Plane planes[2];
+  double elevation_min = -60 * kDeg, elevation_max = 60 * kDeg;
   // Station frame to N: a point q in the station frame is at C q + T.
   Pose pose;
   // How well that pose is known (1 sigma; 0: unknown). The calibration
@@ -42,7 +47,8 @@ struct FixedTransmitter {
   double sigma_rad = 1e-4;  // 1-sigma error of one sweep angle, everything the model leaves out included
   // When, within the revolution, sweep m passes rotor angle 0 (radians
   // after the revolution starts): the hit of sweep m at angle alpha is at
-  // start + (sweep_phase[m] + alpha) / omega.
+  // start + (sweep_phase[m] + alpha) / omega. Lighthouse v2: the beam
+  // offsets (120, 240 deg); wMPS: 0 for both (angles from the strobe).
   double sweep_phase[2] = {2 * kPi / 3, 4 * kPi / 3};
   int line = 0;
 
