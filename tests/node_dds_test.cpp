@@ -1101,5 +1101,51 @@ TEST(NodeDds, TransmittersBeyondTheQosInstanceLimitAreNamed) {
   EXPECT_NE(err.find("allows 2 instances"), std::string::npos) << err;
 }
 
+// A shard node (node.shard: transmitter 1 of the configured 1 and 2): the
+// other shard's transmitter 2 is dropped in DDS and counted as outside the
+// shard, not as unknown; an id configured nowhere (9) is unknown here as on
+// any node: counted in rejected_unknown_transmitter and named.
+TEST(NodeDds, AnIdConfiguredNowhereIsUnknownOnAShardNodeAndAnotherShardsIsNot) {
+  Config cfg = Cfg(Yaml(kChainA, kChainB, kDomainBase + 10) + "  shard:\n    ids: [1]\n");
+  NodeOptions opt = ParseNodeOptions(cfg);
+  const std::vector<int> elsewhere = ApplyShard(&opt, &cfg);
+  ASSERT_EQ(elsewhere, std::vector<int>({2}));
+  EXPECT_TRUE(opt.shard.ServedElsewhere(2));
+  EXPECT_FALSE(opt.shard.ServedElsewhere(9));
+  std::string e;
+  auto dds = DdsNode::Create(opt, &e);
+  ASSERT_TRUE(dds) << e;
+  auto core = std::make_unique<NodeCore>(dds.get());
+  ASSERT_TRUE(core->Start(cfg, &e)) << e;
+  ASSERT_TRUE(dds->StartInput(core.get(), &e)) << e;
+  {
+    ExtraWriter w(opt, 16);
+    ASSERT_TRUE(w.WaitMatched());
+    SimSource proto(Cfg(Yaml(kChainA, kChainB, kDomainBase + 10)), {1}, Static());
+    TimingSample s = ToSample(proto.Next(0));
+    const int kEach = 5;
+    for (int k = 0; k < kEach; ++k) {
+      s.sweep = k;
+      s.transmitter_id = 2;
+      ASSERT_TRUE(w.Write(s));
+      s.transmitter_id = 9;
+      ASSERT_TRUE(w.Write(s));
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    bool done = false;
+    for (int i = 0; i < 300 && !done; ++i) {
+      done = dds->OutsideShard() >= kEach && core->health().Snapshot().rejected_unknown_transmitter >= kEach;
+      if (!done) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    EXPECT_EQ(dds->OutsideShard(), static_cast<uint64_t>(kEach));
+    const auto h = core->health().Snapshot();
+    EXPECT_EQ(h.rejected_unknown_transmitter, static_cast<uint64_t>(kEach));
+    EXPECT_EQ(h.last_unknown_transmitter, 9);
+    EXPECT_EQ(h.samples_in, 0u);
+  }
+  dds->StopInput();
+  core->Stop();
+}
+
 }  // namespace
 }  // namespace lps::node

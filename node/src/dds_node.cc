@@ -248,8 +248,10 @@ class DdsNode::IdFilter : public dds::IContentFilter, public dds::IContentFilter
     if (!(p.data[1] & 1)) u = __builtin_bswap32(u);
     const int id = static_cast<int>(u);
     // node.shard: another node's transmitter, expected here: dropped and
-    // counted, no log line (DdsNode::OutsideShard).
-    if (!shard_.Contains(id)) {
+    // counted, no log line (DdsNode::OutsideShard). An id configured
+    // nowhere is unknown here as on any node (counted and logged below).
+    // Which ids the other shards serve is the configuration's at start.
+    if (!shard_.Contains(id) && shard_.ServedElsewhere(id)) {
       outside_->fetch_add(1, std::memory_order_relaxed);
       return false;
     }

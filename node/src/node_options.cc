@@ -237,6 +237,10 @@ bool ShardOptions::Contains(int id) const {
   return false;
 }
 
+bool ShardOptions::ServedElsewhere(int id) const {
+  return std::binary_search(served_elsewhere.begin(), served_elsewhere.end(), id);
+}
+
 std::string ShardOptions::Describe() const {
   if (!enabled) return "all configured transmitters";
   std::string s;
@@ -271,6 +275,8 @@ std::vector<int> ApplyShard(NodeOptions* opt, Config* cfg) {
              " configured transmitters");
   }
   cfg->transmitters = std::move(keep);
+  opt->shard.served_elsewhere = out;
+  std::sort(opt->shard.served_elsewhere.begin(), opt->shard.served_elsewhere.end());
   auto& r = opt->ros2.transmitter_ids;
   r.erase(std::remove_if(r.begin(), r.end(), [&](int id) { return !opt->shard.Contains(id); }), r.end());
   return out;

@@ -106,7 +106,11 @@ struct ShardOptions {
   bool enabled = false;
   std::vector<int> ids;
   std::vector<std::pair<int, int>> ranges;  // inclusive, first <= second
+  // The configured transmitters outside the shard, sorted (ApplyShard
+  // fills it): another node's, where an id configured nowhere is unknown.
+  std::vector<int> served_elsewhere;
   bool Contains(int id) const;              // true when !enabled
+  bool ServedElsewhere(int id) const;       // configured, outside the shard
   std::string Describe() const;             // "ids [1, 2, 5], ranges [1-250]" or "all transmitters"
 };
 
@@ -186,7 +190,8 @@ struct NodeOptions {
 NodeOptions ParseNodeOptions(const Config& cfg);
 
 // Removes the configured transmitters outside opt.shard from cfg (and from
-// opt.ros2's list); returns the removed ids. Throws ConfigError naming
+// opt.ros2's list); returns the removed ids, which opt.shard.served_elsewhere
+// keeps (sorted). Throws ConfigError naming
 // node.shard when the shard leaves none of the configured transmitters.
 std::vector<int> ApplyShard(NodeOptions* opt, Config* cfg);
 
