@@ -7,7 +7,7 @@
 #     --out-config config/crazyflie_lh2.yaml
 # from two recordings of the Lighthouse v2 positioning dataset
 # (bench/lighthouse/REPORT.md), starting from the Crazyflie client's
-# geometry (crazyflie_lh2_client.yaml): 4932 epochs, residual RMS 0.236 mrad.
+# geometry (crazyflie_lh2_client.yaml): 4972 epochs, residual RMS 0.239 mrad.
 # Station 0 is held: it defines the frame (the client's Lighthouse world
 # frame, z up); position/rotation sigmas are the calibration's 1-sigma. The
 # factory terms are the stations' own.
@@ -32,9 +32,9 @@ fixed_transmitters:
       - [0.81633662414627983, -0.030541594667307031, 0.57676834784221054]
       - [-0.00044263399573634885, 0.99856755839546385, 0.053503601703696099]
       - [-0.57757624618105718, -0.043932246872882066, 0.8151537508544624]
+    sweep_phase_deg: [119.99999999999999, 239.99999999999997]
     use_factory_terms: true
     angle_model: firmware
-    sweep_phase_deg: [119.99999999999999, 239.99999999999997]
     calibration:
       - {phase: 0, tilt: -0.05206298828125, curve: -0.3642578125, gibmag: -0.00072765350341796875, gibphase: 2.6796875, ogeemag: -0.292236328125, ogeephase: 1.2177734375}
       - {phase: 0.00321197509765625, tilt: 0.049652099609375, curve: 0.416015625, gibmag: -0.0016145706176757812, gibphase: 1.0244140625, ogeemag: -0.282470703125, ogeephase: 2.009765625}
@@ -42,16 +42,16 @@ fixed_transmitters:
     model: lighthouse2
     period_s: 0.019979166666666666
     sigma_mrad: 0.5
-    origin: [0.35169320304773344, -3.1943500325861498, 3.1354331292324393]
+    origin: [0.3523169041011821, -3.1947834931964891, 3.1345249080917199]
     rotation:
-      - [-0.018807561365766334, -0.99849857007009069, -0.051447849356965059]
-      - [0.77509537663083139, -0.047065038236355328, 0.63008891380607546]
-      - [-0.63156427444954688, -0.028026554261886161, 0.77481680382863605]
-    position_sigma_mm: 2.2690129683378704
+      - [-0.019083762602737142, -0.99849706011993, -0.051375392327257963]
+      - [0.77530446273646747, -0.047223936674459122, 0.6298197280697746]
+      - [-0.63129929515709138, -0.027812240773155972, 0.7750404371368862]
+    position_sigma_mm: 2.2606266975420692
     rotation_sigma_mrad: 0.5
+    sweep_phase_deg: [119.99999999999999, 239.99999999999997]
     use_factory_terms: true
     angle_model: firmware
-    sweep_phase_deg: [119.99999999999999, 239.99999999999997]
     calibration:
       - {phase: 0, tilt: -0.047821044921875, curve: -0.007396697998046875, gibmag: 0.004718780517578125, gibphase: 0.08355712890625, ogeemag: -0.45947265625, ogeephase: 0.798828125}
       - {phase: -0.003292083740234375, tilt: 0.043365478515625, curve: 0.223388671875, gibmag: 0.0021495819091796875, gibphase: 1.2353515625, ogeemag: -0.443603515625, ogeephase: 1.6962890625}

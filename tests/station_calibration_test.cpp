@@ -77,6 +77,65 @@ TEST(StationCalibration, AMovedStationIsFoundAgainWithinItsSigma) {
   for (const auto& t : site.transmitters) EXPECT_NEAR(t.sigma_rad, 1e-4, 3e-5) << "transmitter " << t.id;
 }
 
+// The frame from a reference pose: every station starts off (the whole site
+// moved and turned, as a client's guess in its own frame would be), no
+// station is held, and the body standing still at a known pose for the
+// first 3 s of the first recording is the reference. Both stations are
+// found again in the true frame.
+TEST(StationCalibration, AReferencePoseOfTheBodyFixesTheFrame) {
+  const SiteConfig truth = TrueSite();
+  std::vector<Lh2Input> recs = Recordings(truth);
+  const Pose rest = Pose::FromQuaternion(Eigen::Quaterniond(Eigen::AngleAxisd(0.5, Vec3::UnitZ())), Vec3(-0.2, -0.4, 0.1));
+  Lh2SimOptions so;
+  so.duration_s = 3;
+  so.sigma_rad = 1e-4;
+  so.gyro_sigma_rad_s = 0.002;
+  so.acc_sigma = 0.05;
+  so.seed = 21;
+  recs.insert(recs.begin(), SimulateLh2(truth, truth.bodies[0], ConstantTwist(rest, Vec3::Zero(), Vec3::Zero()), so));
+  SiteConfig site = truth;
+  const Mat3 turn = so3::Exp(Vec3(0.01, -0.02, 0.3));
+  for (auto& t : site.transmitters) {
+    t.pose.C = turn * t.pose.C;
+    t.pose.T = turn * t.pose.T + Vec3(0.4, -0.2, 0.05);
+  }
+  site.transmitters[1].pose.T += Vec3(0.02, 0.01, -0.015);
+  StationCalibrationOptions o;
+  o.num_threads = 1;
+  o.use_reference_pose = true;
+  o.reference_time_s = 0.5;
+  o.reference_duration_s = 2.0;
+  o.reference_pose = rest;
+  const StationCalibrationSummary s = CalibrateStations(recs, site.bodies[0], o, &site);
+  ASSERT_EQ(s.status, StationCalibrationSummary::Status::kOk) << s.message;
+  for (size_t k = 0; k < 2; ++k) {
+    const FixedTransmitter& got = site.transmitters[k];
+    const double dp = (got.pose.T - truth.transmitters[k].pose.T).norm();
+    const double dr = RotationDistance(got.pose.C, truth.transmitters[k].pose.C);
+    std::printf("station %zu: %.3f mm and %.4f mrad off, sigma %.3f mm / %.4f mrad\n", k, 1e3 * dp, 1e3 * dr,
+                1e3 * got.position_sigma_m, 1e3 * got.rotation_sigma_rad);
+    EXPECT_FALSE(s.transmitters[k].held);
+    ASSERT_GT(got.position_sigma_m, 0);
+    EXPECT_LT(dp, 4 * std::sqrt(3.0) * got.position_sigma_m);
+    EXPECT_LT(dr, 4 * std::sqrt(3.0) * got.rotation_sigma_rad);
+    // A 30 mm deck fixes the frame's rotation to ~3 mrad in 2 s of standing
+    // still (200 epochs): ~10 mm at the stations' 3 m.
+    EXPECT_LT(got.rotation_sigma_rad, 0.005);
+    EXPECT_LT(dp, 0.03);
+  }
+  // A reference window where the body is not seen by two: a status, the site kept.
+  SiteConfig kept = truth;
+  o.reference_time_s = 100;
+  const StationCalibrationSummary bad = CalibrateStations(recs, kept.bodies[0], o, &kept);
+  EXPECT_EQ(bad.status, StationCalibrationSummary::Status::kInsufficientData);
+  EXPECT_NE(bad.message.find("reference window"), std::string::npos) << bad.message;
+  EXPECT_EQ(kept.transmitters[1].pose.T, truth.transmitters[1].pose.T);
+  // A reference rotation that is not one.
+  o.reference_time_s = 0.5;
+  o.reference_pose.C(0, 0) = 3;
+  EXPECT_EQ(CalibrateStations(recs, kept.bodies[0], o, &kept).status, StationCalibrationSummary::Status::kInvalidInput);
+}
+
 TEST(StationCalibration, WhatCannotBeCalibratedGetsAStatusAndTheSiteIsKept) {
   const SiteConfig truth = TrueSite();
   std::vector<Lh2Input> recs = Recordings(truth);

@@ -38,6 +38,15 @@ bool StationCalibrationOptions::IsValid(std::string* why) const {
   if (!(max_speed_m_s > 0)) return fail("max_speed_m_s must be > 0");
   if (!(huber_sigma > 0) || !(outlier_sigma > huber_sigma)) return fail("need 0 < huber_sigma < outlier_sigma");
   if (max_iterations < 1 || num_threads < 1) return fail("max_iterations and num_threads must be >= 1");
+  if (use_reference_pose) {
+    if (!(reference_sigma_m > 0) || !(reference_sigma_rad > 0)) return fail("reference sigmas must be > 0");
+    if (!(reference_duration_s >= 0)) return fail("reference_duration_s must be >= 0");
+    if (!reference_pose.T.allFinite() || !std::isfinite(reference_time_s))
+      return fail("reference pose and time must be finite");
+    if (!((reference_pose.C.transpose() * reference_pose.C - Mat3::Identity()).norm() < 1e-6) ||
+        !(reference_pose.C.determinant() > 0))
+      return fail("reference pose's rotation must be a rotation matrix");
+  }
   return true;
 }
 
@@ -91,6 +100,26 @@ struct LinkResidual {
   }
 };
 
+// One epoch's pose held at a reference (the frame's gauge): position and
+// rotation differences over their sigmas.
+struct GaugeResidual {
+  Vec3 p;
+  Eigen::Quaterniond q;
+  double inv_sp, inv_sr;
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    const Eigen::Quaternion<T> qe(x[3], x[0], x[1], x[2]);
+    const Eigen::Quaternion<T> d = q.conjugate().cast<T>() * qe;
+    // 2 vec(d) is the rotation vector for small d (sign-fixed by w).
+    const T sgn = d.w() < T(0) ? T(-2) : T(2);
+    for (int k = 0; k < 3; ++k) {
+      r[k] = (x[4 + k] - T(p[k])) * T(inv_sp);
+      r[3 + k] = sgn * d.vec()[k] * T(inv_sr);
+    }
+    return true;
+  }
+};
+
 struct Epoch {
   int recording = 0;
   double t = 0;
@@ -127,8 +156,10 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
                     "): the station calibration models Lighthouse v2 stations only";
       return sum;
     }
-  const int ref = o.reference_transmitter >= 0 ? o.reference_transmitter : site->transmitters[0].id;
-  if (!site->FindTransmitter(ref)) {
+  const int ref = o.use_reference_pose ? -1
+                  : o.reference_transmitter >= 0 ? o.reference_transmitter
+                                                 : site->transmitters[0].id;
+  if (!o.use_reference_pose && !site->FindTransmitter(ref)) {
     sum.message = "reference transmitter " + std::to_string(ref) + " is not in the site";
     return sum;
   }
@@ -149,11 +180,16 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
       Epoch e;
       e.t = 0.5 * (revs[i].t + revs[j].t);
       if (e.t - last < o.min_epoch_spacing_s) continue;
-      // The tracker's estimate nearest in time that is OK.
+      // The tracker's estimate nearest in time that updated on enough hits
+      // (a starting value: on a site that is off, the hits of a body at
+      // rest disagree and few poses are OK).
       const BodyEstimate* best = nullptr;
+      auto usable = [&](const BodyEstimate& b) {
+        return b.has_pose && b.hits_used >= 4 && b.position_sigma_m < 0.05 &&
+               (b.status == SolveStatus::OK || b.status == SolveStatus::NOT_CONVERGED);
+      };
       for (size_t m = std::max<size_t>(i, 3) - 3; m < std::min(est.size(), j + 4); ++m)
-        if (est[m].status == SolveStatus::OK && (!best || std::abs(est[m].t - e.t) < std::abs(best->t - e.t)))
-          best = &est[m];
+        if (usable(est[m]) && (!best || std::abs(est[m].t - e.t) < std::abs(best->t - e.t))) best = &est[m];
       if (!best || std::abs(best->t - e.t) > 0.03 || best->v.norm() > o.max_speed_m_s) continue;
       const double dt = e.t - best->t;
       const Eigen::Quaterniond q(so3::Exp(best->w * dt) * best->pose.C);
@@ -180,6 +216,38 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
     for (auto& e : v)
       if (static_cast<int>(epochs.size()) < o.max_epochs) epochs.push_back(e);
 
+  // A reference pose: the configured frame moved so that the epoch nearest
+  // reference_time_s is at it (the starting values of every transmitter and
+  // epoch with it); that epoch is then held there.
+  std::vector<Epoch*> gauge;
+  Mat3 C_a = Mat3::Identity();
+  Vec3 t_a = Vec3::Zero();
+  if (o.use_reference_pose) {
+    for (auto& e : epochs)
+      if (e.recording == 0 && e.t >= o.reference_time_s && e.t <= o.reference_time_s + o.reference_duration_s)
+        gauge.push_back(&e);
+    if (gauge.empty()) {
+      sum.status = StationCalibrationSummary::Status::kInsufficientData;
+      sum.message = "no epoch of the first recording in the reference window " + std::to_string(o.reference_time_s) +
+                    " s + " + std::to_string(o.reference_duration_s) +
+                    " s (the body must be seen by two transmitters then)";
+      return sum;
+    }
+    // The starting alignment from the window's middle epoch.
+    const Epoch* mid = gauge[gauge.size() / 2];
+    const Mat3 Ce = Eigen::Quaterniond(mid->x[3], mid->x[0], mid->x[1], mid->x[2]).normalized().toRotationMatrix();
+    const Vec3 pe(mid->x[4], mid->x[5], mid->x[6]);
+    C_a = o.reference_pose.C * Ce.transpose();
+    t_a = o.reference_pose.T - C_a * pe;
+    for (auto& e : epochs) {
+      const Mat3 C = C_a * Eigen::Quaterniond(e.x[3], e.x[0], e.x[1], e.x[2]).normalized().toRotationMatrix();
+      const Eigen::Quaterniond q(C);
+      e.x[0] = q.x(), e.x[1] = q.y(), e.x[2] = q.z(), e.x[3] = q.w();
+      const Vec3 p = C_a * Vec3(e.x[4], e.x[5], e.x[6]) + t_a, v = C_a * Vec3(e.x[7], e.x[8], e.x[9]);
+      for (int k = 0; k < 3; ++k) e.x[4 + k] = p[k], e.x[7 + k] = v[k];
+    }
+  }
+
   // Parameters of the transmitters.
   struct TxParams {
     double q[4], T[3], terms[2][lh2::kTerms];
@@ -188,9 +256,10 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
   std::map<int, TxParams> txp;
   for (auto& t : site->transmitters) {
     TxParams p;
-    const Eigen::Quaterniond q(t.pose.C);
+    const Eigen::Quaterniond q(C_a * t.pose.C);
     p.q[0] = q.x(), p.q[1] = q.y(), p.q[2] = q.z(), p.q[3] = q.w();
-    for (int a = 0; a < 3; ++a) p.T[a] = t.pose.T[a];
+    const Vec3 T0 = C_a * t.pose.T + t_a;
+    for (int a = 0; a < 3; ++a) p.T[a] = T0[a];
     for (int m = 0; m < 2; ++m) {
       if (t.use_factory_terms)
         lh2::ToTerms(t.lh2.sweep[m], p.terms[m]);
@@ -243,6 +312,12 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
     auto* f = new LinkResidual{dt, 2.0 / (o.link_accel_sigma * dt * dt), 1.0 / (o.link_accel_sigma * dt)};
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LinkResidual, 6, 10, 10>(f), nullptr, a.x, b.x);
     ++sum.links;
+  }
+  for (Epoch* g : gauge) {
+    if (!problem.HasParameterBlock(g->x)) continue;
+    auto* f = new GaugeResidual{o.reference_pose.T, Eigen::Quaterniond(o.reference_pose.C).normalized(),
+                                1.0 / o.reference_sigma_m, 1.0 / o.reference_sigma_rad};
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<GaugeResidual, 6, 10>(f), nullptr, g->x);
   }
   for (auto& [id, tp] : txp) {
     if (!problem.HasParameterBlock(tp.q)) continue;
@@ -330,8 +405,9 @@ StationCalibrationSummary CalibrateStations(const std::vector<Lh2Input>& recordi
     const Eigen::Quaterniond q(tp.q[3], tp.q[0], tp.q[1], tp.q[2]);
     const Mat3 C = q.normalized().toRotationMatrix();
     const Vec3 T(tp.T[0], tp.T[1], tp.T[2]);
-    t.moved_m = (T - tx.pose.T).norm();
-    t.rotated_rad = RotationDistance(C, tx.pose.C);
+    // From the configured pose, in the calibration's frame.
+    t.moved_m = (T - (C_a * tx.pose.T + t_a)).norm();
+    t.rotated_rad = RotationDistance(C, C_a * tx.pose.C);
     t.rms_rad = rms(id, true);
     for (const auto& b : blocks) t.hits += b.id && b.tx == id;
     if (have_cov && !t.held) {

@@ -126,6 +126,16 @@ int main(int argc, char** argv) {
   app.add_option("--body", sta.body, "cflog: the recorded body (default: the site's only body)");
   app.add_option("--reference", sta.options.reference_transmitter,
                  "cflog: the transmitter held as the frame (default: the first configured)");
+  std::vector<double> ref_pose;
+  app.add_option("--reference-pose", ref_pose,
+                 "cflog: X,Y,Z,YAW_DEG: the frame is where the body stood at this pose (level, turned by YAW about z) "
+                 "from --reference-time for --reference-duration in the first log; no transmitter is held")
+      ->delimiter(',')
+      ->expected(4);
+  app.add_option("--reference-time", sta.options.reference_time_s,
+                 "cflog: seconds on the first log's clock at which the reference window starts");
+  app.add_option("--reference-duration", sta.options.reference_duration_s, "cflog: the reference window's length (s)")
+      ->check(CLI::NonNegativeNumber);
   app.add_flag("--factory-terms", sta.options.estimate_factory_terms,
                "cflog: also estimate each sweep's phase, tilt, gibmag and gibphase");
   app.add_flag("--no-covariance", [&](int64_t) { sta.options.compute_covariance = false; },
@@ -143,6 +153,12 @@ int main(int argc, char** argv) {
     sta.quiet = quiet;
     sta.options.num_threads = threads;
     sta.options.max_iterations = max_iter;
+    if (!ref_pose.empty()) {
+      sta.options.use_reference_pose = true;
+      sta.options.reference_pose.T = lps::Vec3(ref_pose[0], ref_pose[1], ref_pose[2]);
+      sta.options.reference_pose.C =
+          Eigen::AngleAxisd(ref_pose[3] * lps::kDeg, lps::Vec3::UnitZ()).toRotationMatrix();
+    }
     return lps::tools::CalibrateStationsTool(sta);
   }
   std::string command;

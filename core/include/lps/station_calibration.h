@@ -5,7 +5,8 @@
 // A bundle adjustment (Ceres) over
 //  - each transmitter's pose (station frame to N), the reference one held:
 //    it fixes the frame (N is the reference transmitter's frame as
-//    configured);
+//    configured); or, with a reference pose, none held and one epoch's
+//    pose held at it;
 //  - optionally the terms phase, tilt, gibmag, gibphase of every sweep;
 //  - one epoch per pair of revolutions of two transmitters less than
 //    epoch_window_s apart: the body's pose and velocity at the epoch's
@@ -28,7 +29,21 @@
 namespace lps {
 
 struct StationCalibrationOptions {
+  // The frame. By default the reference transmitter is held: N stays its
+  // frame as configured.
   int reference_transmitter = -1;       // held; -1: the first configured
+  // Or a reference pose of the body: no transmitter is held, and N is the
+  // frame in which the body stood at reference_pose from reference_time_s
+  // for reference_duration_s of the first recording, e.g. set down at the
+  // room's origin. Every epoch of that window is held at it, to
+  // reference_sigma_m / reference_sigma_rad. A small body fixes the
+  // frame's rotation poorly: one epoch of a 30 mm deck at 3 m, ~30 mrad;
+  // 2 s of standing still (~200 epochs), ~3 mrad, 10 mm at the stations.
+  bool use_reference_pose = false;
+  double reference_time_s = 0;
+  double reference_duration_s = 1.0;
+  Pose reference_pose;
+  double reference_sigma_m = 1e-5, reference_sigma_rad = 1e-5;
   bool estimate_factory_terms = false;  // also phase, tilt, gibmag, gibphase per sweep
   double epoch_window_s = 0.012;        // two transmitters' revolutions this close form an epoch
   double min_epoch_spacing_s = 0.0;     // epochs are at least this far apart (thins a long recording)
