@@ -5,6 +5,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <mutex>
 
 namespace lps::node {
 
@@ -91,6 +92,9 @@ class BodyNode::AnglesListener : public dds::DataReaderListener {
     sample_.hits.reserve(msg::MAX_HITS);
   }
   void on_data_available(dds::DataReader* r) override {
+    // One sample at a time through msg_, sample_ and the core, whichever
+    // transport thread delivers it.
+    std::lock_guard<std::mutex> l(m_);
     dds::SampleInfo info;
     while (r->take_next_sample(&msg_, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
@@ -109,6 +113,7 @@ class BodyNode::AnglesListener : public dds::DataReaderListener {
  private:
   BodyNode* n_;
   std::string topic_;
+  std::mutex m_;
   msg::Angles msg_;
   AnglesSample sample_;
 };
