@@ -86,7 +86,13 @@ void Row(const char* what, const lps::bench::ScoreResult& r) {
   }
   std::printf("  %-22s n %6lld  mean %7.2f  rms %7.2f  p95 %7.2f  max %7.2f mm  jitter %6.3f mm (mocap %5.3f)", what,
               static_cast<long long>(r.n_scored), r.mean_mm, r.rms_mm, r.p95_mm, r.max_mm, r.jitter_mm, r.mocap_jitter_mm);
-  if (r.nees_mean >= 0) std::printf("  NEES %6.2f  >99.9%% %5.2f %%", r.nees_mean, 100 * r.nees_outside_999);
+  if (r.nees_mean >= 0) {
+    // OK poses further from motion capture than 5 of their largest sigmas:
+    // wrong OK poses, whatever the NEES says of the others.
+    int wrong = 0;
+    for (size_t k = 0; k < r.err_mm.size(); ++k) wrong += r.sigma3_mm[k] > 0 && r.err_mm[k] > 5.0 / 3.0 * r.sigma3_mm[k];
+    std::printf("  NEES %6.2f  >99.9%% %5.2f %%  wrong OK (> 5 sigma) %d", r.nees_mean, 100 * r.nees_outside_999, wrong);
+  }
   std::printf("\n");
 }
 
