@@ -1,3 +1,4 @@
+#include <lps/hit_model.h>
 #include <lps/lighthouse.h>
 #include <lps/so3.h>
 #include <lps/station_calibration.h>
@@ -13,7 +14,6 @@
 #include <cmath>
 #include <map>
 #include <memory>
-#include <type_traits>
 
 namespace lps {
 
@@ -51,16 +51,6 @@ bool StationCalibrationOptions::IsValid(std::string* why) const {
 }
 
 namespace {
-
-template <typename T>
-T WrapResidual(const T& r) {
-  double a;
-  if constexpr (std::is_arithmetic_v<T>)
-    a = r;
-  else
-    a = r.a;
-  return r + T(WrapPi(a) - a);
-}
 
 // One raw angle of one sensor at one epoch. Parameters: the transmitter's
 // rotation (quaternion x y z w, station to N) and origin, the epoch's body
