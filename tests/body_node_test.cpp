@@ -306,6 +306,34 @@ class Peer {
   msg::Angles msg_;
 };
 
+// Waits until the node's side of both matches is there too (up to 30 s):
+// its angles reader has the peer's writer and its pose writer the peer's
+// reader. A match is seen on each side on its own; a sample sent before the
+// receiving side has matched is not delivered (slow builds showed it).
+bool WaitNodeMatched(BodyNode& node) {
+  for (int i = 0; i < 3000; ++i) {
+    dds::SubscriptionMatchedStatus in;
+    dds::PublicationMatchedStatus out;
+    node.angles_reader()->get_subscription_matched_status(in);
+    node.pose_writer()->get_publication_matched_status(out);
+    bool ros = true;
+    if (node.ros2()) {
+      dds::PublicationMatchedStatus p, t;
+      node.ros2()->tf_writer()->get_publication_matched_status(t);
+      ros = t.current_count >= 1;
+      for (const auto& b : node.core().site().bodies) {
+        dds::DataWriter* w = node.ros2()->pose_writer(b.id);
+        if (!w) continue;
+        w->get_publication_matched_status(p);
+        ros = ros && p.current_count >= 1;
+      }
+    }
+    if (in.current_count >= 1 && out.current_count >= 1 && ros) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return false;
+}
+
 // Waits until the node has taken n samples (up to 10 s).
 bool WaitTaken(const BodyNode& node, uint64_t n) {
   for (int i = 0; i < 1000 && node.core().samples_in() < n; ++i)
@@ -324,6 +352,7 @@ TEST(BodyNodeDds, EveryRevolutionGetsOneBodyPoseEqualToTheOfflineTracker) {
   ASSERT_TRUE(node->StartInput(&e)) << e;
   Peer peer(opt);
   ASSERT_TRUE(peer.WaitMatched());
+  ASSERT_TRUE(WaitNodeMatched(*node));
 
   // One sample at a time: each pose (or, for an unknown body, the node's
   // count) is in before the next sample goes out, so the k-th pose is the
@@ -413,6 +442,7 @@ TEST(BodyNodeDds, Ros2PoseAndTfForEveryOkPose) {
   Peer peer(opt);
   peer.SubscribeRos2(opt, site.bodies[0].name);
   ASSERT_TRUE(peer.WaitMatched());
+  ASSERT_TRUE(WaitNodeMatched(*node));
   std::vector<size_t> ok;
   for (size_t k = 0; k < samples.size(); ++k) {
     peer.Write(samples[k]);

@@ -27,7 +27,7 @@ if(LPS_SANITIZE MATCHES address)
   # in eprosima::fastrtps::rtps::RTPSReader::~RTPSReader, reached from every
   # DataReader's deletion). ASan cannot suppress that check by function, so it
   # is turned off for the tests that create DDS readers, and only for them.
-  set(_lps_dds_readers node_dds_test node_live_demo bench_e2e_echo_smoke bench_e2e_node_smoke bench_e2e_paired_smoke
+  set(_lps_dds_readers node_dds_test body_node_test node_live_demo bench_e2e_echo_smoke bench_e2e_node_smoke bench_e2e_paired_smoke
                        bench_pingpong_smoke interop_cyclone_drive interop_cyclone_xcdr2
                        node_interop_test security_e2e security_unauth_writer security_unauth_reader
                        security_forbidden_writer node_shard node_failover)
